@@ -1,0 +1,1 @@
+"""Protocol presets (TOML), installed as vlrc_eval.presets."""

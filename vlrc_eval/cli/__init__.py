@@ -1,0 +1,1 @@
+"""The click command line. Commands live one per module and are imported only when used."""

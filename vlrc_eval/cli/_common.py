@@ -1,0 +1,65 @@
+"""Options and output shared by every command."""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Callable, Sequence
+
+import click
+
+FORMATS = ("table", "json", "csv", "markdown", "latex")
+
+
+def output_options(func: Callable) -> Callable:
+    """--format, -o/--output and --quiet."""
+    func = click.option("--quiet", "-q", is_flag=True,
+                        help="No progress bars and no notes on stderr.")(func)
+    func = click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+                        help="Write the result JSON here (atomically).")(func)
+    func = click.option("--format", "fmt", type=click.Choice(FORMATS), default="table",
+                        show_default=True, help="What to print on stdout.")(func)
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from ..protocols.progress import set_enabled
+
+        set_enabled(not kwargs.get("quiet"))
+        return func(*args, **kwargs)
+
+    return wrapper
+
+
+def parse_shard(value: str | None) -> tuple[int, int]:
+    """'I/N' -> (I, N) with 0 <= I < N; None -> (0, 1)."""
+    if value is None:
+        return 0, 1
+    try:
+        index, count = (int(x) for x in value.split("/"))
+    except ValueError:
+        raise click.BadParameter(f"expected I/N such as 0/4, got {value!r}") from None
+    if count < 1 or not 0 <= index < count:
+        raise click.BadParameter(f"expected 0 <= I < N, got {value!r}")
+    return index, count
+
+
+def emit(result, rows: Sequence[dict], columns, fmt: str, output: Path | None,
+         title: str | None = None, quiet: bool = False) -> None:
+    """Write the result JSON (if asked) and print the table or JSON on stdout."""
+    from ..io.results import write_result
+    from ..io.tables import render_table
+
+    if output is not None:
+        write_result(result, output)
+    if fmt == "json":
+        click.echo(result.to_json(), nl=False)
+    else:
+        click.echo(render_table(rows, columns, fmt, title=title if fmt == "table" else None),
+                   nl=False)
+    if output is not None and not quiet and fmt == "table":
+        click.echo(f"wrote {output}", err=True)
+
+
+def note(message: str, quiet: bool = False) -> None:
+    """A note on stderr (not part of the result)."""
+    if not quiet:
+        click.echo(f"note: {message}", err=True)

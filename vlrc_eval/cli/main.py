@@ -1,0 +1,121 @@
+"""``vlrc-eval``: the command group, error handling and exit codes.
+
+Exit codes: 0 success, 1 bad input (one ``error:`` line on stderr), 2 usage, 130 interrupted.
+Commands are imported lazily from ``COMMANDS`` so that ``vlrc-eval --help`` stays instant.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import os
+import signal
+import sys
+
+import click
+
+# name -> (module, one-line help). A command is listed once its module exists.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("vlrc_eval.cli.demo", "Run the toolkit end to end on a generated example."),
+    "depth": ("vlrc_eval.cli.depth", "Depth metrics (AbsRel, delta1, ...) under published protocols."),
+    "pose": ("vlrc_eval.cli.pose", "Camera motion: ATE, RPE, KITTI t_err / r_err (evo-exact)."),
+    "intrinsics": ("vlrc_eval.cli.intrinsics", "Focal-length error: AFE (px) and RFE."),
+    "kitti-seg": ("vlrc_eval.cli.kitti_seg", "KITTI zero-shot open-vocabulary 3D segmentation (mIoU, mAcc)."),
+    "make-labels": ("vlrc_eval.cli.make_labels", "Write SegFormer-style pseudo-label folders with an ONNX labeller."),
+    "make-evalset": ("vlrc_eval.cli.make_evalset", "Write the scored LiDAR pixels and labels of each frame."),
+    "query": ("vlrc_eval.cli.query", "Free-form text queries in 3D: heat maps and masks over the cloud."),
+    "consistency": ("vlrc_eval.cli.consistency", "Label-free VLRC geometry score (feature/photometric)."),
+    "check": ("vlrc_eval.cli.check", "Validate a prediction dump and detect convention mistakes."),
+    "synth": ("vlrc_eval.cli.synth", "Generate a ray-cast synthetic street in KITTI layout."),
+    "compare": ("vlrc_eval.cli.compare", "Compare two results; exit 1 on a metric regression."),
+    "convert": ("vlrc_eval.cli.convert", "Convert VGGT / MonST3R / CUT3R / DUSt3R outputs to a dump."),
+    "merge": ("vlrc_eval.cli.merge", "Merge shard results exactly from their state sums."),
+}
+
+
+def _available() -> list[str]:
+    return [name for name, (module, _) in COMMANDS.items()
+            if importlib.util.find_spec(module) is not None]
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(_available())
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS or name not in _available():
+            return None
+        module = importlib.import_module(COMMANDS[name][0])
+        return module.command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"],
+                                              "max_content_width": 100})
+@click.version_option(package_name="vlrc-eval", prog_name="vlrc-eval")
+@click.option("--debug", is_flag=True, envvar="VLRC_EVAL_DEBUG",
+              help="Show full tracebacks instead of one-line errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """Evaluate 3D reconstruction models from prediction dumps.
+
+    Conventions (DESIGN section 1): OpenCV camera axes, z-depth in metres, camera-to-world
+    poses T_world_cam, K in pixels with pixel centres at integer coordinates.
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+    if debug:
+        os.environ["VLRC_EVAL_DEBUG"] = "1"
+
+
+def _on_sigterm(signum, frame):  # noqa: ARG001 - signal handler signature
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point; returns (and exits with) the exit code."""
+    from ..errors import VlrcEvalError
+
+    argv = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in argv or os.environ.get("VLRC_EVAL_DEBUG") == "1"
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (embedded use)
+        pass
+    try:
+        cli.main(args=argv, prog_name="vlrc-eval", standalone_mode=False)
+        code = 0
+    except click.exceptions.Exit as exc:
+        code = exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        code = exc.exit_code
+    except click.Abort:
+        click.echo("error: interrupted", err=True)
+        code = 130
+    except KeyboardInterrupt:
+        click.echo("error: interrupted; partial outputs were not written, rerun to resume",
+                   err=True)
+        code = 130
+    except (VlrcEvalError, OSError) as exc:
+        if debug:
+            raise
+        code = 1
+        click.echo(f"error: {_describe(exc)}", err=True)
+    sys.exit(code)
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and not str(exc).startswith("error"):
+        where = exc.filename or ""
+        what = exc.strerror or str(exc)
+        return " ".join(f"{where}: {what}. Fix: check the path and its permissions".split())
+    return " ".join(str(exc).split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

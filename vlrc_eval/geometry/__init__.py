@@ -1,0 +1,1 @@
+"""Geometry: numpy-only camera models, rigid transforms, alignment and lifting."""

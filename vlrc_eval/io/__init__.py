@@ -1,0 +1,1 @@
+"""File readers and writers: datasets, prediction dumps, depth files, results, tables."""

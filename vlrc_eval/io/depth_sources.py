@@ -1,0 +1,172 @@
+"""Depth inputs of ``vlrc-eval depth``: folders of per-frame files, ``.npz`` stacks,
+prediction dumps, or folders of sequences of these.
+
+A path resolves to sequences of frames:
+- an ``.npz`` with ``depth`` (N, H, W) (a prediction dump, or GT stacked the same way) or an
+  ``.npy`` (N, H, W): one sequence named after the file, frames from ``frames`` or 0..N-1;
+- a folder with ``depth/`` (a dump folder) or with depth files: one sequence, frames named by
+  file stem;
+- a folder of such folders / ``.npz`` files: one sequence each, matched by name.
+Frame keys are ints when the stem is all digits ("000042" -> 42), else the stem.
+"""
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Union
+
+import numpy as np
+
+from ..errors import FileFormatError
+from .depth_files import DEPTH_SUFFIXES, read_depth
+from .npz_members import load_member, npz_keys
+
+FrameKey = Union[int, str]
+
+
+def frame_key(stem: str) -> FrameKey:
+    return int(stem) if stem.isdigit() else stem
+
+
+def sort_key(key: FrameKey) -> tuple:
+    """Natural order: numbers by value, then names with their digit runs compared as numbers."""
+    if isinstance(key, int):
+        return (0, key, "")
+    parts = re.split(r"(\d+)", key)
+    return (1, 0, tuple((int(p) if p.isdigit() else p) for p in parts if p))
+
+
+@dataclass
+class DepthSequence:
+    """One sequence of depth maps. load(key) -> (H, W) float32 in the file's unit."""
+
+    name: str
+    where: Path
+    keys: list
+    loader: Callable[[FrameKey], np.ndarray]
+
+    def load(self, key: FrameKey) -> np.ndarray:
+        return self.loader(key)
+
+
+def _folder_sequence(name: str, folder: Path, png_scale: float) -> DepthSequence | None:
+    files = {}
+    for f in folder.iterdir():
+        if f.is_file() and f.suffix.lower() in DEPTH_SUFFIXES and not f.name.startswith("."):
+            key = frame_key(f.stem)
+            if key in files:
+                raise FileFormatError(where=f, expected="one depth file per frame",
+                                      found=f"{files[key].name} and {f.name}",
+                                      fix="keep one file per frame stem")
+            files[key] = f
+    if not files:
+        return None
+    return DepthSequence(name, folder, sorted(files, key=sort_key),
+                         lambda k: read_depth(files[k], png_scale))
+
+
+def _stack_sequence(name: str, path: Path) -> DepthSequence:
+    if path.suffix == ".npy":
+        try:
+            stack = np.load(path, mmap_mode="r", allow_pickle=False)
+        except (ValueError, OSError, EOFError):
+            raise FileFormatError(where=path, expected="a .npy depth stack (N, H, W)",
+                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        frames = np.arange(stack.shape[0] if stack.ndim else 0)
+    else:
+        keys = npz_keys(path)
+        if "depth" not in keys:
+            raise FileFormatError(where=path, expected="an .npz with 'depth' (N, H, W)",
+                                  found=f"keys {keys}", fix="name the depth stack 'depth'")
+        stack = load_member(path, "depth")
+        frames = (np.asarray(load_member(path, "frames")).astype(np.int64) if "frames" in keys
+                  else np.arange(stack.shape[0] if stack.ndim else 0))
+    if stack.ndim != 3:
+        raise FileFormatError(where=path, expected="depth of shape (N, H, W)",
+                              found=f"shape {tuple(stack.shape)}", fix="stack one map per frame")
+    if len(frames) != stack.shape[0]:
+        raise FileFormatError(where=path, expected=f"{stack.shape[0]} frame indices",
+                              found=f"{len(frames)}", fix="write one index per depth map")
+    index = {int(f): i for i, f in enumerate(frames)}
+
+    def load(key: FrameKey) -> np.ndarray:
+        return np.asarray(stack[index[key]], dtype=np.float32)
+
+    return DepthSequence(name, path, sorted(index), load)
+
+
+def _single(path: Path, png_scale: float) -> DepthSequence | None:
+    if path.is_file() and path.suffix in (".npz", ".npy"):
+        return _stack_sequence(path.stem, path)
+    if path.is_dir():
+        if (path / "depth").is_dir():
+            return _folder_sequence(path.name, path / "depth", png_scale)
+        return _folder_sequence(path.name, path, png_scale)
+    return None
+
+
+def open_depth_source(path: str | Path, png_scale: float) -> tuple[dict[str, DepthSequence], bool]:
+    """Resolve ``path`` to sequences; returns (name -> sequence, found_as_folder_of_sequences)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileFormatError(where=path, expected="a depth folder or .npz", found="no such path",
+                              fix="check the path")
+    single = _single(path, png_scale)
+    if single is not None:
+        return {single.name: single}, False
+    if path.is_file():
+        raise FileFormatError(where=path, expected="a folder of depth files or an .npz/.npy "
+                              "stack", found=f"a {path.suffix or 'plain'} file",
+                              fix="pass the folder that holds the per-frame files")
+    seqs = {}
+    for child in sorted(path.iterdir()):
+        if child.name.startswith("."):
+            continue
+        seq = _single(child, png_scale)
+        if seq is not None:
+            seqs[seq.name] = seq
+    if not seqs:
+        raise FileFormatError(where=path, expected=f"depth files ({', '.join(DEPTH_SUFFIXES)}),"
+                              " an .npz stack, or folders of sequences", found="none",
+                              fix="check the path")
+    return seqs, True
+
+
+def pair_sequences(gt: tuple[dict, bool], pred: tuple[dict, bool], gt_path: Path,
+                   pred_path: Path) -> list[tuple[str, DepthSequence, DepthSequence]]:
+    """Match GT and prediction sequences: by name for folders of sequences, else one to one."""
+    (gt_seqs, gt_multi), (pred_seqs, pred_multi) = gt, pred
+    if len(gt_seqs) == 1 and len(pred_seqs) == 1 and not (gt_multi and pred_multi):
+        (name, g), = gt_seqs.items()
+        (_, p), = pred_seqs.items()
+        return [(name, g, p)]
+    missing = [n for n in gt_seqs if n not in pred_seqs]
+    if missing:
+        raise FileFormatError(where=pred_path, expected=f"predictions for sequence(s) "
+                              f"{', '.join(missing[:5])}", found=f"sequences "
+                              f"{', '.join(list(pred_seqs)[:5]) or 'none'}",
+                              fix="name the prediction sequences like the GT's")
+    return [(n, gt_seqs[n], pred_seqs[n]) for n in gt_seqs]
+
+
+def pair_frames(gt: DepthSequence, pred: DepthSequence) -> tuple[list[tuple], str]:
+    """Match frames: by key when the prediction has every GT frame, else by order when the
+    counts agree. Returns ([(gt_key, pred_key)], "key" | "order")."""
+    pred_keys = set(pred.keys)
+    if all(k in pred_keys for k in gt.keys):
+        return [(k, k) for k in gt.keys], "key"
+    if len(gt.keys) == len(pred.keys):
+        return list(zip(gt.keys, pred.keys)), "order"
+    lacking = [str(k) for k in gt.keys if k not in pred_keys]
+    raise FileFormatError(where=pred.where, expected=f"a prediction for each of the "
+                          f"{len(gt.keys)} GT frames of {gt.where}",
+                          found=f"{len(pred.keys)} frames, lacking {', '.join(lacking[:3])}"
+                          f"{' ...' if len(lacking) > 3 else ''}",
+                          fix="dump every GT frame, named like the GT files")
+
+
+def list_digest(items: list[str]) -> str:
+    """sha256 of a list of names (one per line), to record what was evaluated."""
+    return hashlib.sha256("\n".join(items).encode()).hexdigest()

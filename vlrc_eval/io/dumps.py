@@ -1,0 +1,298 @@
+"""Prediction dumps (DESIGN section 2): what a model under test writes.
+
+One sequence is ``PRED/<seq>.npz`` or a folder ``PRED/<seq>/``::
+
+    npz:    depth (N, H, W) float; poses (N, 4, 4) T_world_cam; intrinsics (3, 3) | (N, 3, 3);
+            optional frames (N,) int
+    folder: depth/<frame:06d>.npy|.npz|.png; poses.txt (KITTI rows) | poses.npy;
+            intrinsics.txt (fx fy cx cy a line, or 9 values a line) | intrinsics.npy;
+            optional frames.txt; optional meta.json
+
+Depth is read one frame at a time (npz members and .npy files are memory-mapped), so a long
+sequence never has to fit in memory. Only what a command asks for is read and checked: a
+depth-only dump is fine for ``depth``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .._checks import check_finite
+from ..errors import FileFormatError, ShapeError
+from .depth_files import DEPTH_SUFFIXES, read_depth
+from .npz_members import load_member, npz_keys
+from .trajectories import read_kitti_poses, read_numeric_rows
+
+META_KEYS = {"crop", "resize", "depth_scale"}
+
+
+def list_sequences(root: str | Path) -> dict[str, Path]:
+    """Sequence name -> dump path (``.npz`` file or folder) under ``root``.
+
+    ``root`` may itself be one sequence's npz or folder (name = its stem).
+    """
+    root = Path(root)
+    if not root.exists():
+        raise FileFormatError(where=root, expected="a prediction dump (folder or .npz)",
+                              found="no such path", fix="check the --pred path")
+    if root.is_file():
+        return {root.stem: root}
+    if _is_sequence_folder(root):
+        return {root.name: root}
+    out = {}
+    for child in sorted(root.iterdir()):
+        if child.suffix == ".npz" and child.is_file():
+            out[child.stem] = child
+        elif child.is_dir() and _is_sequence_folder(child):
+            out[child.name] = child
+    if not out:
+        raise FileFormatError(where=root, expected="<seq>.npz files or <seq>/ folders with "
+                              "depth/, poses and intrinsics", found="none",
+                              fix="write the dump as in DESIGN section 2")
+    return out
+
+
+def _is_sequence_folder(path: Path) -> bool:
+    return (path / "depth").is_dir() or any(
+        (path / name).is_file() for name in ("poses.txt", "poses.npy", "intrinsics.txt",
+                                             "intrinsics.npy"))
+
+
+@dataclass
+class PredictionDump:
+    """One sequence of predictions.
+
+    path: the ``.npz`` file or the sequence folder.
+    name: the sequence name.
+    """
+
+    path: Path
+    name: str
+    _npz_keys: list = field(default_factory=list, repr=False)
+
+    @classmethod
+    def open(cls, path: str | Path, name: str | None = None) -> "PredictionDump":
+        path = Path(path)
+        if not path.exists():
+            raise FileFormatError(where=path, expected="a prediction dump", found="no such path",
+                                  fix="check the --pred path")
+        keys = npz_keys(path) if path.is_file() else []
+        if path.is_file() and not keys:
+            raise FileFormatError(where=path, expected="an .npz with depth, poses, intrinsics",
+                                  found="no arrays", fix="write the dump as in DESIGN section 2")
+        return cls(path=path, name=name or path.stem, _npz_keys=keys)
+
+    @property
+    def is_npz(self) -> bool:
+        return self.path.is_file()
+
+    # --- frames ------------------------------------------------------------------------
+    @cached_property
+    def _depth_files(self) -> dict[int, Path]:
+        folder = self.path / "depth"
+        if not folder.is_dir():
+            return {}
+        files = {}
+        for f in sorted(folder.iterdir()):
+            if f.suffix.lower() in DEPTH_SUFFIXES and f.stem.isdigit():
+                files[int(f.stem)] = f
+        return files
+
+    @cached_property
+    def frames(self) -> np.ndarray:
+        """(N,) int64 dataset frame index of each entry."""
+        if self.is_npz:
+            if "frames" in self._npz_keys:
+                frames = np.asarray(load_member(self.path, "frames"))
+            else:
+                frames = np.arange(self.n_frames_from_arrays(), dtype=np.int64)
+        elif (self.path / "frames.txt").is_file():
+            frames = read_numeric_rows(self.path / "frames.txt", "frame indices", (1,))[:, 0]
+        elif self._depth_files:
+            frames = np.array(sorted(self._depth_files), dtype=np.int64)
+        else:
+            frames = np.arange(self.n_frames_from_arrays(), dtype=np.int64)
+        frames = np.asarray(frames)
+        if frames.ndim != 1 or (frames.size and (frames.dtype.kind == "f" and not np.all(
+                np.isfinite(frames) & (frames == np.round(frames))))):
+            raise ShapeError(where=self.path, expected="frames as (N,) integers",
+                             found=f"shape {frames.shape}, dtype {frames.dtype}",
+                             fix="write integer dataset frame indices")
+        frames = frames.astype(np.int64)
+        if len(np.unique(frames)) != len(frames):
+            raise ShapeError(where=self.path, expected="distinct frame indices",
+                             found="repeated indices", fix="write each frame once")
+        return frames
+
+    def n_frames_from_arrays(self) -> int:
+        for key in ("depth", "poses"):
+            if self.is_npz and key in self._npz_keys:
+                return int(load_member(self.path, key).shape[0])
+        if not self.is_npz and ((self.path / "poses.txt").is_file()
+                                or (self.path / "poses.npy").is_file()):
+            return int(self.poses.shape[0])
+        raise FileFormatError(where=self.path, expected="depth or poses to count the frames",
+                              found="neither", fix="write depth and poses as in DESIGN section 2")
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def index_of(self, frame: int) -> int:
+        """Entry index of dataset frame ``frame``; FileFormatError when the dump lacks it."""
+        lookup = self._frame_lookup
+        if frame not in lookup:
+            raise FileFormatError(where=self.path, expected=f"a prediction for frame {frame}",
+                                  found=f"{len(lookup)} frames "
+                                  f"({self.frames.min() if len(lookup) else '-'}.."
+                                  f"{self.frames.max() if len(lookup) else '-'})",
+                                  fix="dump every frame the evaluation needs, or restrict "
+                                  "--frames")
+        return lookup[frame]
+
+    @cached_property
+    def _frame_lookup(self) -> dict[int, int]:
+        return {int(f): i for i, f in enumerate(self.frames)}
+
+    # --- depth -------------------------------------------------------------------------
+    @cached_property
+    def _depth_stack(self) -> np.ndarray | None:
+        if not self.is_npz:
+            return None
+        if "depth" not in self._npz_keys:
+            raise FileFormatError(where=self.path, expected="a 'depth' array (N, H, W)",
+                                  found=f"keys {self._npz_keys}", fix="add the depth maps")
+        stack = load_member(self.path, "depth")
+        if stack.ndim != 3:
+            raise ShapeError(where=self.path, expected="depth of shape (N, H, W)",
+                             found=f"shape {tuple(stack.shape)}", fix="stack one map per frame")
+        return stack
+
+    @cached_property
+    def meta(self) -> dict:
+        """meta.json of a folder dump (crop, resize, depth_scale); {} when absent."""
+        if self.is_npz:
+            if "meta" in self._npz_keys:
+                raw = load_member(self.path, "meta")
+                return self._parse_meta(str(np.asarray(raw).reshape(-1)[0]) if raw.size else "{}",
+                                        self.path)
+            return {}
+        path = self.path / "meta.json"
+        if not path.is_file():
+            return {}
+        return self._parse_meta(path.read_text(encoding="utf-8", errors="replace"), path)
+
+    @staticmethod
+    def _parse_meta(text: str, where: Path) -> dict:
+        try:
+            meta = json.loads(text)
+        except json.JSONDecodeError:
+            raise FileFormatError(where=where, expected="JSON", found="invalid JSON",
+                                  fix='write {"crop": [x0, y0, w, h], "resize": [W, H]}') from None
+        if not isinstance(meta, dict) or set(meta) - META_KEYS:
+            raise FileFormatError(where=where, expected=f"only keys {sorted(META_KEYS)}",
+                                  found=f"{sorted(meta) if isinstance(meta, dict) else meta!r}",
+                                  fix="remove the unknown keys")
+        return meta
+
+    def depth(self, i: int) -> np.ndarray:
+        """Entry ``i``'s depth: (H, W) float32, metres (the dump's unit), z-depth, camera i."""
+        if self.is_npz:
+            stack = self._depth_stack
+            if not 0 <= i < stack.shape[0]:
+                raise FileFormatError(where=self.path, expected=f"depth entry {i}",
+                                      found=f"{stack.shape[0]} entries",
+                                      fix="dump one depth map per frame")
+            return np.asarray(stack[i], dtype=np.float32)
+        frame = int(self.frames[i])
+        files = self._depth_files
+        if frame not in files:
+            raise FileFormatError(where=self.path / "depth", expected=f"{frame:06d}.npy",
+                                  found="no such file", fix="dump every frame's depth")
+        return read_depth(files[frame], png_scale=float(self.meta.get("depth_scale", 256.0)))
+
+    @cached_property
+    def depth_shape(self) -> tuple[int, int]:
+        """(H, W) of the depth grid."""
+        if self.is_npz:
+            return tuple(int(x) for x in self._depth_stack.shape[1:])
+        return tuple(self.depth(0).shape)
+
+    # --- poses and intrinsics ---------------------------------------------------------
+    @cached_property
+    def poses(self) -> np.ndarray:
+        """T_world_cam: (N, 4, 4) float64, camera-to-world, OpenCV axes."""
+        if self.is_npz:
+            if "poses" not in self._npz_keys:
+                raise FileFormatError(where=self.path, expected="a 'poses' array (N, 4, 4)",
+                                      found=f"keys {self._npz_keys}",
+                                      fix="add camera-to-world poses")
+            poses, where = np.asarray(load_member(self.path, "poses")), self.path
+        elif (self.path / "poses.npy").is_file():
+            where = self.path / "poses.npy"
+            try:
+                poses = np.load(where, allow_pickle=False)
+            except (ValueError, OSError, EOFError):
+                raise FileFormatError(where=where, expected="a .npy (N, 4, 4) array",
+                                      found="an unreadable file", fix="re-save it") from None
+        elif (self.path / "poses.txt").is_file():
+            where = self.path / "poses.txt"
+            poses = read_kitti_poses(where)
+        else:
+            raise FileFormatError(where=self.path, expected="poses.txt or poses.npy",
+                                  found="neither", fix="write camera-to-world poses")
+        if poses.ndim == 3 and poses.shape[1:] == (3, 4):
+            full = np.tile(np.eye(4), (poses.shape[0], 1, 1))
+            full[:, :3] = poses
+            poses = full
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            raise ShapeError(where=where, expected="poses of shape (N, 4, 4)",
+                             found=f"shape {tuple(poses.shape)}", fix="write one 4x4 per frame")
+        poses = np.asarray(poses, dtype=np.float64)
+        check_finite(poses, "poses", where=str(where), fix="write finite camera-to-world poses")
+        return poses
+
+    @cached_property
+    def intrinsics(self) -> np.ndarray:
+        """K: (N, 3, 3) float64, pixels of the depth grid (one per entry, repeated if shared)."""
+        if self.is_npz:
+            if "intrinsics" not in self._npz_keys:
+                raise FileFormatError(where=self.path, expected="an 'intrinsics' array (3, 3)",
+                                      found=f"keys {self._npz_keys}", fix="add K in pixels")
+            K, where = np.asarray(load_member(self.path, "intrinsics")), self.path
+        elif (self.path / "intrinsics.npy").is_file():
+            where = self.path / "intrinsics.npy"
+            try:
+                K = np.load(where, allow_pickle=False)
+            except (ValueError, OSError, EOFError):
+                raise FileFormatError(where=where, expected="a .npy (3, 3) array",
+                                      found="an unreadable file", fix="re-save it") from None
+        elif (self.path / "intrinsics.txt").is_file():
+            where = self.path / "intrinsics.txt"
+            rows = read_numeric_rows(where, "intrinsics (fx fy cx cy, or 9 values)", (4, 9))
+            if rows.shape[1] == 4:
+                K = np.zeros((rows.shape[0], 3, 3))
+                K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2] = rows.T
+                K[:, 2, 2] = 1.0
+            else:
+                K = rows.reshape(-1, 3, 3)
+        else:
+            raise FileFormatError(where=self.path, expected="intrinsics.txt or intrinsics.npy",
+                                  found="neither", fix="write K in pixels")
+        K = np.asarray(K, dtype=np.float64)
+        if K.shape == (3, 3):
+            K = K[None]
+        if K.ndim != 3 or K.shape[1:] != (3, 3):
+            raise ShapeError(where=where, expected="intrinsics of shape (3, 3) or (N, 3, 3)",
+                             found=f"shape {tuple(K.shape)}", fix="write K in pixels")
+        check_finite(K, "intrinsics", where=str(where))
+        n = len(self)
+        if K.shape[0] == 1 and n != 1:
+            K = np.repeat(K, n, axis=0)
+        if K.shape[0] != n:
+            raise ShapeError(where=where, expected=f"{n} intrinsics (one per frame) or one",
+                             found=f"{K.shape[0]}", fix="write one K, or one per frame")
+        return K

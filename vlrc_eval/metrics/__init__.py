@@ -1,0 +1,1 @@
+"""Metrics: numpy-only functions and mergeable sums. No file access here."""

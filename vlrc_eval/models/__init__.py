@@ -1,0 +1,1 @@
+"""ONNX models, sidecars, text embeddings and the on-disk output cache."""

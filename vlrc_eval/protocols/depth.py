@@ -1,0 +1,314 @@
+"""``vlrc-eval depth``: depth metrics under the published protocols (DESIGN section 6).
+
+Per frame: resize the prediction to the GT grid (bilinear, half-pixel centres; disparity is
+resized before inversion, as monodepth2 does), mask ``min < gt < max`` inside the crop, align
+(median / least-squares scale / scale and shift, per image or per sequence), clip to
+[min, max], and sum the errors. ``state`` keeps each frame's sums so that merging shards
+recomputes every number exactly.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
+from ..io.depth_sources import (list_digest, open_depth_source, pair_frames, pair_sequences,
+                                sort_key)
+from ..io.tables import Column
+from ..metrics import depth as dm
+from ..schema import Result
+from .merging import check_mergeable
+from .presets import preset_settings
+from .progress import progress
+
+ALIGNS = ("median", "scale", "scale-shift", "none")
+SCOPES = ("image", "sequence")
+CROPS = ("garg", "eigen", "nyu", "none")
+PRED_KINDS = ("depth", "disparity", "inverse-depth")
+AVERAGES = ("image", "pixel")
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    """Settings that decide the numbers (paths and sharding live outside)."""
+
+    preset: str | None = "kitti"
+    align: str = "median"
+    align_scope: str = "image"
+    min_depth: float = 1e-3
+    max_depth: float = 80.0
+    crop: str = "garg"
+    pred_is: str = "depth"
+    average: str = "image"
+    gt_png_scale: float = 256.0
+    pred_png_scale: float = 256.0
+
+    @classmethod
+    def from_preset(cls, preset: str | None, **overrides) -> "DepthConfig":
+        settings = dict(preset_settings("depth", preset)) if preset not in (None, "none") else {}
+        settings.update({k: v for k, v in overrides.items() if v is not None})
+        config = cls(preset=preset, **settings)
+        config.validate()
+        return config
+
+    def validate(self) -> None:
+        for name, value, allowed in (("align", self.align, ALIGNS),
+                                     ("align-scope", self.align_scope, SCOPES),
+                                     ("crop", self.crop, CROPS), ("pred-is", self.pred_is,
+                                                                  PRED_KINDS),
+                                     ("average", self.average, AVERAGES)):
+            if value not in allowed:
+                raise ConfigError(where=f"--{name}", expected=f"one of {', '.join(allowed)}",
+                                  found=repr(value), fix="pick a listed value")
+        if not 0 <= self.min_depth < self.max_depth:
+            raise ConfigError(where="--min-depth/--max-depth", expected="0 <= min < max",
+                              found=f"{self.min_depth}..{self.max_depth}",
+                              fix="give a valid depth range in metres")
+
+
+@dataclass(frozen=True)
+class DepthJob:
+    gt: Path
+    pred: Path
+    config: DepthConfig = field(default_factory=DepthConfig)
+    shard: tuple[int, int] = (0, 1)
+    save_vis: Path | None = None
+
+
+def prepare_prediction(pred: np.ndarray, shape: tuple[int, int], pred_is: str,
+                       where: str) -> np.ndarray:
+    """Prediction at the GT grid as z-depth.
+
+    pred: (h, w) float32, depth (or disparity / inverse depth when ``pred_is`` says so).
+    shape: (H, W) of the GT. Returns (H, W) float64 depth (may hold inf where disparity is 0).
+    """
+    import cv2
+
+    pred = np.asarray(pred, dtype=np.float32)
+    if np.isnan(pred).any():
+        raise ShapeError(where=where, expected="a prediction without NaN",
+                         found=f"{int(np.isnan(pred).sum())} NaN value(s)",
+                         fix="replace NaN by 0 (invalid) or fix the model output")
+    if pred.shape != tuple(shape):
+        pred = cv2.resize(pred, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    pred = pred.astype(np.float64)
+    if pred_is != "depth":
+        with np.errstate(divide="ignore"):
+            pred = 1.0 / pred
+    return pred
+
+
+def _valid_mask(gt: np.ndarray, config: DepthConfig) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        mask = np.isfinite(gt) & (gt > config.min_depth) & (gt < config.max_depth)
+    return mask & dm.crop_mask(gt.shape[0], gt.shape[1], config.crop)
+
+
+def frame_sums(gt: np.ndarray, pred: np.ndarray, config: DepthConfig,
+               scale_shift: tuple[float, float] | None = None) -> tuple[dict, float, float] | None:
+    """Error sums of one frame; None when it has no valid GT pixel.
+
+    gt: (H, W) float, metres. pred: (H, W) float64 z-depth at the GT grid.
+    scale_shift: a sequence-level alignment, else the frame is aligned by itself.
+    Returns (sums, scale, shift).
+    """
+    mask = _valid_mask(gt, config)
+    if not mask.any():
+        return None
+    g = gt[mask].astype(np.float64)
+    p = pred[mask]
+    if scale_shift is not None:
+        scale, shift = scale_shift
+    elif config.align == "median":
+        scale, shift = dm.median_scale(g, p), 0.0
+    elif config.align in ("scale", "scale-shift"):
+        scale, shift = dm.lsq_solve(dm.lsq_scale_stats(g, _finite(p)),
+                                    shift=config.align == "scale-shift")
+    else:
+        scale, shift = 1.0, 0.0
+    aligned = np.clip(p * scale + shift, config.min_depth, config.max_depth)
+    return dm.error_sums(g, aligned), scale, shift
+
+
+def _finite(p: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(p), p, 0.0)
+
+
+def run(job: DepthJob) -> Result:
+    """Evaluate ``job``; raises InputError subclasses on bad input."""
+    config = job.config
+    t0 = time.perf_counter()
+    gt_src = open_depth_source(job.gt, config.gt_png_scale)
+    pred_src = open_depth_source(job.pred, config.pred_png_scale)
+    pairs = pair_sequences(gt_src, pred_src, job.gt, job.pred)
+    index, count = job.shard
+    plan, matched_by, names = [], {}, []
+    for s_idx, (name, gt_seq, pred_seq) in enumerate(pairs):
+        frames, how = pair_frames(gt_seq, pred_seq)
+        matched_by[name] = how
+        names += [f"{name}/{g}" for g, _ in frames]
+        if config.align_scope == "sequence":
+            if s_idx % count == index:
+                plan.append((name, gt_seq, pred_seq, frames))
+        else:
+            chosen = [fp for f_idx, fp in enumerate(frames)
+                      if (len(names) - len(frames) + f_idx) % count == index]
+            if chosen:
+                plan.append((name, gt_seq, pred_seq, chosen))
+
+    total = sum(len(f) for *_, f in plan)
+    state: dict = {"sequences": {}}
+    bar = progress(range(total), "depth", length=total)
+    it = iter(bar)
+    for name, gt_seq, pred_seq, frames in plan:
+        seq_state: dict = {"frames": {}}
+        scale_shift = None
+        if config.align_scope == "sequence" and config.align != "none":
+            scale_shift = _sequence_alignment(gt_seq, pred_seq, frames, config)
+            seq_state["scale"], seq_state["shift"] = scale_shift
+        for g_key, p_key in frames:
+            next(it, None)
+            gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
+            out = frame_sums(gt, pred, config, scale_shift)
+            entry = {"n": 0.0} if out is None else {**out[0], "scale": out[1], "shift": out[2]}
+            seq_state["frames"][str(g_key)] = entry
+            if job.save_vis is not None and out is not None:
+                from ..io.depth_vis import save_depth_vis
+
+                save_depth_vis(job.save_vis / name / f"{g_key}.png", gt, pred, out[1], out[2],
+                               _valid_mask(gt, config), config.min_depth, config.max_depth)
+        state["sequences"][name] = seq_state
+    for _ in it:
+        pass
+    if plan and all(f["n"] == 0 for s in state["sequences"].values() for f in s["frames"].values()):
+        raise FileFormatError(where=job.gt, expected=f"GT pixels with {config.min_depth} < depth"
+                              f" < {config.max_depth} m inside the {config.crop} crop",
+                              found="no valid pixel in any frame",
+                              fix="check the GT scale (--gt-png-scale) and the depth range")
+    inputs = {"gt": str(job.gt), "pred": str(job.pred), "frames_sha256": list_digest(names),
+              "n_frames_listed": len(names), "matched_by": matched_by}
+    stats = {"seconds": round(time.perf_counter() - t0, 3)}
+    return finalize(config_dict(config, job.shard), inputs, state, stats)
+
+
+def _load_pair(gt_seq, pred_seq, g_key, p_key, config: DepthConfig):
+    gt = gt_seq.load(g_key)
+    pred = prepare_prediction(pred_seq.load(p_key), gt.shape, config.pred_is,
+                              where=f"{pred_seq.where} (frame {p_key})")
+    return gt, pred
+
+
+def _sequence_alignment(gt_seq, pred_seq, frames, config: DepthConfig) -> tuple[float, float]:
+    gts, preds = [], []
+    stats = {k: 0.0 for k in ("n", "p", "g", "pp", "pg")}
+    for g_key, p_key in frames:
+        gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
+        mask = _valid_mask(gt, config)
+        g, p = gt[mask].astype(np.float64), pred[mask]
+        if config.align == "median":
+            gts.append(g)
+            preds.append(p)
+        else:
+            for k, v in dm.lsq_scale_stats(g, _finite(p)).items():
+                stats[k] += v
+    if config.align == "median":
+        if not gts or sum(len(g) for g in gts) == 0:
+            return 1.0, 0.0
+        return dm.median_scale(np.concatenate(gts), np.concatenate(preds)), 0.0
+    return dm.lsq_solve(stats, shift=config.align == "scale-shift")
+
+
+def config_dict(config: DepthConfig, shard: tuple[int, int] = (0, 1)) -> dict:
+    out = asdict(config)
+    out["shard"] = f"{shard[0]}/{shard[1]}"
+    return out
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every number from ``state`` alone (so merge == single run, bit for bit)."""
+    per_sequence, per_frame = {}, []
+    all_frame_metrics, seq_rows, seq_weights = [], [], []
+    pixel = config.get("average") == "pixel"
+    for name in sorted(state["sequences"], key=sort_key):
+        seq = state["sequences"][name]
+        keys = sorted(seq["frames"], key=lambda k: sort_key(int(k) if k.isdigit() else k))
+        valid = [seq["frames"][k] for k in keys if seq["frames"][k]["n"] > 0]
+        frame_metrics = []
+        for k in keys:
+            entry = seq["frames"][k]
+            if entry["n"] <= 0:
+                per_frame.append({"sequence": name, "frame": k, "n_pixels": 0})
+                continue
+            m = dm.metrics_from_sums(entry)
+            frame_metrics.append(m)
+            per_frame.append({"sequence": name, "frame": k, "n_pixels": int(entry["n"]),
+                              "scale": entry["scale"], "shift": entry["shift"], **m})
+        pooled = dm.add_sums(valid)
+        metrics = dm.metrics_from_sums(pooled) if pixel else dm.mean_metrics(frame_metrics)
+        metrics.update(n_frames=len(valid), n_pixels=int(pooled["n"]))
+        if "scale" in seq:
+            metrics.update(scale=seq["scale"], shift=seq["shift"])
+        per_sequence[name] = metrics
+        all_frame_metrics += frame_metrics
+        seq_rows.append(metrics)
+        seq_weights.append(pooled["n"])
+    if pixel:
+        overall = dm.mean_metrics(seq_rows, seq_weights)
+    else:
+        overall = dm.mean_metrics(all_frame_metrics)
+    overall.update(n_frames=sum(m["n_frames"] for m in seq_rows),
+                   n_pixels=sum(m["n_pixels"] for m in seq_rows),
+                   n_sequences=len(seq_rows))
+    return Result(command="depth", config=config, inputs=inputs, metrics=overall,
+                  per_sequence=per_sequence, state=state, stats=stats, per_frame=per_frame)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    """Combine shard results from their per-frame sums; exact."""
+    check_mergeable(results, "depth")
+    scope = results[0].config.get("align_scope")
+    merged: dict = {"sequences": {}}
+    for r in results:
+        for name, seq in r.state.get("sequences", {}).items():
+            target = merged["sequences"].setdefault(name, {"frames": {}})
+            if scope == "sequence" and target["frames"]:
+                raise IncompatibleStateError(expected="each sequence in one shard when aligning "
+                                             "per sequence", found=f"sequence {name} in two",
+                                             fix="shard by sequence (--shard does so)")
+            overlap = set(target["frames"]) & set(seq["frames"])
+            if overlap:
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"frame {sorted(overlap)[0]} of {name} twice",
+                                             fix="merge each shard once")
+            target["frames"].update(seq["frames"])
+            for k in ("scale", "shift"):
+                if k in seq:
+                    target[k] = seq[k]
+    config = dict(results[0].config, shard="merged")
+    stats = {"merged_from": len(results),
+             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
+    return finalize(config, results[0].inputs, merged, stats)
+
+
+COLUMNS = [Column("name", "sequence", "str"), Column("abs_rel", "AbsRel"),
+           Column("sq_rel", "SqRel"), Column("rmse", "RMSE"), Column("rmse_log", "RMSElog"),
+           Column("log10", "log10"), Column("silog", "SIlog"), Column("delta1", "d1", "pct", 4),
+           Column("delta2", "d2", "pct", 4), Column("delta3", "d3", "pct", 4),
+           Column("n_frames", "frames", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    rows = []
+    if len(result.per_sequence) > 1:
+        rows += [{"name": n, **m} for n, m in result.per_sequence.items()]
+    rows.append({"name": "mean" if len(result.per_sequence) > 1 else
+                 (next(iter(result.per_sequence), "all")), **result.metrics})
+    c = result.config
+    title = (f"depth ({c.get('preset') or 'custom'}: align {c.get('align')} per "
+             f"{c.get('align_scope')}, {c.get('min_depth')}..{c.get('max_depth')} m, crop "
+             f"{c.get('crop')}, mean over {c.get('average')}s)")
+    return rows, COLUMNS, title

@@ -1,0 +1,133 @@
+"""The result envelope of DESIGN section 7. Leaf module: stdlib + numpy only.
+
+Every command produces a :class:`Result`; ``to_json`` gives the canonical bytes
+(``sort_keys=True``, ``allow_nan=False``, undefined values as null) so that the same inputs
+give byte-identical files.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._version import __version__
+from .errors import SchemaError
+
+SCHEMA_VERSION = 1
+SCHEMA_PREFIX = "vlrc-eval/"
+
+
+def to_jsonable(value: Any) -> Any:
+    """Plain JSON types from numpy scalars/arrays, tuples and paths; NaN and inf become None."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, (str, int)):
+        return value
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Result:
+    """One command's result.
+
+    command: the command name ("depth", "pose", "kitti-seg", ...); ``schema`` is derived.
+    config: the protocol settings that decide the numbers (two results merge only when equal).
+    inputs: paths and sha256 of what was read.
+    metrics: headline numbers (plain fractions; None = undefined).
+    per_sequence: sequence name -> metrics of that sequence.
+    per_class: one dict per class (kitti-seg), else empty.
+    state: sums and counts from which ``merge`` recomputes everything exactly.
+    stats: timings and counts that do not affect the numbers.
+    per_frame: optional per-frame rows.
+    """
+
+    command: str
+    config: dict = field(default_factory=dict)
+    inputs: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+    per_sequence: dict = field(default_factory=dict)
+    per_class: list = field(default_factory=list)
+    state: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+    per_frame: list = field(default_factory=list)
+    vlrc_eval_version: str = __version__
+    schema_version: int = SCHEMA_VERSION
+
+    @property
+    def schema(self) -> str:
+        return SCHEMA_PREFIX + self.command
+
+    def replace(self, **changes: Any) -> "Result":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        out = {
+            "schema": self.schema,
+            "schema_version": self.schema_version,
+            "vlrc_eval_version": self.vlrc_eval_version,
+            "config": self.config,
+            "inputs": self.inputs,
+            "metrics": self.metrics,
+            "per_sequence": self.per_sequence,
+            "per_class": self.per_class,
+            "state": self.state,
+            "stats": self.stats,
+        }
+        if self.per_frame:
+            out["per_frame"] = self.per_frame
+        return to_jsonable(out)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True, allow_nan=False, indent=2) + "\n"
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str | None = None) -> "Result":
+        if not isinstance(data, dict):
+            raise SchemaError(where=where, expected="a vlrc-eval result JSON object",
+                              found=type(data).__name__,
+                              fix="pass a file written by 'vlrc-eval ... -o FILE'")
+        schema = data.get("schema")
+        if not isinstance(schema, str) or not schema.startswith(SCHEMA_PREFIX):
+            raise SchemaError(where=where, expected="a 'schema' of the form 'vlrc-eval/<command>'",
+                              found=repr(schema),
+                              fix="pass a file written by 'vlrc-eval ... -o FILE'")
+        version = data.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise SchemaError(where=where, expected=f"schema_version {SCHEMA_VERSION}",
+                              found=repr(version),
+                              fix="re-run the evaluation with this vlrc-eval version")
+        known = {f.name for f in dataclasses.fields(cls)} | {"schema"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise SchemaError(where=where, expected="only the keys of DESIGN section 7",
+                              found=f"unknown key(s) {', '.join(unknown)}",
+                              fix="pass an unmodified vlrc-eval result")
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            if f.name == "command":
+                continue
+            if f.name in data:
+                kwargs[f.name] = data[f.name]
+        for name, kind in (("config", dict), ("inputs", dict), ("metrics", dict),
+                           ("per_sequence", dict), ("per_class", list), ("state", dict),
+                           ("stats", dict), ("per_frame", list)):
+            if name in kwargs and not isinstance(kwargs[name], kind):
+                raise SchemaError(where=where, expected=f"'{name}' to be a JSON {kind.__name__}",
+                                  found=type(kwargs[name]).__name__,
+                                  fix="pass an unmodified vlrc-eval result")
+        return cls(command=schema[len(SCHEMA_PREFIX):], **kwargs)
