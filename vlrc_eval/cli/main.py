@@ -68,8 +68,6 @@ def cli(ctx: click.Context, debug: bool) -> None:
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
-    if debug:
-        os.environ["VLRC_EVAL_DEBUG"] = "1"
 
 
 def _on_sigterm(signum, frame):  # noqa: ARG001 - signal handler signature
