@@ -12,6 +12,7 @@ pred: (M,) float64, metres, z-depth after alignment and clipping, same pixels as
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -119,6 +120,7 @@ def lsq_solve(stats: dict[str, float], shift: bool) -> tuple[float, float]:
 
 # --- crops ---------------------------------------------------------------------------
 
+@lru_cache(maxsize=16)
 def crop_mask(height: int, width: int, crop: str) -> np.ndarray:
     """Boolean (H, W) mask of the evaluation crop.
 
@@ -142,4 +144,5 @@ def crop_mask(height: int, width: int, crop: str) -> np.ndarray:
         mask[r0:r1, c0:c1] = True
     else:
         raise ValueError(f"unknown crop {crop!r}")
+    mask.flags.writeable = False  # cached: shared between calls
     return mask

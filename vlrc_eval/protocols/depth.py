@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
 from ..io.depth_sources import (list_digest, open_depth_source, pair_frames, pair_sequences,
                                 sort_key)
+from ..io.prefetch import ordered_map
 from ..io.tables import Column
 from ..metrics import depth as dm
 from ..schema import Result
@@ -170,15 +171,19 @@ def run(job: DepthJob) -> Result:
         if config.align_scope == "sequence" and config.align != "none":
             scale_shift = _sequence_alignment(gt_seq, pred_seq, frames, config)
             seq_state["scale"], seq_state["shift"] = scale_shift
-        for g_key, p_key in frames:
-            next(it, None)
-            gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
+        def work(keys, gt_seq=gt_seq, pred_seq=pred_seq, scale_shift=scale_shift):
+            gt, pred = _load_pair(gt_seq, pred_seq, keys[0], keys[1], config)
             out = frame_sums(gt, pred, config, scale_shift)
+            return (keys[0], out) + ((gt, pred) if job.save_vis is not None else ())
+
+        for g_key, out, *images in ordered_map(work, frames):
+            next(it, None)
             entry = {"n": 0.0} if out is None else {**out[0], "scale": out[1], "shift": out[2]}
             seq_state["frames"][str(g_key)] = entry
-            if job.save_vis is not None and out is not None:
+            if images and out is not None:
                 from ..io.depth_vis import save_depth_vis
 
+                gt, pred = images
                 save_depth_vis(job.save_vis / name / f"{g_key}.png", gt, pred, out[1], out[2],
                                _valid_mask(gt, config), config.min_depth, config.max_depth)
         state["sequences"][name] = seq_state
