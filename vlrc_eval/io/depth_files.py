@@ -56,7 +56,7 @@ def _as_map(array: np.ndarray, path: Path) -> np.ndarray:
 def _load_npy(path: Path) -> np.ndarray:
     try:
         return np.load(path, mmap_mode="r", allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
+    except Exception as exc:  # numpy raises many types on damaged headers
         raise FileFormatError(where=path, expected="a NumPy .npy array",
                               found=f"an unreadable file ({_short(exc)})",
                               fix="re-save it with numpy.save") from None
@@ -70,7 +70,7 @@ def _load_npz_depth(path: Path) -> np.ndarray:
                 return data["depth"]
             if len(keys) == 1:
                 return data[keys[0]]
-    except (ValueError, OSError, EOFError, KeyError) as exc:
+    except Exception as exc:  # numpy raises many types on damaged archives
         raise FileFormatError(where=path, expected="a NumPy .npz archive",
                               found=f"an unreadable file ({_short(exc)})",
                               fix="re-save it with numpy.savez") from None

@@ -71,7 +71,7 @@ def _stack_sequence(name: str, path: Path) -> DepthSequence:
     if path.suffix == ".npy":
         try:
             stack = np.load(path, mmap_mode="r", allow_pickle=False)
-        except (ValueError, OSError, EOFError):
+        except Exception:  # numpy raises many types on damaged headers
             raise FileFormatError(where=path, expected="a .npy depth stack (N, H, W)",
                                   found="an unreadable file", fix="re-save it with numpy.save") from None
         frames = np.arange(stack.shape[0] if stack.ndim else 0)

@@ -235,7 +235,7 @@ class PredictionDump:
             where = self.path / "poses.npy"
             try:
                 poses = np.load(where, allow_pickle=False)
-            except (ValueError, OSError, EOFError):
+            except Exception:  # numpy raises many types on damaged headers
                 raise FileFormatError(where=where, expected="a .npy (N, 4, 4) array",
                                       found="an unreadable file", fix="re-save it") from None
         elif (self.path / "poses.txt").is_file():
@@ -267,7 +267,7 @@ class PredictionDump:
             where = self.path / "intrinsics.npy"
             try:
                 K = np.load(where, allow_pickle=False)
-            except (ValueError, OSError, EOFError):
+            except Exception:  # numpy raises many types on damaged headers
                 raise FileFormatError(where=where, expected="a .npy (3, 3) array",
                                       found="an unreadable file", fix="re-save it") from None
         elif (self.path / "intrinsics.txt").is_file():

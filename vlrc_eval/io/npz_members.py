@@ -20,7 +20,7 @@ def npz_keys(path: str | Path) -> list[str]:
     try:
         with zipfile.ZipFile(path) as zf:
             return [n[:-4] for n in zf.namelist() if n.endswith(".npy")]
-    except (zipfile.BadZipFile, OSError) as exc:
+    except Exception as exc:  # zipfile raises many types on damaged archives
         raise FileFormatError(where=path, expected="a NumPy .npz archive",
                               found=f"an unreadable file ({exc.__class__.__name__})",
                               fix="re-save it with numpy.savez") from None
@@ -61,7 +61,7 @@ def load_member(path: str | Path, key: str) -> np.ndarray:
         raise FileFormatError(where=path, expected=f"a member '{key}'",
                               found=f"members {npz_keys(path)}",
                               fix=f"save the array under the name '{key}'") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, struct.error) as exc:
+    except Exception as exc:  # zipfile/numpy raise many types on damaged archives
         raise FileFormatError(where=path, expected=f"a readable .npz member '{key}'",
                               found=f"a damaged archive ({' '.join(str(exc).split())[:60]})",
                               fix="re-save it with numpy.savez") from None
