@@ -184,7 +184,7 @@ def run(job: DepthJob) -> Result:
                 from ..io.depth_vis import save_depth_vis
 
                 gt, pred = images
-                save_depth_vis(job.save_vis / name / f"{g_key}.png", gt, pred, out[1], out[2],
+                save_depth_vis(job.save_vis / name / _png_name(g_key), gt, pred, out[1], out[2],
                                _valid_mask(gt, config), config.min_depth, config.max_depth)
         state["sequences"][name] = seq_state
     for _ in it:
@@ -198,6 +198,10 @@ def run(job: DepthJob) -> Result:
               "n_frames_listed": len(names), "matched_by": matched_by}
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
     return finalize(config_dict(config, job.shard), inputs, state, stats)
+
+
+def _png_name(key) -> str:
+    return f"{key:06d}.png" if isinstance(key, int) else f"{key}.png"
 
 
 def _load_pair(gt_seq, pred_seq, g_key, p_key, config: DepthConfig):
