@@ -40,8 +40,7 @@ def save_depth_vis(path: Path, gt: np.ndarray, pred: np.ndarray, scale: float, s
              (0, vmax)),
             (axes[1], gt_show, "ground truth (evaluated pixels)", "magma_r", (0, vmax)),
             (axes[2], err, "abs rel error |pred - gt| / gt (grey: not evaluated)", "inferno", (0, 0.3))):
-        colours = matplotlib.colormaps[cmap].copy()
-        colours.set_bad("#d9d9d9")  # not evaluated
+        colours = matplotlib.colormaps[cmap].with_extremes(bad="#d9d9d9")  # not evaluated
         im = ax.imshow(img, cmap=colours, vmin=lim[0], vmax=lim[1], interpolation="nearest")
         ax.set_title(title, fontsize=9)
         ax.axis("off")
