@@ -1,0 +1,308 @@
+"""``vlrc-eval compare``: metric regressions between two results (or two folders of results).
+
+Works on the Result envelope alone (DESIGN section 7), so it knows every protocol, present and
+future: it compares every numeric metric both results share, overall (``metrics``), per
+sequence (``per_sequence``) and per class (``per_class``), judging each by its direction
+(metrics/directions.py: higher or lower is better) and tolerance. A change within tolerance is
+``ok``; outside it is ``better`` or ``regressed``; a metric that is only informative (counts,
+fitted scales) is ``changed``; one whose direction is unknown is ``unknown`` (shown, never
+judged; name its direction with ``--higher-is-better`` / ``--lower-is-better``).
+"""
+from __future__ import annotations
+
+import fnmatch
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, Sequence
+
+from ..errors import ConfigError, FileFormatError, IncompatibleStateError
+from ..io.results import read_result
+from ..io.tables import Column
+from ..metrics.directions import (DIRECTIONS_ALLOWED, HIGHER, INFO, LOWER, Tolerance,
+                                  default_tolerance, direction_of, parse_tolerance)
+from ..schema import Result
+from .merging import SHARD_KEYS
+
+LEVELS = ("overall", "sequence", "class")
+STATUSES = ("ok", "better", "regressed", "changed", "unknown")
+CLASS_NAME_KEYS = ("name", "class", "label")
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """What decides the verdicts.
+
+    tolerances: (pattern, Tolerance) overrides, fnmatch patterns on the metric name; the last
+        matching one wins (``*`` sets every metric).
+    directions: (pattern, "higher" | "lower" | "info") overrides, last match wins.
+    force: compare results of different commands or configurations anyway.
+    levels: which of overall / sequence / class to compare.
+    """
+
+    tolerances: tuple[tuple[str, Tolerance], ...] = ()
+    directions: tuple[tuple[str, str], ...] = ()
+    force: bool = False
+    levels: tuple[str, ...] = LEVELS
+
+    def __post_init__(self) -> None:
+        for pattern, direction in self.directions:
+            if direction not in DIRECTIONS_ALLOWED:
+                raise ConfigError(where=f"direction of {pattern}",
+                                  expected=f"one of {', '.join(DIRECTIONS_ALLOWED)}",
+                                  found=repr(direction), fix="use --higher-is-better KEY or "
+                                  "--lower-is-better KEY")
+        for level in self.levels:
+            if level not in LEVELS:
+                raise ConfigError(where="--levels", expected=f"some of {', '.join(LEVELS)}",
+                                  found=repr(level), fix="e.g. --levels overall,sequence")
+
+    def direction(self, metric: str) -> str | None:
+        found = None
+        for pattern, direction in self.directions:
+            if fnmatch.fnmatchcase(metric, pattern):
+                found = direction
+        return found if found is not None else direction_of(metric)
+
+    def tolerance(self, metric: str, direction: str) -> Tolerance:
+        found = None
+        for pattern, tol in self.tolerances:
+            if fnmatch.fnmatchcase(metric, pattern):
+                found = tol
+        return found if found is not None else default_tolerance(metric, direction)
+
+    def to_dict(self) -> dict:
+        return {"tolerances": {p: {"abs": t.abs, "rel": t.rel} for p, t in self.tolerances},
+                "directions": dict(self.directions), "force": self.force,
+                "levels": list(self.levels)}
+
+
+def parse_tolerance_options(items: Sequence[str]) -> tuple[tuple[str, Tolerance], ...]:
+    """``["abs_rel=0.002", "ate_*=1%"]`` -> ((pattern, Tolerance), ...)."""
+    out = []
+    for item in items:
+        key, sep, value = item.partition("=")
+        tol = parse_tolerance(value) if sep else None
+        if not key.strip() or tol is None:
+            raise ConfigError(where=f"--tol {item}", expected="KEY=VALUE with VALUE a number "
+                              "(absolute) or a percentage (relative), e.g. abs_rel=0.002 or "
+                              "ate_rmse=1%", found=repr(item), fix="write it as KEY=VALUE")
+        out.append((key.strip(), tol))
+    return tuple(out)
+
+
+# --- pairing results -------------------------------------------------------------------
+
+def check_comparable(base: Result, new: Result, force: bool, where: str = "") -> list[str]:
+    """Refuse results of other commands / configurations unless ``force``; return warnings."""
+    problems = []
+    if base.command != new.command:
+        problems.append(f"commands differ ('{base.command}' vs '{new.command}')")
+    base_cfg = {k: v for k, v in base.config.items() if k not in SHARD_KEYS}
+    new_cfg = {k: v for k, v in new.config.items() if k not in SHARD_KEYS}
+    if base.command == new.command and base_cfg != new_cfg:
+        diff = sorted(k for k in set(base_cfg) | set(new_cfg) if base_cfg.get(k) != new_cfg.get(k))
+        detail = ", ".join(f"{k}: {base_cfg.get(k)!r} vs {new_cfg.get(k)!r}" for k in diff[:4])
+        problems.append(f"configurations differ ({detail}{' ...' if len(diff) > 4 else ''})")
+    if problems and not force:
+        raise IncompatibleStateError(where=where or None,
+                                     expected="two results of the same protocol and "
+                                     "configuration", found="; ".join(problems),
+                                     fix="compare like with like, or pass --force to compare "
+                                     "the metrics they share anyway")
+    return [f"{where + ': ' if where else ''}{p} (compared anyway: --force)" for p in problems]
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _values(d: dict) -> dict:
+    return {k: v for k, v in d.items() if v is None or _is_number(v)}
+
+
+def _class_name(row: dict, index: int) -> str:
+    for key in CLASS_NAME_KEYS:
+        if isinstance(row.get(key), str):
+            return row[key]
+    return str(index)
+
+
+def metric_groups(result: Result, levels: Sequence[str]) -> Iterator[tuple[str, dict]]:
+    """(where, {metric: value}) for every level: "overall", "seq NAME", "class NAME"."""
+    if "overall" in levels:
+        yield "overall", _values(result.metrics)
+    if "sequence" in levels:
+        for name in sorted(result.per_sequence):
+            if isinstance(result.per_sequence[name], dict):
+                yield f"seq {name}", _values(result.per_sequence[name])
+    if "class" in levels:
+        for i, row in enumerate(result.per_class):
+            if isinstance(row, dict):
+                yield f"class {_class_name(row, i)}", _values(row)
+
+
+def judge(metric: str, before, after, config: CompareConfig) -> dict:
+    """One row: before, after, change, tolerance, direction and status."""
+    direction = config.direction(metric)
+    row = {"metric": metric, "before": before, "after": after, "change": None,
+           "rel_change": None, "direction": direction, "tolerance": None}
+    if before is not None and after is not None:
+        row["change"] = after - before
+        row["rel_change"] = (after - before) / abs(before) if before != 0 else None
+    if direction is None:
+        row["status"] = "unknown"
+        return row
+    tol = config.tolerance(metric, direction)
+    row["tolerance"] = tol.describe()
+    if before is None and after is None:
+        row["status"] = "ok"
+    elif before is None:
+        row["status"] = "changed"  # became defined
+    elif after is None:
+        row["status"] = "changed" if direction == INFO else "regressed"  # became undefined
+    elif abs(after - before) <= tol.allowed(before):
+        row["status"] = "ok"
+    elif direction == INFO:
+        row["status"] = "changed"
+    else:
+        better = after > before if direction == HIGHER else after < before
+        row["status"] = "better" if better else "regressed"
+    return row
+
+
+def compare_pair(base: Result, new: Result, config: CompareConfig,
+                 file: str = "") -> tuple[list[dict], list[str], list[str]]:
+    """Rows for the metrics both share, and the (where/metric) present in only one."""
+    base_groups = dict(metric_groups(base, config.levels))
+    new_groups = dict(metric_groups(new, config.levels))
+    rows, only_base, only_new = [], [], []
+    for where, base_values in base_groups.items():
+        new_values = new_groups.get(where)
+        if new_values is None:
+            only_base.append(f"{file + ': ' if file else ''}{where}")
+            continue
+        for metric, before in base_values.items():
+            if metric not in new_values:
+                only_base.append(f"{file + ': ' if file else ''}{where} {metric}")
+                continue
+            rows.append({"file": file, "where": where,
+                         **judge(metric, before, new_values[metric], config)})
+        only_new += [f"{file + ': ' if file else ''}{where} {m}" for m in new_values
+                     if m not in base_values]
+    only_new += [f"{file + ': ' if file else ''}{w}" for w in new_groups if w not in base_groups]
+    return rows, only_base, only_new
+
+
+def compare_results(base: Result, new: Result, config: CompareConfig = CompareConfig(),
+                    inputs: dict | None = None) -> Result:
+    """Compare two results in memory (the Python API and the CLI share this)."""
+    warnings = check_comparable(base, new, config.force)
+    rows, only_base, only_new = compare_pair(base, new, config)
+    return finalize(config.to_dict(), inputs or {"base_command": base.command,
+                                                 "new_command": new.command},
+                    {"rows": rows, "only_base": only_base, "only_new": only_new},
+                    {"warnings": warnings})
+
+
+def _result_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.rglob("*.json") if p.is_file()
+                  and not any(part.startswith(".") for part in p.relative_to(folder).parts))
+
+
+def compare_paths(base: str | Path, new: str | Path,
+                  config: CompareConfig = CompareConfig()) -> Result:
+    """Compare two result files, or every result JSON under folder BASE with the file of the
+    same relative path under folder NEW (a missing one is an error)."""
+    base, new = Path(base), Path(new)
+    if base.is_dir() != new.is_dir() and base.exists() and new.exists():
+        raise FileFormatError(where=new, expected="two result files or two folders of results",
+                              found=f"a {'folder' if base.is_dir() else 'file'} and a "
+                              f"{'folder' if new.is_dir() else 'file'}",
+                              fix="pass BASE.json NEW.json, or BASE_DIR NEW_DIR")
+    if base.is_dir():
+        pairs = []
+        files = _result_files(base)
+        if not files:
+            raise FileFormatError(where=base, expected="result JSON files (*.json)",
+                                  found="none", fix="write the baseline with 'vlrc-eval ... -o'")
+        for f in files:
+            rel = f.relative_to(base)
+            if not (new / rel).is_file():
+                raise FileFormatError(where=new / rel, expected=f"a result to compare with "
+                                      f"{f}", found="no such file",
+                                      fix="run the same evaluations into NEW, or remove the "
+                                      "baseline file that is no longer produced")
+            pairs.append((rel.as_posix(), f, new / rel))
+    else:
+        pairs = [("", base, new)]
+    rows, only_base, only_new, warnings = [], [], [], []
+    for label, b_path, n_path in pairs:
+        b, n = read_result(b_path), read_result(n_path)
+        warnings += check_comparable(b, n, config.force, where=label or str(n_path))
+        r, ob, on = compare_pair(b, n, config, file=label)
+        rows += r
+        only_base += ob
+        only_new += on
+    inputs = {"base": str(base), "new": str(new), "files": [p[0] or p[1].name for p in pairs]}
+    return finalize(config.to_dict(), inputs,
+                    {"rows": rows, "only_base": only_base, "only_new": only_new},
+                    {"warnings": warnings})
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Summary counts from the rows alone."""
+    counts = {s: 0 for s in STATUSES}
+    for row in state["rows"]:
+        counts[row["status"]] += 1
+    metrics = {f"n_{s}": n for s, n in counts.items()}
+    metrics["n_compared"] = sum(counts[s] for s in ("ok", "better", "regressed"))
+    metrics["regressed"] = counts["regressed"] > 0
+    return Result(command="compare", config=config, inputs=inputs, metrics=metrics,
+                  state=state, stats=stats)
+
+
+def regressed(result: Result) -> bool:
+    return bool(result.metrics.get("regressed"))
+
+
+# --- table -----------------------------------------------------------------------------
+
+def _num(value) -> str | None:
+    return None if value is None else f"{value:.6g}"
+
+
+def _signed(value) -> str | None:
+    return None if value is None else f"{value:+.3g}"
+
+
+def _pct(value) -> str | None:
+    return None if value is None else f"{100.0 * value:+.2f}%"
+
+
+def summary_table(result: Result, only_changes: bool = False,
+                  raw: bool = False) -> tuple[list[dict], list[Column], str]:
+    """Rows and columns for render_table; ``raw`` keeps numbers (CSV), else formatted text."""
+    rows = [r for r in result.state.get("rows", [])
+            if not only_changes or r["status"] != "ok"]
+    with_file = any(r.get("file") for r in rows)
+    if not raw:
+        rows = [{**r, "before": _num(r["before"]), "after": _num(r["after"]),
+                 "change": _signed(r["change"]), "rel_change": _pct(r["rel_change"]),
+                 "status": r["status"].upper() if r["status"] == "regressed" else r["status"]}
+                for r in rows]
+    columns = ([Column("file", "file", "str")] if with_file else []) + [
+        Column("where", "where", "str"), Column("metric", "metric", "str"),
+        Column("direction", "better", "str"), Column("before", "before", "str"),
+        Column("after", "after", "str"), Column("change", "change", "str"),
+        Column("rel_change", "rel", "str"), Column("tolerance", "tol", "str"),
+        Column("status", "status", "str")]
+    m = result.metrics
+    title = (f"compare: {m.get('n_compared', 0)} compared, {m.get('n_regressed', 0)} regressed, "
+             f"{m.get('n_better', 0)} better, {m.get('n_ok', 0)} ok"
+             + (f", {m.get('n_changed')} changed (not judged)" if m.get("n_changed") else "")
+             + (f", {m.get('n_unknown')} of unknown direction" if m.get("n_unknown") else ""))
+    return rows, columns, title
+
+
+__all__ = ["CompareConfig", "compare_paths", "compare_results", "parse_tolerance_options",
+           "regressed", "summary_table", "HIGHER", "LOWER", "INFO"]
