@@ -222,22 +222,29 @@ class PredictionDump:
         return tuple(self.depth(0).shape)
 
     # --- poses and intrinsics ---------------------------------------------------------
+    def _array(self, key: str, shape: str, fix: str) -> tuple[np.ndarray, Path] | None:
+        """``key`` from the npz, or from ``<key>.npy`` in a folder; None when the folder has
+        no such .npy (the caller then tries the text form)."""
+        if self.is_npz:
+            if key not in self._npz_keys:
+                raise FileFormatError(where=self.path, expected=f"a '{key}' array {shape}",
+                                      found=f"keys {self._npz_keys}", fix=fix)
+            return np.asarray(load_member(self.path, key)), self.path
+        where = self.path / f"{key}.npy"
+        if not where.is_file():
+            return None
+        try:
+            return np.load(where, allow_pickle=False), where
+        except Exception:  # numpy raises many types on damaged headers
+            raise FileFormatError(where=where, expected=f"a .npy {shape} array",
+                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+
     @cached_property
     def poses(self) -> np.ndarray:
         """T_world_cam: (N, 4, 4) float64, camera-to-world, OpenCV axes."""
-        if self.is_npz:
-            if "poses" not in self._npz_keys:
-                raise FileFormatError(where=self.path, expected="a 'poses' array (N, 4, 4)",
-                                      found=f"keys {self._npz_keys}",
-                                      fix="add camera-to-world poses")
-            poses, where = np.asarray(load_member(self.path, "poses")), self.path
-        elif (self.path / "poses.npy").is_file():
-            where = self.path / "poses.npy"
-            try:
-                poses = np.load(where, allow_pickle=False)
-            except Exception:  # numpy raises many types on damaged headers
-                raise FileFormatError(where=where, expected="a .npy (N, 4, 4) array",
-                                      found="an unreadable file", fix="re-save it") from None
+        found = self._array("poses", "(N, 4, 4)", "add camera-to-world poses")
+        if found is not None:
+            poses, where = found
         elif (self.path / "poses.txt").is_file():
             where = self.path / "poses.txt"
             poses = read_kitti_poses(where)
@@ -258,18 +265,9 @@ class PredictionDump:
     @cached_property
     def intrinsics(self) -> np.ndarray:
         """K: (N, 3, 3) float64, pixels of the depth grid (one per entry, repeated if shared)."""
-        if self.is_npz:
-            if "intrinsics" not in self._npz_keys:
-                raise FileFormatError(where=self.path, expected="an 'intrinsics' array (3, 3)",
-                                      found=f"keys {self._npz_keys}", fix="add K in pixels")
-            K, where = np.asarray(load_member(self.path, "intrinsics")), self.path
-        elif (self.path / "intrinsics.npy").is_file():
-            where = self.path / "intrinsics.npy"
-            try:
-                K = np.load(where, allow_pickle=False)
-            except Exception:  # numpy raises many types on damaged headers
-                raise FileFormatError(where=where, expected="a .npy (3, 3) array",
-                                      found="an unreadable file", fix="re-save it") from None
+        found = self._array("intrinsics", "(3, 3)", "add K in pixels")
+        if found is not None:
+            K, where = found
         elif (self.path / "intrinsics.txt").is_file():
             where = self.path / "intrinsics.txt"
             rows = read_numeric_rows(where, "intrinsics (fx fy cx cy, or 9 values)", (4, 9))
