@@ -1,0 +1,69 @@
+"""``vlrc-eval pose``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, note, output_options, parse_shard
+
+PRESETS = ("none", "monst3r", "kitti-odometry")
+FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
+
+
+@click.command("pose")
+@click.option("--gt", "gt", required=True, type=click.Path(path_type=Path),
+              help="Ground truth: TUM / KITTI text, .npy (N, 4, 4), a KITTI ROOT, or a folder "
+                   "of <seq> trajectories.")
+@click.option("--pred", "pred", required=True, type=click.Path(path_type=Path),
+              help="Estimate: TUM / KITTI (12 or 13 values a row) text, .npy, a prediction "
+                   "dump, or a folder of them named by sequence.")
+@click.option("--preset", default="none", show_default=True,
+              help=f"Published protocol: {', '.join(PRESETS)} (docs/pose.md).")
+@click.option("--align", type=click.Choice(["sim3", "se3", "scale", "origin", "none"]),
+              help="Alignment of the estimate (default: the preset's; none preset: sim3).")
+@click.option("--delta", type=float, help="RPE pair distance (default 1).")
+@click.option("--delta-unit", type=click.Choice(["frames", "m"]),
+              help="Unit of --delta: frames or metres of path.")
+@click.option("--all-pairs/--consecutive-pairs", "all_pairs", default=None,
+              help="RPE over every start frame, or over consecutive non-overlapping pairs.")
+@click.option("--max-time-diff", type=float, help="TUM association: max stamp difference (s).")
+@click.option("--kitti-segments/--no-kitti-segments", default=None,
+              help="Also KITTI t_err / r_err over 100..800 m segments.")
+@click.option("--match", type=click.Choice(["time", "index-if-same-length"]),
+              help="Pair equal-length trajectories row by row first (MonST3R) or by time.")
+@click.option("--gt-format", type=click.Choice(FORMATS), help="Override the detected format.")
+@click.option("--pred-format", type=click.Choice(FORMATS), help="Override the detected format.")
+@click.option("--calib", type=click.Path(path_type=Path),
+              help="KITTI calib.txt (or KITTI ROOT) to move camera-0 GT to camera 2 for dumps.")
+@click.option("--dump-camera", type=click.Choice(["P2", "P0"]),
+              help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
+@click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
+@click.option("--plot", type=click.Path(file_okay=False, path_type=Path),
+              help="Write a top-view PNG per sequence into this folder.")
+@output_options
+def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
+            kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, plot, fmt,
+            output, quiet):
+    """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
+
+    Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
+    all pairs, RMSE, mean over sequences); kitti-odometry = KITTI devkit segments.
+    """
+    from ..protocols.pose import PoseConfig, PoseJob, run, summary_table
+
+    config = PoseConfig.from_preset(preset, align=align, delta=delta, delta_unit=delta_unit,
+                                    all_pairs=all_pairs, max_time_diff=max_time_diff,
+                                    kitti_segments=kitti_segments, match=match,
+                                    dump_camera=dump_camera)
+    result = run(PoseJob(gt=gt, pred=pred, config=config, gt_format=gt_format,
+                         pred_format=pred_format, calib=calib, shard=parse_shard(shard),
+                         plot=plot))
+    for name, info in result.inputs.get("sequences", {}).items():
+        if info.get("gt_camera"):
+            note(f"{name}: ground truth moved to {info['gt_camera']}", quiet)
+        if info.get("gt_duplicate_stamps"):
+            note(f"{name}: the ground truth repeats {info['gt_duplicate_stamps']} timestamp(s); "
+                 "associated like evo", quiet)
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)

@@ -1,0 +1,341 @@
+"""``vlrc-eval pose``: ATE, RPE and KITTI t_err / r_err (DESIGN section 6), evo's definitions.
+
+Per sequence: read both trajectories (format from the content), pair them (TUM stamps
+associated like evo, frame indices, or row by row for equal lengths), align the estimate
+(Umeyama sim3 / se3 / scale, origin, none), then compute the errors. A sequence is never
+split: ``state`` keeps each sequence's statistics (evo's rmse/mean/median/std/min/max plus the
+sums ``n``, ``sum``, ``sse``) and KITTI segment sums, so ``merge`` of shards (split by
+sequence) recomputes the means over sequences exactly; a median is only ever a per-sequence
+value (never averaged into a pooled median).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
+from ..geometry.alignment import ALIGNMENTS, align_poses
+from ..geometry.transforms import invert_se3
+from ..io.tables import Column
+from ..io.trajectories import (Trajectory, associate_stamps, find_kitti_calib,
+                               list_trajectories, read_trajectory)
+from ..metrics import trajectory as tm
+from ..schema import Result
+from .merging import check_mergeable
+from .presets import preset_settings
+from .progress import progress
+
+DELTA_UNITS = ("frames", "m")
+MATCHES = ("time", "index-if-same-length")
+DUMP_CAMERAS = ("P2", "P0")
+METRIC_KEYS = ("ate_rmse", "ate_mean", "ate_median", "ate_std", "ate_min", "ate_max",
+               "rpe_trans_rmse", "rpe_trans_mean", "rpe_rot_rmse_deg", "rpe_rot_mean_deg",
+               "sim3_scale", "kitti_t_err_pct", "kitti_r_err_deg_per_100m")
+MIN_POSES = 3
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """Settings that decide the numbers (paths and sharding live outside)."""
+
+    preset: str | None = "none"
+    align: str = "sim3"
+    delta: float = 1.0
+    delta_unit: str = "frames"
+    all_pairs: bool = False
+    max_time_diff: float = 0.01
+    kitti_segments: bool = False
+    match: str = "time"
+    dump_camera: str = "P2"
+
+    @classmethod
+    def from_preset(cls, preset: str | None, **overrides) -> "PoseConfig":
+        settings = dict(preset_settings("pose", preset or "none"))
+        settings.update({k: v for k, v in overrides.items() if v is not None})
+        config = cls(preset=preset or "none", **settings)
+        config.validate()
+        return config
+
+    def validate(self) -> None:
+        for name, value, allowed in (("align", self.align, ALIGNMENTS),
+                                     ("delta-unit", self.delta_unit, DELTA_UNITS),
+                                     ("match", self.match, MATCHES),
+                                     ("dump-camera", self.dump_camera, DUMP_CAMERAS)):
+            if value not in allowed:
+                raise ConfigError(where=f"--{name}", expected=f"one of {', '.join(allowed)}",
+                                  found=repr(value), fix="pick a listed value")
+        if not (self.delta > 0 and math.isfinite(self.delta)):
+            raise ConfigError(where="--delta", expected="a positive number",
+                              found=repr(self.delta), fix="give e.g. --delta 1")
+        if self.delta_unit == "frames" and float(self.delta) != int(self.delta):
+            raise ConfigError(where="--delta", expected="a whole number of frames",
+                              found=repr(self.delta), fix="use an integer, or --delta-unit m")
+        if not (self.max_time_diff >= 0 and math.isfinite(self.max_time_diff)):
+            raise ConfigError(where="--max-time-diff", expected="a non-negative number of "
+                              "seconds", found=repr(self.max_time_diff), fix="e.g. 0.01")
+
+
+@dataclass(frozen=True)
+class PoseJob:
+    gt: Path
+    pred: Path
+    config: PoseConfig = field(default_factory=PoseConfig)
+    gt_format: str | None = None
+    pred_format: str | None = None
+    calib: Path | None = None
+    shard: tuple[int, int] = (0, 1)
+    plot: Path | None = None
+
+
+# --- pairing -------------------------------------------------------------------------------
+def pair_sequences(gt: Path, pred: Path) -> list[tuple[str, Path, Path]]:
+    """(name, gt path, pred path) per sequence, matched by name (a single file on both sides
+    is one sequence, named after the prediction)."""
+    gt_map, gt_single = list_trajectories(gt)
+    pred_map, pred_single = list_trajectories(pred)
+    if gt_single and pred_single:
+        (name, p), (_, g) = next(iter(pred_map.items())), next(iter(gt_map.items()))
+        return [(name, g, p)]
+    if gt_single and not pred_single:
+        raise FileFormatError(where=pred, expected="one trajectory, as --gt is one",
+                              found=f"a folder of {len(pred_map)} sequences",
+                              fix="pass a folder of ground-truth trajectories as --gt")
+    missing = sorted(set(pred_map) - set(gt_map))
+    if missing:
+        raise FileFormatError(where=gt, expected=f"a ground truth for every predicted sequence "
+                              f"({', '.join(sorted(pred_map))})",
+                              found=f"none for {', '.join(missing)}",
+                              fix="name files by sequence on both sides (e.g. 09.txt)")
+    return [(n, gt_map[n], pred_map[n]) for n in sorted(pred_map)]
+
+
+def pair_poses(gt: Trajectory, pred: Trajectory, config: PoseConfig) -> tuple[np.ndarray,
+                                                                              np.ndarray, str]:
+    """Row indices (M,) into gt and pred of the pose pairs, and how they were matched."""
+    if config.match == "index-if-same-length" and len(gt) == len(pred):
+        idx = np.arange(len(gt))
+        return idx, idx, "index (equal lengths)"
+    if gt.stamps is not None and pred.stamps is not None:
+        ig, ip = associate_stamps(gt.stamps, pred.stamps, config.max_time_diff)
+        if len(ig) == 0:
+            raise FileFormatError(where=pred.path, expected=f"timestamps within "
+                                  f"{config.max_time_diff} s of the ground truth's "
+                                  f"({gt.stamps[0]:.3f}..{gt.stamps[-1]:.3f})",
+                                  found=f"no overlapping stamps ({pred.stamps[0]:.3f}.."
+                                  f"{pred.stamps[-1]:.3f})",
+                                  fix="check both files come from the same sequence and "
+                                  "clock, or raise --max-time-diff")
+        return ig, ip, f"timestamps (max diff {config.max_time_diff} s)"
+    if pred.fmt in ("kitti-indexed", "dump") and gt.frames is not None:
+        lookup = np.full(int(max(gt.frames.max(), pred.frames.max())) + 1, -1, dtype=np.int64)
+        lookup[gt.frames] = np.arange(len(gt))
+        ig = lookup[pred.frames]
+        if np.any(ig < 0):
+            bad = int(pred.frames[np.argmax(ig < 0)])
+            raise FileFormatError(where=pred.path, expected=f"frame indices of the ground truth"
+                                  f" ({gt.frames.min()}..{gt.frames.max()})",
+                                  found=f"frame {bad}", fix="write the dataset frame index of "
+                                  "each pose, or pass the matching ground truth")
+        return ig, np.arange(len(pred)), "frame index"
+    if len(gt) != len(pred):
+        raise ShapeError(where=pred.path, expected=f"as many poses as the ground truth "
+                         f"({len(gt)}, {gt.fmt}) when the prediction ({pred.fmt}) has no "
+                         "timestamps", found=f"{len(pred)} poses",
+                         fix="write one pose per ground-truth frame, add the frame index as a "
+                         "first column (13 values a row), or write TUM rows with timestamps")
+    idx = np.arange(len(gt))
+    return idx, idx, "index"
+
+
+def _kitti_calib_for(job: PoseJob, name: str, gt_path: Path):
+    from ..io.kitti import read_calib
+
+    if job.calib is not None:
+        path = job.calib
+        if path.is_dir():
+            path = path / "sequences" / name / "calib.txt"
+        return read_calib(path)
+    found = find_kitti_calib(gt_path, name)
+    if found is None:
+        raise ConfigError(where=gt_path, expected="a KITTI calib.txt to move the camera-0 "
+                          "ground truth to camera 2 (the camera of a prediction dump)",
+                          found="none given and none at ROOT/sequences/<seq>/calib.txt",
+                          fix="pass --calib ROOT/sequences/SS/calib.txt (or the KITTI ROOT), "
+                          "or --dump-camera P0 if the dump's poses are camera 0's")
+    return read_calib(found)
+
+
+# --- evaluation ----------------------------------------------------------------------------
+def evaluate_sequence(T_gt_all: np.ndarray, T_ref: np.ndarray, T_est: np.ndarray,
+                      ig: np.ndarray, config: PoseConfig, where: str) -> tuple[dict, dict]:
+    """One sequence's state entry and its aligned estimate / ATE errors (for plots).
+
+    T_gt_all: (A, 4, 4) float64, every ground-truth pose (KITTI segments use the whole path).
+    T_ref, T_est: (M, 4, 4) float64, the paired poses; ig: (M,) int64 rows of T_ref in
+    T_gt_all.
+    """
+    if len(T_ref) < MIN_POSES:
+        raise ShapeError(where=where, expected=f"at least {MIN_POSES} paired poses",
+                         found=f"{len(T_ref)}", fix="evaluate a longer trajectory (or check the"
+                         " timestamps / frame indices pair the two)")
+    T_al, al = align_poses(T_ref, T_est, config.align)
+    ate = tm.ate_errors(T_ref, T_al)
+    pairs = tm.rpe_pairs(T_al, config.delta, config.delta_unit, config.all_pairs)
+    if len(pairs) == 0:
+        raise ShapeError(where=where, expected=f"pose pairs {config.delta} {config.delta_unit} "
+                         "apart for the RPE", found="none", fix="lower --delta")
+    rpe_t, rpe_r = tm.rpe_errors(T_ref, T_al, pairs)
+    entry = {"n_poses": int(len(T_ref)), "n_pairs": int(len(pairs)),
+             "scale": float(al.s), "ate": tm.error_stats(ate),
+             "rpe_trans": tm.error_stats(rpe_t), "rpe_rot_deg": tm.error_stats(rpe_r)}
+    if config.kitti_segments:
+        full = np.tile(np.eye(4), (len(T_gt_all), 1, 1))
+        valid = np.zeros(len(T_gt_all), dtype=bool)
+        full[ig], valid[ig] = T_al, True
+        seg = tm.kitti_segment_errors(T_gt_all, full, valid)
+        entry["kitti"] = {"n_segments": int(seg["t_err"].size),
+                          "sum_t_err": float(seg["t_err"].sum()),
+                          "sum_r_err": float(seg["r_err"].sum())}
+    return entry, {"T_al": T_al, "ate": ate}
+
+
+def run(job: PoseJob) -> Result:
+    """Evaluate ``job``; raises InputError subclasses on bad input."""
+    config = job.config
+    t0 = time.perf_counter()
+    seqs = pair_sequences(job.gt, job.pred)
+    index, count = job.shard
+    chosen = [s for k, s in enumerate(seqs) if k % count == index]
+    state: dict = {"sequences": {}}
+    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {}}
+    for name, gt_path, pred_path in progress(chosen, "pose", length=len(chosen)):
+        gt = read_trajectory(gt_path, job.gt_format, allow_duplicate_stamps=True)
+        pred = read_trajectory(pred_path, job.pred_format)
+        info = {"gt": str(gt_path), "pred": str(pred_path), "gt_format": gt.fmt,
+                "pred_format": pred.fmt, "n_gt": len(gt), "n_pred": len(pred)}
+        if gt.stamps is not None and len(gt) > 1 and np.any(np.diff(gt.stamps) == 0):
+            info["gt_duplicate_stamps"] = int(np.sum(np.diff(gt.stamps) == 0))
+        T_gt_all = gt.poses
+        if pred.fmt == "dump" and gt.fmt in ("kitti", "kitti-indexed") and \
+                config.dump_camera == "P2":
+            calib = _kitti_calib_for(job, name, gt_path)
+            T_gt_all = gt.poses @ invert_se3(calib.T_cam_cam0("P2"))
+            info["gt_camera"] = f"camera 2 (camera 0 moved by P2 of {calib.path})"
+        ig, ip, how = pair_poses(gt, pred, config)
+        info["matched_by"] = how
+        entry, extra = evaluate_sequence(T_gt_all, T_gt_all[ig], pred.poses[ip], ig, config,
+                                         where=str(pred_path))
+        state["sequences"][name] = entry
+        inputs["sequences"][name] = info
+        if job.plot is not None:
+            from ..io.trajectory_plots import save_trajectory_plot
+
+            m = metrics_of(entry, config_dict(config))
+            save_trajectory_plot(job.plot / f"{name}.png", T_gt_all[ig], extra["T_al"],
+                                 extra["ate"], title=f"{name}: ATE RMSE {m['ate_rmse']:.4g} m "
+                                 f"(align {config.align})")
+    stats = {"seconds": round(time.perf_counter() - t0, 3)}
+    return finalize(config_dict(config, job.shard), inputs, state, stats)
+
+
+def config_dict(config: PoseConfig, shard: tuple[int, int] = (0, 1)) -> dict:
+    out = asdict(config)
+    out["shard"] = f"{shard[0]}/{shard[1]}"
+    return out
+
+
+def metrics_of(entry: dict, config: dict) -> dict:
+    """A sequence's metrics (DESIGN keys) from its state entry."""
+    a, t, r = entry["ate"], entry["rpe_trans"], entry["rpe_rot_deg"]
+    out = {f"ate_{k}": a[k] for k in tm.STAT_KEYS}
+    out.update(rpe_trans_rmse=t["rmse"], rpe_trans_mean=t["mean"], rpe_rot_rmse_deg=r["rmse"],
+               rpe_rot_mean_deg=r["mean"])
+    if config.get("align") in ("sim3", "scale"):
+        out["sim3_scale"] = entry["scale"]
+    if "kitti" in entry:
+        k = entry["kitti"]
+        out.update(tm.kitti_summary(k["n_segments"], k["sum_t_err"], k["sum_r_err"]))
+        out["kitti_n_segments"] = k["n_segments"]
+    out.update(n_poses=entry["n_poses"], n_pairs=entry["n_pairs"])
+    return out
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every number from ``state`` alone (so merge == single run, bit for bit)."""
+    from ..io.depth_sources import sort_key
+
+    names = sorted(state["sequences"], key=sort_key)
+    per_sequence = {n: metrics_of(state["sequences"][n], config) for n in names}
+    overall: dict = {}
+    for key in METRIC_KEYS:
+        if key == "sim3_scale":
+            continue  # a mean of per-sequence scales means nothing
+        values = [m.get(key) for m in per_sequence.values()]
+        if values and all(v is not None for v in values) and all(key in m for m in
+                                                                   per_sequence.values()):
+            overall[key] = float(np.mean(values))
+    if config.get("kitti_segments"):
+        segs = [state["sequences"][n]["kitti"] for n in names]
+        pooled = tm.kitti_summary(sum(s["n_segments"] for s in segs),
+                                  sum(s["sum_t_err"] for s in segs),
+                                  sum(s["sum_r_err"] for s in segs))
+        overall["kitti_t_err_pct_pooled"] = pooled["kitti_t_err_pct"]
+        overall["kitti_r_err_deg_per_100m_pooled"] = pooled["kitti_r_err_deg_per_100m"]
+        overall["kitti_n_segments"] = sum(s["n_segments"] for s in segs)
+        for key in ("kitti_t_err_pct", "kitti_r_err_deg_per_100m"):
+            overall.setdefault(key, None)
+    overall.update(n_sequences=len(names),
+                   n_poses=sum(state["sequences"][n]["n_poses"] for n in names))
+    return Result(command="pose", config=config, inputs=inputs, metrics=overall,
+                  per_sequence=per_sequence, state=state, stats=stats)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    """Combine shard results (split by sequence) from their per-sequence state; exact."""
+    check_mergeable(results, "pose")
+    merged: dict = {"sequences": {}}
+    inputs: dict = {"gt": results[0].inputs.get("gt"), "pred": results[0].inputs.get("pred"),
+                    "sequences": {}}
+    for r in results:
+        for name, entry in r.state.get("sequences", {}).items():
+            if name in merged["sequences"]:
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"sequence {name} twice",
+                                             fix="merge each shard once")
+            merged["sequences"][name] = entry
+            inputs["sequences"][name] = r.inputs.get("sequences", {}).get(name)
+    config = dict(results[0].config, shard="merged")
+    stats = {"merged_from": len(results),
+             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
+    return finalize(config, inputs, merged, stats)
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    rows = []
+    if len(result.per_sequence) > 1:
+        rows += [{"name": n, **m} for n, m in result.per_sequence.items()]
+    if len(result.per_sequence) == 1:
+        name, values = next(iter(result.per_sequence.items()))
+        rows.append({"name": name, **values})
+    else:
+        rows.append({"name": "mean", **result.metrics})
+    c = result.config
+    columns = [Column("name", "sequence", "str"), Column("ate_rmse", "ATE rmse", digits=4),
+               Column("ate_mean", "ATE mean", digits=4),
+               Column("rpe_trans_rmse", "RPE t rmse", digits=4),
+               Column("rpe_rot_rmse_deg", "RPE r rmse deg", digits=4)]
+    if c.get("kitti_segments"):
+        columns += [Column("kitti_t_err_pct", "t_err %", digits=3),
+                    Column("kitti_r_err_deg_per_100m", "r_err deg/100m", digits=3)]
+    if c.get("align") in ("sim3", "scale") and len(result.per_sequence) == 1:
+        columns.append(Column("sim3_scale", "scale", digits=4))
+    columns.append(Column("n_poses", "poses", "int"))
+    title = (f"pose ({c.get('preset') or 'custom'}: align {c.get('align')}, RPE delta "
+             f"{c.get('delta'):g} {c.get('delta_unit')}"
+             f"{', all pairs' if c.get('all_pairs') else ''}; mean over sequences)")
+    return rows, columns, title
