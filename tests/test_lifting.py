@@ -1,0 +1,195 @@
+"""geometry.lifting: window, back-projection, visibility, fusion (DESIGN section 5)."""
+import numpy as np
+import pytest
+
+from _seg_scenes import (H, W, K, Box, corridor, interior_pixels, perfect_logits, plain_fused_logits,
+                         pose, render, street_poses)
+from vlrc_eval.errors import ConfigError, ShapeError
+from vlrc_eval.geometry.lifting import (FeatureMap, FeatureStack, ViewGeometry, WindowFeatures,
+                                        lift_window, window_range)
+from vlrc_eval.geometry.pinhole import GridMap
+
+
+def _views(depths, poses):
+    return [ViewGeometry(T_world_cam=T, K=K, depth=d, image_hw=(H, W)) for d, T in zip(depths, poses)]
+
+
+def _scene(n=7):
+    poses = street_poses(n)
+    rendered = [render(corridor(), T) for T in poses]
+    return poses, [r[0] for r in rendered], [r[1] for r in rendered]
+
+
+def test_window_clamped_at_both_ends():
+    assert window_range(0, 100, 10) == (0, 10)
+    assert window_range(4, 100, 10) == (0, 10)
+    assert window_range(5, 100, 10) == (0, 10)
+    assert window_range(6, 100, 10) == (1, 11)
+    assert window_range(50, 100, 10) == (45, 55)
+    assert window_range(99, 100, 10) == (90, 100)
+    assert window_range(95, 100, 10) == (90, 100)
+    assert window_range(3, 5, 10) == (0, 5)  # shorter sequence: the whole of it
+    assert window_range(2, 100, 3) == (1, 4)  # odd window: t - 1 .. t + 1
+    with pytest.raises(ConfigError, match="at least 1 frame"):
+        window_range(0, 10, 0)
+    with pytest.raises(ConfigError, match="a target frame in 0..9"):
+        window_range(10, 10, 3)
+
+
+def test_perfect_geometry_perfect_logits_gives_true_labels():
+    poses, depths, labels = _scene()
+    feats = [FeatureMap.from_dense(perfect_logits(lab), (H, W)) for lab in labels]
+    views = _views(depths, poses)
+    for t in (0, 3, 6):
+        uv = interior_pixels(labels[t], depths[t])
+        res = lift_window(uv, t, views, feats)
+        assert (res.labels == labels[t][uv[:, 1], uv[:, 0]]).all()
+        assert res.n_views.max() == len(views) and res.n_views.min() >= 1
+        # the lifted points are the rendered surface points
+        assert np.isfinite(res.points_world).all()
+
+
+def test_mean_logits_matches_plain_loop_low_res_maps():
+    rng = np.random.default_rng(0)
+    poses, depths, labels = _scene(6)
+    depths[2][5:9, 10:20] = 0.0  # holes: invalid depth
+    maps = [rng.standard_normal((12, 16, 19)).astype(np.float32) for _ in poses]
+    feats = [FeatureMap.from_dense(m, (H, W)) for m in maps]
+    uv = np.stack(np.meshgrid(np.arange(0, W, 3), np.arange(0, H, 3)), -1).reshape(-1, 2)
+    for vis in ("bounds", "depth"):
+        for t in (0, 2, 5):
+            res = lift_window(uv, t, _views(depths, poses), feats, visibility_mode=vis)
+            for i, (u, v) in enumerate(uv):
+                ref, count = plain_fused_logits(int(u), int(v), t, depths, poses, [K] * 6, maps,
+                                                (H, W), visibility=vis)
+                assert res.n_views[i] == count
+                np.testing.assert_allclose(res.scores[i], ref, atol=2e-5, rtol=1e-5)
+
+
+def test_invalid_depth_uses_target_alone():
+    poses, depths, labels = _scene(5)
+    depths[2][:] = 0.0
+    rng = np.random.default_rng(0)
+    feats = [FeatureMap.from_dense(rng.standard_normal((H, W, 4)), (H, W)) for _ in poses]
+    uv = np.array([[10, 10], [30, 40]])
+    res = lift_window(uv, 2, _views(depths, poses), feats)
+    assert res.n_views.tolist() == [1, 1]
+    assert not res.depth_valid.any()
+    np.testing.assert_allclose(res.scores, feats[2].table[[10 * W + 10, 40 * W + 30]], atol=1e-6)
+
+
+def test_scaling_depth_and_translation_changes_nothing():
+    rng = np.random.default_rng(0)
+    poses, depths, labels = _scene(6)
+    maps = [FeatureMap.from_dense(rng.standard_normal((24, 32, 19)), (H, W)) for _ in poses]
+    uv = interior_pixels(labels[3], depths[3], margin=1)
+    for vis in ("bounds", "depth"):
+        a = lift_window(uv, 3, _views(depths, poses), maps, visibility_mode=vis)
+        scaled = poses.copy()
+        scaled[:, :3, 3] *= 3.7
+        b = lift_window(uv, 3, _views([d * 3.7 for d in depths], scaled), maps,
+                        visibility_mode=vis)
+        np.testing.assert_array_equal(a.n_views, b.n_views)
+        np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
+
+
+def test_depth_visibility_drops_occluded_views():
+    # a box hides the far wall from the second camera only
+    scene = corridor(far=12.0) + [Box((-0.5, -3.0, 5.0), (0.5, 1.5, 6.0), 13)]
+    poses = np.stack([pose(0, 0, 0), pose(1.5, 0, 0)])
+    rendered = [render(scene, T) for T in poses]
+    depths = [r[0] for r in rendered]
+    feats = [FeatureMap.from_dense(perfect_logits(r[1]), (H, W)) for r in rendered]
+    views = _views(depths, poses)
+    # target pixel on the far wall seen past the box's left edge from camera 0
+    labels0 = rendered[0][1]
+    uv = interior_pixels(labels0, depths[0], margin=1)
+    far = uv[labels0[uv[:, 1], uv[:, 0]] == 4]
+    bounds = lift_window(far, 0, views, feats, visibility_mode="bounds")
+    depth = lift_window(far, 0, views, feats, visibility_mode="depth")
+    hidden = bounds.visible[1] & ~depth.visible[1]
+    assert hidden.any()  # some far-wall points are behind the box in view 1
+    assert (depth.labels == 4).mean() >= (bounds.labels == 4).mean()
+
+
+def test_feature_stack_equals_list():
+    rng = np.random.default_rng(0)
+    poses, depths, labels = _scene(7)
+    maps = [FeatureMap.from_dense(rng.standard_normal((12, 16, 5)), (H, W)) for _ in poses]
+    stack = FeatureStack(3)
+    uv = interior_pixels(labels[3], depths[3])
+    views = _views(depths, poses)
+    for t in range(7):
+        lo, hi = window_range(t, 7, 3)
+        for f in range(lo, hi):
+            if f not in stack:
+                stack.put(f, maps[f])
+        a = lift_window(uv, t - lo, views[lo:hi], stack.window(range(lo, hi)))
+        b = lift_window(uv, t - lo, views[lo:hi], maps[lo:hi])
+        np.testing.assert_array_equal(a.scores, b.scores)
+    with pytest.raises(ShapeError, match="5 channels like the other frames"):
+        stack.put(9, FeatureMap.from_dense(np.zeros((2, 2, 4)), (H, W)))
+
+
+@pytest.mark.parametrize("fusion", ["mean-probs", "confidence", "vote"])
+def test_other_fusions_against_plain_formula(fusion):
+    rng = np.random.default_rng(0)
+    poses, depths, labels = _scene(4)
+    maps = [rng.standard_normal((H, W, 6)) for _ in poses]
+    feats = [FeatureMap.from_dense(m, (H, W)) for m in maps]
+    uv = interior_pixels(labels[1], depths[1], margin=1)[::7]
+    res = lift_window(uv, 1, _views(depths, poses), feats, fusion=fusion)
+    for i in range(len(uv)):
+        samples = []
+        for s in range(4):
+            if not res.visible[s, i]:
+                continue
+            if s == 1:
+                x, y = uv[i]
+            else:
+                Xw = res.points_world[i]
+                Xs = np.linalg.inv(poses[s]) @ np.append(Xw, 1)
+                q = K @ Xs[:3]
+                x, y = q[0] / q[2], q[1] / q[2]
+            samples.append(feats[s].sample(np.array([x]), np.array([y]))[0].astype(np.float64))
+        L = np.array(samples)
+        P = np.exp(L - L.max(1, keepdims=True))
+        P /= P.sum(1, keepdims=True)
+        if fusion == "mean-probs":
+            ref = P.mean(0)
+        elif fusion == "confidence":
+            c = P.max(1)
+            ref = (c[:, None] * L).sum(0) / c.sum()
+        else:
+            ref = np.bincount(L.argmax(1), minlength=6).astype(float)
+        np.testing.assert_allclose(res.scores[i], ref, atol=1e-4)
+
+
+def test_grid_map_depth_at_other_resolution():
+    # a half-resolution depth grid with its own K gives the same lifted points on a plane
+    poses, depths, labels = _scene(3)
+    gm = GridMap.between((H, W), (H // 2, W // 2))
+    K_half = gm.scale_K(K)
+    half = [render(corridor(), T, K_half, (H // 2, W // 2))[0] for T in poses]
+    views = [ViewGeometry(T, K_half, d, (H, W), gm) for d, T in zip(half, poses)]
+    uv = interior_pixels(labels[1], depths[1], margin=3)
+    feats = [FeatureMap.from_dense(perfect_logits(lab), (H, W)) for lab in labels]
+    res = lift_window(uv, 1, views, feats)
+    full = lift_window(uv, 1, _views(depths, poses), feats)
+    # bilinear depth on planes is close to the truth: same labels nearly everywhere
+    assert (res.labels == full.labels).mean() > 0.98
+
+
+def test_bad_options_rejected():
+    poses, depths, labels = _scene(2)
+    feats = [FeatureMap.from_dense(np.zeros((4, 4, 3)), (H, W))] * 2
+    with pytest.raises(ConfigError, match="--fusion: expected one of"):
+        lift_window(np.zeros((1, 2)), 0, _views(depths, poses), feats, fusion="max")
+    with pytest.raises(ConfigError, match="--visibility: expected one of"):
+        lift_window(np.zeros((1, 2)), 0, _views(depths, poses), feats, visibility_mode="x")
+    with pytest.raises(ShapeError, match="2 feature maps"):
+        lift_window(np.zeros((1, 2)), 0, _views(depths, poses), feats[:1])
+    with pytest.raises(ShapeError, match=r"shape \(h, w, C\)"):
+        FeatureMap.from_dense(np.zeros((4, 4)), (H, W))
+    with pytest.raises(ShapeError, match="one channel count"):
+        WindowFeatures.of([feats[0], FeatureMap.from_dense(np.zeros((4, 4, 2)), (H, W))])

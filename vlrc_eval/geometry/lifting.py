@@ -1,0 +1,420 @@
+"""Window reprojection and multi-view fusion of dense per-pixel scores (DESIGN section 5).
+
+For a target frame t and the pixels p = (u, v) of its image (LiDAR pixels in ``kitti-seg``):
+
+1. ``window_range``: ``lo = clamp(t - W // 2, 0, N - W)``, frames ``lo .. lo + W - 1``.
+2. back-project p with the predicted depth and K of frame t (depth read at p, DESIGN section 1
+   resampling when the depth grid is not the image grid), move it to the world with
+   ``T_world_cam[t]``, project it into every window frame s with ``T_world_cam[s]^-1`` and K_s.
+3. visibility ``m_s``: z_s > 0 and inside the image (``bounds``); ``depth`` also needs
+   ``|D_s(q) - z_s| <= r * D_s(q)``. The target view always counts, at p itself; a pixel
+   whose depth is invalid uses the target view alone.
+4. sample every visible view's map bilinearly (border clamp) and fuse: ``mean-logits`` (mean of
+   the sampled logits, the default), ``mean-probs`` (mean of per-view softmax), ``confidence``
+   (logits weighted by each view's max softmax probability), ``vote`` (per-view argmax counts).
+
+Numpy only, no files. The one hot product (sampled taps times a stacked feature table) runs as
+a sparse-matrix product through ``scipy.sparse`` when it is importable (it ships with
+scikit-image), else through numpy gathers; both give the same numbers.
+
+Convention: OpenCV camera axes; ``T_world_cam`` camera-to-world; K in pixels of the depth
+grid; image pixel centres at integer coordinates.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .._checks import check_shape
+from ..errors import ConfigError, ShapeError
+from .pinhole import GridMap, bilinear_taps, sample_valid_depth, unproject
+from .transforms import invert_se3
+
+FUSIONS = ("mean-logits", "mean-probs", "confidence", "vote")
+VISIBILITIES = ("bounds", "depth")
+
+
+def window_range(t: int, n: int, size: int) -> tuple[int, int]:
+    """Window of target ``t`` in a sequence of ``n`` frames: (lo, hi), frames lo .. hi - 1.
+
+    ``lo = clamp(t - size // 2, 0, n - size)`` (shifted, not shrunk, at the ends). When the
+    sequence is shorter than the window, the window is the whole sequence.
+    """
+    if size < 1:
+        raise ConfigError(where="--window", expected="a window of at least 1 frame",
+                          found=str(size), fix="pass --window 10 (the protocol's)")
+    if not 0 <= t < n:
+        raise ConfigError(where="window", expected=f"a target frame in 0..{n - 1}",
+                          found=str(t), fix="pick frames of the sequence")
+    if n <= size:
+        return 0, n
+    lo = min(max(t - size // 2, 0), n - size)
+    return lo, lo + size
+
+
+@dataclass(frozen=True)
+class ViewGeometry:
+    """The predicted geometry of one frame.
+
+    T_world_cam: (4, 4) float64, SE(3), camera-to-world, OpenCV axes.
+    K: (3, 3) float64, pixels of the depth grid.
+    depth: (Hd, Wd) float32, metres (the dump's unit), z-depth; 0, negative, NaN, inf = invalid.
+        May be None for a view that is only projected into (``bounds`` visibility).
+    image_hw: (H, W) of the RGB image the LiDAR pixels and the bounds test refer to.
+    to_depth: image pixels -> depth-grid pixels (identity when the grid is the image).
+    """
+
+    T_world_cam: np.ndarray
+    K: np.ndarray
+    depth: np.ndarray | None
+    image_hw: tuple[int, int]
+    to_depth: GridMap = field(default_factory=lambda: GridMap(0.0, 0.0, 1.0, 1.0))
+
+
+@dataclass(frozen=True)
+class FeatureMap:
+    """Dense per-pixel scores of one frame at the model's output grid.
+
+    table: (R, C) float32 rows of scores (class logits, or D-dim embeddings).
+    grid_hw: (h, w) of the output grid; cell ``row * w + col`` reads ``table[rows[cell]]``.
+    rows: (h * w,) intp cell -> table row (region pooling), or None (row = cell, R = h * w).
+    to_grid: image pixels -> grid pixels (DESIGN section 1 for a whole-image output).
+    """
+
+    table: np.ndarray
+    grid_hw: tuple[int, int]
+    to_grid: GridMap
+    rows: np.ndarray | None = None
+
+    @classmethod
+    def from_dense(cls, scores_hwc: np.ndarray, image_hw: Sequence[int]) -> "FeatureMap":
+        """scores_hwc: (h, w, C) float, a map made for an (H, W) = ``image_hw`` image."""
+        scores_hwc = np.asarray(scores_hwc)
+        if scores_hwc.ndim != 3:
+            raise ShapeError(expected="scores of shape (h, w, C)",
+                             found=f"shape {scores_hwc.shape}", fix="pass one map per frame")
+        h, w, c = scores_hwc.shape
+        table = np.ascontiguousarray(scores_hwc.reshape(h * w, c), dtype=np.float32)
+        return cls(table=table, grid_hw=(h, w), to_grid=GridMap.between(image_hw, (h, w)))
+
+    @property
+    def channels(self) -> int:
+        return int(self.table.shape[1])
+
+    def sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear samples at image pixels: (N,) x, y -> (N, C) float32."""
+        rows, weights = self.taps(np.asarray(x, np.float64), np.asarray(y, np.float64))
+        return weighted_rows_sum(self.table, rows, weights)
+
+    def taps(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Table rows (N, 4) intp and weights (N, 4) float32 of the bilinear taps at image
+        pixels x, y (N,)."""
+        xm, ym = self.to_grid.to_map(x, y)
+        cells, weights = bilinear_taps(xm, ym, self.grid_hw[0], self.grid_hw[1])
+        return (cells if self.rows is None else self.rows[cells]), weights
+
+
+class WindowFeatures:
+    """The feature tables of the frames of one window stacked into one (sum R, C) table.
+
+    Built by :meth:`FeatureStack.window` (slots reused from one window to the next, so a frame's
+    map is copied once per sequence) or from a plain list by :meth:`of`.
+    """
+
+    def __init__(self, table: np.ndarray, offsets: Sequence[int], maps: Sequence[FeatureMap]):
+        self.table = table
+        self.offsets = [int(o) for o in offsets]
+        self.maps = list(maps)
+
+    @classmethod
+    def of(cls, maps: Sequence[FeatureMap]) -> "WindowFeatures":
+        channels = {m.channels for m in maps}
+        if len(channels) != 1:
+            raise ShapeError(expected="one channel count in every view",
+                             found=f"{sorted(channels)}", fix="use one model for the window")
+        offsets = np.cumsum([0] + [m.table.shape[0] for m in maps])[:-1]
+        return cls(np.concatenate([m.table for m in maps], axis=0), offsets, maps)
+
+
+class FeatureStack:
+    """Slots of feature tables keyed by frame index (slot = frame % slots).
+
+    Any ``slots`` consecutive frames sit in distinct slots, so the windows of a sequence reuse
+    the table without copying a frame twice. Memory: slots x largest table.
+    """
+
+    def __init__(self, slots: int):
+        self.slots = int(slots)
+        self._rows_per_slot = 0
+        self._channels: int | None = None
+        self._buffer: np.ndarray | None = None
+        self._held: dict[int, tuple[int, FeatureMap]] = {}  # slot -> (frame, map)
+
+    def __contains__(self, frame: int) -> bool:
+        held = self._held.get(int(frame) % self.slots)
+        return held is not None and held[0] == int(frame)
+
+    def put(self, frame: int, fmap: FeatureMap) -> None:
+        frame = int(frame)
+        rows, channels = fmap.table.shape
+        if self._channels is not None and channels != self._channels:
+            raise ShapeError(expected=f"{self._channels} channels like the other frames",
+                             found=f"{channels}", fix="use one model for the sequence")
+        self._channels = channels
+        if rows > self._rows_per_slot:
+            old, old_rows = self._buffer, self._rows_per_slot
+            self._rows_per_slot = rows
+            self._buffer = np.zeros((self.slots * rows, channels), dtype=np.float32)
+            if old is not None:
+                for slot in self._held:
+                    self._buffer[slot * rows:slot * rows + old_rows] = \
+                        old[slot * old_rows:(slot + 1) * old_rows]
+        slot = frame % self.slots
+        start = slot * self._rows_per_slot
+        self._buffer[start:start + rows] = fmap.table
+        self._held[slot] = (frame, fmap)
+
+    def window(self, frames: Sequence[int]) -> WindowFeatures:
+        maps, offsets = [], []
+        for f in frames:
+            slot = int(f) % self.slots
+            held = self._held.get(slot)
+            if held is None or held[0] != int(f):
+                raise KeyError(f"frame {f} is not in the stack")
+            maps.append(held[1])
+            offsets.append(slot * self._rows_per_slot)
+        return WindowFeatures(self._buffer, offsets, maps)
+
+
+@dataclass
+class LiftResult:
+    """Fused scores of N target pixels.
+
+    scores: (N, C) float32 fused scores (mean logits for ``mean-logits`` and ``confidence``,
+        mean probabilities for ``mean-probs``, vote counts for ``vote``).
+    n_views: (N,) int32 views that counted (the target included, so >= 1).
+    depth_valid: (N,) bool, the target depth at p was valid.
+    points_world: (N, 3) float64, the lifted points (NaN where the depth was invalid).
+    visible: (V, N) bool per window view (the target's row is all True).
+    """
+
+    scores: np.ndarray
+    n_views: np.ndarray
+    depth_valid: np.ndarray
+    points_world: np.ndarray
+    visible: np.ndarray
+
+    @property
+    def labels(self) -> np.ndarray:
+        """(N,) int64 argmax over the fused scores (first class on ties)."""
+        return np.argmax(self.scores, axis=1)
+
+
+def backproject(uv: np.ndarray, view: ViewGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Lift image pixels of ``view`` to the world with its predicted depth.
+
+    uv: (N, 2) float, image pixels (u = column, v = row).
+    Returns points_world (N, 3) float64 (NaN where invalid) and valid (N,) bool (the depth at
+    the pixel is valid and the pixel lies on the depth grid).
+    """
+    uv = np.asarray(uv, dtype=np.float64)
+    check_shape(uv, ("N", 2), "uv")
+    if view.depth is None:
+        raise ShapeError(expected="the target view's depth map", found="None",
+                         fix="load the depth of the target frame")
+    hd, wd = view.depth.shape
+    xd, yd = view.to_depth.to_map(uv[:, 0], uv[:, 1])
+    inside = (xd >= -0.5) & (xd <= wd - 0.5) & (yd >= -0.5) & (yd <= hd - 0.5)
+    d, valid = sample_valid_depth(view.depth, xd, yd)
+    valid &= inside
+    pts = unproject(np.stack([xd, yd], axis=1), np.where(valid, d, np.nan), view.K)
+    T = np.asarray(view.T_world_cam, dtype=np.float64)
+    return pts @ T[:3, :3].T + T[:3, 3], valid
+
+
+def project_views(points_world: np.ndarray, views: Sequence[ViewGeometry]) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Project world points into several views at once.
+
+    points_world: (N, 3) float64. Returns, each (V, N) float64: image-pixel u, v (NaN where the
+    point is not finite), depth-grid pixel x, y, and the z-depth z in each camera.
+    """
+    P = []
+    for view in views:
+        T_cam_world = invert_se3(view.T_world_cam)
+        P.append(np.asarray(view.K, np.float64) @ T_cam_world[:3])
+    P = np.stack(P)  # (V, 3, 4)
+    n = points_world.shape[0]
+    hom_pts = np.concatenate([points_world, np.ones((n, 1))], axis=1)  # (N, 4)
+    hom = (hom_pts @ P.reshape(-1, 4).T).reshape(n, len(views), 3).transpose(1, 2, 0)
+    z = hom[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xd = hom[:, 0] / z
+        yd = hom[:, 1] / z
+    u = np.empty_like(xd)
+    v = np.empty_like(yd)
+    for i, view in enumerate(views):
+        u[i], v[i] = view.to_depth.to_image(xd[i], yd[i])
+    return u, v, xd, yd, z
+
+
+def visibility(u: np.ndarray, v: np.ndarray, xd: np.ndarray, yd: np.ndarray, z: np.ndarray,
+               view: ViewGeometry, mode: str = "bounds", depth_ratio: float = 0.25) -> np.ndarray:
+    """m_s of DESIGN section 5 step 4 for one view.
+
+    u, v: (N,) float64 image pixels; xd, yd: (N,) depth-grid pixels; z: (N,) metres.
+    Returns (N,) bool: z > 0 and 0 <= u <= W - 1, 0 <= v <= H - 1; in ``depth`` mode also
+    ``|D_s(q) - z| <= depth_ratio * D_s(q)`` with D_s read bilinearly (invalid -> not visible).
+    """
+    H, W = view.image_hw
+    with np.errstate(invalid="ignore"):
+        m = (z > 0) & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
+    if mode == "depth":
+        if view.depth is None:
+            raise ShapeError(expected="depth maps of every window view for --visibility depth",
+                             found="a view without depth", fix="load the window's depth")
+        idx = np.flatnonzero(m)
+        d, ok = sample_valid_depth(view.depth, xd[idx], yd[idx])
+        m[idx] = ok & (np.abs(d - z[idx]) <= depth_ratio * d)
+    elif mode != "bounds":
+        raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
+                          found=repr(mode), fix="pick a listed value")
+    return m
+
+
+def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
+                features: Sequence[FeatureMap] | WindowFeatures, visibility_mode: str = "bounds",
+                depth_ratio: float = 0.25, fusion: str = "mean-logits") -> LiftResult:
+    """Fuse the window's per-pixel scores at the target frame's pixels (DESIGN section 5).
+
+    uv: (N, 2) float, image pixels of the target frame (u = column, v = row).
+    target: index of the target frame in ``views``.
+    views: (V,) the window's predicted geometry, in window order.
+    features: (V,) the window's score maps (same order), or a :class:`WindowFeatures`.
+    Returns a :class:`LiftResult`; ``labels`` is the protocol's per-point prediction.
+    """
+    if fusion not in FUSIONS:
+        raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
+                          found=repr(fusion), fix="pick a listed value")
+    if visibility_mode not in VISIBILITIES:
+        raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
+                          found=repr(visibility_mode), fix="pick a listed value")
+    wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
+    if len(wf.maps) != len(views):
+        raise ShapeError(expected=f"{len(views)} feature maps (one per view)",
+                         found=f"{len(wf.maps)}", fix="pass one map per window frame")
+    uv = np.asarray(uv, dtype=np.float64)
+    check_shape(uv, ("N", 2), "uv")
+    n = uv.shape[0]
+    points, valid = backproject(uv, views[target])
+    visible = np.zeros((len(views), n), dtype=bool)
+    visible[target] = True
+    others = [i for i in range(len(views)) if i != target]
+    rows_list, weights_list = [], []
+    u = v = np.zeros((len(others), n))
+    if others and valid.any():
+        u, v, xd, yd, z = project_views(np.where(valid[:, None], points, 0.0),
+                                        [views[i] for i in others])
+        for j, i in enumerate(others):
+            visible[i] = visibility(u[j], v[j], xd[j], yd[j], z[j], views[i],
+                                    visibility_mode, depth_ratio) & valid
+    for i in range(len(views)):
+        if i == target:
+            x, y = uv[:, 0], uv[:, 1]
+        else:
+            j = others.index(i)
+            x, y = np.where(visible[i], u[j], 0.0), np.where(visible[i], v[j], 0.0)
+        rows, weights = wf.maps[i].taps(x, y)
+        if i != target:
+            weights *= visible[i][:, None]
+        rows_list.append(rows + wf.offsets[i])
+        weights_list.append(weights)
+    n_views = visible.sum(axis=0).astype(np.int32)
+    if fusion == "mean-logits":
+        rows = np.concatenate(rows_list, axis=1)
+        weights = np.concatenate(weights_list, axis=1)
+        weights *= (1.0 / n_views).astype(np.float32)[:, None]
+        scores = weighted_rows_sum(wf.table, rows, weights)
+    else:
+        scores = _fuse_per_view(wf.table, rows_list, weights_list, visible, fusion)
+    return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
+                      visible=visible)
+
+
+def _softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x - x.max(axis=1, keepdims=True))
+    return e / e.sum(axis=1, keepdims=True)
+
+
+def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str) -> np.ndarray:
+    n, channels = visible.shape[1], table.shape[1]
+    acc = np.zeros((n, channels), dtype=np.float64)
+    norm = np.zeros(n, dtype=np.float64)
+    for rows, weights, m in zip(rows_list, weights_list, visible):
+        idx = np.flatnonzero(m)
+        if idx.size == 0:
+            continue
+        logits = weighted_rows_sum(table, rows[idx], weights[idx]).astype(np.float64)
+        if fusion == "mean-probs":
+            acc[idx] += _softmax(logits)
+            norm[idx] += 1.0
+        elif fusion == "confidence":
+            conf = _softmax(logits).max(axis=1)
+            acc[idx] += conf[:, None] * logits
+            norm[idx] += conf
+        else:  # vote
+            acc[idx, np.argmax(logits, axis=1)] += 1.0
+            norm[idx] = 1.0
+    return (acc / norm[:, None]).astype(np.float32)
+
+
+_POOL: ThreadPoolExecutor | None = None
+_THREADS = max(1, min(int(os.environ.get("VLRC_EVAL_THREADS", "0") or 0) or
+                      (os.cpu_count() or 1), 8))
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="vlrc-lift")
+    return _POOL
+
+
+def weighted_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``out[n] = sum_k weights[n, k] * table[rows[n, k]]``.
+
+    table: (R, C) float32. rows: (N, K) int indices into table. weights: (N, K) float32.
+    Returns (N, C) float32. Large N is split over threads (``VLRC_EVAL_THREADS``, default the
+    CPU count, at most 8).
+    """
+    n, k = rows.shape
+    if n == 0:
+        return np.zeros((0, table.shape[1]), dtype=np.float32)
+    parts = _THREADS if n >= 8192 else 1
+    if parts == 1:
+        return _rows_sum(table, rows, weights)
+    bounds = np.linspace(0, n, parts + 1).astype(int)
+    chunks = list(_pool().map(lambda ab: _rows_sum(table, rows[ab[0]:ab[1]],
+                                                   weights[ab[0]:ab[1]]),
+                              zip(bounds[:-1], bounds[1:])))
+    return np.concatenate(chunks, axis=0)
+
+
+def _rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    n, k = rows.shape
+    try:
+        from scipy import sparse
+    except ImportError:  # pragma: no cover - scipy ships with scikit-image
+        out = np.zeros((n, table.shape[1]), dtype=np.float32)
+        for j in range(k):
+            out += weights[:, j:j + 1].astype(np.float32) * table[rows[:, j]]
+        return out
+    matrix = sparse.csr_matrix((np.ascontiguousarray(weights, dtype=np.float32).ravel(),
+                                np.ascontiguousarray(rows, dtype=np.int64).ravel(),
+                                np.arange(0, n * k + 1, k, dtype=np.int64)),
+                               shape=(n, table.shape[0]))
+    return np.asarray(matrix @ table, dtype=np.float32)
