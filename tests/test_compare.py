@@ -14,10 +14,11 @@ import pytest
 from vlrc_eval.cli.main import main
 from vlrc_eval.errors import ConfigError, FileFormatError, IncompatibleStateError
 from vlrc_eval.io.results import read_result, write_result
-from vlrc_eval.metrics.directions import (Tolerance, default_tolerance, direction_of,
-                                          parse_tolerance)
+from vlrc_eval.metrics.directions import Tolerance
 from vlrc_eval.protocols.compare import (CompareConfig, compare_paths, compare_results,
-                                         judge, parse_tolerance_options, summary_table)
+                                         default_tolerance, direction_of, judge,
+                                         parse_tolerance, parse_tolerance_options,
+                                         summary_table)
 from vlrc_eval.protocols.depth import DepthConfig, DepthJob, run
 from vlrc_eval.schema import Result
 
@@ -107,7 +108,8 @@ def test_parse_tolerance(text, tol):
     assert parse_tolerance(text) == tol
 
 
-@pytest.mark.parametrize("item", ["abs_rel", "abs_rel=", "=0.1", "abs_rel=abc", "x=-1"])
+@pytest.mark.parametrize("item", ["abs_rel", "abs_rel=", "=0.1", "abs_rel=abc", "x=-1",
+                                  "x=nan", "x=inf%"])
 def test_bad_tolerance_option(item):
     with pytest.raises(ConfigError, match="KEY=VALUE"):
         parse_tolerance_options([item])

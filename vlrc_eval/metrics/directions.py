@@ -12,11 +12,12 @@ A tolerance is ``(abs, rel)``: a change ``d = new - base`` is within tolerance w
 - errors and distances (abs_rel, rmse, ATE, RPE, t_err, AFE, ...): ``rel = 1e-3`` (0.1 % of the
   baseline value), with an ``abs = 1e-9`` floor so that a zero baseline does not make any
   round-off a regression.
+
+Pure tables (this layer is numpy-only and pattern matching lives in protocols/compare.py):
+names in ``EXACT`` first, then the shell-style patterns of ``PATTERNS`` in order.
 """
 from __future__ import annotations
 
-import fnmatch
-import re
 from dataclasses import dataclass
 
 HIGHER, LOWER, INFO = "higher", "lower", "info"
@@ -75,34 +76,3 @@ PATTERNS: tuple[tuple[str, str], ...] = (
 )
 
 ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*")
-
-
-def direction_of(name: str) -> str | None:
-    """``higher`` / ``lower`` / ``info`` for a metric name, None when unknown."""
-    if name in EXACT:
-        return EXACT[name]
-    for pattern, direction in PATTERNS:
-        if fnmatch.fnmatchcase(name, pattern):
-            return direction
-    return None
-
-
-def default_tolerance(name: str, direction: str) -> Tolerance:
-    """The default tolerance of a metric whose direction is known."""
-    if direction == INFO:
-        return INFO_TOL
-    if any(fnmatch.fnmatchcase(name, p) for p in ACCURACY_PATTERNS):
-        return ACCURACY_TOL
-    return ERROR_TOL
-
-
-_TOL_VALUE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(%?)\s*$")
-
-
-def parse_tolerance(text: str) -> Tolerance | None:
-    """``"0.002"`` (absolute), ``"0.5%"`` (relative) -> Tolerance; None when malformed."""
-    match = _TOL_VALUE.match(text)
-    if not match:
-        return None
-    value = float(match.group(1))
-    return Tolerance(rel=value / 100.0) if match.group(2) else Tolerance(abs=value)

@@ -11,6 +11,7 @@ judged; name its direction with ``--higher-is-better`` / ``--lower-is-better``).
 from __future__ import annotations
 
 import fnmatch
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -18,14 +19,47 @@ from typing import Iterator, Sequence
 from ..errors import ConfigError, FileFormatError, IncompatibleStateError
 from ..io.results import read_result
 from ..io.tables import Column
-from ..metrics.directions import (DIRECTIONS_ALLOWED, HIGHER, INFO, LOWER, Tolerance,
-                                  default_tolerance, direction_of, parse_tolerance)
+from ..metrics.directions import (ACCURACY_PATTERNS, ACCURACY_TOL, DIRECTIONS_ALLOWED, ERROR_TOL,
+                                  EXACT, HIGHER, INFO, INFO_TOL, LOWER, PATTERNS, Tolerance)
 from ..schema import Result
 from .merging import SHARD_KEYS
 
 LEVELS = ("overall", "sequence", "class")
 STATUSES = ("ok", "better", "regressed", "changed", "unknown")
 CLASS_NAME_KEYS = ("name", "class", "label")
+
+
+def direction_of(name: str) -> str | None:
+    """``higher`` / ``lower`` / ``info`` for a metric name (metrics/directions.py tables),
+    None when unknown."""
+    if name in EXACT:
+        return EXACT[name]
+    for pattern, direction in PATTERNS:
+        if fnmatch.fnmatchcase(name, pattern):
+            return direction
+    return None
+
+
+def default_tolerance(name: str, direction: str) -> Tolerance:
+    """The default tolerance of a metric whose direction is known."""
+    if direction == INFO:
+        return INFO_TOL
+    if any(fnmatch.fnmatchcase(name, p) for p in ACCURACY_PATTERNS):
+        return ACCURACY_TOL
+    return ERROR_TOL
+
+
+def parse_tolerance(text: str) -> Tolerance | None:
+    """``"0.002"`` (absolute), ``"0.5%"`` (relative) -> Tolerance; None when malformed."""
+    text = text.strip()
+    relative = text.endswith("%")
+    try:
+        value = float(text[:-1] if relative else text)
+    except ValueError:
+        return None
+    if not math.isfinite(value) or value < 0:
+        return None
+    return Tolerance(rel=value / 100.0) if relative else Tolerance(abs=value)
 
 
 @dataclass(frozen=True)
