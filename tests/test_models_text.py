@@ -1,0 +1,104 @@
+"""models.text: prompts, npz text embeddings, ONNX text encoder + tokenizer.json, cos scores."""
+import numpy as np
+import pytest
+
+from vlrc_eval.cityscapes import CLASSES
+from vlrc_eval.errors import ConfigError, FileFormatError, ModelError
+from vlrc_eval.models.text import (class_prompts, class_scores, encode_prompts,
+                                   load_text_embeddings)
+
+
+def test_prompts():
+    p = class_prompts(CLASSES)
+    assert p[0] == "a photo of a road." and p[6] == "a photo of a traffic light." and len(p) == 19
+    assert class_prompts(["car"], "[CLASS] in the street") == ["car in the street"]
+    with pytest.raises(ConfigError, match=r"template containing \[CLASS\]"):
+        class_prompts(CLASSES, "a photo")
+
+
+def test_npz_embeddings(tmp_path):
+    rng = np.random.default_rng(0)
+    emb = rng.standard_normal((19, 8))
+    np.savez(tmp_path / "t.npz", prompts=np.array(class_prompts(CLASSES)), embeddings=emb)
+    prompts, text = load_text_embeddings(tmp_path / "t.npz", 19)
+    assert prompts[1] == "a photo of a sidewalk."
+    np.testing.assert_allclose(text, emb / np.linalg.norm(emb, axis=1, keepdims=True), rtol=1e-6)
+    np.savez(tmp_path / "bad.npz", embeddings=emb[:5])
+    with pytest.raises(FileFormatError, match=r"embeddings of shape \(19, D\)"):
+        load_text_embeddings(tmp_path / "bad.npz", 19)
+    np.savez(tmp_path / "nokey.npz", feats=emb)
+    with pytest.raises(FileFormatError, match="an 'embeddings' array"):
+        load_text_embeddings(tmp_path / "nokey.npz", 19)
+    with pytest.raises(FileFormatError, match="no such file"):
+        load_text_embeddings(tmp_path / "none.npz", 19)
+    np.savez(tmp_path / "nan.npz", embeddings=emb * np.nan)
+    with pytest.raises(FileFormatError, match="finite embeddings"):
+        load_text_embeddings(tmp_path / "nan.npz", 19)
+
+
+def test_class_scores_are_scaled_cosines():
+    rng = np.random.default_rng(0)
+    f = rng.standard_normal((3, 4, 8))
+    t = rng.standard_normal((5, 8))
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    s = class_scores(f, t.astype(np.float32), 100.0)
+    for i in range(3):
+        for j in range(4):
+            ref = 100 * (t @ f[i, j]) / np.linalg.norm(f[i, j])
+            np.testing.assert_allclose(s[i, j], ref, rtol=1e-4, atol=1e-4)
+
+
+def _text_encoder(path, vocab_size, dim, length, with_mask):
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+    table = np.random.default_rng(1).standard_normal((vocab_size, dim)).astype(np.float32)
+    inputs = [helper.make_tensor_value_info("input_ids", TensorProto.INT64, [1, length])]
+    if with_mask:
+        inputs.append(helper.make_tensor_value_info("attention_mask", TensorProto.INT64,
+                                                    [1, length]))
+    nodes = [helper.make_node("Gather", ["table", "input_ids"], ["g"], axis=0),
+             helper.make_node("ReduceMean", ["g"], ["out"], axes=[1], keepdims=0)]
+    graph = helper.make_graph(nodes, "text", inputs,
+                              [helper.make_tensor_value_info("out", TensorProto.FLOAT, [1, dim])],
+                              initializer=[numpy_helper.from_array(table, "table")])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, str(path))
+    return table
+
+
+@pytest.mark.parametrize("length, with_mask", [(None, False), (8, True)])
+def test_onnx_text_encoder_with_tokenizer(tmp_path, length, with_mask):
+    tokenizers = pytest.importorskip("tokenizers")
+    words = sorted({w for p in class_prompts(CLASSES) for w in p.replace(".", " .").split()})
+    vocab = {"[PAD]": 0, "[UNK]": 1, **{w: i + 2 for i, w in enumerate(words)}}
+    tok = tokenizers.Tokenizer(tokenizers.models.WordLevel(vocab, unk_token="[UNK]"))
+    tok.pre_tokenizer = tokenizers.pre_tokenizers.Whitespace()
+    tok.save(str(tmp_path / "tokenizer.json"))
+    table = _text_encoder(tmp_path / "text.onnx", len(vocab), 6, length or "L", with_mask)
+    prompts = class_prompts(CLASSES)
+    emb = encode_prompts(tmp_path / "text.onnx", tmp_path / "tokenizer.json", prompts)
+    assert emb.shape == (19, 6)
+    for i, p in enumerate(prompts):
+        ids = [vocab[w] for w in p.replace(".", " .").split()]
+        if length:
+            ids = (ids + [0] * length)[:length]
+        ref = table[ids].mean(0)
+        np.testing.assert_allclose(emb[i], ref / np.linalg.norm(ref), rtol=1e-5, atol=1e-6)
+
+
+def test_text_encoder_errors(tmp_path):
+    pytest.importorskip("tokenizers")
+    (tmp_path / "tokenizer.json").write_text("{}")
+    with pytest.raises(FileFormatError, match="HuggingFace tokenizer.json"):
+        encode_prompts(tmp_path / "t.onnx", tmp_path / "tokenizer.json", ["a"])
+    import tokenizers
+    tok = tokenizers.Tokenizer(tokenizers.models.WordLevel({"a": 0, "[UNK]": 1},
+                                                           unk_token="[UNK]"))
+    tok.save(str(tmp_path / "tokenizer.json"))
+    with pytest.raises(ModelError, match="an ONNX text encoder"):
+        encode_prompts(tmp_path / "t.onnx", tmp_path / "tokenizer.json", ["a"])
+    from _seg_scenes import make_conv_model
+    make_conv_model(tmp_path / "conv.onnx")
+    with pytest.raises(ModelError, match="inputs input_ids"):
+        encode_prompts(tmp_path / "conv.onnx", tmp_path / "tokenizer.json", ["a"])

@@ -1,0 +1,186 @@
+"""Dense ONNX models (DESIGN section 4): one float32 NCHW RGB image in, one map out.
+
+``DenseModel.open(path, device)`` reads ``NAME.onnx`` and its sidecar, starts an onnxruntime
+session (CPU, or CUDA where onnxruntime-gpu is installed) and checks what can be checked
+before running: one image input of rank 4 with 3 channels, a fixed input size that agrees
+with the sidecar, an output of rank 4 whose channel count agrees with the sidecar's classes.
+``run(rgb)`` preprocesses ``(rgb / 255 - mean) / std`` (resized to ``input_size`` when fixed)
+and returns the (C, h, w) output, checked again on the real tensor.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .._lazy import onnxruntime
+from ..errors import ConfigError, ModelError
+from .sidecar import Sidecar, read_sidecar
+
+DEVICES = ("cpu", "cuda")
+
+
+@lru_cache(maxsize=64)
+def _sha256_cached(path: str, size: int, mtime_ns: int) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 hex digest of a file (memoised by path, size and modification time)."""
+    st = Path(path).stat()
+    return _sha256_cached(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+
+
+def providers_for(device: str) -> list[str]:
+    """onnxruntime execution providers for ``device`` ("cpu" | "cuda")."""
+    if device not in DEVICES:
+        raise ConfigError(where="--device", expected="cpu or cuda", found=repr(device),
+                          fix="pass --device cpu or --device cuda")
+    if device == "cpu":
+        return ["CPUExecutionProvider"]
+    available = onnxruntime().get_available_providers()
+    if "CUDAExecutionProvider" not in available:
+        raise ConfigError(where="--device cuda", expected="onnxruntime's CUDAExecutionProvider",
+                          found=f"providers {', '.join(available)}",
+                          fix="pip install onnxruntime-gpu (matching your CUDA), or use "
+                          "--device cpu")
+    return ["CUDAExecutionProvider", "CPUExecutionProvider"]
+
+
+def _static(dim) -> int | None:
+    return dim if isinstance(dim, int) and dim > 0 else None
+
+
+@dataclass
+class DenseModel:
+    """A dense model: ``run(rgb)`` -> (C, h, w) float32 logits or (D, h, w) embeddings.
+
+    path: the .onnx file; sha256: its digest (cache key); sidecar: DESIGN section 4 settings;
+    providers: the onnxruntime providers the session uses.
+    """
+
+    path: Path
+    sha256: str
+    sidecar: Sidecar
+    providers: list
+    session: object = field(repr=False)
+    input_name: str = ""
+    output_name: str = ""
+
+    @classmethod
+    def open(cls, path: str | Path, device: str = "cpu", role: str = "dense",
+             sidecar: Sidecar | None = None) -> "DenseModel":
+        """Open ``path`` (``NAME.onnx`` with optional ``NAME.json``) on ``device``.
+
+        role: "dense" or "labeller" (sidecar defaults, see ``models.sidecar``).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(where=path, expected="an ONNX model file", found="no such file",
+                             fix="check the model path")
+        sidecar = sidecar or read_sidecar(path, role)
+        providers = providers_for(device)
+        ort = onnxruntime()
+        options = ort.SessionOptions()
+        options.log_severity_level = 3
+        try:
+            session = ort.InferenceSession(str(path), sess_options=options, providers=providers)
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ModelError(where=path, expected="an ONNX model onnxruntime can load",
+                             found=" ".join(str(exc).split())[:120],
+                             fix="re-export the model (opset >= 11)") from None
+        inputs, outputs = session.get_inputs(), session.get_outputs()
+        if len(inputs) != 1:
+            raise ModelError(where=path, expected="one image input (1, 3, H, W)",
+                             found=f"{len(inputs)} inputs ({', '.join(i.name for i in inputs)})",
+                             fix="export the model with a single image input")
+        shape = list(inputs[0].shape)
+        if len(shape) != 4 or _static(shape[1]) not in (None, 3):
+            raise ModelError(where=path, expected="an input of shape (1, 3, H, W)",
+                             found=f"shape {shape}", fix="export an NCHW RGB input")
+        fixed = (_static(shape[2]), _static(shape[3]))
+        if all(fixed):
+            if sidecar.input_size is None:
+                raise ModelError(where=path, expected="a dynamic input size (sidecar "
+                                 "input_size null)", found=f"a fixed input {fixed[0]}x{fixed[1]}",
+                                 fix=f'set "input_size": [{fixed[0]}, {fixed[1]}] in the '
+                                 "sidecar")
+            if tuple(sidecar.input_size) != fixed:
+                raise ModelError(where=path, expected=f"the sidecar's input_size "
+                                 f"{list(sidecar.input_size)}",
+                                 found=f"a fixed input {fixed[0]}x{fixed[1]}",
+                                 fix="make the sidecar's input_size match the model")
+        model = cls(path=path, sha256=file_sha256(path), sidecar=sidecar, providers=providers,
+                    session=session, input_name=inputs[0].name, output_name=outputs[0].name)
+        out_shape = list(outputs[0].shape) if outputs[0].shape is not None else None
+        if out_shape is not None:
+            model._check_output_shape(out_shape, static=True)
+        return model
+
+    @property
+    def output(self) -> str:
+        return self.sidecar.output
+
+    def cache_key_parts(self) -> dict:
+        """What decides the output besides the image: model digest and preprocessing."""
+        return {"model_sha256": self.sha256, "output": self.sidecar.output,
+                "preprocessing": self.sidecar.preprocessing()}
+
+    def _check_output_shape(self, shape, static: bool = False) -> None:
+        if len(shape) != 4:
+            raise ModelError(where=self.path, expected=f"an output of rank 4 (1, "
+                             f"{'C' if self.output == 'logits' else 'D'}, h, w)",
+                             found=f"rank {len(shape)} (shape {list(shape)})",
+                             fix="export the dense map before any flatten/pooling")
+        channels = _static(shape[1]) if static else int(shape[1])
+        if self.output == "logits" and channels is not None \
+                and channels != len(self.sidecar.classes):
+            raise ModelError(where=self.path, expected=f"{len(self.sidecar.classes)} logit "
+                             "channels (the sidecar's classes)", found=f"{channels} channels",
+                             fix="list the model's classes in the sidecar, in output order")
+        if not static and int(shape[0]) != 1:
+            raise ModelError(where=self.path, expected="batch size 1 in the output",
+                             found=f"batch {shape[0]}", fix="export with batch 1")
+
+    def preprocess(self, rgb: np.ndarray) -> np.ndarray:
+        """rgb: (H, W, 3) uint8 RGB. Returns (1, 3, h, w) float32 ``(rgb/255 - mean) / std``."""
+        import cv2
+
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise ModelError(where=self.path, expected="an (H, W, 3) RGB image",
+                             found=f"shape {rgb.shape}", fix="pass colour images")
+        if self.sidecar.input_size is not None:
+            h, w = self.sidecar.input_size
+            if rgb.shape[:2] != (h, w):
+                rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_LINEAR)
+        x = rgb.astype(np.float32) / np.float32(255.0)
+        x = (x - np.asarray(self.sidecar.mean, np.float32)) / np.asarray(self.sidecar.std,
+                                                                           np.float32)
+        return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+
+    def run(self, rgb: np.ndarray) -> np.ndarray:
+        """rgb: (H, W, 3) uint8 RGB. Returns (C, h, w) float32 logits (sidecar class order) or
+        (D, h, w) float32 embeddings; the map covers the whole image (DESIGN section 1)."""
+        try:
+            out = self.session.run([self.output_name], {self.input_name: self.preprocess(rgb)})[0]
+        except ModelError:
+            raise
+        except Exception as exc:
+            raise ModelError(where=self.path, expected="a model that runs on an (1, 3, H, W) "
+                             "float32 image", found=" ".join(str(exc).split())[:120],
+                             fix="check the sidecar's input_size and the model's input") from None
+        out = np.asarray(out)
+        self._check_output_shape(out.shape)
+        if not np.isfinite(out).all():
+            raise ModelError(where=self.path, expected="finite outputs",
+                             found="NaN or inf values", fix="check the model and its input "
+                             "normalisation")
+        return out[0].astype(np.float32, copy=False)
