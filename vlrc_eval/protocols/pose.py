@@ -187,7 +187,7 @@ def evaluate_sequence(T_gt_all: np.ndarray, T_ref: np.ndarray, T_est: np.ndarray
     ate = tm.ate_errors(T_ref, T_al)
     pairs = tm.rpe_pairs(T_al, config.delta, config.delta_unit, config.all_pairs)
     if len(pairs) == 0:
-        raise ShapeError(where=where, expected=f"pose pairs {config.delta} {config.delta_unit} "
+        raise ShapeError(where=where, expected=f"pose pairs {config.delta:g} {config.delta_unit} "
                          "apart for the RPE", found="none", fix="lower --delta")
     rpe_t, rpe_r = tm.rpe_errors(T_ref, T_al, pairs)
     entry = {"n_poses": int(len(T_ref)), "n_pairs": int(len(pairs)),
