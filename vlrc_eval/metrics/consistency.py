@@ -1,0 +1,195 @@
+"""Label-free geometry consistency (DESIGN section 6, "VLRC"): feature and photometric scores.
+
+For a frame pair (t, s) every scored pixel p of the target's depth grid is warped into the
+source with the predicted depth, pose and intrinsics (:mod:`vlrc_eval.geometry.warping`) and
+compared with what the source sees at p_s (bilinear, border clamp, DESIGN section 1):
+
+- feature score ``1 - cos(F_s(p_s), F_t(p_t))`` of dense model features (the VLRC signal);
+- photometric score, monodepth2's ``alpha (1 - SSIM) / 2 + (1 - alpha) |I_t - I_s(p_s)|``
+  (alpha = 0.85, SSIM on 3x3 windows, channels averaged), ``(1 - SSIM) / 2`` clipped to [0, 1].
+
+Both are averaged over the same valid pixels: valid target depth, z_s > 0, p_s inside the
+source image, and the optional validity masks of both frames. Lower is better.
+
+SSIM here is numpy: a 3x3 box window with symmetric border padding and population (not
+sample) covariance, C1 = (0.01 L)^2, C2 = (0.03 L)^2. It equals scikit-image's
+``structural_similarity(a, b, win_size=3, gaussian_weights=False, use_sample_covariance=False,
+data_range=L, channel_axis=-1, full=True)`` map (tests/test_consistency_metrics.py checks it);
+monodepth2 pads by reflection without repeating the edge, which differs on the outermost pixel
+ring only. Numpy only, no files.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .._checks import check_shape
+from ..errors import ShapeError
+from ..geometry.lifting import FeatureMap, ViewGeometry
+from ..geometry.pinhole import bilinear_sample
+from ..geometry.warping import TargetGrid, in_image, relative_pose, warp_pixels
+
+ALPHA = 0.85  # monodepth2's SSIM weight
+SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n")
+
+
+def box3(x: np.ndarray) -> np.ndarray:
+    """Mean over 3x3 windows with symmetric padding (scipy's ``uniform_filter(size=3)``
+    in its default 'reflect' mode) of the first two axes.
+
+    x: (H, W) or (H, W, C) float. Returns the same shape, float64.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    pad = [(1, 1), (1, 1)] + [(0, 0)] * (x.ndim - 2)
+    p = np.pad(x, pad, mode="symmetric")
+    H, W = x.shape[:2]
+    rows = p[0:H] + p[1:H + 1] + p[2:H + 2]
+    return (rows[:, 0:W] + rows[:, 1:W + 1] + rows[:, 2:W + 2]) / 9.0
+
+
+def ssim_map(a: np.ndarray, b: np.ndarray, data_range: float = 1.0) -> np.ndarray:
+    """Per-pixel SSIM of two images on 3x3 windows.
+
+    a, b: (H, W) or (H, W, C) float, same shape, values in a range of width ``data_range``.
+    Returns the same shape, float64 in [-1, 1] (per channel).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape or a.ndim not in (2, 3) or min(a.shape[:2]) < 3:
+        raise ShapeError(expected="two images of one shape (H, W[, C]), H, W >= 3",
+                         found=f"shapes {a.shape} and {b.shape}",
+                         fix="pass the target image and the warped source on one grid")
+    c1 = (0.01 * data_range) ** 2
+    c2 = (0.03 * data_range) ** 2
+    mu_a, mu_b = box3(a), box3(b)
+    var_a = box3(a * a) - mu_a * mu_a
+    var_b = box3(b * b) - mu_b * mu_b
+    cov = box3(a * b) - mu_a * mu_b
+    num = (2 * mu_a * mu_b + c1) * (2 * cov + c2)
+    den = (mu_a * mu_a + mu_b * mu_b + c1) * (var_a + var_b + c2)
+    return num / den
+
+
+def photometric_map(target: np.ndarray, warped: np.ndarray, alpha: float = ALPHA) -> np.ndarray:
+    """monodepth2's per-pixel photometric error.
+
+    target, warped: (H, W, C) or (H, W) float, intensities in [0, 1] on one grid.
+    Returns (H, W) float64: mean over channels of
+    ``alpha * clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) * |target - warped|``.
+    """
+    target = np.asarray(target, dtype=np.float64)
+    warped = np.asarray(warped, dtype=np.float64)
+    dssim = np.clip((1.0 - ssim_map(target, warped)) / 2.0, 0.0, 1.0)
+    err = alpha * dssim + (1.0 - alpha) * np.abs(target - warped)
+    return err.mean(axis=2) if err.ndim == 3 else err
+
+
+def cosine_error(f_t: np.ndarray, f_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``1 - cos`` of feature vectors, row by row.
+
+    f_t, f_s: (N, D) float, features (any scale). Returns err (N,) float64 in [0, 2] and
+    ok (N,) bool, False where either vector has zero norm or is not finite (err 0 there).
+    """
+    a = np.asarray(f_t, dtype=np.float64)
+    b = np.asarray(f_s, dtype=np.float64)
+    check_shape(a, ("N", "D"), "f_t")
+    check_shape(b, (a.shape[0], a.shape[1]), "f_s")
+    na = np.linalg.norm(a, axis=1)
+    nb = np.linalg.norm(b, axis=1)
+    ok = (na > 0) & (nb > 0) & np.isfinite(na) & np.isfinite(nb)
+    dot = np.einsum("nd,nd->n", a, b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(ok, dot / np.where(ok, na * nb, 1.0), 1.0)
+    return 1.0 - np.clip(cos, -1.0, 1.0), ok
+
+
+def sample_image(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples (border clamp) of an image at image pixels.
+
+    image: (H, W, C) or (H, W) float. x, y: (...) float64, pixels (NaN gives 0).
+    Returns (..., C) or (...) float64.
+    """
+    shape = np.shape(x)
+    out = bilinear_sample(image, np.ravel(x), np.ravel(y))
+    return out.reshape(shape + out.shape[1:])
+
+
+def mask_at(mask: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Nearest lookup of a validity mask. mask: (H, W) bool, image pixels; x, y: (...) float64
+    image pixels (rounded, clamped to the border; NaN gives False). Returns (...) bool."""
+    H, W = mask.shape
+    finite = np.isfinite(x) & np.isfinite(y)
+    col = np.clip(np.rint(np.where(finite, x, 0)), 0, W - 1).astype(np.intp)
+    row = np.clip(np.rint(np.where(finite, y, 0)), 0, H - 1).astype(np.intp)
+    return finite & mask[row, col]
+
+
+def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
+               image_t: np.ndarray | None = None, image_s: np.ndarray | None = None,
+               features_t: FeatureMap | None = None, features_s: FeatureMap | None = None,
+               mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
+               alpha: float = ALPHA) -> dict[str, float]:
+    """The sums of one pair (t, s): warp t's pixels into s and compare.
+
+    target, source: the predicted geometry (``depth`` of the target is required; K of each
+        for its depth grid; ``image_hw`` the image size; ``to_depth`` image -> depth grid).
+    stride: score every ``stride``-th pixel of the target's depth grid (SSIM is computed on
+        that grid).
+    image_t, image_s: (H, W, 3) float, RGB in [0, 1], or None for no photometric score.
+    features_t, features_s: dense features of each frame's image, or None for no feature score.
+    mask_t, mask_s: (H, W) bool at image resolution, True = may be scored; None = all valid.
+    SSIM sees the warped source on the whole grid: out-of-view points read the border
+    (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
+    value; neither kind is scored.
+    Returns {n_grid, n_depth, n_valid, vlrc_sum, vlrc_n, photo_sum, photo_n} (float values):
+    pixels scored, with valid target depth, valid after warping and masks, and the sums of each
+    score over its pixels (the feature score also drops zero-norm feature vectors).
+    """
+    if target.depth is None:
+        raise ShapeError(expected="the target frame's depth", found="None",
+                         fix="load the depth of every target frame")
+    grid = TargetGrid.of(target.depth.shape, target.to_depth, stride)
+    d = grid.take(target.depth)
+    with np.errstate(invalid="ignore"):
+        ok_depth = np.isfinite(d) & (d > 0)
+    xy = np.stack([grid.xd.ravel(), grid.yd.ravel()], axis=1)
+    xy_s, z_s = warp_pixels(xy, np.where(ok_depth, d, 1.0).ravel(), target.K, source.K,
+                            relative_pose(target.T_world_cam, source.T_world_cam))
+    u_s, v_s = source.to_depth.to_image(xy_s[:, 0], xy_s[:, 1])
+    valid = ok_depth.ravel() & in_image(u_s, v_s, z_s, source.image_hw)
+    if mask_t is not None:
+        valid &= mask_at(np.asarray(mask_t, dtype=bool), grid.x.ravel(), grid.y.ravel())
+    if mask_s is not None:
+        valid &= mask_at(np.asarray(mask_s, dtype=bool), u_s, v_s)
+    out = dict.fromkeys(SUM_KEYS, 0.0)
+    out.update(n_grid=float(d.size), n_depth=float(ok_depth.sum()), n_valid=float(valid.sum()))
+    idx = np.flatnonzero(valid)
+    if features_t is not None and features_s is not None and idx.size:
+        err, ok = cosine_error(features_t.sample(grid.x.ravel()[idx], grid.y.ravel()[idx]),
+                               features_s.sample(u_s[idx], v_s[idx]))
+        out.update(vlrc_sum=float(err[ok].sum()), vlrc_n=float(ok.sum()))
+    if image_t is not None and image_s is not None and idx.size:
+        it = sample_image(image_t, grid.x, grid.y)
+        warped = sample_image(image_s, u_s.reshape(grid.shape), v_s.reshape(grid.shape))
+        warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
+        photo = photometric_map(it, warped, alpha).ravel()
+        out.update(photo_sum=float(photo[idx].sum()), photo_n=float(idx.size))
+    return out
+
+
+def add_sums(entries) -> dict[str, float]:
+    """Key-wise sum of :func:`score_pair` outputs (in the order given)."""
+    total = dict.fromkeys(SUM_KEYS, 0.0)
+    for e in entries:
+        for k in SUM_KEYS:
+            total[k] += float(e.get(k, 0.0))
+    return total
+
+
+def scores_from_sums(sums: dict) -> dict[str, float | None]:
+    """vlrc = vlrc_sum / vlrc_n, photometric = photo_sum / photo_n (None when no pixel),
+    coverage = n_valid / n_depth (None when no valid depth)."""
+    def ratio(a, b):
+        return float(sums[a]) / float(sums[b]) if float(sums.get(b, 0.0)) > 0 else None
+
+    return {"vlrc": ratio("vlrc_sum", "vlrc_n"), "photometric": ratio("photo_sum", "photo_n"),
+            "coverage": ratio("n_valid", "n_depth")}
