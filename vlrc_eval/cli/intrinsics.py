@@ -1,0 +1,53 @@
+"""``vlrc-eval intrinsics``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, note, output_options, parse_shard
+
+FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
+
+
+def _size(value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    try:
+        w, h = (int(x) for x in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"expected WxH such as 1024x436, got {value!r}") from None
+    return w, h
+
+
+@click.command("intrinsics")
+@click.option("--gt", "gt", required=True, type=click.Path(path_type=Path),
+              help="Ground truth: Sintel .cam folder, KITTI calib.txt / ROOT, .npy or text "
+                   "(fx fy cx cy a line), or a folder of them by sequence.")
+@click.option("--pred", "pred", required=True, type=click.Path(path_type=Path),
+              help="Prediction: a dump (K of its depth grid), .npy or text, or a folder.")
+@click.option("--gt-format", type=click.Choice(FORMATS), help="Override the detected format.")
+@click.option("--pred-format", type=click.Choice(FORMATS), help="Override the detected format.")
+@click.option("--camera", default="P2", show_default=True,
+              help="KITTI projection whose K a calib.txt gives.")
+@click.option("--gt-size", help="GT image size WxH (default: from the files; Sintel 1024x436).")
+@click.option("--pred-size", help="Size WxH the predicted K is for (default: a dump's depth "
+                                  "grid; text/npy: the GT size).")
+@click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
+@output_options
+def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard, fmt, output,
+            quiet):
+    """Focal-length error: AFE (px; fx, fy and their mean) and RFE = AFE / f_gt.
+
+    A prediction at another resolution is compared after scaling its K to the GT image size;
+    the output says which (docs/intrinsics.md).
+    """
+    from ..protocols.intrinsics import IntrinsicsConfig, IntrinsicsJob, run, summary_table
+
+    config = IntrinsicsConfig(camera=camera, gt_size=_size(gt_size), pred_size=_size(pred_size))
+    result = run(IntrinsicsJob(gt=gt, pred=pred, config=config, gt_format=gt_format,
+                               pred_format=pred_format, shard=parse_shard(shard)))
+    for name, info in result.inputs.get("sequences", {}).items():
+        note(f"{name}: {info['scaling']}", quiet)
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)

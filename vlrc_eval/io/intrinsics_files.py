@@ -1,0 +1,233 @@
+"""Intrinsics inputs of ``vlrc-eval intrinsics`` (DESIGN section 3).
+
+Ground truth: Sintel ``.cam`` files (one per frame, in a sequence folder), a KITTI ``calib.txt``
+(K of P2 by default), ``.npy`` (3, 3) or (N, 3, 3), or text (``fx fy cx cy`` or 9 values a
+line). Predictions: a prediction dump (K of its depth grid, one per entry) or text / npy.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._checks import check_finite
+from ..errors import FileFormatError, ShapeError
+
+SINTEL_TAG = 202021.25
+SINTEL_SIZE = (1024, 436)  # every MPI Sintel frame (W, H)
+INTRINSICS_FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
+
+
+@dataclass
+class IntrinsicsSeries:
+    """Intrinsics of one sequence.
+
+    K: (N, 3, 3) float64, pixels (N = 1: one K for every frame).
+    frames: (N,) int64 frame index of each K, or None for a single shared K.
+    size: (W, H) of the image K is for, or None when the file does not say.
+    crop: (x0, y0, w, h) of a dump's meta.json (the grid was cut from the image), else None.
+    fmt: one of INTRINSICS_FORMATS. path: where it came from.
+    """
+
+    K: np.ndarray
+    frames: np.ndarray | None
+    size: tuple[int, int] | None
+    fmt: str
+    path: Path
+    crop: tuple[float, float, float, float] | None = None
+
+
+def read_sintel_cam(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a Sintel ``.cam``: float32 tag 202021.25, then K (3, 3) and the (3, 4) extrinsic
+    (world-to-camera), float64 little-endian. Returns (K, T_cam_world (3, 4))."""
+    path = Path(path)
+    data = path.read_bytes()
+    if len(data) < 4 + 21 * 8:
+        raise FileFormatError(where=path, expected="a Sintel .cam file (172 bytes)",
+                              found=f"{len(data)} bytes", fix="pass the camdata_left .cam file")
+    tag = struct.unpack("<f", data[:4])[0]
+    if tag != SINTEL_TAG:
+        raise FileFormatError(where=path, expected=f"the Sintel tag {SINTEL_TAG}",
+                              found=f"{tag!r}", fix="pass a Sintel .cam file (little-endian)")
+    values = np.frombuffer(data[4:4 + 21 * 8], dtype="<f8")
+    return values[:9].reshape(3, 3).copy(), values[9:].reshape(3, 4).copy()
+
+
+def png_size(path: Path) -> tuple[int, int] | None:
+    """(W, H) from a PNG's IHDR header, None when it is not a PNG."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return None
+    return struct.unpack(">II", head[16:24])
+
+
+def _kitti_image_size(calib_path: Path) -> tuple[int, int] | None:
+    folder = calib_path.parent / "image_2"
+    if folder.is_dir():
+        for f in sorted(folder.iterdir()):
+            if f.suffix.lower() == ".png":
+                return png_size(f)
+    return None
+
+
+def _rows_to_K(rows: np.ndarray, where: Path) -> np.ndarray:
+    if rows.shape[1] == 4:
+        K = np.zeros((rows.shape[0], 3, 3))
+        K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2] = rows.T
+        K[:, 2, 2] = 1.0
+        return K
+    return rows.reshape(-1, 3, 3)
+
+
+def _check_K(K: np.ndarray, where: Path) -> np.ndarray:
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape == (3, 3):
+        K = K[None]
+    if K.ndim != 3 or K.shape[1:] != (3, 3):
+        raise ShapeError(where=where, expected="intrinsics of shape (3, 3) or (N, 3, 3)",
+                         found=f"shape {tuple(K.shape)}", fix="write K in pixels")
+    check_finite(K, "intrinsics", where=str(where))
+    if np.any(K[:, 0, 0] <= 0) or np.any(K[:, 1, 1] <= 0):
+        bad = int(np.argmax((K[:, 0, 0] <= 0) | (K[:, 1, 1] <= 0)))
+        raise ShapeError(where=where, expected="positive focal lengths fx, fy (pixels)",
+                         found=f"fx={K[bad, 0, 0]:g}, fy={K[bad, 1, 1]:g} (entry {bad})",
+                         fix="write K in pixels (fx fy cx cy)")
+    return K
+
+
+def detect_intrinsics_format(path: Path) -> str:
+    if path.is_dir():
+        if any(f.suffix == ".cam" for f in path.iterdir()):
+            return "sintel"
+        if (path / "calib.txt").is_file() and not (path / "intrinsics.txt").is_file() and \
+                not (path / "intrinsics.npy").is_file():
+            return "kitti-calib"
+        return "dump"
+    suffix = path.suffix.lower()
+    if suffix == ".cam":
+        return "sintel"
+    if suffix == ".npz":
+        return "dump"
+    if suffix == ".npy":
+        return "npy"
+    try:
+        head = path.read_text(encoding="utf-8")[:4096]
+    except (UnicodeDecodeError, OSError):
+        raise FileFormatError(where=path, expected="intrinsics (.cam, calib.txt, .npy, text)",
+                              found="an unreadable or binary file",
+                              fix="pass a Sintel .cam, KITTI calib.txt, .npy or text file") from None
+    return "kitti-calib" if "P2:" in head or "P0:" in head else "text"
+
+
+def read_intrinsics(path: str | Path, fmt: str | None = None,
+                    camera: str = "P2") -> IntrinsicsSeries:
+    """Read one sequence's intrinsics in any INTRINSICS_FORMATS (``fmt`` None: detected).
+
+    camera: the KITTI projection whose K is used for a calib.txt (P2 = image_2).
+    """
+    from .trajectories import read_numeric_rows
+
+    path = Path(path)
+    if not path.exists():
+        raise FileFormatError(where=path, expected="an intrinsics file or folder",
+                              found="no such path", fix="check the path")
+    fmt = fmt or detect_intrinsics_format(path)
+    if fmt == "sintel":
+        files = sorted(f for f in path.iterdir() if f.suffix == ".cam") if path.is_dir() \
+            else [path]
+        if not files:
+            raise FileFormatError(where=path, expected="Sintel .cam files", found="none",
+                                  fix="pass a camdata_left/<sequence> folder")
+        K = np.stack([read_sintel_cam(f)[0] for f in files])
+        frames = np.arange(len(files), dtype=np.int64) if path.is_dir() else None
+        return IntrinsicsSeries(_check_K(K, path), frames, SINTEL_SIZE, fmt, path)
+    if fmt == "kitti-calib":
+        from .kitti import read_calib
+
+        calib_path = path / "calib.txt" if path.is_dir() else path
+        K = read_calib(calib_path).K(camera)
+        return IntrinsicsSeries(_check_K(K, calib_path), None, _kitti_image_size(calib_path),
+                                fmt, calib_path)
+    if fmt == "npy":
+        try:
+            K = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError):
+            raise FileFormatError(where=path, expected="an .npy of (3, 3) or (N, 3, 3) K",
+                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        if K.dtype.kind not in "iuf":
+            raise ShapeError(where=path, expected="a numeric K array", found=f"dtype {K.dtype}",
+                             fix="save K as float64")
+        single = K.ndim == 2
+        K = _check_K(K, path)
+        return IntrinsicsSeries(K, None if single else np.arange(len(K), dtype=np.int64), None,
+                                fmt, path)
+    if fmt == "text":
+        rows = read_numeric_rows(path, "intrinsics (fx fy cx cy, or 9 values, a line)", (4, 9))
+        K = _check_K(_rows_to_K(rows, path), path)
+        return IntrinsicsSeries(K, None if len(K) == 1 else np.arange(len(K), dtype=np.int64),
+                                None, fmt, path)
+    if fmt == "dump":
+        from .dumps import PredictionDump
+
+        dump = PredictionDump.open(path)
+        K = _check_K(dump.intrinsics, path)
+        size = None
+        has_depth = (dump.is_npz and "depth" in dump._npz_keys) or \
+            (not dump.is_npz and (path / "depth").is_dir())
+        if has_depth:
+            h, w = dump.depth_shape
+            size = (int(w), int(h))
+        crop = dump.meta.get("crop")
+        return IntrinsicsSeries(K, np.asarray(dump.frames, dtype=np.int64), size, fmt, path,
+                                tuple(float(c) for c in crop) if crop else None)
+    from ..errors import ConfigError
+
+    raise ConfigError(where="--gt-format/--pred-format", expected=f"one of "
+                      f"{', '.join(INTRINSICS_FORMATS)}", found=repr(fmt),
+                      fix="pick a listed format")
+
+
+def _is_intrinsics_sequence(path: Path) -> bool:
+    from .dumps import _is_sequence_folder
+
+    return path.is_dir() and (any(f.suffix == ".cam" for f in path.iterdir())
+                              or (path / "calib.txt").is_file() or _is_sequence_folder(path))
+
+
+def list_intrinsics(root: str | Path) -> tuple[dict[str, Path], bool]:
+    """Sequence name -> intrinsics path under ``root``, and whether ``root`` is one sequence.
+
+    ``root``: one file or sequence folder (Sintel folder of .cam, KITTI sequence folder with
+    calib.txt, dump), a KITTI ROOT (``sequences/SS/calib.txt``), or a folder of those.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise FileFormatError(where=root, expected="an intrinsics file or folder",
+                              found="no such path", fix="check the path")
+    if root.is_file() or _is_intrinsics_sequence(root):
+        return {root.stem if root.is_file() else root.name: root}, True
+    if (root / "sequences").is_dir():
+        root = root / "sequences"
+    out = {}
+    for child in sorted(root.iterdir()):
+        if child.name.startswith("."):
+            continue
+        if child.is_dir() and _is_intrinsics_sequence(child):
+            out[child.name] = child
+        elif child.is_file() and child.suffix in (".txt", ".npy", ".npz", ".cam"):
+            if child.stem in out:
+                raise FileFormatError(where=child, expected="one intrinsics file per sequence",
+                                      found=f"{out[child.stem].name} and {child.name}",
+                                      fix="keep one file per sequence name")
+            out[child.stem] = child
+    if not out:
+        raise FileFormatError(where=root, expected="intrinsics per sequence (.cam folders, "
+                              "calib.txt, .npy, .txt or dumps)", found="none",
+                              fix="pass an intrinsics file or a folder of them")
+    return out, False

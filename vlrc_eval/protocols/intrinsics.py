@@ -1,0 +1,207 @@
+"""``vlrc-eval intrinsics``: focal-length errors AFE (px) and RFE (DESIGN section 6).
+
+Per sequence: read the ground-truth and predicted K, pair them by frame, bring the predicted K
+to the ground-truth image size (a dump's K is for its depth grid: scaled by image / grid,
+after its meta.json crop if any), and sum the per-frame errors. ``state`` keeps per-sequence
+sums and counts, so ``merge`` of shards (split by sequence) is exact.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
+from ..io.intrinsics_files import IntrinsicsSeries, list_intrinsics, read_intrinsics
+from ..io.tables import Column
+from ..metrics import intrinsics as im
+from ..schema import Result
+from .merging import check_mergeable
+from .progress import progress
+
+
+@dataclass(frozen=True)
+class IntrinsicsConfig:
+    """Settings that decide the numbers.
+
+    camera: KITTI projection whose K a calib.txt gives (P2 = image_2, the camera of a dump).
+    gt_size / pred_size: (W, H) overriding what the files say (None: from the files).
+    """
+
+    camera: str = "P2"
+    gt_size: tuple[int, int] | None = None
+    pred_size: tuple[int, int] | None = None
+
+    def validate(self) -> None:
+        if self.camera not in ("P0", "P1", "P2", "P3"):
+            raise ConfigError(where="--camera", expected="one of P0, P1, P2, P3",
+                              found=repr(self.camera), fix="use P2 for image_2")
+        for name, size in (("--gt-size", self.gt_size), ("--pred-size", self.pred_size)):
+            if size is not None and (len(size) != 2 or min(size) <= 0):
+                raise ConfigError(where=name, expected="WxH with positive integers",
+                                  found=repr(size), fix="e.g. 1024x436")
+
+
+@dataclass(frozen=True)
+class IntrinsicsJob:
+    gt: Path
+    pred: Path
+    config: IntrinsicsConfig = field(default_factory=IntrinsicsConfig)
+    gt_format: str | None = None
+    pred_format: str | None = None
+    shard: tuple[int, int] = (0, 1)
+
+
+def pair_sequences(gt: Path, pred: Path) -> list[tuple[str, Path, Path]]:
+    gt_map, gt_single = list_intrinsics(gt)
+    pred_map, pred_single = list_intrinsics(pred)
+    if gt_single and pred_single:
+        return [(next(iter(pred_map)), next(iter(gt_map.values())),
+                 next(iter(pred_map.values())))]
+    if gt_single:
+        return [(n, next(iter(gt_map.values())), p) for n, p in pred_map.items()]
+    missing = sorted(set(pred_map) - set(gt_map))
+    if missing:
+        raise FileFormatError(where=gt, expected=f"ground-truth intrinsics for every predicted "
+                              f"sequence ({', '.join(sorted(pred_map))})",
+                              found=f"none for {', '.join(missing)}",
+                              fix="name files / folders by sequence on both sides")
+    return [(n, gt_map[n], pred_map[n]) for n in sorted(pred_map)]
+
+
+def pair_frames(gt: IntrinsicsSeries, pred: IntrinsicsSeries) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) row indices into gt.K and pred.K of the compared frames."""
+    if gt.frames is None and pred.frames is None:
+        return np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    if gt.frames is None:
+        return np.zeros(len(pred.K), dtype=np.int64), np.arange(len(pred.K))
+    if pred.frames is None:
+        return np.arange(len(gt.K)), np.zeros(len(gt.K), dtype=np.int64)
+    if pred.fmt == "dump":
+        lookup = {int(f): i for i, f in enumerate(gt.frames)}
+        missing = [int(f) for f in pred.frames if int(f) not in lookup]
+        if missing:
+            raise FileFormatError(where=pred.path, expected=f"frames of the ground truth "
+                                  f"(0..{len(gt.K) - 1})", found=f"frame {missing[0]}",
+                                  fix="write the dataset frame index of each entry")
+        return np.array([lookup[int(f)] for f in pred.frames], dtype=np.int64), \
+            np.arange(len(pred.K))
+    if len(gt.K) != len(pred.K):
+        raise ShapeError(where=pred.path, expected=f"one K per ground-truth frame "
+                         f"({len(gt.K)}) or a single K", found=f"{len(pred.K)}",
+                         fix="write one K per frame, or one line for the sequence")
+    return np.arange(len(gt.K)), np.arange(len(pred.K))
+
+
+def to_gt_resolution(gt: IntrinsicsSeries, pred: IntrinsicsSeries,
+                     config: IntrinsicsConfig) -> tuple[np.ndarray, str]:
+    """The predicted K (N, 3, 3) at the ground-truth image size, and what was done."""
+    image = config.gt_size or gt.size
+    grid = config.pred_size or pred.size
+    if pred.crop is not None:
+        if grid is None:
+            raise ConfigError(where=pred.path, expected="the grid size of a dump with a crop",
+                              found="no depth to read it from", fix="pass --pred-size WxH")
+        K = im.rescale_intrinsics(pred.K, grid, image or grid, pred.crop)
+        return K, (f"pred K of the {grid[0]}x{grid[1]} grid cut at crop {list(pred.crop)} "
+                   f"moved to the image")
+    if grid is None:
+        return pred.K, "pred K used as given (taken to be at the GT image size)"
+    if image is None:
+        raise ConfigError(where=gt.path, expected="the ground-truth image size to scale the "
+                          f"prediction's {grid[0]}x{grid[1]} K to", found="none known",
+                          fix="pass --gt-size WxH (e.g. 1241x376 for KITTI 00)")
+    if tuple(grid) == tuple(image):
+        return pred.K, f"same resolution ({image[0]}x{image[1]}), not scaled"
+    K = im.rescale_intrinsics(pred.K, grid, image)
+    return K, (f"pred K scaled from {grid[0]}x{grid[1]} to the GT's {image[0]}x{image[1]} "
+               f"(x{image[0] / grid[0]:.4g}, y{image[1] / grid[1]:.4g})")
+
+
+def run(job: IntrinsicsJob) -> Result:
+    config = job.config
+    config.validate()
+    t0 = time.perf_counter()
+    seqs = pair_sequences(job.gt, job.pred)
+    index, count = job.shard
+    state: dict = {"sequences": {}}
+    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {}}
+    chosen = [s for k, s in enumerate(seqs) if k % count == index]
+    for name, gt_path, pred_path in progress(chosen, "intrinsics", length=len(chosen)):
+        gt = read_intrinsics(gt_path, job.gt_format, config.camera)
+        pred = read_intrinsics(pred_path, job.pred_format, config.camera)
+        K_pred, how = to_gt_resolution(gt, pred, config)
+        ig, ip = pair_frames(gt, pred)
+        errs = im.focal_errors(gt.K[ig], K_pred[ip])
+        state["sequences"][name] = {"n": int(len(ig)),
+                                    "sums": {k: float(v.sum()) for k, v in errs.items()}}
+        inputs["sequences"][name] = {"gt": str(gt_path), "pred": str(pred_path),
+                                     "gt_format": gt.fmt, "pred_format": pred.fmt,
+                                     "scaling": how}
+    stats = {"seconds": round(time.perf_counter() - t0, 3)}
+    return finalize(config_dict(config, job.shard), inputs, state, stats)
+
+
+def config_dict(config: IntrinsicsConfig, shard: tuple[int, int] = (0, 1)) -> dict:
+    out = asdict(config)
+    for k in ("gt_size", "pred_size"):
+        out[k] = None if out[k] is None else list(out[k])
+    out["shard"] = f"{shard[0]}/{shard[1]}"
+    return out
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every number from ``state`` alone."""
+    from ..io.depth_sources import sort_key
+
+    names = sorted(state["sequences"], key=sort_key)
+    per_sequence = {}
+    for n in names:
+        s = state["sequences"][n]
+        per_sequence[n] = {k: s["sums"][k] / s["n"] for k in im.SUM_KEYS}
+        per_sequence[n]["n_frames"] = s["n"]
+    overall = {k: (float(np.mean([m[k] for m in per_sequence.values()])) if names else None)
+               for k in im.SUM_KEYS}
+    overall.update(n_frames=sum(state["sequences"][n]["n"] for n in names),
+                   n_sequences=len(names))
+    return Result(command="intrinsics", config=config, inputs=inputs, metrics=overall,
+                  per_sequence=per_sequence, state=state, stats=stats)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    check_mergeable(results, "intrinsics")
+    merged: dict = {"sequences": {}}
+    inputs: dict = {"gt": results[0].inputs.get("gt"), "pred": results[0].inputs.get("pred"),
+                    "sequences": {}}
+    for r in results:
+        for name, entry in r.state.get("sequences", {}).items():
+            if name in merged["sequences"]:
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"sequence {name} twice",
+                                             fix="merge each shard once")
+            merged["sequences"][name] = entry
+            inputs["sequences"][name] = r.inputs.get("sequences", {}).get(name)
+    config = dict(results[0].config, shard="merged")
+    stats = {"merged_from": len(results),
+             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
+    return finalize(config, inputs, merged, stats)
+
+
+COLUMNS = [Column("name", "sequence", "str"), Column("afe_fx_px", "AFE fx px", digits=2),
+           Column("afe_fy_px", "AFE fy px", digits=2), Column("afe_px", "AFE px", digits=2),
+           Column("rfe", "RFE", digits=4), Column("n_frames", "frames", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    rows = [{"name": n, **m} for n, m in result.per_sequence.items()]
+    if len(result.per_sequence) > 1:
+        rows.append({"name": "mean", **result.metrics})
+    scalings = sorted({(i or {}).get("scaling", "") for i in result.inputs.get("sequences",
+                                                                              {}).values()})
+    title = "intrinsics (AFE = |f_pred - f_gt| px, RFE = AFE / f_gt; mean over sequences)"
+    if len(scalings) == 1 and scalings[0]:
+        title += f"\n{scalings[0]}"
+    return rows, COLUMNS, title
