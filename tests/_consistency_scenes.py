@@ -139,3 +139,64 @@ def street(n: int = 6, step: float = 0.6, yaw_step_deg: float = 1.5) -> Street:
         _, fpoints, fwhich = render(T, K_feat, FEAT_HW)
         fmaps.append(features(fpoints, fwhich))
     return Street(poses=poses, depths=depths, images=images, feature_maps=fmaps)
+
+
+def conv_feature_model(path, dim: int = 8, seed: int = 0):
+    """A tiny dense embeddings ONNX model: 3x3 conv (3 -> dim) + tanh + 4x4 average pool, so
+    its (1, dim, H/4, W/4) features are a local function of the image. Writes NAME.json too."""
+    import json
+
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal((dim, 3, 3, 3)).astype(np.float32)
+    b = rng.standard_normal(dim).astype(np.float32) * 0.1
+    graph = helper.make_graph(
+        [helper.make_node("Conv", ["image", "w", "b"], ["c"], pads=[1, 1, 1, 1]),
+         helper.make_node("Tanh", ["c"], ["t"]),
+         helper.make_node("AveragePool", ["t"], ["features"], kernel_shape=[4, 4],
+                          strides=[4, 4])],
+        "conv_features",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, "H", "W"])],
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT, [1, dim, "h", "w"])],
+        initializer=[numpy_helper.from_array(w, "w"), numpy_helper.from_array(b, "b")])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    from pathlib import Path
+
+    path = Path(path)
+    path.write_bytes(model.SerializeToString())
+    path.with_suffix(".json").write_text(json.dumps(
+        {"output": "embeddings", "mean": [0.5, 0.5, 0.5], "std": [0.25, 0.25, 0.25],
+         "input_size": None}))
+    return path
+
+
+def write_kitti(root, scene: Street, seq: str = "00"):
+    """ROOT/sequences/SS/image_2/%06d.png (+ times.txt) of the scene's images."""
+    import cv2
+    from pathlib import Path
+
+    folder = Path(root) / "sequences" / seq / "image_2"
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, rgb in enumerate(scene.images):
+        cv2.imwrite(str(folder / f"{i:06d}.png"), rgb[:, :, ::-1])
+    (folder.parent / "times.txt").write_text("".join(f"{0.1 * i:.6f}\n"
+                                                     for i in range(len(scene.images))))
+    return Path(root)
+
+
+def write_dump(path, depths, poses, K_pred=K, frames=None):
+    """A DESIGN section 2 npz dump."""
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {"depth": np.stack(depths).astype(np.float32),
+              "poses": np.asarray(poses, np.float64), "intrinsics": np.asarray(K_pred)}
+    if frames is not None:
+        arrays["frames"] = np.asarray(frames, np.int64)
+    np.savez(path, **arrays)
+    return path

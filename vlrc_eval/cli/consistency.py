@@ -1,0 +1,63 @@
+"""``vlrc-eval consistency``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options, parse_shard
+
+
+def parse_sequences(values) -> tuple[str, ...] | None:
+    """``--sequences 00,02`` (or repeated) -> ("00", "02"); nothing -> None (every sequence)."""
+    names = [n for v in values or () for n in v.replace(",", " ").split()]
+    return tuple(names) or None
+
+
+@click.command("consistency")
+@click.option("--kitti", "kitti", required=True, type=click.Path(path_type=Path),
+              help="KITTI odometry root (sequences/SS/image_2).")
+@click.option("--sequences", multiple=True,
+              help="Sequences to score, e.g. 00,02 (default: every dumped sequence).")
+@click.option("--pred", required=True, type=click.Path(path_type=Path),
+              help="Prediction dump: folder of <seq>.npz / <seq>/ (DESIGN section 2).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path),
+              help="Dense ONNX feature model (embeddings, e.g. CLIP- or DINO-style; sidecar "
+                   "NAME.json).")
+@click.option("--pairs", type=click.Choice(["window", "adjacent"]), default="window",
+              show_default=True, help="Every other frame of the target's window, or (t, t+1).")
+@click.option("--window", default=10, show_default=True, help="Frames per window.")
+@click.option("--mask", "masks", type=click.Path(file_okay=False, path_type=Path),
+              help="Validity masks DIR/<seq>/%06d.png at image size (0 = do not score).")
+@click.option("--photometric", is_flag=True,
+              help="Add monodepth2's SSIM + L1 photometric error on the same pixels.")
+@click.option("--stride", default=1, show_default=True,
+              help="Score every N-th pixel of the depth grid (both axes).")
+@click.option("--alpha", default=0.85, show_default=True,
+              help="SSIM weight of the photometric error (monodepth2: 0.85).")
+@click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
+              help="Model output cache folder (shared with kitti-seg).")
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
+              show_default=True, help="onnxruntime device of the model.")
+@click.option("--shard", help="Score shard I of N of the target frames (I/N); combine with "
+                              "'vlrc-eval merge'.")
+@output_options
+def command(kitti, sequences, pred, model, pairs, window, masks, photometric, stride, alpha,
+            cache, device, shard, fmt, output, quiet):
+    """Label-free geometry score: features (and pixels) warped across views; lower is better.
+
+    For pairs (t, s) the mean 1 - cos of the model's features at each pixel of t and at its
+    warp into s with the predicted depth, pose and intrinsics (metrics.vlrc), and with
+    --photometric monodepth2's SSIM + L1 error (metrics.photometric). See docs/consistency.md.
+    """
+    from ..protocols.consistency import ConsistencyConfig, ConsistencyJob, run, summary_table
+
+    config = ConsistencyConfig(pairs=pairs, window=window, features=model is not None,
+                               photometric=photometric, stride=stride, alpha=alpha)
+    config.validate()
+    job = ConsistencyJob(kitti=kitti, pred=pred, sequences=parse_sequences(sequences),
+                         model=model, masks=masks, cache=cache, device=device, config=config,
+                         shard=parse_shard(shard))
+    result = run(job)
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)
