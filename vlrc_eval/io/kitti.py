@@ -86,3 +86,86 @@ def read_calib(path: str | Path) -> KittiCalib:
         else:
             P[key] = M
     return KittiCalib(P=P, Tr=Tr, path=path)
+
+
+# --- sequences, times, images, LiDAR (added for kitti-seg) --------------------------------
+def sequence_dir(root: str | Path, seq: str) -> Path:
+    """``ROOT/sequences/SS``; FileFormatError when it is absent."""
+    path = Path(root) / "sequences" / seq
+    if not path.is_dir():
+        raise FileFormatError(where=path, expected=f"a KITTI odometry sequence folder "
+                              f"(ROOT/sequences/{seq})", found="no such folder",
+                              fix="check --kitti ROOT and --sequences")
+    return path
+
+
+def list_kitti_sequences(root: str | Path) -> list[str]:
+    """Names of the sequence folders under ``ROOT/sequences`` (sorted)."""
+    folder = Path(root) / "sequences"
+    if not folder.is_dir():
+        raise FileFormatError(where=folder, expected="ROOT/sequences/SS folders",
+                              found="no such folder", fix="pass the KITTI odometry root")
+    return sorted(p.name for p in folder.iterdir() if p.is_dir())
+
+
+def read_times(path: str | Path) -> np.ndarray:
+    """(N,) float64 seconds of ``times.txt`` (one value a line)."""
+    from .trajectories import read_numeric_rows
+
+    return read_numeric_rows(path, "times (one number a line)", (1,))[:, 0]
+
+
+def image_paths(root: str | Path, seq: str, camera: str = "image_2") -> dict[int, Path]:
+    """Frame index -> ``ROOT/sequences/SS/image_2/%06d.png``."""
+    folder = sequence_dir(root, seq) / camera
+    if not folder.is_dir():
+        raise FileFormatError(where=folder, expected=f"a {camera} folder of %06d.png images",
+                              found="no such folder", fix="download the KITTI colour images")
+    return {int(p.stem): p for p in sorted(folder.iterdir())
+            if p.suffix.lower() in (".png", ".jpg") and p.stem.isdigit()}
+
+
+def sequence_length(root: str | Path, seq: str) -> int:
+    """N frames of a sequence: the lines of ``times.txt``, else the number of image_2 files."""
+    times = sequence_dir(root, seq) / "times.txt"
+    if times.is_file():
+        return int(read_times(times).shape[0])
+    return len(image_paths(root, seq))
+
+
+def read_velodyne(path: str | Path) -> np.ndarray:
+    """(N, 4) float32 Velodyne points (x, y, z in metres, reflectance) of a KITTI ``.bin``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileFormatError(where=path, expected="a Velodyne scan (.bin)", found="no such file",
+                              fix="download the KITTI odometry velodyne data")
+    size = path.stat().st_size
+    if size % 16:
+        raise FileFormatError(where=path, expected="a size that is a multiple of 16 bytes "
+                              "(4 float32 a point)", found=f"{size} bytes",
+                              fix="re-download the scan; it is truncated or not a KITTI .bin")
+    return np.fromfile(path, dtype="<f4").reshape(-1, 4)
+
+
+def project_lidar(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray,
+                  image_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """LiDAR into image_2 (DESIGN section 3): ``p = P2 @ Tr @ [x y z 1]``, keep z > 0, pixel
+    ``(round(u), round(v))`` inside the image (numpy rounding: half to even).
+
+    points_velo: (N, 3+) float, Velodyne frame. P2: (3, 4) float64. Tr: (4, 4) float64,
+    T_cam0_velo. Returns uv (M, 2) int64 (u = column, v = row), z (M,) float64 metres
+    (camera 2 depth) and index (M,) int64 of the kept points, in scan order.
+    """
+    pts = np.asarray(points_velo)[:, :3].astype(np.float64)
+    M = np.asarray(P2, np.float64) @ np.asarray(Tr, np.float64)  # (3, 4)
+    p = pts @ M[:, :3].T + M[:, 3]
+    z = p[:, 2]
+    front = z > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.round(p[:, 0] / z)
+        v = np.round(p[:, 1] / z)
+    H, W = image_hw
+    keep = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    index = np.flatnonzero(keep)
+    uv = np.stack([u[index], v[index]], axis=1).astype(np.int64)
+    return uv, z[index], index

@@ -1,0 +1,85 @@
+"""``vlrc-eval kitti-seg``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options, parse_shard
+
+P = click.Path(path_type=Path)
+
+
+@click.command("kitti-seg")
+@click.option("--kitti", required=True, type=P, help="KITTI Odometry root (sequences/SS/...).")
+@click.option("--sequences", help="Comma-separated sequences, e.g. 00,08 (default: every "
+              "KITTI sequence that has a dump).")
+@click.option("--pred", required=True, type=P, help="Prediction dumps: PRED/<seq>.npz or "
+              "PRED/<seq>/ (DESIGN section 2).")
+@click.option("--model", required=True, type=P, help="Dense vision-language model NAME.onnx "
+              "(+ NAME.json sidecar).")
+@click.option("--text-embeddings", type=P, help="Class text embeddings .npz (prompts, "
+              "embeddings) for an embeddings model.")
+@click.option("--text-encoder", type=P, help="ONNX text encoder (with --tokenizer).")
+@click.option("--tokenizer", type=P, help="tokenizer.json of the text encoder.")
+@click.option("--labels", type=P, help="Pseudo-label folder LABELS/SS/%06d.png (trainIds).")
+@click.option("--labeler", type=P, help="Labeller ONNX (SegFormer style); makes the label "
+              "folder once.")
+@click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
+              "(instead of velodyne + labels).")
+@click.option("--classes", default="cityscapes", show_default=True,
+              help="'cityscapes' or a file of 19 class names (trainId order) for the prompts.")
+@click.option("--prompt", default="a photo of a [CLASS].", show_default=True,
+              help="Prompt template for text embeddings.")
+@click.option("--window", default=10, show_default=True, type=int, help="Window size W.")
+@click.option("--visibility", type=click.Choice(["bounds", "depth"]), default="bounds",
+              show_default=True)
+@click.option("--depth-ratio", default=0.25, show_default=True, type=float,
+              help="r of the depth visibility test |D_s(q) - z_s| <= r D_s(q).")
+@click.option("--fusion", type=click.Choice(["mean-logits", "mean-probs", "confidence", "vote"]),
+              default="mean-logits", show_default=True)
+@click.option("--regions", default="none", show_default=True,
+              help="Pool logits inside regions before lifting: none, slic, or a folder "
+                   "DIR/SS/%06d.png of integer mask ids.")
+@click.option("--frames", help="Target frames START:STOP (STOP exclusive).")
+@click.option("--stride", default=1, show_default=True, type=int, help="Evaluate every k-th "
+              "target frame.")
+@click.option("--cache", type=P, help="Cache folder for model outputs (default "
+              "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
+@click.option("--shard", help="Evaluate shard I of N (I/N); combine with 'vlrc-eval merge'.")
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--save-clouds", type=click.Path(file_okay=False, path_type=Path),
+              help="Write each target frame's lifted, labelled cloud as PLY here.")
+@output_options
+def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
+            labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
+            frames, stride, cache, shard, device, save_clouds, fmt, output, quiet):
+    """KITTI zero-shot open-vocabulary 3D segmentation (DESIGN section 5): mIoU, mAcc.
+
+    Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
+    dense model's class logits over a W-frame window and scores the argmax against the pseudo
+    labels. Model outputs are cached: a second reconstruction model re-runs no network.
+    """
+    from ..errors import ConfigError
+    from ..protocols.kitti_seg import (KittiSegConfig, KittiSegJob, classes_option, run,
+                                       summary_table)
+
+    if (text_encoder is None) != (tokenizer is None):
+        raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
+                          found="only one", fix="pass the encoder with its tokenizer.json")
+    if regions not in ("none", "slic") and not Path(regions).is_dir():
+        raise ConfigError(where="--regions", expected="none, slic or a folder of mask PNGs",
+                          found=repr(regions), fix="check the folder path")
+    config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
+                            fusion=fusion, regions=regions, classes=classes_option(classes),
+                            prompt=prompt, frames=frames, stride=stride)
+    config.validate()
+    seqs = tuple(s.strip() for s in sequences.split(",") if s.strip()) if sequences else None
+    job = KittiSegJob(kitti=kitti, pred=pred, model=model, sequences=seqs, labels=labels,
+                      labeler=labeler, evalset=evalset, text_embeddings=text_embeddings,
+                      text_encoder=text_encoder, tokenizer=tokenizer, cache=cache,
+                      device=device, shard=parse_shard(shard), save_clouds=save_clouds,
+                      config=config)
+    result = run(job)
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)

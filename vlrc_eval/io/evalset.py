@@ -1,0 +1,105 @@
+"""Evaluation sets (``vlrc-eval make-evalset``): the scored LiDAR pixels and labels per frame.
+
+Layout::
+
+    EVALSET/manifest.json          {"schema": "vlrc-eval/evalset", "schema_version": 1,
+                                    "sequences": {"SS": {"image_hw": [H, W], "frames": [...]}},
+                                    "source": {...}}
+    EVALSET/SS/%06d.npz            uv (M, 2) int32 (u = column, v = row, image_2 pixels),
+                                   labels (M,) uint8 trainIds (255 already dropped),
+                                   z (M,) float32 LiDAR depth in camera 2 (metres)
+
+Built once from the Velodyne scans and the pseudo labels (DESIGN section 5 step 2), it can be
+shared and versioned; ``kitti-seg --evalset`` scores exactly these points.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..cityscapes import IGNORE, NUM_CLASSES
+from ..errors import FileFormatError
+from .atomic import atomic_path, write_text
+
+SCHEMA = "vlrc-eval/evalset"
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class FramePoints:
+    """The scored points of one frame.
+
+    uv: (M, 2) int64 image_2 pixels (u = column, v = row). labels: (M,) uint8 trainIds 0..18.
+    z: (M,) float32 metres, LiDAR depth in camera 2 (not used for scoring).
+    """
+
+    uv: np.ndarray
+    labels: np.ndarray
+    z: np.ndarray
+
+
+def frame_path(root: str | Path, seq: str, frame: int) -> Path:
+    return Path(root) / seq / f"{frame:06d}.npz"
+
+
+def write_frame(root: str | Path, seq: str, frame: int, points: FramePoints) -> Path:
+    path = frame_path(root, seq, frame)
+    with atomic_path(path) as tmp:
+        np.savez(tmp, uv=points.uv.astype(np.int32), labels=points.labels.astype(np.uint8),
+                 z=points.z.astype(np.float32))
+    return path
+
+
+def read_frame(root: str | Path, seq: str, frame: int) -> FramePoints:
+    path = frame_path(root, seq, frame)
+    if not path.is_file():
+        raise FileFormatError(where=path, expected=f"the evaluation points of frame {frame}",
+                              found="no such file",
+                              fix="rebuild the set with 'vlrc-eval make-evalset'")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            uv, labels, z = data["uv"], data["labels"], data["z"]
+    except (KeyError, ValueError, OSError) as exc:
+        raise FileFormatError(where=path, expected="an npz with uv, labels, z",
+                              found=f"an unreadable file ({exc.__class__.__name__})",
+                              fix="rebuild the set with 'vlrc-eval make-evalset'") from None
+    if uv.ndim != 2 or uv.shape[1] != 2 or labels.shape != (uv.shape[0],) \
+            or z.shape != (uv.shape[0],):
+        raise FileFormatError(where=path, expected="uv (M, 2), labels (M,), z (M,)",
+                              found=f"shapes {uv.shape}, {labels.shape}, {z.shape}",
+                              fix="rebuild the set with 'vlrc-eval make-evalset'")
+    if labels.size and ((labels >= NUM_CLASSES) & (labels != IGNORE)).any():
+        raise FileFormatError(where=path, expected=f"labels 0..{NUM_CLASSES - 1}",
+                              found="other values", fix="rebuild the set")
+    keep = labels != IGNORE
+    return FramePoints(uv[keep].astype(np.int64), labels[keep].astype(np.uint8),
+                       z[keep].astype(np.float32))
+
+
+def write_manifest(root: str | Path, sequences: dict, source: dict) -> Path:
+    data = {"schema": SCHEMA, "schema_version": VERSION, "sequences": sequences,
+            "source": source}
+    return write_text(Path(root) / "manifest.json",
+                      json.dumps(data, sort_keys=True, indent=2) + "\n")
+
+
+def read_manifest(root: str | Path) -> dict:
+    path = Path(root) / "manifest.json"
+    if not path.is_file():
+        raise FileFormatError(where=path, expected="an evaluation-set manifest",
+                              found="no such file", fix="build it with 'vlrc-eval make-evalset'")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise FileFormatError(where=path, expected="JSON", found="invalid JSON",
+                              fix="rebuild the set with 'vlrc-eval make-evalset'") from None
+    if not isinstance(data, dict) or data.get("schema") != SCHEMA \
+            or data.get("schema_version") != VERSION or not isinstance(data.get("sequences"),
+                                                                         dict):
+        raise FileFormatError(where=path, expected=f"schema {SCHEMA} version {VERSION}",
+                              found=repr(data.get("schema") if isinstance(data, dict) else data),
+                              fix="rebuild the set with 'vlrc-eval make-evalset'")
+    return data

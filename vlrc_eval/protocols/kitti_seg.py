@@ -1,0 +1,572 @@
+"""``vlrc-eval kitti-seg``: the KITTI zero-shot open-vocabulary 3D segmentation protocol.
+
+DESIGN section 5, per evaluated target frame t of a sequence of N frames (N = lines of
+``times.txt``): window ``lo = clamp(t - W // 2, 0, N - W)``; reference points = the LiDAR points
+of frame t in image_2 (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded pixel inside the image) with
+the pseudo label at their pixel, 255 dropped; lifting with the dump's depth, K and
+``T_world_cam``; visibility (bounds | depth); fusion of the dense model's class logits
+(mean-logits by default); label = argmax; one int64 confusion matrix over every point of every
+frame and sequence.
+
+``run(KittiSegJob) -> Result``; every number is recomputed from ``state`` by ``finalize``, so
+``merge_results`` of shards equals the single run exactly (confusion matrices add).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..cityscapes import CLASSES, DEFAULT_PROMPT, IGNORE, NUM_CLASSES
+from ..errors import ConfigError, ConventionError, FileFormatError, IncompatibleStateError
+from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
+                                lift_window, window_range)
+from ..geometry.pinhole import GridMap
+from ..geometry.transforms import rotation_defect
+from ..io.tables import Column
+from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
+from ..schema import Result
+from .merging import check_mergeable
+from .progress import progress
+
+REGION_MODES = ("none", "slic")
+SLIC_PARAMS = {"n_segments": 1000, "compactness": 10.0, "start_label": 0}
+
+
+def default_cache_dir() -> Path:
+    """``$VLRC_EVAL_CACHE``, else ``$XDG_CACHE_HOME/vlrc-eval`` (``~/.cache/vlrc-eval``)."""
+    if os.environ.get("VLRC_EVAL_CACHE"):
+        return Path(os.environ["VLRC_EVAL_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "vlrc-eval"
+
+
+def parse_frames(value: str | None) -> tuple[int | None, int | None]:
+    """'START:STOP' (either may be empty; STOP exclusive) -> (start, stop)."""
+    if value is None or value in ("", ":"):
+        return None, None
+    parts = value.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        start = int(parts[0]) if parts[0].strip() else None
+        stop = int(parts[1]) if parts[1].strip() else None
+    except ValueError:
+        raise ConfigError(where="--frames", expected="START:STOP (e.g. 0:100, 50:, :200)",
+                          found=repr(value), fix="give two integers separated by ':'") from None
+    if (start is not None and start < 0) or (stop is not None and stop < 0) or (
+            start is not None and stop is not None and stop <= start):
+        raise ConfigError(where="--frames", expected="0 <= START < STOP", found=repr(value),
+                          fix="give a non-empty range of frame indices")
+    return start, stop
+
+
+@dataclass(frozen=True)
+class KittiSegConfig:
+    """Protocol settings that decide the numbers (DESIGN section 5)."""
+
+    window: int = 10
+    visibility: str = "bounds"
+    depth_ratio: float = 0.25
+    fusion: str = "mean-logits"
+    regions: str = "none"  # none | slic | a folder of mask PNGs (its path)
+    classes: tuple[str, ...] = CLASSES
+    prompt: str = DEFAULT_PROMPT
+    frames: str | None = None  # START:STOP
+    stride: int = 1
+
+    def validate(self) -> None:
+        if self.window < 1:
+            raise ConfigError(where="--window", expected="at least 1 frame",
+                              found=str(self.window), fix="use the protocol's 10")
+        if self.visibility not in VISIBILITIES:
+            raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
+                              found=repr(self.visibility), fix="pick a listed value")
+        if self.fusion not in FUSIONS:
+            raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
+                              found=repr(self.fusion), fix="pick a listed value")
+        if not (self.depth_ratio > 0 and np.isfinite(self.depth_ratio)):
+            raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
+                              found=str(self.depth_ratio), fix="use the protocol's 0.25")
+        if self.stride < 1:
+            raise ConfigError(where="--stride", expected="a stride >= 1", found=str(self.stride),
+                              fix="pass --stride 1 to evaluate every frame")
+        if len(self.classes) != NUM_CLASSES:
+            raise ConfigError(where="--classes", expected=f"{NUM_CLASSES} class names (the "
+                              "trainIds 0..18 of the pseudo labels)",
+                              found=f"{len(self.classes)}", fix="list one name per trainId")
+        parse_frames(self.frames)
+
+
+def classes_option(value: str | None) -> tuple[str, ...]:
+    """``cityscapes`` or a text file with one class name per line (19 lines, trainId order)."""
+    if value in (None, "cityscapes"):
+        return CLASSES
+    path = Path(value)
+    if not path.is_file():
+        raise ConfigError(where="--classes", expected="'cityscapes' or a file of 19 names",
+                          found=repr(value), fix="pass --classes cityscapes")
+    names = tuple(line.strip() for line in path.read_text(encoding="utf-8").splitlines()
+                  if line.strip())
+    return names
+
+
+@dataclass(frozen=True)
+class KittiSegJob:
+    """What to evaluate. Paths and run settings; ``config`` holds the protocol."""
+
+    kitti: Path
+    pred: Path
+    model: Path
+    sequences: tuple[str, ...] | None = None
+    labels: Path | None = None
+    labeler: Path | None = None
+    evalset: Path | None = None
+    text_embeddings: Path | None = None
+    text_encoder: Path | None = None
+    tokenizer: Path | None = None
+    cache: Path | None = None
+    device: str = "cpu"
+    shard: tuple[int, int] = (0, 1)
+    save_clouds: Path | None = None
+    config: KittiSegConfig = field(default_factory=KittiSegConfig)
+
+
+# --- the run ---------------------------------------------------------------------------------
+class _Timer:
+    def __init__(self):
+        self.io = 0.0
+        self.lifting = 0.0
+
+
+def _open_models(job: KittiSegJob, cache):
+    from ..models.onnx_model import DenseModel
+    from ..models.scoring import ClassScorer, Labeller
+    from ..models.text import class_prompts, encode_prompts, load_text_embeddings
+
+    config = job.config
+    model = DenseModel.open(job.model, job.device)
+    text, text_info = None, {}
+    if model.output == "embeddings":
+        prompts = class_prompts(config.classes, config.prompt)
+        if job.text_embeddings is not None:
+            stored, text = load_text_embeddings(job.text_embeddings, len(config.classes))
+            text_info = {"text_embeddings": str(job.text_embeddings), "prompts": stored or prompts}
+        elif job.text_encoder is not None and job.tokenizer is not None:
+            text = encode_prompts(job.text_encoder, job.tokenizer, prompts, job.device)
+            text_info = {"text_encoder": str(job.text_encoder), "tokenizer": str(job.tokenizer),
+                         "prompts": prompts}
+        else:
+            raise ConfigError(where="--model", expected="--text-embeddings E.npz, or "
+                              "--text-encoder T.onnx with --tokenizer tokenizer.json, for an "
+                              "embeddings model", found="neither",
+                              fix="pass the text side of the vision-language model")
+    scorer = ClassScorer(model, config.classes, cache, text)
+    labeller = None
+    if job.labeler is not None:
+        labeller = Labeller(DenseModel.open(job.labeler, job.device, role="labeller"),
+                            CLASSES, None)
+    return scorer, labeller, text_info
+
+
+def labels_folder(job_labels: Path | None, labeller, cache_root: Path) -> Path:
+    """Where pseudo labels are read (and, with a labeller, written once)."""
+    if job_labels is not None:
+        return Path(job_labels)
+    return cache_root / "labels" / labeller.model.sha256[:16]
+
+
+def ensure_label(labeller, folder: Path, seq: str, frame: int, image_path: Path,
+                 image_hw) -> np.ndarray:
+    """(H, W) uint8 trainIds of a frame: read from ``folder``, or made by ``labeller`` once and
+    written there atomically (a damaged PNG is remade)."""
+    from ..io.labels import label_path, read_label_png, write_label_png
+
+    path = label_path(folder, seq, frame)
+    if path.is_file():
+        try:
+            return read_label_png(path, image_hw)
+        except FileFormatError:
+            if labeller is None:
+                raise
+    if labeller is None:
+        return read_label_png(path, image_hw)
+    labels = labeller.labels(image_path)
+    write_label_png(path, labels)
+    return labels
+
+
+def _region_ids(regions: str, seq: str, frame: int, image_path: Path, rgb_hw, cache):
+    """(H, W) int64 region id of each image pixel (SLIC superpixels or mask PNGs)."""
+    import cv2
+
+    if regions == "slic":
+        from ..models.cache import cache_key, image_digest
+        from ..models.scoring import read_rgb
+
+        def compute():
+            from skimage.segmentation import slic
+
+            return slic(read_rgb(image_path), **SLIC_PARAMS).astype(np.int32)
+
+        if cache is None:
+            return compute().astype(np.int64)
+        key = cache_key({"product": "slic", "params": SLIC_PARAMS}, image_digest(image_path))
+        ids, _ = cache.get_or_compute(key, compute, dtype=np.int32)
+        return ids.astype(np.int64)
+    path = Path(regions) / seq / f"{frame:06d}.png"
+    ids = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if ids is None or ids.ndim != 2 or ids.shape != tuple(rgb_hw):
+        raise FileFormatError(where=path, expected=f"a single-channel integer mask PNG of "
+                              f"{rgb_hw[1]}x{rgb_hw[0]} (region ids)",
+                              found="no such file" if ids is None else f"shape {ids.shape}",
+                              fix="save one id image per frame (SAM masks as 16-bit PNG)")
+    return ids.astype(np.int64)
+
+
+def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
+    """Average class logits inside regions (before lifting).
+
+    scores: (h, w, C) float32 logits at the model grid. ids: (H, W) int region ids at the image.
+    Every image pixel reads the logits bilinearly (DESIGN section 1); a region's score is the
+    mean over its pixels. Returns a FeatureMap at the image grid whose cells read their region.
+    """
+    H, W = image_hw
+    dense = FeatureMap.from_dense(scores, image_hw)
+    v, u = np.mgrid[0:H, 0:W]
+    per_pixel = dense.sample(u.ravel().astype(np.float64), v.ravel().astype(np.float64))
+    flat = ids.ravel()
+    uniq, rows = np.unique(flat, return_inverse=True)
+    counts = np.bincount(rows, minlength=len(uniq)).astype(np.float64)
+    table = np.stack([np.bincount(rows, weights=per_pixel[:, c], minlength=len(uniq))
+                      for c in range(per_pixel.shape[1])], axis=1) / counts[:, None]
+    return FeatureMap(table=table.astype(np.float32), grid_hw=(H, W),
+                      to_grid=GridMap.between(image_hw, image_hw), rows=rows.astype(np.intp))
+
+
+class _Sequence:
+    """One sequence's inputs, read per frame."""
+
+    def __init__(self, job: KittiSegJob, seq: str, dump, n_frames: int):
+        from ..io.kitti import image_paths, read_calib, sequence_dir
+
+        self.job, self.seq, self.dump, self.n = job, seq, dump, n_frames
+        self.dir = sequence_dir(job.kitti, seq)
+        self.images = image_paths(job.kitti, seq)
+        self.calib = read_calib(self.dir / "calib.txt") if job.evalset is None else None
+        self.P2 = self.calib.projection("P2") if self.calib else None
+        self.Tr = self.calib.velo_to_cam0() if self.calib else None
+        self.image_hw = image_hw(self.image(0 if 0 in self.images else min(self.images)))
+        self.depth_hw = dump.depth_shape
+        meta = dump.meta
+        crop = meta.get("crop")
+        if "resize" in meta and tuple(meta["resize"]) != (self.depth_hw[1], self.depth_hw[0]):
+            raise FileFormatError(where=dump.path, expected=f"meta resize equal to the depth "
+                                  f"grid [{self.depth_hw[1]}, {self.depth_hw[0]}]",
+                                  found=f"{meta['resize']}",
+                                  fix="store depth at the resized grid, or fix meta.json")
+        self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
+        self.poses = dump.poses
+        self.K = dump.intrinsics
+
+    def image(self, frame: int) -> Path:
+        if frame not in self.images:
+            raise FileFormatError(where=self.dir / "image_2", expected=f"{frame:06d}.png",
+                                  found="no such file", fix="download the full sequence")
+        return self.images[frame]
+
+    def entry(self, frame: int) -> int:
+        return self.dump.index_of(frame)
+
+    def view(self, frame: int, with_depth: bool) -> ViewGeometry:
+        i = self.entry(frame)
+        T = self.poses[i]
+        defect = rotation_defect(T[:3, :3])
+        if not defect <= 1e-3 or not np.allclose(T[3], [0, 0, 0, 1]):
+            raise ConventionError(where=self.dump.path, expected=f"a rigid camera-to-world pose "
+                                  f"for frame {frame}", found="a non-rotation or a non-SE(3) "
+                                  "matrix", fix="write T_world_cam as [R t; 0 0 0 1]")
+        depth = self.dump.depth(i) if with_depth else None
+        return ViewGeometry(T_world_cam=T, K=self.K[i], depth=depth, image_hw=self.image_hw,
+                            to_depth=self.to_depth)
+
+
+def image_hw(path: Path) -> tuple[int, int]:
+    """(H, W) of an image file (PNG header, else decoded)."""
+    with open(path, "rb") as handle:
+        head = handle.read(24)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        return int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")
+    from ..models.scoring import read_rgb
+
+    return read_rgb(path).shape[:2]
+
+
+def reference_points(seq: _Sequence, frame: int, labels_dir: Path | None, labeller):
+    """(uv (M, 2) int64, labels (M,) int64) of a target frame (DESIGN section 5 step 2)."""
+    from ..io.evalset import read_frame
+    from ..io.kitti import project_lidar, read_velodyne
+
+    if seq.job.evalset is not None:
+        pts = read_frame(seq.job.evalset, seq.seq, frame)
+        return pts.uv, pts.labels.astype(np.int64)
+    scan = read_velodyne(seq.dir / "velodyne" / f"{frame:06d}.bin")
+    uv, _, _ = project_lidar(scan, seq.P2, seq.Tr, seq.image_hw)
+    labels = ensure_label(labeller, labels_dir, seq.seq, frame, seq.image(frame), seq.image_hw)
+    lab = labels[uv[:, 1], uv[:, 0]].astype(np.int64)
+    keep = lab != IGNORE
+    return uv[keep], lab[keep]
+
+
+def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
+    """Target frames per sequence after --frames, --stride and --shard."""
+    start, stop = parse_frames(job.config.frames)
+    index, count = job.shard
+    plan, k = {}, 0
+    for seq in lengths:
+        frames = list(range(start or 0, min(stop if stop is not None else lengths[seq],
+                                            lengths[seq]), job.config.stride))
+        mine = []
+        for f in frames:
+            if k % count == index:
+                mine.append(f)
+            k += 1
+        plan[seq] = mine
+    return plan
+
+
+def _open_dumps(job: KittiSegJob) -> tuple[dict, dict]:
+    from ..io.dumps import PredictionDump, list_sequences
+    from ..io.kitti import list_kitti_sequences, sequence_length
+
+    available = list_sequences(job.pred)
+    names = list(job.sequences) if job.sequences else [s for s in list_kitti_sequences(job.kitti)
+                                                       if s in available]
+    if not names:
+        raise FileFormatError(where=job.pred, expected="dumps named like the KITTI sequences "
+                              "(e.g. 00.npz)", found=f"{', '.join(sorted(available))}",
+                              fix="name each dump after its sequence, or pass --sequences")
+    dumps, lengths = {}, {}
+    for seq in names:
+        if seq not in available:
+            raise FileFormatError(where=job.pred, expected=f"a dump of sequence {seq} "
+                                  f"({seq}.npz or {seq}/)",
+                                  found=f"{', '.join(sorted(available)) or 'none'}",
+                                  fix="dump every evaluated sequence")
+        n = sequence_length(job.kitti, seq)
+        dump = PredictionDump.open(available[seq], seq)
+        if job.config.frames is None and len(dump) < n:
+            raise FileFormatError(where=dump.path, expected=f"{n} frames (sequence {seq} has "
+                                  f"{n})", found=f"{len(dump)} frames",
+                                  fix="dump the whole sequence, or restrict --frames to what "
+                                  "the dump covers")
+        dumps[seq], lengths[seq] = dump, n
+    return dumps, lengths
+
+
+def run(job: KittiSegJob) -> Result:
+    """Evaluate ``job`` (DESIGN section 5); raises InputError subclasses on bad input."""
+    from ..models.cache import OutputCache
+
+    t_start = time.perf_counter()
+    config = job.config
+    config.validate()
+    if job.evalset is None and job.labels is None and job.labeler is None:
+        raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx or "
+                          "--evalset DIR", found="none", fix="pass the pseudo labels")
+    cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
+    cache = OutputCache(cache_root / "outputs")
+    scorer, labeller, text_info = _open_models(job, cache)
+    timer = _Timer()
+    t0 = time.perf_counter()
+    dumps, lengths = _open_dumps(job)
+    plan = plan_targets(job, lengths)
+    labels_dir = None
+    if job.evalset is None:
+        labels_dir = labels_folder(job.labels, labeller, cache_root)
+    timer.io += time.perf_counter() - t0
+
+    C = len(config.classes)
+    state = {"confusion": np.zeros((C, C), np.int64), "per_sequence": {}, "frames": {}}
+    total = sum(len(v) for v in plan.values())
+    bar = iter(progress(range(total), "kitti-seg", length=total))
+    n_points = 0
+    for seq, targets in plan.items():
+        cm = np.zeros((C, C), np.int64)
+        state["frames"][seq] = targets
+        if not targets:
+            state["per_sequence"][seq] = cm
+            continue
+        t0 = time.perf_counter()
+        sq = _Sequence(job, seq, dumps[seq], lengths[seq])
+        timer.io += time.perf_counter() - t0
+        stack = FeatureStack(min(config.window, sq.n))
+        views: dict[int, ViewGeometry] = {}
+        for t in targets:
+            next(bar, None)
+            lo, hi = window_range(t, sq.n, config.window)
+            t0 = time.perf_counter()
+            uv, gt = reference_points(sq, t, labels_dir, labeller)
+            need_depth = config.visibility == "depth"
+            for f in list(views):
+                if not lo <= f < hi:
+                    del views[f]
+            for f in range(lo, hi):
+                has_depth = f in views and views[f].depth is not None
+                if f not in views or ((need_depth or f == t) and not has_depth):
+                    views[f] = sq.view(f, with_depth=need_depth or f == t)
+            net0 = scorer.seconds_network
+            for f in range(lo, hi):
+                if f not in stack:
+                    stack.put(f, _feature_map(scorer, config, sq, f, cache))
+            timer.io += time.perf_counter() - t0 - (scorer.seconds_network - net0)
+            t0 = time.perf_counter()
+            window_views = [views[f] for f in range(lo, hi)]
+            res = lift_window(uv, t - lo, window_views, stack.window(range(lo, hi)),
+                              config.visibility, config.depth_ratio, config.fusion)
+            pred = res.labels
+            cm += np.bincount(gt * C + pred, minlength=C * C).reshape(C, C)
+            timer.lifting += time.perf_counter() - t0
+            n_points += len(gt)
+            if job.save_clouds is not None:
+                _save_cloud(job.save_clouds, sq, t, window_views, t - lo, stack.window(range(lo, hi)),
+                            config)
+        state["per_sequence"][seq] = cm
+        state["confusion"] += cm
+    for _ in bar:
+        pass
+    model_runs = scorer.model_runs + (labeller.model_runs if labeller else 0)
+    seconds_network = scorer.seconds_network + (labeller.seconds_network if labeller else 0.0)
+    stats = {"n_points": n_points, "n_frames": total, "model_runs": model_runs,
+             "seconds_network": round(seconds_network, 4),
+             "seconds_lifting": round(timer.lifting, 4), "seconds_io": round(timer.io, 4),
+             "seconds_total": round(time.perf_counter() - t_start, 4),
+             "cache_hits": cache.hits, "cache_misses": cache.misses,
+             "cache_corrupt": cache.corrupt}
+    from ..io.depth_sources import list_digest
+
+    inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "model": str(job.model),
+              "model_sha256": scorer.model.sha256, "model_output": scorer.model.output,
+              "labels": (str(job.evalset) if job.evalset else str(labels_dir)),
+              "labels_from": ("evalset" if job.evalset else
+                              "labeler" if job.labeler else "folder"),
+              "labeler_sha256": labeller.model.sha256 if labeller else None,
+              "sequences": list(plan), "device": job.device,
+              "frames_sha256": list_digest([f"{s}/{f}" for s, fs in plan.items() for f in fs]),
+              **text_info}
+    return finalize(config_dict(config, job.shard), inputs, _jsonable_state(state), stats)
+
+
+def _feature_map(scorer, config: KittiSegConfig, sq: _Sequence, frame: int, cache) -> FeatureMap:
+    image = sq.image(frame)
+    scores = scorer.scores(image)
+    if config.regions == "none":
+        return FeatureMap.from_dense(scores, sq.image_hw)
+    ids = _region_ids(config.regions, sq.seq, frame, image, sq.image_hw, cache)
+    return pool_regions(scores, ids, sq.image_hw)
+
+
+def _save_cloud(folder: Path, sq: _Sequence, t: int, views, target: int, features,
+                config: KittiSegConfig) -> None:
+    """Lift every valid pixel of the target's depth grid and write a palette-coloured PLY."""
+    from ..io.pointclouds import write_ply
+
+    view = views[target]
+    hd, wd = view.depth.shape
+    yv, xv = np.mgrid[0:hd, 0:wd]
+    u, v = view.to_depth.to_image(xv.ravel().astype(np.float64), yv.ravel().astype(np.float64))
+    H, W = sq.image_hw
+    keep = (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
+    depth_px = np.stack([xv.ravel(), yv.ravel()], 1)[keep]
+    d = view.depth[depth_px[:, 1], depth_px[:, 0]]
+    ok = np.isfinite(d) & (d > 0)
+    uv = np.stack([u[keep][ok], v[keep][ok]], axis=1)
+    res = lift_window(uv, target, views, features, config.visibility, config.depth_ratio,
+                      config.fusion)
+    write_ply(Path(folder) / sq.seq / f"{t:06d}.ply", res.points_world, labels=res.labels)
+
+
+def _jsonable_state(state: dict) -> dict:
+    return {"confusion": np.asarray(state["confusion"]).tolist(),
+            "per_sequence": {k: np.asarray(v).tolist() for k, v in state["per_sequence"].items()},
+            "frames": {k: [int(f) for f in v] for k, v in state["frames"].items()}}
+
+
+def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1)) -> dict:
+    out = asdict(config)
+    out["classes"] = list(config.classes)
+    out["shard"] = f"{shard[0]}/{shard[1]}"
+    return out
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every metric from ``state`` alone (merge == single run)."""
+    names = list(config.get("classes") or CLASSES)
+    cm = np.asarray(state["confusion"], dtype=np.int64)
+    iou, acc, support = per_class_scores(cm)
+    scores = segmentation_scores(cm)
+    n_frames = sum(len(v) for v in state.get("frames", {}).values())
+    metrics = {**scores, "n_frames": n_frames}
+    per_class = [{"name": n, "iou": i, "acc": a, "support": int(s)}
+                 for n, i, a, s in zip(names, iou, acc, support)]
+    per_sequence = {}
+    for seq in sorted(state.get("per_sequence", {})):
+        s = segmentation_scores(np.asarray(state["per_sequence"][seq], dtype=np.int64))
+        per_sequence[seq] = {**s, "n_frames": len(state.get("frames", {}).get(seq, []))}
+    return Result(command="kitti-seg", config=config, inputs=inputs, metrics=metrics,
+                  per_sequence=per_sequence, per_class=per_class, state=state, stats=stats)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    """Combine shard results: confusion matrices add (exact); shards must be disjoint."""
+    check_mergeable(results, "kitti-seg")
+    frames: dict[str, set] = {}
+    per_seq: dict[str, list] = {}
+    for r in results:
+        for seq, fs in r.state.get("frames", {}).items():
+            seen = frames.setdefault(seq, set())
+            overlap = seen & set(fs)
+            if overlap:
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"frame {min(overlap)} of {seq} twice",
+                                             fix="merge each shard once")
+            seen.update(fs)
+        for seq, m in r.state.get("per_sequence", {}).items():
+            per_seq.setdefault(seq, []).append(m)
+    state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
+             "per_sequence": {s: add_confusions(ms).tolist() for s, ms in per_seq.items()},
+             "frames": {s: sorted(fs) for s, fs in frames.items()}}
+    stats = {"merged_from": len(results)}
+    for key in ("n_points", "n_frames", "model_runs", "seconds_network", "seconds_lifting",
+                "seconds_io", "seconds_total"):
+        stats[key] = sum(r.stats.get(key, 0) for r in results)
+    config = dict(results[0].config, shard="merged")
+    return finalize(config, results[0].inputs, state, stats)
+
+
+COLUMNS = [Column("name", "class", "str"), Column("iou", "IoU", "pct", 3),
+           Column("acc", "Acc", "pct", 3), Column("support", "points", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    """Per-class IoU / Acc, then the means and one row per sequence (mIoU as IoU, mAcc as
+    Acc, points as points)."""
+    rows = [dict(r) for r in result.per_class]
+    m = result.metrics
+    rows.append({"name": "mean (mIoU / mAcc)", "iou": m.get("miou"), "acc": m.get("macc"),
+                 "support": m.get("n_points")})
+    if len(result.per_sequence) > 1:
+        for seq, s in result.per_sequence.items():
+            rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
+                         "support": s.get("n_points")})
+    c = result.config
+    oa = m.get("overall_acc")
+    title = (f"kitti-seg (window {c.get('window')}, visibility {c.get('visibility')}, "
+             f"fusion {c.get('fusion')}, regions {c.get('regions')}): "
+             f"{m.get('n_frames')} frames, overall acc "
+             f"{'-' if oa is None else f'{100 * oa:.1f}'} %")
+    return rows, COLUMNS, title
