@@ -193,3 +193,50 @@ def test_bad_options_rejected():
         FeatureMap.from_dense(np.zeros((4, 4)), (H, W))
     with pytest.raises(ShapeError, match="one channel count"):
         WindowFeatures.of([feats[0], FeatureMap.from_dense(np.zeros((4, 4, 2)), (H, W))])
+
+
+def test_hand_computed_three_frame_case():
+    """Wall at z = 10, cameras at x = -0.5, 0, +0.5: a point at target pixel u is seen at
+    u + 2 (frame 0 seen from frame 1), u - 2, ... Class 1 logits are +3, -1, -1 in frames 0, 1,
+    2 (class 0: 0), so the fused class-1 logit is the mean over the views where u_s lies in
+    0..63. Worked out by hand:
+    target 1: all three views -> +1/3 (class 1) for u <= 61; u >= 62 leaves frame 0 -> -1 (0).
+    target 0: u_1 = u - 2, u_2 = u - 4; every mix includes +3 -> class 1 everywhere.
+    target 2: u_0 = u + 4, u_1 = u + 2; class 1 iff u <= 59 (frame 0 in bounds).
+    A pixel with invalid depth in target 1 keeps its own -1 -> class 0."""
+    scene_depth = np.full((H, W), 10.0, np.float32)
+    poses = np.stack([pose(-0.5), pose(0.0), pose(0.5)])
+    maps = []
+    for c in (3.0, -1.0, -1.0):
+        m = np.zeros((H, W, 2), np.float32)
+        m[:, :, 1] = c
+        maps.append(FeatureMap.from_dense(m, (H, W)))
+    depths = [scene_depth.copy() for _ in range(3)]
+    depths[1][10, 5] = 0.0
+    views = _views(depths, poses)
+    uv = np.stack(np.meshgrid(np.arange(W), [10, 30]), -1).reshape(-1, 2)
+    u = uv[:, 0]
+    lab = {t: lift_window(uv, t, views, maps).labels for t in range(3)}
+    expect1 = (u <= 61).astype(int)
+    expect1[(uv[:, 1] == 10) & (u == 5)] = 0
+    np.testing.assert_array_equal(lab[1], expect1)
+    np.testing.assert_array_equal(lab[0], np.ones_like(u))
+    np.testing.assert_array_equal(lab[2], (u <= 59).astype(int))
+    res = lift_window(uv, 1, views, maps)
+    np.testing.assert_allclose(res.scores[(uv[:, 1] == 30) & (u == 20), 1], [1.0 / 3.0], rtol=1e-6)
+    assert res.n_views[(uv[:, 1] == 30) & (u == 63)].tolist() == [2]
+
+
+def test_threaded_kernel_equals_numpy_kernel():
+    from vlrc_eval.geometry.lifting import weighted_rows_sum
+    from vlrc_eval.protocols.kernels import threaded_rows_sum
+    rng = np.random.default_rng(0)
+    table = rng.standard_normal((5000, 19)).astype(np.float32)
+    rows = rng.integers(0, 5000, (20000, 40))
+    weights = rng.random((20000, 40)).astype(np.float32)
+    a = weighted_rows_sum(table, rows, weights)
+    b = threaded_rows_sum(table, rows, weights)
+    ref = np.einsum("nk,nkc->nc", weights.astype(np.float64), table[rows].astype(np.float64))
+    np.testing.assert_allclose(a, ref, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(b, ref, rtol=1e-4, atol=1e-4)
+    assert threaded_rows_sum(table, rows[:0], weights[:0]).shape == (0, 19)

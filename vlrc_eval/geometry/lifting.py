@@ -13,19 +13,17 @@ For a target frame t and the pixels p = (u, v) of its image (LiDAR pixels in ``k
    the sampled logits, the default), ``mean-probs`` (mean of per-view softmax), ``confidence``
    (logits weighted by each view's max softmax probability), ``vote`` (per-view argmax counts).
 
-Numpy only, no files. The one hot product (sampled taps times a stacked feature table) runs as
-a sparse-matrix product through ``scipy.sparse`` when it is importable (it ships with
-scikit-image), else through numpy gathers; both give the same numbers.
+Numpy only, no files. The one hot product (sampled taps times a stacked feature table) is
+``weighted_rows_sum``; callers may pass a faster kernel with the same contract as ``rows_sum``
+(``vlrc_eval.protocols.kernels.threaded_rows_sum``: a sparse product over threads).
 
 Convention: OpenCV camera axes; ``T_world_cam`` camera-to-world; K in pixels of the depth
 grid; image pixel centres at integer coordinates.
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -288,13 +286,15 @@ def visibility(u: np.ndarray, v: np.ndarray, xd: np.ndarray, yd: np.ndarray, z: 
 
 def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
                 features: Sequence[FeatureMap] | WindowFeatures, visibility_mode: str = "bounds",
-                depth_ratio: float = 0.25, fusion: str = "mean-logits") -> LiftResult:
+                depth_ratio: float = 0.25, fusion: str = "mean-logits",
+                rows_sum: RowsSum | None = None) -> LiftResult:
     """Fuse the window's per-pixel scores at the target frame's pixels (DESIGN section 5).
 
     uv: (N, 2) float, image pixels of the target frame (u = column, v = row).
     target: index of the target frame in ``views``.
     views: (V,) the window's predicted geometry, in window order.
     features: (V,) the window's score maps (same order), or a :class:`WindowFeatures`.
+    rows_sum: the gather-and-weight kernel (default :func:`weighted_rows_sum`).
     Returns a :class:`LiftResult`; ``labels`` is the protocol's per-point prediction.
     """
     if fusion not in FUSIONS:
@@ -338,9 +338,10 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
         rows = np.concatenate(rows_list, axis=1)
         weights = np.concatenate(weights_list, axis=1)
         weights *= (1.0 / n_views).astype(np.float32)[:, None]
-        scores = weighted_rows_sum(wf.table, rows, weights)
+        scores = (rows_sum or weighted_rows_sum)(wf.table, rows, weights)
     else:
-        scores = _fuse_per_view(wf.table, rows_list, weights_list, visible, fusion)
+        scores = _fuse_per_view(wf.table, rows_list, weights_list, visible, fusion,
+                                rows_sum or weighted_rows_sum)
     return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
                       visible=visible)
 
@@ -350,7 +351,8 @@ def _softmax(x: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=1, keepdims=True)
 
 
-def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str) -> np.ndarray:
+def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str,
+                   rows_sum: RowsSum) -> np.ndarray:
     n, channels = visible.shape[1], table.shape[1]
     acc = np.zeros((n, channels), dtype=np.float64)
     norm = np.zeros(n, dtype=np.float64)
@@ -358,7 +360,7 @@ def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str) -> np.n
         idx = np.flatnonzero(m)
         if idx.size == 0:
             continue
-        logits = weighted_rows_sum(table, rows[idx], weights[idx]).astype(np.float64)
+        logits = rows_sum(table, rows[idx], weights[idx]).astype(np.float64)
         if fusion == "mean-probs":
             acc[idx] += _softmax(logits)
             norm[idx] += 1.0
@@ -372,49 +374,22 @@ def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str) -> np.n
     return (acc / norm[:, None]).astype(np.float32)
 
 
-_POOL: ThreadPoolExecutor | None = None
-_THREADS = max(1, min(int(os.environ.get("VLRC_EVAL_THREADS", "0") or 0) or
-                      (os.cpu_count() or 1), 8))
+RowsSum = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="vlrc-lift")
-    return _POOL
-
-
-def weighted_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """``out[n] = sum_k weights[n, k] * table[rows[n, k]]``.
+def weighted_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray,
+                      block: int = 1024) -> np.ndarray:
+    """``out[n] = sum_k weights[n, k] * table[rows[n, k]]`` (numpy; blocks stay in cache).
 
     table: (R, C) float32. rows: (N, K) int indices into table. weights: (N, K) float32.
-    Returns (N, C) float32. Large N is split over threads (``VLRC_EVAL_THREADS``, default the
-    CPU count, at most 8).
+    Returns (N, C) float32. ``vlrc_eval.protocols.kernels.threaded_rows_sum`` computes the
+    same with a sparse product over several threads; pass it as ``rows_sum``.
     """
     n, k = rows.shape
-    if n == 0:
-        return np.zeros((0, table.shape[1]), dtype=np.float32)
-    parts = _THREADS if n >= 8192 else 1
-    if parts == 1:
-        return _rows_sum(table, rows, weights)
-    bounds = np.linspace(0, n, parts + 1).astype(int)
-    chunks = list(_pool().map(lambda ab: _rows_sum(table, rows[ab[0]:ab[1]],
-                                                   weights[ab[0]:ab[1]]),
-                              zip(bounds[:-1], bounds[1:])))
-    return np.concatenate(chunks, axis=0)
-
-
-def _rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    n, k = rows.shape
-    try:
-        from scipy import sparse
-    except ImportError:  # pragma: no cover - scipy ships with scikit-image
-        out = np.zeros((n, table.shape[1]), dtype=np.float32)
-        for j in range(k):
-            out += weights[:, j:j + 1].astype(np.float32) * table[rows[:, j]]
-        return out
-    matrix = sparse.csr_matrix((np.ascontiguousarray(weights, dtype=np.float32).ravel(),
-                                np.ascontiguousarray(rows, dtype=np.int64).ravel(),
-                                np.arange(0, n * k + 1, k, dtype=np.int64)),
-                               shape=(n, table.shape[0]))
-    return np.asarray(matrix @ table, dtype=np.float32)
+    out = np.empty((n, table.shape[1]), dtype=np.float32)
+    weights = np.asarray(weights, dtype=np.float32)
+    for a in range(0, n, block):
+        b = min(a + block, n)
+        gathered = np.take(table, rows[a:b], axis=0)  # (B, K, C)
+        out[a:b] = np.matmul(weights[a:b, None, :], gathered)[:, 0]
+    return out

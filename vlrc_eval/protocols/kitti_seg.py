@@ -30,6 +30,7 @@ from ..geometry.transforms import rotation_defect
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
+from .kernels import threaded_rows_sum
 from .merging import check_mergeable
 from .progress import progress
 
@@ -427,7 +428,8 @@ def run(job: KittiSegJob) -> Result:
             t0 = time.perf_counter()
             window_views = [views[f] for f in range(lo, hi)]
             res = lift_window(uv, t - lo, window_views, stack.window(range(lo, hi)),
-                              config.visibility, config.depth_ratio, config.fusion)
+                              config.visibility, config.depth_ratio, config.fusion,
+                              rows_sum=threaded_rows_sum)
             pred = res.labels
             cm += np.bincount(gt * C + pred, minlength=C * C).reshape(C, C)
             timer.lifting += time.perf_counter() - t0
@@ -486,7 +488,7 @@ def _save_cloud(folder: Path, sq: _Sequence, t: int, views, target: int, feature
     ok = np.isfinite(d) & (d > 0)
     uv = np.stack([u[keep][ok], v[keep][ok]], axis=1)
     res = lift_window(uv, target, views, features, config.visibility, config.depth_ratio,
-                      config.fusion)
+                      config.fusion, rows_sum=threaded_rows_sum)
     write_ply(Path(folder) / sq.seq / f"{t:06d}.ply", res.points_world, labels=res.labels)
 
 

@@ -1,0 +1,57 @@
+"""Fast kernels for the geometry layer's hot loops (kept out of ``geometry/``, which is
+numpy-only): the lifting gather-and-weight product as a ``scipy.sparse`` CSR product split
+over threads (scipy releases the GIL in it; scipy ships with scikit-image).
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+
+import numpy as np
+
+MIN_ROWS_PER_THREAD = 4096
+
+
+def thread_count() -> int:
+    """``VLRC_EVAL_THREADS`` if set, else the CPU count (at most 8)."""
+    env = os.environ.get("VLRC_EVAL_THREADS", "").strip()
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+@lru_cache(maxsize=4)
+def _pool(workers: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vlrc-kernel")
+
+
+def _sparse_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    from scipy import sparse
+
+    n, k = rows.shape
+    matrix = sparse.csr_matrix((np.ascontiguousarray(weights, dtype=np.float32).ravel(),
+                                np.ascontiguousarray(rows, dtype=np.int32).ravel(),
+                                np.arange(0, n * k + 1, k, dtype=np.int32)),
+                               shape=(n, table.shape[0]))
+    return np.asarray(matrix @ table, dtype=np.float32)
+
+
+def threaded_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Same contract as ``geometry.lifting.weighted_rows_sum``: (R, C) float32 table, (N, K)
+    rows and float32 weights -> (N, C) float32 ``sum_k weights[n, k] * table[rows[n, k]]``."""
+    n = rows.shape[0]
+    if n == 0:
+        return np.zeros((0, table.shape[1]), dtype=np.float32)
+    if table.shape[0] >= 2 ** 31 - 1:
+        from ..geometry.lifting import weighted_rows_sum
+
+        return weighted_rows_sum(table, rows, weights)
+    parts = max(1, min(thread_count(), n // MIN_ROWS_PER_THREAD))
+    if parts == 1:
+        return _sparse_rows_sum(table, rows, weights)
+    bounds = np.linspace(0, n, parts + 1).astype(int)
+    chunks = _pool(parts).map(lambda ab: _sparse_rows_sum(table, rows[ab[0]:ab[1]],
+                                                          weights[ab[0]:ab[1]]),
+                              zip(bounds[:-1], bounds[1:]))
+    return np.concatenate(list(chunks), axis=0)
