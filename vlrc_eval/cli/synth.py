@@ -1,0 +1,53 @@
+"""``vlrc-eval synth OUT``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options
+
+
+@click.command("synth")
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--frames", default=40, show_default=True, help="Number of frames.")
+@click.option("--seed", default=0, show_default=True,
+              help="Street layout, turn and texture (equal seeds give byte-identical files).")
+@click.option("--width", default=1241, show_default=True, help="image_2 width (KITTI 00).")
+@click.option("--height", default=376, show_default=True, help="image_2 height (KITTI 00).")
+@click.option("--sequence", default="00", show_default=True, help="Sequence name.")
+@click.option("--step", default=1.0, show_default=True,
+              help="Metres driven between frames (10 m/s at KITTI's 10 Hz).")
+@click.option("--lidar-azimuth", default=2048, show_default=True,
+              help="LiDAR columns per revolution (64 beams each).")
+@click.option("--mesh", type=click.Path(dir_okay=False, path_type=Path),
+              help="Ray-cast this mesh (any format Open3D reads) instead of the street.")
+@click.option("--mesh-labels", type=click.Path(dir_okay=False, path_type=Path),
+              help="trainIds of --mesh: .npy or text, one per triangle or per vertex "
+                   "(default: Cityscapes palette vertex colours).")
+@click.option("--poses", type=click.Path(dir_okay=False, path_type=Path),
+              help="Camera-0 poses in the --mesh frame (KITTI rows, camera-to-world, OpenCV "
+                   "axes); default: the street's path (z up, from the origin along +x).")
+@output_options
+def command(out, frames, seed, width, height, sequence, step, lidar_azimuth, mesh, mesh_labels,
+            poses, fmt, output, quiet):
+    """Generate a ray-cast street in the KITTI Odometry layout into OUT.
+
+    Writes sequences/SS (image_2, velodyne, calib.txt with KITTI 00's values, times.txt),
+    poses/SS.txt, labels/SS (trainIds), gt/SS (the GT geometry as a prediction dump),
+    scene/mesh.ply and models/ (a small ONNX model that recognises the synthetic colours,
+    not language). See docs/synth.md.
+    """
+    from ..protocols.synth import SynthConfig, run, summary_table
+
+    config = SynthConfig(frames=frames, seed=seed, width=width, height=height,
+                         sequence=sequence, step=step, lidar_azimuth=lidar_azimuth,
+                         mesh=None if mesh is None else str(mesh),
+                         mesh_labels=None if mesh_labels is None else str(mesh_labels),
+                         poses=None if poses is None else str(poses))
+    result = run(config, out)
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)
+    if not quiet:
+        click.echo(f"wrote {out} (KITTI root; labels in {out / 'labels'}, GT dump in "
+                   f"{out / 'gt'}, models in {out / 'models'})", err=True)

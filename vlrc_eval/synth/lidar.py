@@ -1,0 +1,78 @@
+"""A 64-beam spinning LiDAR (Velodyne HDL-64E, as on the KITTI car) by ray casting.
+
+Beam elevations follow the HDL-64E's nominal layout: an upper block of 32 beams from +2.0 deg
+down in steps of 1/3 deg, a lower block of 32 from -8.83 deg down in steps of 1/2 deg (to
+-24.33 deg); ``n_azimuth`` columns over 360 deg (2048 by default; the real sensor gives about
+4000 at 10 Hz, KITTI scans hold about 120,000 points). Ranges are exact (no noise, no motion
+distortion: the scene is static and the scan instantaneous), capped at ``max_range``.
+
+Velodyne frame: x forward, y left, z up (metres), as KITTI's ``velodyne/*.bin``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .palette import surface_colours
+from .raycast import Renderer
+
+MAX_RANGE = 120.0
+
+
+def hdl64_elevations_deg() -> np.ndarray:
+    """(64,) float64 beam elevations in degrees, top beam first."""
+    upper = 2.0 - np.arange(32) / 3.0
+    lower = -8.83 - 0.5 * np.arange(32)
+    return np.concatenate([upper, lower])
+
+
+def beam_directions(n_azimuth: int = 2048) -> np.ndarray:
+    """(64 * n_azimuth, 3) float64 unit ray directions in the Velodyne frame, beam-major,
+    azimuth from +180 deg (behind, turning left) clockwise like the sensor's spin."""
+    elev = np.deg2rad(hdl64_elevations_deg())[:, None]
+    azim = np.deg2rad(180.0 - 360.0 * (np.arange(n_azimuth) + 0.5) / n_azimuth)[None, :]
+    d = np.stack(np.broadcast_arrays(np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim),
+                                     np.sin(elev)), axis=-1)
+    return d.reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class LidarScan:
+    """One scan.
+
+    points: (N, 3) float32, metres, Velodyne frame (x forward, y left, z up).
+    intensity: (N,) float32 reflectance in [0, 1].
+    labels: (N,) uint8 trainId of the surface each point lies on.
+    """
+
+    points: np.ndarray
+    intensity: np.ndarray
+    labels: np.ndarray
+
+    def to_kitti_bin(self) -> bytes:
+        """KITTI ``velodyne/%06d.bin`` bytes: float32 (x, y, z, reflectance) per point."""
+        out = np.concatenate([self.points, self.intensity[:, None]], axis=1)
+        return np.ascontiguousarray(out, dtype="<f4").tobytes()
+
+
+def scan(renderer: Renderer, T_mesh_velo: np.ndarray, n_azimuth: int = 2048,
+         max_range: float = MAX_RANGE) -> LidarScan:
+    """Ray-cast one scan from the Velodyne pose ``T_mesh_velo`` (4, 4) float64 (Velodyne
+    frame to the mesh's frame; an affine map, applied as given)."""
+    T = np.asarray(T_mesh_velo, dtype=np.float64)
+    d_velo = beam_directions(n_azimuth)
+    d_mesh = d_velo @ T[:3, :3].T
+    hits = renderer.cast(T[:3, 3][None], d_mesh)
+    scale = np.linalg.norm(d_mesh, axis=1).astype(np.float32)  # 1 for a rigid T
+    keep = hits.hit & (hits.t * scale <= max_range)
+    t = hits.t[keep].astype(np.float64)
+    points = (t[:, None] * d_velo[keep]).astype(np.float32)
+    n = hits.normals[keep].astype(np.float64)
+    d_unit = d_mesh[keep] / np.linalg.norm(d_mesh[keep], axis=1, keepdims=True)
+    incidence = np.abs(np.einsum("ij,ij->i", n, d_unit))
+    labels = hits.labels[keep]
+    albedo = (surface_colours()[labels].mean(axis=1)
+              * renderer.mesh.texture.value(hits.points[keep], labels))
+    intensity = np.clip(0.1 + 0.8 * incidence * albedo, 0.0, 1.0).astype(np.float32)
+    return LidarScan(points=points, intensity=intensity, labels=labels)

@@ -1,0 +1,149 @@
+"""A small dense "vision-language" ONNX model for the synthetic street (DESIGN section 4).
+
+It recognises the synthetic colours, not language. Each pixel's class is read from the
+chromaticity ``rgb / (r + g + b)`` of a 4 x 4 average (the generator's shading and texture scale
+brightness only, :mod:`vlrc_eval.synth.palette`): the squared distance ``d_k`` to the
+chromaticity of each class's surface colour gives
+
+- ``logits``: ``-d_k / sigma^2`` (1, 19, H/4, W/4), a SegFormer-style labeller;
+- ``embeddings``: ``Q softmax(-d / sigma^2)`` (1, 32, H/4, W/4) with Q a fixed (32, 19) matrix
+  of orthonormal columns, and text embeddings ``t_k = Q e_k`` for the 19 Cityscapes prompts
+  ``"a photo of a [CLASS]."``; ``cos(f, t_k)`` is largest for the nearest colour. The prompt
+  strings are labels of the rows, nothing reads them: free-form text is not understood.
+
+Both take ``(rgb / 255 - mean) / std`` NCHW float32 of any size (dynamic axes) and undo the
+normalisation first, so a wrong mean/std in the caller shows up as wrong classes. The graph
+uses only Mul, Add, AveragePool, Conv, Div, Concat and Softmax (opset 17, IR version 8).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..cityscapes import DEFAULT_PROMPT
+from ..errors import ConfigError
+from ..models.sidecar import CLIP_MEAN, CLIP_STD, IMAGENET_MEAN, IMAGENET_STD
+from ..io.atomic import write_bytes, write_text
+from .palette import CITYSCAPES_CLASSES, N_CLASSES, chromaticities
+from .writer import write_npz
+
+SIGMA = 0.02  # chromaticity units; the classes' colours are >= 0.05 apart
+EMBED_DIM = 32
+PROMPT = DEFAULT_PROMPT
+NOTE = ("vlrc-eval synth colour model: recognises the synthetic street's surface colours by "
+        "their chromaticity, not language; for testing the toolkit only")
+
+
+def text_embeddings() -> tuple[list[str], np.ndarray]:
+    """Prompts (19,) and their embeddings (19, 32) float32, unit rows (``Q e_k``)."""
+    Q = _basis()
+    prompts = [PROMPT.replace("[CLASS]", name) for name in CITYSCAPES_CLASSES]
+    return prompts, np.ascontiguousarray(Q.T, dtype=np.float32)
+
+
+def _basis() -> np.ndarray:
+    """(32, 19) float64 with orthonormal columns (fixed: QR of a seeded Gaussian)."""
+    rng = np.random.default_rng(20240531)
+    Q, R = np.linalg.qr(rng.standard_normal((EMBED_DIM, N_CLASSES)))
+    return Q * np.sign(np.diag(R))[None, :]
+
+
+def build_model(output: str = "embeddings"):
+    """The ONNX ModelProto (``output`` "embeddings" or "logits")."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    if output not in ("embeddings", "logits"):
+        raise ConfigError(where="model output", expected="embeddings or logits",
+                          found=repr(output), fix="pick one of the two")
+    mean, std = (CLIP_MEAN, CLIP_STD) if output == "embeddings" else (IMAGENET_MEAN, IMAGENET_STD)
+    proto = chromaticities()  # (19, 3)
+    w = np.concatenate([np.ones((N_CLASSES, 3)), -2.0 * proto], axis=1) / -(SIGMA ** 2)
+    b = (proto ** 2).sum(axis=1) / -(SIGMA ** 2)
+
+    def const(name, array):
+        return numpy_helper.from_array(np.asarray(array, dtype=np.float32), name)
+
+    inits = [const("std", np.reshape(std, (1, 3, 1, 1))),
+             const("mean", np.reshape(mean, (1, 3, 1, 1))),
+             const("ones", np.ones((1, 3, 1, 1))), const("eps", np.array(1e-6)),
+             const("w_dist", w.reshape(N_CLASSES, 6, 1, 1)), const("b_dist", b)]
+    nodes = [
+        helper.make_node("Mul", ["image", "std"], ["scaled"]),
+        helper.make_node("Add", ["scaled", "mean"], ["rgb01"]),
+        helper.make_node("AveragePool", ["rgb01"], ["pooled"], kernel_shape=[4, 4],
+                         strides=[4, 4]),
+        helper.make_node("Conv", ["pooled", "ones"], ["brightness"]),
+        helper.make_node("Add", ["brightness", "eps"], ["brightness_eps"]),
+        helper.make_node("Div", ["pooled", "brightness_eps"], ["chroma"]),
+        helper.make_node("Mul", ["chroma", "chroma"], ["chroma_sq"]),
+        helper.make_node("Concat", ["chroma_sq", "chroma"], ["features"], axis=1),
+    ]
+    if output == "logits":
+        nodes.append(helper.make_node("Conv", ["features", "w_dist", "b_dist"], ["logits"]))
+        out_name, out_dim = "logits", N_CLASSES
+    else:
+        Q = _basis()
+        inits.append(const("w_embed", Q.reshape(EMBED_DIM, N_CLASSES, 1, 1)))
+        nodes += [helper.make_node("Conv", ["features", "w_dist", "b_dist"], ["class_logits"]),
+                  helper.make_node("Softmax", ["class_logits"], ["probs"], axis=1),
+                  helper.make_node("Conv", ["probs", "w_embed"], ["embeddings"])]
+        out_name, out_dim = "embeddings", EMBED_DIM
+    graph = helper.make_graph(
+        nodes, f"vlrc_synth_{output}",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, "H", "W"])],
+        [helper.make_tensor_value_info(out_name, TensorProto.FLOAT, [1, out_dim, "h", "w"])],
+        initializer=inits, doc_string=NOTE)
+    model = helper.make_model(graph, producer_name="vlrc-eval synth", producer_version="1",
+                              opset_imports=[helper.make_opsetid("", 17)], doc_string=NOTE)
+    model.ir_version = 8
+    helper.set_model_props(model, {"note": NOTE})
+    onnx.checker.check_model(model)
+    return model
+
+
+def sidecar(output: str) -> dict:
+    """The DESIGN section 4 sidecar of :func:`build_model` (``output``)."""
+    mean, std = (CLIP_MEAN, CLIP_STD) if output == "embeddings" else (IMAGENET_MEAN, IMAGENET_STD)
+    return {"output": output, "classes": list(CITYSCAPES_CLASSES), "mean": list(mean),
+            "std": list(std), "input_size": None, "logit_scale": 100.0}
+
+
+def write_models(folder: str | Path) -> dict[str, Path]:
+    """Write the two models, their sidecars, the text embeddings and a README into ``folder``.
+
+    Returns name -> path: "embeddings" (synth_clip.onnx), "text_embeddings"
+    (synth_clip_text.npz), "labeller" (synth_segformer.onnx), "readme".
+    """
+    folder = Path(folder)
+    out = {}
+    for output, stem, key in (("embeddings", "synth_clip", "embeddings"),
+                              ("logits", "synth_segformer", "labeller")):
+        path = folder / f"{stem}.onnx"
+        write_bytes(path, build_model(output).SerializeToString(deterministic=True))
+        write_text(folder / f"{stem}.json", json.dumps(sidecar(output), indent=2) + "\n")
+        out[key] = path
+    prompts, emb = text_embeddings()
+    out["text_embeddings"] = folder / "synth_clip_text.npz"
+    write_npz(out["text_embeddings"], {"prompts": np.array(prompts), "embeddings": emb})
+    out["readme"] = folder / "README.txt"
+    write_text(out["readme"], README)
+    return out
+
+
+README = f"""Models written by `vlrc-eval synth`.
+
+{NOTE}.
+
+synth_clip.onnx (+ .json sidecar): output "embeddings" (1, {EMBED_DIM}, H/4, W/4), CLIP
+  mean/std, dynamic input size. Text embeddings of the 19 Cityscapes prompts
+  "{PROMPT}" are in synth_clip_text.npz (prompts, embeddings ({N_CLASSES}, {EMBED_DIM})).
+  Class scores are 100 * cos(feature, text embedding).
+synth_segformer.onnx (+ .json sidecar): output "logits" (1, {N_CLASSES}, H/4, W/4), ImageNet
+  mean/std: usable as the pseudo labeller (--labeler).
+
+Each pixel's class comes from the chromaticity of a 4 x 4 average of the image, matched to
+the colours the generator paints each class with. On real images the output is meaningless.
+"""
