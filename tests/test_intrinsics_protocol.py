@@ -177,3 +177,44 @@ def test_one_line_errors(tmp_path, capsys):
     code, _, err = cli(capsys, "intrinsics", "--gt", gt, "--pred", tmp_path / "two.txt",
                        "--gt-size", "big")
     assert code == 2 and "WxH" in err
+
+
+def test_more_exceptions(tmp_path):
+    (tmp_path / "b.txt").write_bytes(b"\xff\xfe\x00\x01")
+    with pytest.raises(FileFormatError, match="unreadable or binary"):
+        read_intrinsics(tmp_path / "b.txt")
+    with pytest.raises(FileFormatError, match="no such path"):
+        read_intrinsics(tmp_path / "none.txt")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileFormatError, match="Sintel .cam files"):
+        read_intrinsics(tmp_path / "empty", "sintel")
+    (tmp_path / "j.npy").write_bytes(b"junk")
+    with pytest.raises(FileFormatError, match="unreadable"):
+        read_intrinsics(tmp_path / "j.npy")
+    np.save(tmp_path / "s.npy", np.array(["a"] * 9).reshape(3, 3))
+    with pytest.raises(ShapeError, match="numeric K"):
+        read_intrinsics(tmp_path / "s.npy")
+    (tmp_path / "k.txt").write_text("1 1 1 1\n")
+    with pytest.raises(ConfigError, match="one of sintel"):
+        read_intrinsics(tmp_path / "k.txt", "exr")
+    with pytest.raises(FileFormatError, match="no such path"):
+        list_intrinsics(tmp_path / "nope")
+    (tmp_path / "dup").mkdir()
+    (tmp_path / "dup" / "a.txt").write_text("1 1 1 1\n")
+    np.save(tmp_path / "dup" / "a.npy", np.eye(3))
+    with pytest.raises(FileFormatError, match="one intrinsics file per sequence"):
+        list_intrinsics(tmp_path / "dup")
+    (tmp_path / "none").mkdir()
+    (tmp_path / "none" / "x.png").write_bytes(b"")
+    with pytest.raises(FileFormatError, match="found none"):
+        list_intrinsics(tmp_path / "none")
+    with pytest.raises(ConfigError, match="one of P0, P1, P2, P3"):
+        run(IntrinsicsJob(gt=tmp_path / "k.txt", pred=tmp_path / "k.txt",
+                          config=IntrinsicsConfig(camera="P9")))
+    (tmp_path / "cropdump").mkdir()
+    (tmp_path / "cropdump" / "intrinsics.txt").write_text("10 10 5 5\n")
+    (tmp_path / "cropdump" / "poses.txt").write_text(" ".join(map(str, np.eye(4)[:3].ravel()))
+                                                    + "\n")
+    (tmp_path / "cropdump" / "meta.json").write_text('{"crop": [0, 0, 100, 50]}')
+    with pytest.raises(ConfigError, match="--pred-size"):
+        run(IntrinsicsJob(gt=tmp_path / "k.txt", pred=tmp_path / "cropdump"))

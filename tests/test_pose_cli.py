@@ -217,3 +217,15 @@ def test_protocol_exceptions(tmp_path, pair):
     idx = write_kitti(tmp_path / "idx.txt", T_est[:5], frames=[0, 1, 2, 3, 99])
     with pytest.raises(FileFormatError, match="found frame 99"):
         run(PoseJob(gt=gt, pred=idx))
+
+
+def test_missing_calib_is_a_config_error(tmp_path):
+    rng = np.random.default_rng(3)
+    T = random_trajectory(rng, 10)
+    gt = write_kitti(tmp_path / "g.txt", T)
+    np.savez(tmp_path / "d.npz", poses=T)
+    with pytest.raises(ConfigError, match="pass --calib"):
+        run(PoseJob(gt=gt, pred=tmp_path / "d.npz"))
+    done = run(PoseJob(gt=gt, pred=tmp_path / "d.npz",
+                       config=PoseConfig.from_preset("none", dump_camera="P0", align="none")))
+    assert done.per_sequence["d"]["ate_max"] < 1e-9

@@ -177,3 +177,15 @@ def test_folders_and_kitti_root(tmp_path, traj):
         list_trajectories(tmp_path / "empty")
     with pytest.raises(FileFormatError, match="no such path"):
         list_trajectories(tmp_path / "nope")
+
+
+def test_more_reader_exceptions(tmp_path, traj):
+    p = tmp_path / "bin.txt"
+    p.write_bytes(b"\xff\xfe\x00 binary")
+    with pytest.raises(FileFormatError, match="binary data"):
+        read_trajectory(p, "kitti")
+    with pytest.raises(FileFormatError, match="no such file"):
+        read_trajectory(tmp_path / "missing.txt", "kitti")
+    np.savez(tmp_path / "d.npz", poses=traj[:5], frames=np.arange(3))
+    with pytest.raises(FileFormatError, match="as many frames as poses"):
+        read_trajectory(tmp_path / "d.npz")
