@@ -228,7 +228,10 @@ def run(job: PoseJob) -> Result:
             info["gt_camera"] = f"camera 2 (camera 0 moved by P2 of {calib.path})"
         ig, ip, how = pair_poses(gt, pred, config)
         info["matched_by"] = how
-        entry, extra = evaluate_sequence(T_gt_all, T_gt_all[ig], pred.poses[ip], ig, config,
+        T_ref = T_gt_all[ig]
+        if how != "frame index":  # KITTI segments over the paired poses (TUM: 30 Hz, not GT's)
+            T_gt_all, ig = T_ref, np.arange(len(ig))
+        entry, extra = evaluate_sequence(T_gt_all, T_ref, pred.poses[ip], ig, config,
                                          where=str(pred_path))
         state["sequences"][name] = entry
         inputs["sequences"][name] = info
@@ -236,7 +239,7 @@ def run(job: PoseJob) -> Result:
             from ..io.trajectory_plots import save_trajectory_plot
 
             m = metrics_of(entry, config_dict(config))
-            save_trajectory_plot(job.plot / f"{name}.png", T_gt_all[ig], extra["T_al"],
+            save_trajectory_plot(job.plot / f"{name}.png", T_ref, extra["T_al"],
                                  extra["ate"], title=f"{name}: ATE RMSE {m['ate_rmse']:.4g} m "
                                  f"(align {config.align})")
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
