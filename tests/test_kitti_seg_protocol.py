@@ -1,0 +1,207 @@
+"""kitti-seg end to end on small generated KITTI-layout scenes (DESIGN section 5)."""
+import numpy as np
+import pytest
+
+from _seg_scenes import (K, PERFECT_SIDECAR, H, W, make_conv_model, plain_fused_logits,
+                         write_kitti_scene)
+from vlrc_eval.cityscapes import PALETTE
+from vlrc_eval.models.onnx_model import DenseModel
+from vlrc_eval.models.scoring import read_rgb
+from vlrc_eval.protocols.kitti_seg import (KittiSegConfig, KittiSegJob, merge_results, run,
+                                           summary_table)
+
+N = 12
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return write_kitti_scene(tmp_path_factory.mktemp("kseg"), n_frames=N)
+
+
+@pytest.fixture(scope="module")
+def blurry_model(scene):
+    """A worse model: 2x pooled logits from perturbed palette weights (makes mistakes)."""
+    rng = np.random.default_rng(0)
+    q = np.asarray(PALETTE, float) / 255.0
+    w = 40.0 * q + rng.normal(0, 6.0, q.shape)
+    b = -20.0 * (q ** 2).sum(1) + rng.normal(0, 2.0, 19)
+    return make_conv_model(scene.root / "models" / "blurry.onnx", weights=w, bias=b, pool=2,
+                           sidecar=PERFECT_SIDECAR)
+
+
+def _job(scene, tmp, **kw):
+    config = kw.pop("config", KittiSegConfig())
+    base = dict(kitti=scene.kitti, pred=scene.pred, model=scene.model, labels=scene.labels,
+                cache=tmp / "cache")
+    base.update(kw)
+    return KittiSegJob(config=config, **base)
+
+
+def test_perfect_geometry_and_logits_give_miou_1(scene, tmp_path):
+    r = run(_job(scene, tmp_path))
+    assert r.metrics["miou"] == 1.0 and r.metrics["macc"] == 1.0
+    assert r.metrics["overall_acc"] == 1.0
+    assert r.metrics["n_frames"] == N and r.stats["n_frames"] == N
+    assert r.stats["n_points"] == sum(len(u) for u in scene.uv) == r.metrics["n_points"]
+    names = [c["name"] for c in r.per_class]
+    assert names[0] == "road" and len(names) == 19
+    assert r.per_class[1] == {"name": "sidewalk", "iou": None, "acc": None, "support": 0}
+    assert set(r.state) == {"confusion", "per_sequence", "frames"}
+    assert np.asarray(r.state["confusion"]).sum() == r.stats["n_points"]
+    for key in ("model_runs", "seconds_network", "seconds_lifting", "seconds_io"):
+        assert key in r.stats
+    rows, cols, title = summary_table(r)
+    assert rows[-1]["name"].startswith("mean") and "window 10" in title
+
+
+def test_cache_reuse_second_run_runs_no_network(scene, tmp_path):
+    first = run(_job(scene, tmp_path))
+    assert first.stats["model_runs"] == N
+    second = run(_job(scene, tmp_path))
+    assert second.stats["model_runs"] == 0 and second.stats["cache_hits"] == N
+    assert second.state == first.state
+
+
+def test_mean_logits_matches_plain_loop(scene, blurry_model, tmp_path):
+    cfg = KittiSegConfig(window=5)
+    r = run(_job(scene, tmp_path, model=blurry_model, config=cfg))
+    model = DenseModel.open(blurry_model)
+    maps = []
+    for i in range(N):
+        rgb = read_rgb(scene.kitti / "sequences" / "00" / "image_2" / f"{i:06d}.png")
+        maps.append(model.run(rgb).transpose(1, 2, 0).astype(np.float16).astype(np.float32))
+    cm = np.zeros((19, 19), np.int64)
+    for t in range(N):
+        lab = scene.label_maps[t]
+        for u, v in scene.uv[t]:
+            fused, _ = plain_fused_logits(int(u), int(v), t, list(scene.depth), scene.poses,
+                                          [K] * N, maps, (H, W), window=5)
+            cm[lab[v, u], int(np.argmax(fused))] += 1
+    np.testing.assert_array_equal(np.asarray(r.state["confusion"]), cm)
+    assert r.metrics["miou"] < 1.0  # the blurry model makes mistakes, so the test can fail
+
+
+def test_scaling_depth_and_translation_changes_nothing(scene, blurry_model, tmp_path):
+    scaled = write_kitti_scene(tmp_path / "scaled", n_frames=N, dump_depth_scale=3.5,
+                               dump_translation_scale=3.5, model=False)
+    for vis in ("bounds", "depth"):
+        cfg = KittiSegConfig(visibility=vis)
+        a = run(_job(scene, tmp_path, model=blurry_model, config=cfg))
+        b = run(_job(scaled, tmp_path, model=blurry_model, config=cfg))
+        assert a.state["confusion"] == b.state["confusion"]
+
+
+def test_world_to_camera_poses_lower_the_score(scene, tmp_path):
+    inverted = write_kitti_scene(tmp_path / "inv", n_frames=N, invert_poses=True, model=False)
+    good = run(_job(scene, tmp_path))
+    bad = run(_job(inverted, tmp_path, model=scene.model))
+    assert bad.metrics["miou"] < good.metrics["miou"] - 0.05
+
+
+def test_shard_merge_equals_single_run(scene, blurry_model, tmp_path):
+    cfg = KittiSegConfig(window=4)
+    whole = run(_job(scene, tmp_path, model=blurry_model, config=cfg))
+    shards = [run(_job(scene, tmp_path, model=blurry_model, config=cfg, shard=(i, 3)))
+              for i in range(3)]
+    assert sum(s.stats["n_frames"] for s in shards) == N
+    merged = merge_results(shards[::-1])
+    assert merged.state["confusion"] == whole.state["confusion"]
+    assert merged.metrics == whole.metrics
+    assert merged.per_class == whole.per_class and merged.per_sequence == whole.per_sequence
+    from vlrc_eval.errors import IncompatibleStateError
+    with pytest.raises(IncompatibleStateError, match="frame .* of 00 twice"):
+        merge_results([shards[0], shards[0]])
+    other = run(_job(scene, tmp_path, model=blurry_model, config=KittiSegConfig(window=3),
+                     shard=(1, 3)))
+    with pytest.raises(IncompatibleStateError, match="different window"):
+        merge_results([shards[0], other])
+
+
+def test_frames_and_stride_select_targets(scene, tmp_path):
+    r = run(_job(scene, tmp_path, config=KittiSegConfig(frames="2:9", stride=3)))
+    assert r.state["frames"] == {"00": [2, 5, 8]}
+    assert r.stats["n_points"] == sum(len(scene.uv[i]) for i in (2, 5, 8))
+
+
+def test_other_fusions_and_depth_visibility_run(scene, tmp_path):
+    for fusion in ("mean-probs", "confidence", "vote"):
+        r = run(_job(scene, tmp_path, config=KittiSegConfig(fusion=fusion, frames="0:3")))
+        assert r.metrics["miou"] == 1.0
+    r = run(_job(scene, tmp_path, config=KittiSegConfig(visibility="depth", frames="0:3")))
+    assert r.metrics["miou"] == 1.0
+
+
+def test_regions_from_mask_folder_and_slic(scene, tmp_path):
+    from _seg_scenes import write_png
+    masks = tmp_path / "masks"
+    for i, lab in enumerate(scene.label_maps):
+        write_png(masks / "00" / f"{i:06d}.png", lab.astype(np.uint16) * 7)  # region = label
+    r = run(_job(scene, tmp_path, config=KittiSegConfig(regions=str(masks), frames="0:4")))
+    assert r.metrics["miou"] == 1.0
+    r = run(_job(scene, tmp_path, config=KittiSegConfig(regions="slic", frames="0:2")))
+    assert r.metrics["overall_acc"] > 0.8
+
+
+def test_pool_regions_is_region_mean():
+    from vlrc_eval.protocols.kitti_seg import pool_regions
+    rng = np.random.default_rng(0)
+    scores = rng.standard_normal((6, 8, 3)).astype(np.float32)
+    ids = np.repeat(np.repeat(rng.integers(0, 4, (3, 4)), 4, 0), 4, 1)  # 12 x 16 image
+    fmap = pool_regions(scores, ids, (12, 16))
+    from vlrc_eval.geometry.lifting import FeatureMap
+    dense = FeatureMap.from_dense(scores, (12, 16))
+    v, u = np.mgrid[0:12, 0:16]
+    per_pixel = dense.sample(u.ravel(), v.ravel())
+    for region in np.unique(ids):
+        ref = per_pixel[ids.ravel() == region].mean(0)
+        got = fmap.sample(np.array([float(u[ids == region][0])]),
+                          np.array([float(v[ids == region][0])]))[0]
+        np.testing.assert_allclose(got, ref, atol=1e-5)
+
+
+def test_labeler_makes_the_label_folder_once(scene, tmp_path):
+    seg = make_conv_model(tmp_path / "seg.onnx", sidecar=PERFECT_SIDECAR)
+    labels = tmp_path / "made"
+    a = run(_job(scene, tmp_path, labels=labels, labeler=seg, config=KittiSegConfig(frames="0:3")))
+    assert a.stats["model_runs"] == 3 + 10  # 3 label maps + the dense model on window 0..9
+    assert sorted(p.name for p in (labels / "00").iterdir()) == [f"{i:06d}.png" for i in range(3)]
+    b = run(_job(scene, tmp_path, labels=labels, labeler=seg, config=KittiSegConfig(frames="0:3")))
+    assert b.stats["model_runs"] == 0 and b.state == a.state
+    c = run(_job(scene, tmp_path, labels=None, labeler=seg, config=KittiSegConfig(frames="0:3")))
+    assert c.metrics["miou"] == 1.0 and c.inputs["labels_from"] == "labeler"
+
+
+def test_evalset_scores_the_same_points(scene, tmp_path):
+    from vlrc_eval.protocols.make_evalset import MakeEvalsetJob, run as make
+    summary = make(MakeEvalsetJob(kitti=scene.kitti, out=tmp_path / "es", labels=scene.labels))
+    assert summary["n_points"] == sum(len(u) for u in scene.uv)
+    a = run(_job(scene, tmp_path))
+    b = run(_job(scene, tmp_path, labels=None, evalset=tmp_path / "es"))
+    assert a.state == b.state
+
+
+def test_embedding_model_with_text_npz(scene, tmp_path):
+    emb = make_conv_model(tmp_path / "emb.onnx", sidecar={**PERFECT_SIDECAR,
+                                                          "output": "embeddings"})
+    # the palette classifier's logits as 19-d features; text = one-hot rows
+    from vlrc_eval.models.text import class_prompts
+    from vlrc_eval.cityscapes import CLASSES
+    np.savez(tmp_path / "text.npz", prompts=np.array(class_prompts(CLASSES)),
+             embeddings=np.eye(19) * 5 + 1.0)
+    r = run(_job(scene, tmp_path, model=emb, text_embeddings=tmp_path / "text.npz",
+                 config=KittiSegConfig(frames="0:3")))
+    assert r.inputs["model_output"] == "embeddings" and r.metrics["overall_acc"] > 0.9
+
+
+def test_save_clouds_writes_labelled_ply(scene, tmp_path):
+    r = run(_job(scene, tmp_path, save_clouds=tmp_path / "clouds",
+                 config=KittiSegConfig(frames="0:2")))
+    from vlrc_eval.io.pointclouds import read_ply
+    cloud = read_ply(tmp_path / "clouds" / "00" / "000000.ply")
+    valid = (scene.depth[0] > 0).sum()
+    assert len(cloud) == valid
+    # the lifted points are the rendered surfaces: the ground sits at y = +1.5
+    road = cloud[cloud["label"] == 0]
+    np.testing.assert_allclose(road["y"], 1.5, atol=1e-3)
+    assert tuple(road[0][["red", "green", "blue"]]) == PALETTE[0]
+    assert r.metrics["miou"] == 1.0

@@ -1,0 +1,86 @@
+"""``vlrc-eval make-evalset``: the scored points of every frame, written once.
+
+Per frame: the LiDAR points projected into image_2 (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded
+pixel inside the image; DESIGN section 3) with the pseudo label at their pixel, label 255
+dropped (DESIGN section 5 step 2). ``kitti-seg --evalset DIR`` then scores exactly these points.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..cityscapes import CLASSES, IGNORE
+from ..io.evalset import FramePoints, write_frame, write_manifest
+from ..io.kitti import (image_paths, list_kitti_sequences, project_lidar, read_calib,
+                        read_velodyne, sequence_dir, sequence_length)
+from .kitti_seg import ensure_label, image_hw, labels_folder, parse_frames
+from .progress import progress
+
+
+@dataclass(frozen=True)
+class MakeEvalsetJob:
+    kitti: Path
+    out: Path
+    labels: Path | None = None
+    labeler: Path | None = None
+    sequences: tuple[str, ...] | None = None
+    frames: str | None = None
+    cache: Path | None = None
+    device: str = "cpu"
+
+
+def run(job: MakeEvalsetJob) -> dict:
+    """Write ``OUT/SS/%06d.npz`` and ``OUT/manifest.json``; returns a summary dict."""
+    from ..errors import ConfigError
+    from .kitti_seg import default_cache_dir
+
+    if job.labels is None and job.labeler is None:
+        raise ConfigError(where="make-evalset", expected="--labels LABELS or --labeler "
+                          "SEG.onnx", found="neither", fix="pass the pseudo labels")
+    t0 = time.perf_counter()
+    labeller = None
+    if job.labeler is not None:
+        from ..models.onnx_model import DenseModel
+        from ..models.scoring import Labeller
+
+        labeller = Labeller(DenseModel.open(job.labeler, job.device, role="labeller"), CLASSES)
+    folder = labels_folder(job.labels, labeller,
+                           Path(job.cache) if job.cache else default_cache_dir())
+    seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
+    start, stop = parse_frames(job.frames)
+    manifest, n_points = {}, 0
+    for seq in seqs:
+        sdir = sequence_dir(job.kitti, seq)
+        calib = read_calib(sdir / "calib.txt")
+        P2, Tr = calib.projection("P2"), calib.velo_to_cam0()
+        images = image_paths(job.kitti, seq)
+        n = sequence_length(job.kitti, seq)
+        frames = [f for f in range(n) if (start is None or f >= start)
+                  and (stop is None or f < stop)]
+        hw = None
+        for f in progress(frames, f"evalset {seq}", length=len(frames)):
+            if f not in images:
+                from ..errors import FileFormatError
+
+                raise FileFormatError(where=sdir / "image_2", expected=f"{f:06d}.png",
+                                      found="no such file", fix="download the full sequence")
+            hw = hw or image_hw(images[f])
+            scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
+            uv, z, _ = project_lidar(scan, P2, Tr, hw)
+            labels = ensure_label(labeller, folder, seq, f, images[f], hw)
+            lab = labels[uv[:, 1], uv[:, 0]]
+            keep = lab != IGNORE
+            write_frame(job.out, seq, f, FramePoints(uv[keep], lab[keep], z[keep]))
+            n_points += int(keep.sum())
+        manifest[seq] = {"image_hw": list(hw) if hw else None, "frames": frames}
+    source = {"kitti": str(job.kitti), "labels": str(folder),
+              "labeler_sha256": labeller.model.sha256 if labeller else None,
+              "projection": "p = P2 @ Tr @ [x y z 1], z > 0, round, inside image_2",
+              "n_points": n_points}
+    write_manifest(job.out, manifest, source)
+    return {"sequences": {s: len(m["frames"]) for s, m in manifest.items()},
+            "n_points": n_points, "model_runs": labeller.model_runs if labeller else 0,
+            "seconds": round(time.perf_counter() - t0, 3), "out": str(job.out)}
