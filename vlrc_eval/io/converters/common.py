@@ -83,11 +83,14 @@ def strip_batch(array: np.ndarray, ndim: int) -> np.ndarray:
 
 def depth_stack(array: np.ndarray, where: str) -> np.ndarray:
     """(N, H, W) from (N, H, W), (N, H, W, 1), (1, N, H, W, 1) or (N, 1, H, W) stacks."""
-    array = strip_batch(np.asarray(array) if not isinstance(array, np.memmap) else array, 3)
-    if array.ndim == 4 and array.shape[-1] == 1:
+    if array.ndim == 5 and array.shape[0] == 1:  # (1, N, H, W, 1): a batch of one
+        array = array[0]
+    if array.ndim == 4 and array.shape[-1] == 1:  # (N, H, W, 1), VGGT's layout
         array = array[..., 0]
-    elif array.ndim == 4 and array.shape[1] == 1:
+    elif array.ndim == 4 and array.shape[1] == 1:  # (N, 1, H, W)
         array = array[:, 0]
+    elif array.ndim == 4 and array.shape[0] == 1:  # (1, N, H, W)
+        array = array[0]
     if array.ndim != 3:
         raise ShapeError(where=where, expected="depth of shape (N, H, W) or (N, H, W, 1)",
                          found=f"shape {tuple(array.shape)}", fix="save one map per frame")
