@@ -1,0 +1,53 @@
+"""``vlrc-eval check PRED``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options
+from .consistency import parse_sequences
+
+
+@click.command("check")
+@click.argument("pred", type=click.Path(path_type=Path))
+@click.option("--kitti", "kitti", type=click.Path(path_type=Path),
+              help="KITTI odometry root: check frames and resolution against it and test the "
+                   "conventions on its images.")
+@click.option("--sequences", multiple=True, help="Sequences to check, e.g. 00,02 (default: "
+                                                  "every dumped sequence).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path),
+              help="Dense ONNX feature model: add the feature score to the convention tests.")
+@click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
+              help="Model output cache folder (shared with kitti-seg and consistency).")
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
+              show_default=True, help="onnxruntime device of the model.")
+@click.option("--test-pairs", default=6, show_default=True,
+              help="Frame pairs per sequence for the convention tests.")
+@click.option("--gap", default=1, show_default=True, help="Frame distance of those pairs.")
+@click.option("--margin", default=0.15, show_default=True,
+              help="Relative score drop that makes a fix a finding.")
+@click.option("--max-frames", default=200, show_default=True,
+              help="Depth maps inspected per sequence, evenly spread (0 = all).")
+@click.option("--no-conventions", is_flag=True, help="Only the structural checks.")
+@output_options
+def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margin, max_frames,
+            no_conventions, fmt, output, quiet):
+    """Validate a prediction dump and detect convention mistakes (exit 1 when unusable).
+
+    Shapes, dtypes, finite values, rotations, frame counts, resolution and plausible
+    intrinsics; then, with --kitti, scores the classic mistakes (world-to-camera poses,
+    disparity as depth, intrinsics for another resolution or normalised, OpenGL axes) with the
+    photometric (and, with --model, feature) consistency. See docs/check.md.
+    """
+    from ..protocols.check import CheckConfig, CheckJob, run, summary_table
+
+    config = CheckConfig(test_pairs=test_pairs, gap=gap, margin=margin, max_frames=max_frames,
+                         conventions=not no_conventions)
+    config.validate()
+    result = run(CheckJob(pred=pred, kitti=kitti, sequences=parse_sequences(sequences),
+                          model=model, cache=cache, device=device, config=config))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)
+    if not result.metrics["usable"]:
+        raise click.exceptions.Exit(1)
