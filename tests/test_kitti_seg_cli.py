@@ -1,0 +1,85 @@
+"""The kitti-seg, make-labels and make-evalset commands as a user runs them."""
+import json
+
+import numpy as np
+import pytest
+
+from _seg_scenes import PERFECT_SIDECAR, make_conv_model, write_kitti_scene
+from vlrc_eval.cli.main import main
+
+
+def _run(args, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return write_kitti_scene(tmp_path_factory.mktemp("cli"), n_frames=8)
+
+
+def _base(scene, tmp_path):
+    return ["kitti-seg", "--kitti", scene.kitti, "--pred", scene.pred, "--model", scene.model,
+            "--labels", scene.labels, "--cache", tmp_path / "cache", "--window", "4", "-q"]
+
+
+def test_table_and_json(scene, tmp_path, capsys):
+    code, out, err = _run(_base(scene, tmp_path), capsys)
+    assert code == 0, err
+    assert "mean (mIoU / mAcc)" in out and "100.0" in out and "road" in out
+    code, out, _ = _run(_base(scene, tmp_path) + ["--format", "json", "-o", tmp_path / "r.json"],
+                        capsys)
+    data = json.loads(out)
+    assert data["schema"] == "vlrc-eval/kitti-seg" and data["schema_version"] == 1
+    assert data["metrics"]["miou"] == 1.0 and data["metrics"]["macc"] == 1.0
+    assert data["per_class"][0] == {"name": "road", "iou": 1.0, "acc": 1.0,
+                                    "support": data["per_class"][0]["support"]}
+    assert data["per_class"][1]["iou"] is None
+    assert data["stats"]["model_runs"] == 0  # the first run filled the cache
+    assert json.loads((tmp_path / "r.json").read_text()) == data
+    for fmt, marker in (("csv", "name,iou,acc,support"), ("markdown", "| class"),
+                        ("latex", r"\toprule")):
+        _, out, _ = _run(_base(scene, tmp_path) + ["--format", fmt], capsys)
+        assert marker in out
+
+
+def test_shards_merge_on_the_command_line(scene, tmp_path, capsys):
+    outs = []
+    for i in range(2):
+        path = tmp_path / f"s{i}.json"
+        code, _, err = _run(_base(scene, tmp_path) + ["--shard", f"{i}/2", "-o", path], capsys)
+        assert code == 0, err
+        outs.append(path)
+    _run(_base(scene, tmp_path) + ["-o", tmp_path / "all.json"], capsys)
+    code, out, err = _run(["merge", *outs, "--format", "json"], capsys)
+    assert code == 0, err
+    merged = json.loads(out)
+    whole = json.loads((tmp_path / "all.json").read_text())
+    assert merged["state"]["confusion"] == whole["state"]["confusion"]
+    assert merged["metrics"] == whole["metrics"]
+
+
+def test_make_labels_and_make_evalset(scene, tmp_path, capsys):
+    seg = make_conv_model(tmp_path / "seg.onnx", sidecar=PERFECT_SIDECAR)
+    code, out, err = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg, "--out",
+                           tmp_path / "labels", "-q"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["written"] == 8
+    code, out, _ = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg, "--out",
+                         tmp_path / "labels", "-q"], capsys)
+    assert json.loads(out)["written"] == 0 and json.loads(out)["kept"] == 8
+    code, out, err = _run(["make-evalset", "--kitti", scene.kitti, "--labels",
+                           tmp_path / "labels", "--out", tmp_path / "es", "-q"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["n_points"] == sum(len(u) for u in scene.uv)
+    code, out, err = _run(["kitti-seg", "--kitti", scene.kitti, "--pred", scene.pred, "--model",
+                           scene.model, "--evalset", tmp_path / "es", "--cache",
+                           tmp_path / "cache", "--window", "4", "--format", "json", "-q"],
+                          capsys)
+    assert code == 0, err
+    assert json.loads(out)["metrics"]["miou"] == 1.0
+    code, _, err = _run(["make-evalset", "--kitti", scene.kitti, "--out", tmp_path / "x"],
+                        capsys)
+    assert code == 1 and "--labels LABELS or --labeler" in err
