@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..cityscapes import CLASSES, IGNORE, PALETTE
+from ..cityscapes import CLASSES, PALETTE
 from ..errors import ShapeError
 from ..geometry.render import (Render, VirtualCamera, auto_camera, frustum_segments,
                                project_segments, render_points)

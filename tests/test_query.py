@@ -1,0 +1,111 @@
+"""``vlrc-eval query`` building blocks: scores (cosine, LERF relevancy), voxels, labels, errors."""
+import numpy as np
+import pytest
+
+from vlrc_eval.errors import ConfigError
+from vlrc_eval.protocols.query import (CANONICAL_NEGATIVES, QueryConfig, cosine_scores,
+                                       majority_labels, relevancy_scores, slug, target_class,
+                                       voxelize)
+
+
+def plain_lerf_relevancy(f, pos, negs, temperature=10.0):
+    """Independent reference written after LERF's get_relevancy: per point, the softmax of
+    (query, negative) similarities for every negative; keep the pair whose query probability
+    is the smallest."""
+    out = np.zeros((len(pos), len(f)))
+    for q, t in enumerate(pos):
+        for j, x in enumerate(f):
+            x = x / np.linalg.norm(x)
+            cq = x @ (t / np.linalg.norm(t))
+            best = None
+            for n in negs:
+                cn = x @ (n / np.linalg.norm(n))
+                e = np.exp(temperature * np.array([cq, cn]))
+                p = e / e.sum()
+                if best is None or p[0] < best[0]:
+                    best = p
+            out[q, j] = best[0]
+    return out
+
+
+def test_cosine_against_plain():
+    rng = np.random.default_rng(0)
+    f, t = rng.standard_normal((30, 8)), rng.standard_normal((3, 8))
+    ref = np.array([[a @ b / np.linalg.norm(a) / np.linalg.norm(b) for a in f] for b in t])
+    np.testing.assert_allclose(cosine_scores(f, t), ref, rtol=1e-5, atol=1e-6)
+
+
+def test_relevancy_against_plain_lerf():
+    rng = np.random.default_rng(0)
+    f = rng.standard_normal((40, 6))
+    pos, neg = rng.standard_normal((2, 6)), rng.standard_normal((4, 6))
+    np.testing.assert_allclose(relevancy_scores(f, pos, neg), plain_lerf_relevancy(f, pos, neg),
+                               rtol=1e-5, atol=1e-6)
+
+
+def test_relevancy_half_means_no_better_than_a_negative():
+    rng = np.random.default_rng(0)
+    f = rng.standard_normal((10, 5))
+    neg = rng.standard_normal((4, 5))
+    # the query equal to one negative (and no negative closer): exactly 0.5 where it is hardest
+    r = relevancy_scores(f, neg[:1], neg[:1])
+    np.testing.assert_allclose(r, 0.5, atol=1e-6)
+    assert (relevancy_scores(f, neg[:1], neg) <= 0.5 + 1e-6).all()
+    assert CANONICAL_NEGATIVES == ("object", "things", "stuff", "texture")
+    with pytest.raises(ConfigError, match="at least one negative phrase"):
+        relevancy_scores(f, neg[:1], neg[:0])
+
+
+def test_voxelize_groups_points_and_averages_positions():
+    rng = np.random.default_rng(0)
+    centres = np.array([[0.05, 0.05, 0.05], [1.05, 0.05, 0.05], [0.05, 2.05, 0.05]])
+    pts = np.concatenate([c + rng.uniform(-0.04, 0.04, (20, 3)) for c in centres])
+    out, index = voxelize(pts, 0.1)
+    assert out.shape == (3, 3) and index.shape == (60,)
+    groups = [set(index[i * 20:(i + 1) * 20].tolist()) for i in range(3)]
+    assert all(len(g) == 1 for g in groups) and len(set.union(*groups)) == 3
+    for i in range(3):
+        j = index[i * 20]
+        np.testing.assert_allclose(out[j], pts[i * 20:(i + 1) * 20].mean(axis=0), atol=1e-12)
+    empty, idx = voxelize(np.zeros((0, 3)), 0.1)
+    assert empty.shape == (0, 3) and idx.shape == (0,)
+
+
+def test_majority_labels_against_plain():
+    rng = np.random.default_rng(0)
+    index = rng.integers(0, 12, 300)
+    labels = rng.choice([0, 1, 13, 255], 300, p=[0.3, 0.2, 0.2, 0.3])
+    labels[index == 5] = 255  # a voxel with only ignored pixels
+    got = majority_labels(index, labels, 12)
+    for v in range(12):
+        lab = labels[index == v]
+        lab = lab[lab != 255]
+        if lab.size == 0:
+            assert got[v] == 255
+        else:
+            counts = np.bincount(lab, minlength=19)
+            assert got[v] == np.argmax(counts)
+
+
+def test_slug_and_target_class():
+    assert slug("Where are the cars?") == "where-are-the-cars"
+    assert slug("???") == "query"
+    assert target_class("car") == 13 and target_class(" Car ") == 13
+    assert target_class("a photo of a road.") == 0
+    assert target_class("where are the cars?") is None
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"score": "dot"}, "one of cosine, relevancy"),
+    ({"voxel": 0.0}, "voxel size > 0"),
+    ({"tau": float("nan")}, "finite threshold"),
+    ({"window": 0}, "at least 1 frame"),
+    ({"stride": 0}, "pixel stride >= 1"),
+    ({"depth_ratio": -1.0}, "ratio > 0"),
+    ({"visibility": "all"}, "one of bounds, depth"),
+    ({"temperature": 0.0}, "temperature > 0"),
+    ({"frames": "9:3"}, "0 <= START < STOP"),
+])
+def test_config_errors(changes, match):
+    with pytest.raises(ConfigError, match=match):
+        QueryConfig(**changes).validate()

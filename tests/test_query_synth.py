@@ -1,0 +1,168 @@
+"""``vlrc-eval query`` on the synthetic street: "car" finds the cars with exact geometry, less
+of them with noisy poses; outputs, CLI, relevancy and the one-line errors."""
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from vlrc_eval.cli.main import main
+from vlrc_eval.errors import ConfigError, FileFormatError, ModelError
+from vlrc_eval.io.pointclouds import read_ply
+from vlrc_eval.io.trajectories import read_kitti_poses
+from vlrc_eval.protocols.query import QueryConfig, QueryJob, run
+
+FRAMES = 10
+NOISE = ((0.5, 0.05), (1.0, 0.1), (2.0, 0.2))  # (degrees, metres) per pose
+
+
+def rotation(axis, angle):
+    axis = axis / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory) -> Path:
+    """640x192, 10 frames: big enough that the 4x4-pooled colour model sees the cars' insides."""
+    from vlrc_eval.protocols.synth import SynthConfig
+    from vlrc_eval.protocols.synth import run as synth
+
+    root = tmp_path_factory.mktemp("street")
+    synth(SynthConfig(frames=FRAMES, width=640, height=192, lidar_azimuth=64), root)
+    gt = root / "gt" / "00"
+    depth = np.stack([np.load(gt / "depth" / f"{i:06d}.npy") for i in range(FRAMES)])
+    poses = read_kitti_poses(gt / "poses.txt")
+    K = np.loadtxt(gt / "intrinsics.txt")
+    K = np.array([[K[0], 0, K[2]], [0, K[1], K[3]], [0, 0, 1.0]])
+    rng = np.random.default_rng(0)
+    axes, dirs = rng.standard_normal((FRAMES, 3)), rng.standard_normal((FRAMES, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    for deg, metres in NOISE:  # one draw, scaled: the noise grows from dump to dump
+        noisy = poses.copy()
+        for i in range(FRAMES):
+            noisy[i, :3, :3] = rotation(axes[i], np.deg2rad(deg)) @ poses[i, :3, :3]
+            noisy[i, :3, 3] += metres * dirs[i]
+        folder = root / "dumps" / f"noise-{deg}"
+        folder.mkdir(parents=True)
+        np.savez(folder / "00.npz", depth=depth, poses=noisy, intrinsics=K)
+    return root
+
+
+def job(street: Path, out: Path, pred: Path | None = None, **config) -> QueryJob:
+    models = street / "models"
+    settings = dict(queries=("car",), stride=2)
+    settings.update(config)
+    return QueryJob(kitti=street, sequence="00", pred=pred or street / "gt", out=out,
+                    model=models / "synth_clip.onnx",
+                    text_embeddings=models / "synth_clip_text.npz", labels=street / "labels",
+                    cache=street / "cache", pictures=False, config=QueryConfig(**settings))
+
+
+def test_car_finds_the_cars_and_noise_loses_them(street, tmp_path):
+    exact = run(job(street, tmp_path / "exact")).metrics["queries"]["car"]
+    assert exact["target_class"] == "car"
+    assert exact["recall"] >= 0.90, exact
+    recalls = [exact["recall"]]
+    for deg, _ in NOISE:
+        noisy = run(job(street, tmp_path / f"n{deg}", street / "dumps" / f"noise-{deg}"))
+        recalls.append(noisy.metrics["queries"]["car"]["recall"])
+    print("car recall, exact then noisier poses:", recalls)
+    assert all(a > b for a, b in zip(recalls, recalls[1:])), recalls
+    # the road is not a car: few road points are selected with exact geometry
+    assert exact["selected_share_by_class"]["road"] < exact["recall"] / 2
+
+
+def test_outputs_agree_with_the_result(street, tmp_path):
+    out = tmp_path / "out"
+    result = run(job(street, out, queries=("car", "road"), frames="3:6"))
+    m = result.metrics
+    assert m["n_frames"] == 3 and m["n_points"] > 1000
+    cloud = np.load(out / "cloud.npz")
+    assert cloud["points"].shape == (m["n_points"], 3)
+    assert cloud["scores"].shape == (2, m["n_points"])
+    assert list(cloud["queries"]) == ["car", "road"]
+    for qi, q in enumerate(("car", "road")):
+        heat = read_ply(out / q / "heat.ply")
+        mask = read_ply(out / q / "mask.ply")
+        assert len(heat) == m["n_points"]
+        sel = cloud["scores"][qi] > 0.5
+        assert len(mask) == m["queries"][q]["n_selected"] == sel.sum()
+        np.testing.assert_allclose(np.stack([mask["x"], mask["y"], mask["z"]], 1),
+                                   cloud["points"][sel], atol=1e-5)
+    # the points "car" selects are labelled car more often than anything else
+    car_labels = cloud["labels"][cloud["scores"][0] > 0.5]
+    assert np.bincount(car_labels[car_labels < 255], minlength=19).argmax() == 13
+    saved = json.loads((out / "query.json").read_text())
+    assert saved["schema"] == "vlrc-eval/query"
+    assert saved["metrics"]["queries"]["road"]["recall"] == m["queries"]["road"]["recall"]
+    assert result.stats["model_runs"] == 0  # the first test filled the cache
+
+
+def test_pictures_and_cli(street, tmp_path, capsys):
+    out = tmp_path / "pics"
+    models = street / "models"
+    args = ["query", "--kitti", str(street), "--sequence", "00", "--pred", str(street / "gt"),
+            "--model", str(models / "synth_clip.onnx"), "--text-embeddings",
+            str(models / "synth_clip_text.npz"), "--text", "car", "--frames", "4:6",
+            "--stride", "4", "--labels", str(street / "labels"), "--cache",
+            str(street / "cache"), "--out", str(out), "--format", "json", "-o",
+            str(tmp_path / "r.json")]
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    captured = capsys.readouterr()
+    assert exc.value.code == 0, captured.err
+    printed = json.loads(captured.out)
+    assert printed["metrics"]["n_frames"] == 2
+    assert json.loads((tmp_path / "r.json").read_text()) == printed
+    for name in ("cloud_rgb.png", "cloud_labels.png", "car/cloud.png", "car/panel.png",
+                 "car/frames/000004.png", "car/frames/000005.png"):
+        image = cv2.imread(str(out / name))
+        assert image is not None and image.shape[0] > 100, name
+    with pytest.raises(SystemExit) as exc:
+        main(args[:-4] + ["--text", "no such row", "--format", "table"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 1 and err.startswith("error: ") and "no such row" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_relevancy_with_negatives(street, tmp_path):
+    from vlrc_eval.synth.model import text_embeddings
+
+    prompts, emb = text_embeddings()
+    rng = np.random.default_rng(0)
+    # negatives: generic mixtures of every class direction (similar to everything a little)
+    Q = emb.T  # (32, 19): the model's class directions
+    neg = (Q @ rng.uniform(0.2, 1.0, (19, 4))).T
+    neg /= np.linalg.norm(neg, axis=1, keepdims=True)
+    npz = tmp_path / "with_negatives.npz"
+    np.savez(npz, prompts=np.array(list(prompts) + ["object", "things", "stuff", "texture"]),
+             embeddings=np.concatenate([emb, neg]).astype(np.float32))
+    j = job(street, tmp_path / "rel", score="relevancy")
+    j = QueryJob(**{**j.__dict__, "text_embeddings": npz})
+    car = run(j).metrics["queries"]["car"]
+    assert 0.0 < car["score_min"] < 0.5 < car["score_max"] < 1.0
+    assert car["recall"] >= 0.90
+    # the synthetic npz has no negatives: relevancy says which row is missing
+    with pytest.raises(ConfigError, match="negative phrase 'object'"):
+        run(job(street, tmp_path / "x", score="relevancy"))
+
+
+def test_errors(street, tmp_path):
+    models = street / "models"
+    with pytest.raises(ModelError, match="an embeddings model"):
+        run(QueryJob(**{**job(street, tmp_path).__dict__,
+                        "model": models / "synth_segformer.onnx"}))
+    with pytest.raises(ConfigError, match="--text-embeddings Q.npz, or --text-encoder"):
+        run(QueryJob(**{**job(street, tmp_path).__dict__, "text_embeddings": None}))
+    with pytest.raises(ConfigError, match="a row for the query 'zebra'"):
+        run(job(street, tmp_path, queries=("zebra",)))
+    with pytest.raises(FileFormatError, match="a dump of sequence 07"):
+        run(QueryJob(**{**job(street, tmp_path).__dict__, "sequence": "07"}))
+    with pytest.raises(ConfigError, match="frames inside the sequence"):
+        run(job(street, tmp_path, frames="50:60"))
+    bad = tmp_path / "no_prompts.npz"
+    np.savez(bad, embeddings=np.eye(3, dtype=np.float32))
+    with pytest.raises(FileFormatError, match="a 'prompts' array"):
+        run(QueryJob(**{**job(street, tmp_path).__dict__, "text_embeddings": bad}))

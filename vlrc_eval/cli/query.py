@@ -1,0 +1,77 @@
+"""``vlrc-eval query``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, note, output_options
+
+
+@click.command("query")
+@click.option("--kitti", "kitti", required=True, type=click.Path(path_type=Path),
+              help="KITTI odometry root (ROOT/sequences/SS/image_2, calib.txt, times.txt).")
+@click.option("--sequence", required=True, help="The sequence to query, e.g. 00.")
+@click.option("--pred", required=True, type=click.Path(path_type=Path),
+              help="Prediction dumps: a folder of <seq>.npz / <seq>/ (or one sequence's dump).")
+@click.option("--model", required=True, type=click.Path(path_type=Path),
+              help="Dense embedding model NAME.onnx (sidecar NAME.json, output embeddings).")
+@click.option("--text", "texts", multiple=True,
+              help='A query, e.g. --text "car" (repeatable). With --text-embeddings: a row of '
+                   "the npz (its prompt, or the text in 'a photo of a TEXT.').")
+@click.option("--text-embeddings", type=click.Path(path_type=Path),
+              help="npz with prompts (R,) and embeddings (R, D); without --text every row is "
+                   "a query.")
+@click.option("--text-encoder", type=click.Path(path_type=Path),
+              help="ONNX text encoder (input_ids -> (1, D)); needs --tokenizer.")
+@click.option("--tokenizer", type=click.Path(path_type=Path),
+              help="HuggingFace tokenizer.json (pip install 'vlrc-eval[text]').")
+@click.option("--frames", help="START:STOP dataset frames to lift (STOP exclusive; default all).")
+@click.option("--tau", type=float, default=0.5, show_default=True,
+              help="Points with score > tau form the 3D mask.")
+@click.option("--score", type=click.Choice(["cosine", "relevancy"]), default="cosine",
+              show_default=True, help="cos(f3D, t_q), or LERF's relevancy against the "
+                                      "negatives object/things/stuff/texture.")
+@click.option("--voxel", type=float, default=0.1, show_default=True,
+              help="Voxel size of the merged cloud (metres, the dump's unit).")
+@click.option("--window", type=int, default=10, show_default=True,
+              help="Frames fused per lifted frame (DESIGN section 5).")
+@click.option("--visibility", type=click.Choice(["bounds", "depth"]), default="bounds",
+              show_default=True, help="Which window views see a point.")
+@click.option("--depth-ratio", type=float, default=0.25, show_default=True,
+              help="Depth test tolerance for --visibility depth.")
+@click.option("--stride", type=int, default=1, show_default=True,
+              help="Lift every STRIDE-th row and column of the depth grid.")
+@click.option("--labels", type=click.Path(path_type=Path),
+              help="LABELS/SS/%06d.png trainIds: report how much of each class a query selects.")
+@click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
+              help="Model output cache (default $VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("vlrc-query"), show_default=True,
+              help="Output folder (PLY, PNG, cloud.npz, query.json).")
+@click.option("--no-pictures", is_flag=True, help="Write the PLY and npz files only.")
+@output_options
+def command(kitti, sequence, pred, model, texts, text_embeddings, text_encoder, tokenizer,
+            frames, tau, score, voxel, window, visibility, depth_ratio, stride, labels, cache,
+            device, out, no_pictures, fmt, output, quiet):
+    """Free-form text queries in 3D: a heat map and a mask over the predicted cloud.
+
+    Lifts every valid pixel of the chosen frames, fuses its embedding over the frame's window
+    (as kitti-seg fuses logits), merges the frames into one voxel cloud and scores each point
+    against each query (docs/query.md).
+    """
+    from ..protocols.query import QueryConfig, QueryJob, run, summary_table
+
+    config = QueryConfig(queries=tuple(texts), score=score, tau=tau, voxel=voxel,
+                         window=window, visibility=visibility, depth_ratio=depth_ratio,
+                         stride=stride, frames=frames)
+    result = run(QueryJob(kitti=kitti, sequence=sequence, pred=pred, model=model, out=out,
+                          text_embeddings=text_embeddings, text_encoder=text_encoder,
+                          tokenizer=tokenizer, labels=labels, cache=cache, device=device,
+                          pictures=not no_pictures, config=config))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)
+    note(f"wrote {out} (per query: heat.ply, mask.ply"
+         f"{'' if no_pictures else ', cloud.png, panel.png, frames/*.png'}; cloud.npz, "
+         "query.json)", quiet or fmt != "table")
