@@ -103,13 +103,15 @@ def test_default_tolerances():
 @pytest.mark.parametrize("text, tol", [("0.002", Tolerance(abs=0.002)),
                                        ("1%", Tolerance(rel=0.01)),
                                        ("2.5e-3", Tolerance(abs=2.5e-3)),
-                                       (" 0 ", Tolerance(abs=0.0))])
+                                       (" 0 ", Tolerance(abs=0.0)),
+                                       ("1e-9, 0.5%", Tolerance(abs=1e-9, rel=0.005)),
+                                       ("2%,0.1", Tolerance(abs=0.1, rel=0.02))])
 def test_parse_tolerance(text, tol):
     assert parse_tolerance(text) == tol
 
 
 @pytest.mark.parametrize("item", ["abs_rel", "abs_rel=", "=0.1", "abs_rel=abc", "x=-1",
-                                  "x=nan", "x=inf%"])
+                                  "x=nan", "x=inf%", "x=1,2", "x=1%,2%", "x=1,"])
 def test_bad_tolerance_option(item):
     with pytest.raises(ConfigError, match="KEY=VALUE"):
         parse_tolerance_options([item])
@@ -158,6 +160,14 @@ def test_verdicts_against_reference():
         got = judge(name, before, after, CompareConfig())["status"]
         assert got == reference_status(before, after, direction, tol.abs, tol.rel), \
             (name, before, after)
+
+
+def test_combined_tolerance_is_the_larger():
+    config = CompareConfig(tolerances=parse_tolerance_options(["*=1e-9,1%"]))
+    assert judge("ate_rmse", 0.0, 5e-10, config)["status"] == "ok"     # the floor
+    assert judge("ate_rmse", 0.0, 2e-9, config)["status"] == "regressed"
+    assert judge("ate_rmse", 1.0, 1.009, config)["status"] == "ok"     # the relative part
+    assert judge("ate_rmse", 1.0, 1.011, config)["status"] == "regressed"
 
 
 def test_overrides_last_match_wins():

@@ -2,7 +2,7 @@
 
 Runs ``vlrc-eval demo`` into a temporary folder and compares every result JSON under
 ci/baseline/ with the file of the same relative path there. Any shift of any metric beyond a
-relative 1e-7, in either direction, fails: a change to the toolkit that moves a number is
+relative 1e-6 (absolute 1e-12 near zero), in either direction, fails: a change to the toolkit that moves a number is
 caught here first. When the shift is intended, run ``ci/update_baseline.sh`` and commit the
 new baseline with the change (docs/ci-recipe.md).
 """
@@ -19,7 +19,9 @@ from vlrc_eval.io.tables import render_table
 
 BASELINE = Path(__file__).resolve().parents[1] / "ci" / "baseline"
 DEMO_ARGS = ["demo", "--out", "demo", "--quiet"]
-CI_TOLERANCE = ["*=0.00001%"]  # relative 1e-7: floating-point noise only
+# relative 1e-6 (float32 round-off across machines), with a 1e-12 floor for metrics that are
+# zero up to round-off (the ATE of an exact dump)
+CI_TOLERANCE = ["*=1e-12,0.0001%"]
 
 
 def test_baseline_is_committed():
@@ -55,7 +57,7 @@ def test_gate_catches_a_shift(tmp_path, monkeypatch, capsys):
     data = json.loads(path.read_text())
     key = next(k for k, v in data["metrics"].items()
                if isinstance(v, float) and not k.startswith("n_") and v != 0)
-    data["metrics"][key] *= 1.0 + 1e-5
+    data["metrics"][key] *= 1.0 + 1e-4
     path.write_text(json.dumps(data))
     config = CompareConfig(tolerances=parse_tolerance_options(CI_TOLERANCE))
     result = compare_paths(BASELINE, shifted, config)

@@ -50,16 +50,27 @@ def default_tolerance(name: str, direction: str) -> Tolerance:
 
 
 def parse_tolerance(text: str) -> Tolerance | None:
-    """``"0.002"`` (absolute), ``"0.5%"`` (relative) -> Tolerance; None when malformed."""
-    text = text.strip()
-    relative = text.endswith("%")
-    try:
-        value = float(text[:-1] if relative else text)
-    except ValueError:
-        return None
-    if not math.isfinite(value) or value < 0:
-        return None
-    return Tolerance(rel=value / 100.0) if relative else Tolerance(abs=value)
+    """``"0.002"`` (absolute), ``"0.5%"`` (relative) or both, comma-separated
+    (``"1e-9,0.5%"``: the larger of the two) -> Tolerance; None when malformed."""
+    abs_tol = rel_tol = None
+    for part in text.split(","):
+        part = part.strip()
+        relative = part.endswith("%")
+        try:
+            value = float(part[:-1] if relative else part)
+        except ValueError:
+            return None
+        if not math.isfinite(value) or value < 0:
+            return None
+        if relative:
+            if rel_tol is not None:
+                return None
+            rel_tol = value / 100.0
+        else:
+            if abs_tol is not None:
+                return None
+            abs_tol = value
+    return Tolerance(abs=abs_tol or 0.0, rel=rel_tol or 0.0)
 
 
 @dataclass(frozen=True)
@@ -118,8 +129,9 @@ def parse_tolerance_options(items: Sequence[str]) -> tuple[tuple[str, Tolerance]
         tol = parse_tolerance(value) if sep else None
         if not key.strip() or tol is None:
             raise ConfigError(where=f"--tol {item}", expected="KEY=VALUE with VALUE a number "
-                              "(absolute) or a percentage (relative), e.g. abs_rel=0.002 or "
-                              "ate_rmse=1%", found=repr(item), fix="write it as KEY=VALUE")
+                              "(absolute), a percentage (relative) or both comma-separated, "
+                              "e.g. abs_rel=0.002, ate_rmse=1% or '*=1e-9,0.01%'",
+                              found=repr(item), fix="write it as KEY=VALUE")
         out.append((key.strip(), tol))
     return tuple(out)
 
