@@ -1,6 +1,7 @@
 """``vlrc-eval check PRED``."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -50,4 +51,6 @@ def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margi
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     if not result.metrics["usable"]:
-        raise click.exceptions.Exit(1)
+        # SystemExit, not ctx.exit: the entry point runs click with standalone_mode=False,
+        # where click returns ctx.exit's code instead of raising it.
+        sys.exit(1)

@@ -20,6 +20,8 @@ ring only. Numpy only, no files.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .._checks import check_shape
@@ -83,23 +85,25 @@ def photometric_map(target: np.ndarray, warped: np.ndarray, alpha: float = ALPHA
     return err.mean(axis=2) if err.ndim == 3 else err
 
 
-def cosine_error(f_t: np.ndarray, f_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cosine_error(f_t: np.ndarray, f_s: np.ndarray,
+                 norm_t: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``1 - cos`` of feature vectors, row by row.
 
-    f_t, f_s: (N, D) float, features (any scale). Returns err (N,) float64 in [0, 2] and
-    ok (N,) bool, False where either vector has zero norm or is not finite (err 0 there).
+    f_t, f_s: (N, D) float, features (any scale). norm_t: (N,) float64 norms of f_t when
+    already known. Returns err (N,) float64 in [0, 2] and ok (N,) bool, False where either
+    vector has zero norm or is not finite (err 0 there).
     """
     a = np.asarray(f_t, dtype=np.float64)
     b = np.asarray(f_s, dtype=np.float64)
     check_shape(a, ("N", "D"), "f_t")
     check_shape(b, (a.shape[0], a.shape[1]), "f_s")
-    na = np.linalg.norm(a, axis=1)
-    nb = np.linalg.norm(b, axis=1)
+    na = np.sqrt(np.einsum("nd,nd->n", a, a)) if norm_t is None else norm_t
+    nb = np.sqrt(np.einsum("nd,nd->n", b, b))
     ok = (na > 0) & (nb > 0) & np.isfinite(na) & np.isfinite(nb)
     dot = np.einsum("nd,nd->n", a, b)
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = np.where(ok, dot / np.where(ok, na * nb, 1.0), 1.0)
-    return 1.0 - np.clip(cos, -1.0, 1.0), ok
+    return np.where(ok, 1.0 - np.clip(cos, -1.0, 1.0), 0.0), ok
 
 
 def sample_image(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -123,11 +127,51 @@ def mask_at(mask: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return finite & mask[row, col]
 
 
+@dataclass(frozen=True)
+class TargetSamples:
+    """What a pair reads of its target frame, independent of the geometry under test (so the
+    hypotheses of ``check`` and the sources of a window share it).
+
+    grid: the scored pixels. image: (Hg, Wg, C) float64 target image on the grid, or None.
+    features: (Hg * Wg, D) float64 target features at the grid's pixels, or None; norms:
+    (Hg * Wg,) their norms. mask: (Hg * Wg,) bool target validity mask at the grid's pixels.
+    """
+
+    grid: TargetGrid
+    image: np.ndarray | None
+    features: np.ndarray | None
+    norms: np.ndarray | None
+    mask: np.ndarray
+
+
+def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | None = None,
+                   features_t: FeatureMap | None = None,
+                   mask_t: np.ndarray | None = None) -> TargetSamples:
+    """Sample the target's image, features and mask on its scored grid once.
+
+    target: only ``depth.shape`` (the grid) and ``to_depth`` are read. Other arguments as in
+    :func:`score_pair`.
+    """
+    if target.depth is None:
+        raise ShapeError(expected="the target frame's depth", found="None",
+                         fix="load the depth of every target frame")
+    grid = TargetGrid.of(target.depth.shape, target.to_depth, stride)
+    x, y = grid.x.ravel(), grid.y.ravel()
+    image = None if image_t is None else sample_image(image_t, grid.x, grid.y)
+    feats = norms = None
+    if features_t is not None:
+        feats = features_t.sample(x, y).astype(np.float64)
+        norms = np.sqrt(np.einsum("nd,nd->n", feats, feats))
+    mask = (np.ones(x.shape, bool) if mask_t is None
+            else mask_at(np.asarray(mask_t, dtype=bool), x, y))
+    return TargetSamples(grid=grid, image=image, features=feats, norms=norms, mask=mask)
+
+
 def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
                image_t: np.ndarray | None = None, image_s: np.ndarray | None = None,
                features_t: FeatureMap | None = None, features_s: FeatureMap | None = None,
                mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
-               alpha: float = ALPHA) -> dict[str, float]:
+               alpha: float = ALPHA, prepared: TargetSamples | None = None) -> dict[str, float]:
     """The sums of one pair (t, s): warp t's pixels into s and compare.
 
     target, source: the predicted geometry (``depth`` of the target is required; K of each
@@ -137,6 +181,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     image_t, image_s: (H, W, 3) float, RGB in [0, 1], or None for no photometric score.
     features_t, features_s: dense features of each frame's image, or None for no feature score.
     mask_t, mask_s: (H, W) bool at image resolution, True = may be scored; None = all valid.
+    prepared: :func:`prepare_target` of this target (then stride, image_t, features_t and
+        mask_t are taken from it).
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
@@ -144,10 +190,12 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     pixels scored, with valid target depth, valid after warping and masks, and the sums of each
     score over its pixels (the feature score also drops zero-norm feature vectors).
     """
-    if target.depth is None:
+    if prepared is None:
+        prepared = prepare_target(target, stride, image_t, features_t, mask_t)
+    elif target.depth is None:
         raise ShapeError(expected="the target frame's depth", found="None",
                          fix="load the depth of every target frame")
-    grid = TargetGrid.of(target.depth.shape, target.to_depth, stride)
+    grid = prepared.grid
     d = grid.take(target.depth)
     with np.errstate(invalid="ignore"):
         ok_depth = np.isfinite(d) & (d > 0)
@@ -155,20 +203,18 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     xy_s, z_s = warp_pixels(xy, np.where(ok_depth, d, 1.0).ravel(), target.K, source.K,
                             relative_pose(target.T_world_cam, source.T_world_cam))
     u_s, v_s = source.to_depth.to_image(xy_s[:, 0], xy_s[:, 1])
-    valid = ok_depth.ravel() & in_image(u_s, v_s, z_s, source.image_hw)
-    if mask_t is not None:
-        valid &= mask_at(np.asarray(mask_t, dtype=bool), grid.x.ravel(), grid.y.ravel())
+    valid = ok_depth.ravel() & in_image(u_s, v_s, z_s, source.image_hw) & prepared.mask
     if mask_s is not None:
         valid &= mask_at(np.asarray(mask_s, dtype=bool), u_s, v_s)
     out = dict.fromkeys(SUM_KEYS, 0.0)
     out.update(n_grid=float(d.size), n_depth=float(ok_depth.sum()), n_valid=float(valid.sum()))
     idx = np.flatnonzero(valid)
-    if features_t is not None and features_s is not None and idx.size:
-        err, ok = cosine_error(features_t.sample(grid.x.ravel()[idx], grid.y.ravel()[idx]),
-                               features_s.sample(u_s[idx], v_s[idx]))
+    if prepared.features is not None and features_s is not None and idx.size:
+        err, ok = cosine_error(prepared.features[idx], features_s.sample(u_s[idx], v_s[idx]),
+                               prepared.norms[idx])
         out.update(vlrc_sum=float(err[ok].sum()), vlrc_n=float(ok.sum()))
-    if image_t is not None and image_s is not None and idx.size:
-        it = sample_image(image_t, grid.x, grid.y)
+    if prepared.image is not None and image_s is not None and idx.size:
+        it = prepared.image
         warped = sample_image(image_s, u_s.reshape(grid.shape), v_s.reshape(grid.shape))
         warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
         photo = photometric_map(it, warped, alpha).ravel()

@@ -367,15 +367,17 @@ def apply_steps(view: ViewGeometry, steps: Sequence[str], scale: float,
 
 @dataclass
 class PairData:
+    """One test pair: the dump's geometry of both frames, the source's image and features,
+    and the target's samples (:func:`metrics.consistency.prepare_target`)."""
+
     target: ViewGeometry
     source: ViewGeometry
-    image_t: np.ndarray
+    prepared: cm.TargetSamples
     image_s: np.ndarray
-    features_t: object = None
     features_s: object = None
 
 
-def evaluate(pairs: Sequence[PairData], steps: Sequence[str], scale: float, stride: int,
+def evaluate(pairs: Sequence[PairData], steps: Sequence[str], scale: float,
              to_grid: GridMap | None = None) -> dict:
     """Pooled scores of ``pairs`` under a hypothesis: {vlrc, photometric, coverage, objective}.
 
@@ -384,9 +386,8 @@ def evaluate(pairs: Sequence[PairData], steps: Sequence[str], scale: float, stri
     """
     sums = cm.add_sums(
         cm.score_pair(apply_steps(p.target, steps, scale, to_grid),
-                      apply_steps(p.source, steps, scale, to_grid), stride=stride,
-                      image_t=p.image_t, image_s=p.image_s, features_t=p.features_t,
-                      features_s=p.features_s) for p in pairs)
+                      apply_steps(p.source, steps, scale, to_grid), prepared=p.prepared,
+                      image_s=p.image_s, features_s=p.features_s) for p in pairs)
     s = cm.scores_from_sums(sums)
     parts = [v for v in (s["photometric"], s["vlrc"]) if v is not None]
     objective = float(np.mean(parts)) if parts else math.inf
@@ -395,26 +396,28 @@ def evaluate(pairs: Sequence[PairData], steps: Sequence[str], scale: float, stri
     return {**s, "objective": objective}
 
 
-def best_scale(pairs, steps, stride, to_grid, centre: float, half_range: int) -> tuple:
-    """(scale, scores): log search of the depth scale, factors 2^k around ``centre`` for
-    |k| <= half_range, then refined at 2^(1/2) and 2^(1/4) steps."""
+def best_scale(pairs, steps, to_grid, centre: float, half_range: int) -> tuple:
+    """(scale, scores): log search of the depth scale, factors 4^k around ``centre`` with
+    2|k| <= half_range, then refined at steps of 2, 2^(1/2) and 2^(1/4)."""
     cache: dict = {}
 
     def at(logc: float) -> dict:
         key = round(logc, 6)
         if key not in cache:
-            cache[key] = evaluate(pairs, steps, centre * 2.0 ** logc, stride, to_grid)
+            cache[key] = evaluate(pairs, steps, centre * 2.0 ** logc, to_grid)
         return cache[key]
 
-    best = min(range(-half_range, half_range + 1), key=lambda k: (at(k)["objective"], abs(k)))
-    best = float(best)
-    for step in (0.5, 0.25):
-        best = min((best - step, best, best + step), key=lambda k: (at(k)["objective"], abs(k)))
+    def rank(k: float) -> tuple:
+        return at(k)["objective"], abs(k)
+
+    best = float(min(range(-half_range, half_range + 1, 2), key=rank))
+    for step in (1.0, 0.5, 0.25):
+        best = min((best - step, best, best + step), key=rank)
     return centre * 2.0 ** best, at(best)
 
 
-def search_conventions(pairs: Sequence[PairData], config: CheckConfig, stride: int,
-                     to_grid: GridMap | None, looks_normalised: bool, seq: str,
+def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
+                       to_grid: GridMap | None, looks_normalised: bool, seq: str,
                      findings: list) -> dict:
     """Greedy search over the fixes of STEPS; findings for each fix applied. Returns the
     scores of every hypothesis tried (for the JSON)."""
@@ -432,12 +435,12 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig, stride: i
         if key not in tried:
             inverse = steps.count("inverse-depth") % 2 == 1
             centre = depth_median ** 2 if inverse else 1.0
-            c, s = best_scale(pairs, steps, stride, to_grid, centre, 10 if inverse else 4)
+            c, s = best_scale(pairs, steps, to_grid, centre, 10 if inverse else 4)
             tried[key] = {**s, "scale": c, "steps": list(steps)}
         return tried[key]
 
     current: tuple = ()
-    plain = evaluate(pairs, (), 1.0, stride, to_grid)
+    plain = evaluate(pairs, (), 1.0, to_grid)
     tried["as-is (scale 1)"] = {**plain, "scale": 1.0, "steps": []}
     for _ in range(3):
         base = score(current)
@@ -563,11 +566,13 @@ def check_sequence(name: str, path: Path, job: CheckJob, feature_fn=None) -> tup
         findings.append(Finding("warning", "conventions-untested", f"fewer than {config.gap + 1}"
                                 " frames: no pair to test conventions", None, name))
         return findings, {}
-    pairs = [PairData(source.geometry(t), source.geometry(s), source.image(t), source.image(s),
-                      source.features(t), source.features(s)) for t, s in plan]
     stride = max(1, math.ceil(math.sqrt(grid[0] * grid[1] / MAX_GRID_PIXELS)))
+    pairs = [PairData(source.geometry(t), source.geometry(s),
+                      cm.prepare_target(source.geometry(t), stride, source.image(t),
+                                        source.features(t)),
+                      source.image(s), source.features(s)) for t, s in plan]
     new: list[Finding] = []
-    tried = search_conventions(pairs, config, stride, to_grid, looks_normalised, name, new)
+    tried = search_conventions(pairs, config, to_grid, looks_normalised, name, new)
     for f in new:  # a structural finding confirmed by the scores keeps one line
         same = next((g for g in findings if g.code == f.code and g.severity == f.severity), None)
         if same is not None:

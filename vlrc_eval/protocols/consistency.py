@@ -245,15 +245,16 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
     out: dict = {}
     for t, sources in plan:
         target = source.geometry(t)
+        prepared = cm.prepare_target(
+            target, config.stride, image_t=source.image(t) if config.photometric else None,
+            features_t=source.features(t) if config.features else None, mask_t=source.mask(t))
         row = {}
         for s in sources:
             sums = cm.score_pair(
-                target, source.geometry(s), stride=config.stride,
-                image_t=source.image(t) if config.photometric else None,
+                target, source.geometry(s), prepared=prepared,
                 image_s=source.image(s) if config.photometric else None,
-                features_t=source.features(t) if config.features else None,
                 features_s=source.features(s) if config.features else None,
-                mask_t=source.mask(t), mask_s=source.mask(s), alpha=config.alpha)
+                mask_s=source.mask(s), alpha=config.alpha)
             row[str(source.frames[s])] = sums
         out[str(source.frames[t])] = row
         tick()
