@@ -123,14 +123,15 @@ def test_seg_vis_confusion_heat_and_panel_files(tmp_path):
     depth = rng.uniform(1, 50, (20, 60)).astype(np.float32)
     depth[0, 0] = 0
     for pseudo in (labels, None):
-        p = figures.save_seg_vis(tmp_path / "seg.png", rgb, pseudo, uv, pred, depth,
-                                 gt_labels=pred, title="00/000001")
+        p = figures.save_seg_vis(tmp_path / "vis", "00", 7, rgb, pseudo, uv, pred, pred, depth)
+        assert p == tmp_path / "vis" / "00" / "000007.png"
         assert read_rgb(p).ndim == 3
     with pytest.raises(ShapeError, match="50 predicted labels"):
-        figures.save_seg_vis(tmp_path / "bad.png", rgb, labels, uv, pred[:3], depth)
+        figures.save_seg_panel(tmp_path / "bad.png", rgb, labels, uv, pred[:3], depth)
     cm = np.zeros((19, 19), np.int64)
     np.add.at(cm, (pred, pred), 1)
     assert read_rgb(figures.save_confusion_png(tmp_path / "cm.png", cm)).ndim == 3
+    assert figures.save_seg_confusion(tmp_path / "vis", cm) == tmp_path / "vis" / "confusion.png"
     with pytest.raises(ShapeError, match=r"a \(19, 19\) confusion matrix"):
         figures.save_confusion_png(tmp_path / "bad.png", cm[:3, :3])
     heat = rng.uniform(0, 1, (40, 120))
@@ -141,3 +142,13 @@ def test_seg_vis_confusion_heat_and_panel_files(tmp_path):
     assert read_rgb(figures.save_query_panel(tmp_path / "q.png", rgb, cloud, heat, depth,
                                              "car", tau=0.5)).ndim == 3
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_crop_to_content():
+    pic = np.full((50, 60, 3), 255, np.uint8)
+    pic[20:25, 30:41] = 0
+    out = figures.crop_to_content(pic, margin=2)
+    assert out.shape == (9, 15, 3)
+    assert (out[2:7, 2:13] == 0).all() and (out[0] == 255).all()
+    blank = np.full((5, 6, 3), 255, np.uint8)
+    assert figures.crop_to_content(blank) is blank

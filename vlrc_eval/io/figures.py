@@ -91,10 +91,10 @@ def _panel_figure(n_rows: int, image_hw: Sequence[int], width_in: float = 9.0,
     return fig, rows
 
 
-def save_seg_vis(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray | None,
-                 uv: np.ndarray, pred_labels: np.ndarray, depth: np.ndarray,
-                 gt_labels: np.ndarray | None = None, title: str = "",
-                 class_names: Sequence[str] = CLASSES, depth_max: float | None = None) -> Path:
+def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray | None,
+                   uv: np.ndarray, pred_labels: np.ndarray, depth: np.ndarray,
+                   gt_labels: np.ndarray | None = None, title: str = "",
+                   class_names: Sequence[str] = CLASSES, depth_max: float | None = None) -> Path:
     """The ``kitti-seg --save-vis`` picture of one frame: input | pseudo labels | fused
     prediction | depth, stacked top to bottom.
 
@@ -110,7 +110,7 @@ def save_seg_vis(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray | 
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     pred_labels = np.asarray(pred_labels).reshape(-1)
     if pred_labels.shape[0] != uv.shape[0]:
-        raise ShapeError(where="save_seg_vis", expected=f"{uv.shape[0]} predicted labels (one "
+        raise ShapeError(where="save_seg_panel", expected=f"{uv.shape[0]} predicted labels (one "
                          "per scored pixel)", found=f"{pred_labels.shape[0]}",
                          fix="pass the labels of the scored pixels")
     fig, rows = _panel_figure(4, (H, W))
@@ -150,6 +150,30 @@ def save_seg_vis(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray | 
                  fontsize=10)
     add_colour_bar(fig, s3, DEPTH_CMAP, 0.0, vmax, "depth (m)")
     return save_figure(fig, path)
+
+
+def save_seg_vis(folder: str | Path, seq: str, frame: int, rgb: np.ndarray,
+                 pseudo_labels: np.ndarray | None, uv: np.ndarray, gt_labels: np.ndarray,
+                 pred_labels: np.ndarray, depth: np.ndarray,
+                 class_names: Sequence[str] = CLASSES) -> Path:
+    """The ``kitti-seg --save-vis DIR`` hook for one evaluated frame: writes
+    ``DIR/<seq>/<frame:06d>.png`` (:func:`save_seg_panel`).
+
+    rgb: (H, W, 3) uint8 image_2. pseudo_labels: (H, W) uint8 dense trainIds, or None (an
+    evaluation set without the label images). uv: (N, 2) int/float LiDAR pixels scored;
+    gt_labels, pred_labels: (N,) int their pseudo labels and fused predictions. depth: (h, w)
+    float metres, the dump's depth of the frame.
+    """
+    return save_seg_panel(Path(folder) / seq / f"{int(frame):06d}.png", rgb, pseudo_labels,
+                          uv, pred_labels, depth, gt_labels=gt_labels,
+                          title=f"{seq}/{int(frame):06d}", class_names=class_names)
+
+
+def save_seg_confusion(folder: str | Path, confusion: np.ndarray,
+                       class_names: Sequence[str] = CLASSES, title: str = "") -> Path:
+    """The ``kitti-seg --save-vis DIR`` confusion picture: ``DIR/confusion.png`` of the whole
+    evaluation's (C, C) int64 matrix (rows ground truth, columns prediction)."""
+    return save_confusion_png(Path(folder) / "confusion.png", confusion, class_names, title)
 
 
 def save_confusion_png(path: str | Path, confusion: np.ndarray,
@@ -210,6 +234,19 @@ def save_heat_overlay_png(path: str | Path, rgb: np.ndarray, heat: np.ndarray, t
     return save_figure(fig, path)
 
 
+def crop_to_content(picture: np.ndarray, background: Sequence[int] = (255, 255, 255),
+                    margin: int = 8) -> np.ndarray:
+    """picture: (H, W, 3) uint8. Returns the smallest window (plus ``margin`` pixels) holding
+    every pixel that is not ``background``; the picture itself when it is all background."""
+    content = np.any(picture != np.asarray(background, dtype=picture.dtype), axis=2)
+    if not content.any():
+        return picture
+    rows, cols = np.flatnonzero(content.any(axis=1)), np.flatnonzero(content.any(axis=0))
+    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + margin + 1, picture.shape[0])
+    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + margin + 1, picture.shape[1])
+    return picture[r0:r1, c0:c1]
+
+
 def _outline(image: np.ndarray, mask: np.ndarray, colour=(255, 255, 255)) -> np.ndarray:
     """Draw the border of ``mask`` (H, W) bool on ``image`` (H, W, 3) uint8 (a copy)."""
     import cv2
@@ -235,10 +272,11 @@ def save_query_panel(path: str | Path, rgb: np.ndarray, cloud_picture: np.ndarra
     plt = pyplot()
     vmin, vmax = value_range(heat, vmin, vmax)
     H, W = rgb.shape[:2]
+    cloud_picture = crop_to_content(cloud_picture)
     ch, cw = cloud_picture.shape[:2]
     col_in = 5.2
     img_h = col_in * H / W
-    cloud_h = col_in * ch / cw
+    cloud_h = min(col_in * ch / cw, 3.2)  # a tall render is shown smaller, not the page longer
     fig = plt.figure(figsize=(2 * col_in + 1.4, img_h + cloud_h + 1.3), dpi=110)
     FW, FH = fig.get_size_inches()
 
@@ -260,7 +298,7 @@ def save_query_panel(path: str | Path, rgb: np.ndarray, cloud_picture: np.ndarra
     bottom = 0.3
     a_cloud = axes(0.05, bottom, col_in, cloud_h)
     a_cloud.imshow(cloud_picture, interpolation="nearest")
-    a_cloud.set_title(f'point cloud, coloured by "{query}"', fontsize=10)
+    a_cloud.set_title(f'point cloud, coloured by "{query}" (colour bar above)', fontsize=10)
     a_depth = axes(col_in + 0.25, bottom + max(cloud_h - img_h, 0) / 2, col_in, img_h)
     d = np.asarray(depth, dtype=np.float64)
     valid = np.isfinite(d) & (d > 0)
