@@ -213,3 +213,35 @@ def test_evaluate_errors(tmp_path):
     if importlib.util.find_spec(COMMANDS["pose"][0]) is None:
         with pytest.raises(ConfigError, match="no 'pose' command"):
             vlrc_eval.evaluate_pose(gt="a", pred="b")
+
+
+def test_protocol_function_passes_options(tmp_path, capsys):
+    """evaluate_pose (one line in api.py) gives what `vlrc-eval pose ... -o` writes, flags
+    included (an on/off pair given False)."""
+    import importlib.util
+    import json
+
+    from vlrc_eval.cli.main import COMMANDS, main
+    from vlrc_eval.io.trajectories import write_kitti_poses
+
+    if importlib.util.find_spec(COMMANDS["pose"][0]) is None:
+        pytest.skip("the pose command is not installed")
+    rng = np.random.default_rng(0)
+    gt = np.tile(np.eye(4), (30, 1, 1))
+    gt[:, 0, 3] = np.cumsum(rng.uniform(0.5, 1.0, 30))
+    gt[:, 2, 3] = np.sin(np.arange(30) / 5.0)
+    pred = gt.copy()
+    pred[:, :3, 3] = 0.5 * gt[:, :3, 3] + rng.normal(scale=0.01, size=(30, 3))
+    write_kitti_poses(tmp_path / "gt.txt", gt)
+    write_kitti_poses(tmp_path / "pred.txt", pred)
+    api = vlrc_eval.evaluate_pose(gt=tmp_path / "gt.txt", pred=tmp_path / "pred.txt",
+                                  align="sim3", all_pairs=False, delta=2)
+    with pytest.raises(SystemExit):
+        main(["pose", "--gt", str(tmp_path / "gt.txt"), "--pred", str(tmp_path / "pred.txt"),
+              "--align", "sim3", "--consecutive-pairs", "--delta", "2", "-q",
+              "-o", str(tmp_path / "cli.json")])
+    capsys.readouterr()
+    cli = json.loads((tmp_path / "cli.json").read_text())
+    assert api.config == cli["config"]
+    same_numbers(api.metrics, cli["metrics"])
+    assert api["ate_rmse"] < 0.05

@@ -344,7 +344,8 @@ def evaluate(command: str, *arguments, **options) -> Evaluation:
     """Run ``vlrc-eval <command>`` in this process and return its result.
 
     arguments: the command's positional arguments. options: its options by their Python
-    names (``--min-depth`` is ``min_depth``); True switches a flag on, a list repeats an
+    names (``--min-depth`` is ``min_depth``); True switches a flag on (False gives the "off"
+    form of an on/off pair such as ``--all-pairs/--consecutive-pairs``), a list repeats an
     option, None leaves it out. Errors are the same InputError subclasses the CLI reports.
     """
     import click
@@ -374,11 +375,15 @@ def evaluate(command: str, *arguments, **options) -> Evaluation:
             raise ConfigError(where=f"evaluate({command!r}, {key}=...)",
                               expected=f"one of {', '.join(sorted(set(params) - {'output', 'fmt', 'quiet'}))}",
                               found=repr(key), fix=f"see vlrc-eval {command} --help")
-        opt = max(params[key].opts, key=len)
-        if value is None or value is False:
+        param = params[key]
+        opt = max(param.opts, key=len)
+        if value is None:
             continue
-        if params[key].is_flag:
-            argv.append(opt)
+        if param.is_flag:
+            if value:
+                argv.append(opt)
+            elif param.secondary_opts:  # --all-pairs/--consecutive-pairs: False says so
+                argv.append(max(param.secondary_opts, key=len))
         elif isinstance(value, (list, tuple)):
             for item in value:
                 argv += [opt, str(item)]
