@@ -261,11 +261,13 @@ def inspect_intrinsics(K: np.ndarray, grid_hw: tuple[int, int], findings: list,
     if not (0.6 <= rx <= 1.5 and 0.6 <= ry <= 1.5):
         if abs(rx / ry - 1) < 0.2:
             r = math.sqrt(rx * ry)
+            nice = 2.0 ** round(math.log2(1 / r))
+            factor = nice if abs(1 / r / nice - 1) < 0.05 else 1 / r
             findings.append(Finding("error", "intrinsics-resolution", f"the principal point "
                                     f"({c_x:.1f}, {c_y:.1f}) sits at {r:.2f}x the centre of "
                                     f"the {Wd}x{Hd} depth grid: K is for a grid of about "
                                     f"{Wd * r:.0f}x{Hd * r:.0f}",
-                                    f"scale fx, fy, cx, cy by {1 / r:.3g} to the depth grid "
+                                    f"scale fx, fy, cx, cy by {factor:.3g} to the depth grid "
                                     f"(DESIGN section 2: K is for the depth grid)", seq))
         else:
             findings.append(Finding("error", "intrinsics-principal-point", f"the principal "
@@ -339,11 +341,21 @@ STEPS = {
 EXCLUSIVE = [{"K*2", "K/2", "K-pixels", "K-to-grid"}]
 
 
+ORDER = ("invert-poses", "opengl", "inverse-depth", "K*2", "K/2", "K-pixels", "K-to-grid")
+
+
+def canonical(steps: Sequence[str]) -> tuple:
+    """Fixes in the order they are applied: a pose is inverted before its camera axes are
+    converted (``inverse(T) @ diag(1, -1, -1, 1)``; the other order only flips the world)."""
+    return tuple(sorted(set(steps), key=ORDER.index))
+
+
 def apply_steps(view: ViewGeometry, steps: Sequence[str], scale: float,
                 to_grid: GridMap | None = None) -> ViewGeometry:
-    """The view with the fixes ``steps`` applied and its depth multiplied by ``scale``."""
+    """The view with the fixes ``steps`` applied (in :func:`canonical` order) and its depth
+    multiplied by ``scale``."""
     T, K, d = view.T_world_cam, np.asarray(view.K, np.float64), view.depth
-    for step in steps:
+    for step in canonical(steps):
         if step == "invert-poses":
             T = invert_se3(T)
         elif step == "opengl":
@@ -439,19 +451,36 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
             tried[key] = {**s, "scale": c, "steps": list(steps)}
         return tried[key]
 
+    def allowed(steps) -> bool:
+        return all(len(group & set(steps)) <= 1 for group in EXCLUSIVE)
+
+    def objective(steps) -> float:
+        return score(canonical(steps))["objective"]
+
     current: tuple = ()
     plain = evaluate(pairs, (), 1.0, to_grid)
     tried["as-is (scale 1)"] = {**plain, "scale": 1.0, "steps": []}
-    for _ in range(3):
-        base = score(current)
-        options = [current + (c,) for c in candidates if c not in current and not any(
-            c in group and group & set(current) for group in EXCLUSIVE)]
+    for _ in range(3):  # add the fix that helps most, while it helps by more than the margin
+        options = [canonical(current + (c,)) for c in candidates
+                   if c not in current and allowed(current + (c,))]
         if not options:
             break
-        best = min(options, key=lambda st: score(st)["objective"])
-        if not score(best)["objective"] < (1 - config.margin) * base["objective"]:
+        best = min(options, key=objective)
+        if not objective(best) < (1 - config.margin) * objective(current):
             break
         current = best
+    for _ in range(4):  # then swap a fix for a better one, or drop one that no longer helps
+        swaps = [canonical(tuple(x for x in current if x != old) + (new,))
+                 for old in current for new in candidates
+                 if new not in current and allowed(tuple(x for x in current if x != old)
+                                                   + (new,))]
+        drops = [canonical(tuple(x for x in current if x != old)) for old in current]
+        better = [st for st in swaps if objective(st) < objective(current)]
+        better += [st for st in drops
+                   if (1 - config.margin) * objective(st) <= objective(current)]
+        if not better:
+            break
+        current = min(better, key=lambda st: (len(st), objective(st)))
     final = score(current)
     if not math.isfinite(final["objective"]):
         findings.append(Finding("warning", "conventions-untested", "too few pixels map into "
