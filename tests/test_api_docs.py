@@ -207,12 +207,17 @@ def test_evaluate_errors(tmp_path):
         evaluate("depth", gt="a", pred="b", frobnicate=1)
     with pytest.raises(ConfigError, match="valid options"):
         evaluate("depth", gt="a", pred="b", align="sideways")
-    from vlrc_eval.cli.main import COMMANDS
-    import importlib.util
 
-    if importlib.util.find_spec(COMMANDS["pose"][0]) is None:
-        with pytest.raises(ConfigError, match="no 'pose' command"):
-            vlrc_eval.evaluate_pose(gt="a", pred="b")
+
+def test_evaluate_command_not_installed(monkeypatch):
+    from vlrc_eval.api import protocol_function
+    from vlrc_eval.cli import main as cli_main
+
+    monkeypatch.setitem(cli_main.COMMANDS, "future", ("vlrc_eval.cli.no_such_module", "x"))
+    evaluate_future = protocol_function("future")
+    assert evaluate_future.__name__ == "evaluate_future"
+    with pytest.raises(ConfigError, match="no 'future' command"):
+        evaluate_future(gt="a", pred="b")
 
 
 def test_protocol_function_passes_options(tmp_path, capsys):
