@@ -170,6 +170,8 @@ def test_evaluation_object(frames, tmp_path):
     cmp = again.compare(ev)
     assert not cmp.regressed and cmp.rows and "compare:" in cmp.table()
     assert load(cmp.save(tmp_path / "c.json")).regressed is False
+    with pytest.raises(ConfigError, match="a command with a table"):
+        Evaluation(ev.result.replace(command="nothing-here")).table()
 
 
 # --- errors -----------------------------------------------------------------------------------

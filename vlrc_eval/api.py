@@ -73,9 +73,16 @@ class Evaluation:
         return write_result(self.result, path)
 
     def _table(self):
-        from .protocols.registry import protocol_module
-
-        return protocol_module(self.command).summary_table(self.result)
+        module_name = "vlrc_eval.protocols." + self.command.replace("-", "_")
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError:
+            module = None
+        if module is None or not hasattr(module, "summary_table"):
+            raise ConfigError(where=f"{self.command} result", expected="a command with a "
+                              "table", found=f"no {module_name}.summary_table",
+                              fix="read .metrics / .per_sequence instead")
+        return module.summary_table(self.result)
 
     def table(self, fmt: str = "table") -> str:
         """The command's table as text: fmt in table, csv, markdown, latex."""
