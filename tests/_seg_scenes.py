@@ -120,11 +120,11 @@ def interior_pixels(labels: np.ndarray, depth: np.ndarray, margin: int = 2,
     return np.stack([u[sel], v[sel]], axis=1)
 
 
-def velodyne_from_pixels(uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
+def velodyne_from_pixels(uv: np.ndarray, depth: np.ndarray, K_: np.ndarray = K) -> np.ndarray:
     """(N, 4) float32 Velodyne points (x, y, z, reflectance) that project onto the camera-2
     pixels ``uv`` at the rendered depth through ``P2 @ TR``."""
     z = depth[uv[:, 1], uv[:, 0]].astype(np.float64)
-    x_c2 = np.stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z,
+    x_c2 = np.stack([(uv[:, 0] - K_[0, 2]) / K_[0, 0] * z, (uv[:, 1] - K_[1, 2]) / K_[1, 1] * z,
                      z], axis=1)
     x_c0 = x_c2 - T2
     hom = np.concatenate([x_c0, np.ones((len(z), 1))], axis=1) @ np.linalg.inv(TR).T
@@ -134,9 +134,9 @@ def velodyne_from_pixels(uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
     return out
 
 
-def calib_text(with_p2: bool = True, with_tr: bool = True) -> str:
-    P0 = np.concatenate([K, np.zeros((3, 1))], axis=1)
-    P2 = np.concatenate([K, (K @ T2)[:, None]], axis=1)
+def calib_text(with_p2: bool = True, with_tr: bool = True, K_: np.ndarray = K) -> str:
+    P0 = np.concatenate([K_, np.zeros((3, 1))], axis=1)
+    P2 = np.concatenate([K_, (K_ @ T2)[:, None]], axis=1)
     lines = [f"P0: {' '.join(f'{x:.12e}' for x in P0.ravel())}",
              f"P1: {' '.join(f'{x:.12e}' for x in P0.ravel())}"]
     if with_p2:

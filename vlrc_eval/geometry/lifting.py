@@ -290,12 +290,16 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
                 rows_sum: RowsSum | None = None) -> LiftResult:
     """Fuse the window's per-pixel scores at the target frame's pixels (DESIGN section 5).
 
-    uv: (N, 2) float, image pixels of the target frame (u = column, v = row).
+    uv: (N, 2) float, image pixels of the target frame (u = column, v = row); row-major
+        order (sorted by v, then u) is fastest (the gathers then stay in cache).
     target: index of the target frame in ``views``.
     views: (V,) the window's predicted geometry, in window order.
     features: (V,) the window's score maps (same order), or a :class:`WindowFeatures`.
     rows_sum: the gather-and-weight kernel (default :func:`weighted_rows_sum`).
     Returns a :class:`LiftResult`; ``labels`` is the protocol's per-point prediction.
+
+    All views are processed at once as (N, V) arrays; the only per-view loops are the depth
+    test (``depth`` visibility) and region-pooled maps.
     """
     if fusion not in FUSIONS:
         raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
@@ -309,41 +313,165 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
                          found=f"{len(wf.maps)}", fix="pass one map per window frame")
     uv = np.asarray(uv, dtype=np.float64)
     check_shape(uv, ("N", 2), "uv")
-    n = uv.shape[0]
-    points, valid = backproject(uv, views[target])
-    visible = np.zeros((len(views), n), dtype=bool)
-    visible[target] = True
-    others = [i for i in range(len(views)) if i != target]
-    rows_list, weights_list = [], []
-    u = v = np.zeros((len(others), n))
-    if others and valid.any():
-        u, v, xd, yd, z = project_views(np.where(valid[:, None], points, 0.0),
-                                        [views[i] for i in others])
-        for j, i in enumerate(others):
-            visible[i] = visibility(u[j], v[j], xd[j], yd[j], z[j], views[i],
-                                    visibility_mode, depth_ratio) & valid
-    for i in range(len(views)):
-        if i == target:
-            x, y = uv[:, 0], uv[:, 1]
-        else:
-            j = others.index(i)
-            x, y = np.where(visible[i], u[j], 0.0), np.where(visible[i], v[j], 0.0)
-        rows, weights = wf.maps[i].taps(x, y)
-        if i != target:
-            weights *= visible[i][:, None]
-        rows_list.append(rows + wf.offsets[i])
-        weights_list.append(weights)
+    n, V = uv.shape[0], len(views)
+    points, valid, points_cam = _backproject(uv, views[target])
+    # row 0 is the target, rows 1.. the other views in window order; (V, N) arrays
+    order = [target] + [i for i in range(V) if i != target]
+    X = np.zeros((V, n))
+    Y = np.zeros((V, n))
+    visible = np.zeros((V, n), dtype=bool)
+    X[0], Y[0], visible[0] = uv[:, 0], uv[:, 1], True
+    if V > 1 and valid.any():
+        u, v, m = _project_into(points_cam, valid, views[target], [views[i] for i in order[1:]],
+                                visibility_mode, depth_ratio)
+        np.copyto(X[1:], u, where=m)
+        np.copyto(Y[1:], v, where=m)
+        visible[1:] = m
     n_views = visible.sum(axis=0).astype(np.int32)
-    if fusion == "mean-logits":
-        rows = np.concatenate(rows_list, axis=1)
-        weights = np.concatenate(weights_list, axis=1)
-        weights *= (1.0 / n_views).astype(np.float32)[:, None]
-        scores = (rows_sum or weighted_rows_sum)(wf.table, rows, weights)
+    mean = fusion == "mean-logits"
+    # mean-logits folds 1 / n_views into the tap weights: one weighted sum gives the mean
+    scale = visible * (1.0 / n_views).astype(np.float32) if mean else visible
+    rows, weights = _window_taps(X, Y, scale, wf, order)  # (V, 4, N)
+    kernel = rows_sum or weighted_rows_sum
+    if mean:
+        scores = kernel(wf.table, np.ascontiguousarray(rows.transpose(2, 0, 1)).reshape(n, -1),
+                        np.ascontiguousarray(weights.transpose(2, 0, 1)).reshape(n, -1))
     else:
-        scores = _fuse_per_view(wf.table, rows_list, weights_list, visible, fusion,
-                                rows_sum or weighted_rows_sum)
+        scores = _fuse_per_view(wf.table, [rows[i].T for i in range(V)],
+                                [weights[i].T for i in range(V)], visible, fusion, kernel)
+    visible_windows = np.empty((V, n), dtype=bool)
+    visible_windows[order] = visible
     return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
-                      visible=visible)
+                      visible=visible_windows)
+
+
+def _backproject(uv: np.ndarray, view: ViewGeometry):
+    """(points_world, valid, points_cam) of target pixels; see :func:`backproject`."""
+    if view.depth is None:
+        raise ShapeError(expected="the target view's depth map", found="None",
+                         fix="load the depth of the target frame")
+    hd, wd = view.depth.shape
+    xd, yd = view.to_depth.to_map(uv[:, 0], uv[:, 1])
+    inside = (xd >= -0.5) & (xd <= wd - 0.5) & (yd >= -0.5) & (yd <= hd - 0.5)
+    if view.to_depth.is_identity and inside.all() and np.array_equal(xd, np.round(xd)) \
+            and np.array_equal(yd, np.round(yd)):
+        d = view.depth[yd.astype(np.intp), xd.astype(np.intp)].astype(np.float64)
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(d) & (d > 0)
+        d = np.where(valid, d, np.nan)
+    else:
+        d, valid = sample_valid_depth(view.depth, xd, yd)
+        valid &= inside
+        d = np.where(valid, d, np.nan)
+    pts = unproject(np.stack([xd, yd], axis=1), d, view.K)
+    return _rigid(view.T_world_cam, pts), valid, pts
+
+
+def _rigid(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(N, 3) points moved by a (4, 4) transform (broadcast products, no BLAS call)."""
+    T = np.asarray(T, dtype=np.float64)
+    out = pts[:, 0:1] * T[:3, 0]
+    out += pts[:, 1:2] * T[:3, 1]
+    out += pts[:, 2:3] * T[:3, 2]
+    out += T[:3, 3]
+    return out
+
+
+def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometry,
+                  others: Sequence[ViewGeometry], mode: str, depth_ratio: float):
+    """Image pixels u, v (S, N) float64 of target-camera points in S other views and their
+    visibility m (S, N) bool (step 4)."""
+    n, S = points_cam.shape[0], len(others)
+    T_t = np.asarray(target.T_world_cam, dtype=np.float64)
+    P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
+                  for o in others])  # (S, 3, 4): target camera -> pixels of view s
+    pts = np.where(valid[:, None], points_cam, 0.0)
+    M = P.transpose(1, 0, 2)  # (3, S, 4): x rows of every view, then y rows, then z rows
+    # broadcast products, not BLAS: a (27, 3) x (3, N) product is slower through a threaded
+    # BLAS on a loaded machine than three fused multiply-adds
+    hom = M[:, :, 0:1] * pts[:, 0]
+    hom += M[:, :, 1:2] * pts[:, 1]
+    hom += M[:, :, 2:3] * pts[:, 2]
+    hom += M[:, :, 3:4]
+    z = hom[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_z = 1.0 / z
+        xd = hom[0] * inv_z
+        yd = hom[1] * inv_z
+    col = lambda vals: np.array(vals, dtype=np.float64)[:, None]  # noqa: E731
+    gx0 = col([o.to_depth.x0 for o in others])
+    gy0 = col([o.to_depth.y0 for o in others])
+    gsx = col([o.to_depth.sx for o in others])
+    gsy = col([o.to_depth.sy for o in others])
+    if np.all(gsx == 1) and np.all(gsy == 1) and not gx0.any() and not gy0.any():
+        u, v = xd, yd
+    else:
+        u = (xd + 0.5) / gsx - 0.5 + gx0
+        v = (yd + 0.5) / gsy - 0.5 + gy0
+    Hs = col([o.image_hw[0] - 1 for o in others])
+    Ws = col([o.image_hw[1] - 1 for o in others])
+    with np.errstate(invalid="ignore"):
+        m = z > 0
+        m &= u >= 0
+        m &= u <= Ws
+        m &= v >= 0
+        m &= v <= Hs
+    m &= valid
+    if mode == "depth":
+        for j, o in enumerate(others):
+            m[j] &= visibility(u[j], v[j], xd[j], yd[j], z[j], o, "depth", depth_ratio)
+    return u, v, m
+
+
+def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeatures,
+                 order: Sequence[int]):
+    """Bilinear taps of every (view row, point): rows (V, 4, N) int32 into ``wf.table`` and
+    weights (V, 4, N) float32, multiplied by ``scale`` (V, N) (0 where the view is not
+    visible). Row j reads the map of window view ``order[j]``; coordinates are clamped to the
+    map border (DESIGN section 1)."""
+    maps = [wf.maps[i] for i in order]
+    col = lambda vals, dt=np.float64: np.array(vals, dtype=dt)[:, None]  # noqa: E731
+    fsx = col([m.to_grid.sx for m in maps])
+    fsy = col([m.to_grid.sy for m in maps])
+    bx = (0.5 - col([m.to_grid.x0 for m in maps])) * fsx - 0.5
+    by = (0.5 - col([m.to_grid.y0 for m in maps])) * fsy - 0.5
+    fh = col([m.grid_hw[0] for m in maps], np.int32)
+    fw = col([m.grid_hw[1] for m in maps], np.int32)
+    xm = X * fsx
+    xm += bx
+    np.clip(xm, 0.0, fw - 1.0, out=xm)
+    ym = Y * fsy
+    ym += by
+    np.clip(ym, 0.0, fh - 1.0, out=ym)
+    x0 = xm.astype(np.int32)  # xm >= 0: truncation is floor
+    y0 = ym.astype(np.int32)
+    ax = (xm - x0).astype(np.float32)
+    ay = (ym - y0).astype(np.float32)
+    dx = (x0 < fw - 1).astype(np.int32)
+    dy = (y0 < fh - 1) * fw
+    V, n = X.shape
+    rows = np.empty((V, 4, n), dtype=np.int32)
+    r0 = rows[:, 0]
+    np.multiply(y0, fw, out=r0)
+    r0 += x0
+    r0 += col([wf.offsets[i] for i in order], np.int32)
+    np.add(r0, dx, out=rows[:, 1])
+    np.add(r0, dy, out=rows[:, 2])
+    np.add(rows[:, 2], dx, out=rows[:, 3])
+    for j, m in enumerate(maps):
+        if m.rows is not None:
+            off = wf.offsets[order[j]]
+            rows[j] = m.rows[rows[j] - off] + off
+    gx = 1.0 - ax
+    gx *= scale
+    ax *= scale
+    gy = 1.0 - ay
+    weights = np.empty((V, 4, n), dtype=np.float32)
+    np.multiply(gx, gy, out=weights[:, 0])
+    np.multiply(ax, gy, out=weights[:, 1])
+    np.multiply(gx, ay, out=weights[:, 2])
+    np.multiply(ax, ay, out=weights[:, 3])
+    return rows, weights
 
 
 def _softmax(x: np.ndarray) -> np.ndarray:

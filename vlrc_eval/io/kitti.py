@@ -158,7 +158,7 @@ def project_lidar(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray,
     """
     pts = np.asarray(points_velo)[:, :3].astype(np.float64)
     M = np.asarray(P2, np.float64) @ np.asarray(Tr, np.float64)  # (3, 4)
-    p = pts @ M[:, :3].T + M[:, 3]
+    p = pts[:, 0:1] * M[:, 0] + pts[:, 1:2] * M[:, 1] + pts[:, 2:3] * M[:, 2] + M[:, 3]
     z = p[:, 2]
     front = z > 0
     with np.errstate(divide="ignore", invalid="ignore"):

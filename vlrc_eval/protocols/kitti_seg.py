@@ -314,13 +314,19 @@ def reference_points(seq: _Sequence, frame: int, labels_dir: Path | None, labell
 
     if seq.job.evalset is not None:
         pts = read_frame(seq.job.evalset, seq.seq, frame)
-        return pts.uv, pts.labels.astype(np.int64)
-    scan = read_velodyne(seq.dir / "velodyne" / f"{frame:06d}.bin")
-    uv, _, _ = project_lidar(scan, seq.P2, seq.Tr, seq.image_hw)
-    labels = ensure_label(labeller, labels_dir, seq.seq, frame, seq.image(frame), seq.image_hw)
-    lab = labels[uv[:, 1], uv[:, 0]].astype(np.int64)
-    keep = lab != IGNORE
-    return uv[keep], lab[keep]
+        uv, lab = pts.uv, pts.labels.astype(np.int64)
+    else:
+        scan = read_velodyne(seq.dir / "velodyne" / f"{frame:06d}.bin")
+        uv, _, _ = project_lidar(scan, seq.P2, seq.Tr, seq.image_hw)
+        labels = ensure_label(labeller, labels_dir, seq.seq, frame, seq.image(frame),
+                              seq.image_hw)
+        lab = labels[uv[:, 1], uv[:, 0]].astype(np.int64)
+        keep = lab != IGNORE
+        uv, lab = uv[keep], lab[keep]
+    # row-major pixel order keeps the lifting's gathers in cache (the score does not depend
+    # on the order of the points)
+    order = np.argsort(uv[:, 1] * seq.image_hw[1] + uv[:, 0], kind="stable")
+    return uv[order], lab[order]
 
 
 def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
