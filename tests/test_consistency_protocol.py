@@ -93,6 +93,16 @@ def test_shards_merge_exactly(data):
         merge_results([one, other])
 
 
+def test_frames_and_strides(data):
+    root, _, model = data
+    res = run(_job(root, None, pairs="adjacent", frames="1:5", frame_stride=2))
+    assert [r["frame"] for r in res.per_frame] == [1, 3]
+    full = run(_job(root, None, pairs="adjacent"))
+    coarse = run(_job(root, None, pairs="adjacent", pixel_stride=2))
+    assert coarse.metrics["n_pixels"] < full.metrics["n_pixels"] / 3
+    assert coarse.config["pixel_stride"] == 2
+
+
 def test_photometric_only_and_masks(data, tmp_path):
     root, scene, _ = data
     res = run(_job(root, None, pairs="adjacent"))
@@ -124,8 +134,12 @@ def test_config_and_input_errors(data, tmp_path):
         ConsistencyConfig(pairs="all").validate()
     with pytest.raises(ConfigError, match="at least 2 frames"):
         ConsistencyConfig(window=1).validate()
-    with pytest.raises(ConfigError, match="stride of at least 1"):
-        ConsistencyConfig(stride=0).validate()
+    with pytest.raises(ConfigError, match="stride of at least 1 pixel"):
+        ConsistencyConfig(pixel_stride=0).validate()
+    with pytest.raises(ConfigError, match="stride of at least 1 frame"):
+        ConsistencyConfig(frame_stride=0).validate()
+    with pytest.raises(ConfigError, match="START:STOP"):
+        ConsistencyConfig(frames="a:b").validate()
     with pytest.raises(ConfigError, match="SSIM weight"):
         ConsistencyConfig(alpha=2.0).validate()
     with pytest.raises(ConfigError, match="a dense ONNX feature model"):

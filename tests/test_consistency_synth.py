@@ -13,7 +13,7 @@ def scored(tmp_path_factory):
     root = tmp_path_factory.mktemp("synth_street")
     dumps = make_street(root)
     model = root / "models" / "synth_clip.onnx"
-    config = ConsistencyConfig(pairs="window", window=4, photometric=True, stride=2)
+    config = ConsistencyConfig(pairs="window", window=4, photometric=True, pixel_stride=2)
     return {name: run(ConsistencyJob(kitti=root, pred=path, model=model, cache=root / "cache",
                                      config=config)).metrics
             for name, path in dumps.items()}

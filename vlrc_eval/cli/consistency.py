@@ -31,19 +31,23 @@ def parse_sequences(values) -> tuple[str, ...] | None:
               help="Validity masks DIR/<seq>/%06d.png at image size (0 = do not score).")
 @click.option("--photometric", is_flag=True,
               help="Add monodepth2's SSIM + L1 photometric error on the same pixels.")
-@click.option("--stride", default=1, show_default=True,
-              help="Score every N-th pixel of the depth grid (both axes).")
+@click.option("--frames", help="Target frames START:STOP (dataset indices, STOP exclusive).")
+@click.option("--frame-stride", default=1, show_default=True,
+              help="Score every k-th target frame.")
+@click.option("--pixel-stride", default=1, show_default=True,
+              help="Score every k-th pixel of the depth grid (both axes).")
 @click.option("--alpha", default=0.85, show_default=True,
               help="SSIM weight of the photometric error (monodepth2: 0.85).")
 @click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
-              help="Model output cache folder (shared with kitti-seg).")
+              help="Model output cache folder, shared with kitti-seg (default "
+                   "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
               show_default=True, help="onnxruntime device of the model.")
 @click.option("--shard", help="Score shard I of N of the target frames (I/N); combine with "
                               "'vlrc-eval merge'.")
 @output_options
-def command(kitti, sequences, pred, model, pairs, window, masks, photometric, stride, alpha,
-            cache, device, shard, fmt, output, quiet):
+def command(kitti, sequences, pred, model, pairs, window, masks, photometric, frames,
+            frame_stride, pixel_stride, alpha, cache, device, shard, fmt, output, quiet):
     """Label-free geometry score: features (and pixels) warped across views; lower is better.
 
     For pairs (t, s) the mean 1 - cos of the model's features at each pixel of t and at its
@@ -53,7 +57,9 @@ def command(kitti, sequences, pred, model, pairs, window, masks, photometric, st
     from ..protocols.consistency import ConsistencyConfig, ConsistencyJob, run, summary_table
 
     config = ConsistencyConfig(pairs=pairs, window=window, features=model is not None,
-                               photometric=photometric, stride=stride, alpha=alpha)
+                               photometric=photometric, frames=frames,
+                               frame_stride=frame_stride, pixel_stride=pixel_stride,
+                               alpha=alpha)
     config.validate()
     job = ConsistencyJob(kitti=kitti, pred=pred, sequences=parse_sequences(sequences),
                          model=model, masks=masks, cache=cache, device=device, config=config,

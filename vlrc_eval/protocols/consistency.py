@@ -40,7 +40,9 @@ class ConsistencyConfig:
 
     pairs: "window" or "adjacent". window: frames per window (pairs "window").
     features: score model features (needs a model). photometric: add SSIM + L1.
-    stride: score every stride-th pixel of the depth grid. alpha: SSIM weight.
+    frames: "START:STOP" target frames (dataset indices, STOP exclusive) or None for all.
+    frame_stride: every k-th target frame from START. pixel_stride: score every k-th pixel
+    of the depth grid (both axes). alpha: SSIM weight.
     model_sha256: the feature model's digest (None without one). masks: validity masks used.
     """
 
@@ -48,7 +50,9 @@ class ConsistencyConfig:
     window: int = 10
     features: bool = True
     photometric: bool = False
-    stride: int = 1
+    frames: str | None = None
+    frame_stride: int = 1
+    pixel_stride: int = 1
     alpha: float = cm.ALPHA
     model_sha256: str | None = None
     masks: bool = False
@@ -60,9 +64,15 @@ class ConsistencyConfig:
         if self.window < 2:
             raise ConfigError(where="--window", expected="a window of at least 2 frames",
                               found=str(self.window), fix="pass --window 10 (the protocol's)")
-        if self.stride < 1:
-            raise ConfigError(where="--stride", expected="a stride of at least 1 pixel",
-                              found=str(self.stride), fix="pass --stride 1")
+        if self.pixel_stride < 1:
+            raise ConfigError(where="--pixel-stride", expected="a stride of at least 1 pixel",
+                              found=str(self.pixel_stride), fix="pass --pixel-stride 1")
+        if self.frame_stride < 1:
+            raise ConfigError(where="--frame-stride", expected="a stride of at least 1 frame",
+                              found=str(self.frame_stride), fix="pass --frame-stride 1")
+        from .kitti_seg import parse_frames
+
+        parse_frames(self.frames)
         if not 0.0 <= self.alpha <= 1.0:
             raise ConfigError(where="--alpha", expected="an SSIM weight in [0, 1]",
                               found=str(self.alpha), fix="pass --alpha 0.85 (monodepth2's)")
@@ -246,7 +256,7 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
     for t, sources in plan:
         target = source.geometry(t)
         prepared = cm.prepare_target(
-            target, config.stride, image_t=source.image(t) if config.photometric else None,
+            target, config.pixel_stride, image_t=source.image(t) if config.photometric else None,
             features_t=source.features(t) if config.features else None, mask_t=source.mask(t))
         row = {}
         for s in sources:
@@ -269,12 +279,17 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
     config = job.config
     t0 = time.perf_counter()
     model_sha = None
+    cache = job.cache
     if config.features and feature_fn is None:
+        if cache is None:
+            from .kitti_seg import default_cache_dir
+
+            cache = default_cache_dir()
         if job.model is None:
             raise ConfigError(where="--model", expected="a dense ONNX feature model",
                               found="none", fix="pass --model FEATURES.onnx, or only "
                               "--photometric")
-        feature_fn, model_sha = model_feature_fn(job.model, job.cache, job.device)
+        feature_fn, model_sha = model_feature_fn(job.model, cache, job.device)
     config = ConsistencyConfig(**{**asdict(config), "model_sha256": model_sha,
                                   "masks": job.masks is not None})
     config.validate()
@@ -286,11 +301,17 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
                               found=f"sequences {', '.join(sorted(dumps)) or 'none'}",
                               fix="dump every sequence passed to --sequences")
     index, count = job.shard
+    start, stop = _frame_range(config.frames)
     plans, counter = [], 0
     for name in names:
         dump = PredictionDump.open(dumps[name], name)
+        frames = dump.frames
         plan = []
         for target, sources in frame_pairs(len(dump), config.pairs, config.window):
+            f = int(frames[target])
+            if f < start or (stop is not None and f >= stop) \
+                    or (f - start) % config.frame_stride:
+                continue
             if counter % count == index:
                 plan.append((target, sources))
             counter += 1
@@ -313,6 +334,13 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
               "masks": None if job.masks is None else str(job.masks)}
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
     return finalize(config_dict(config, job.shard), inputs, state, stats)
+
+
+def _frame_range(frames: str | None) -> tuple[int, int | None]:
+    from .kitti_seg import parse_frames
+
+    start, stop = parse_frames(frames)
+    return start or 0, stop
 
 
 def config_dict(config: ConsistencyConfig, shard: tuple[int, int] = (0, 1)) -> dict:
@@ -393,6 +421,6 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
                  next(iter(result.per_sequence), "all"), **result.metrics})
     c = result.config
     pairs = (f"window of {c.get('window')}" if c.get("pairs") == "window" else "adjacent pairs")
-    title = (f"consistency ({pairs}, stride {c.get('stride')}, "
+    title = (f"consistency ({pairs}, pixel stride {c.get('pixel_stride')}, "
              f"{'masked, ' if c.get('masks') else ''}lower is better)")
     return rows, COLUMNS, title
