@@ -13,7 +13,9 @@ import pytest
 from vlrc_eval.cli.main import main
 from vlrc_eval.io.depth_sources import open_depth_source
 from vlrc_eval.io.dumps import PredictionDump, list_sequences
-from vlrc_eval.io.kitti import read_calib
+from vlrc_eval.io.kitti import (image_paths, list_kitti_sequences, project_lidar, read_calib,
+                                read_velodyne, sequence_length)
+from vlrc_eval.io.labels import label_path, read_label_png
 from vlrc_eval.io.trajectories import read_kitti_poses, read_numeric_rows
 from vlrc_eval.protocols.synth import SynthConfig, read_manifest, run
 from vlrc_eval.synth.writer import KITTI_HEIGHT, KITTI_WIDTH, kitti_calibration
@@ -43,12 +45,17 @@ def test_layout_reads_back_through_the_toolkit_readers(out):
     np.testing.assert_array_equal(poses[0], np.eye(4))  # KITTI: world = camera 0 of frame 0
     times = read_numeric_rows(seq / "times.txt", "times", (1,))[:, 0]
     np.testing.assert_allclose(times, np.arange(n) * 0.1)
+    assert list_kitti_sequences(out) == ["00"] and sequence_length(out, "00") == n
+    images = image_paths(out, "00")
+    assert sorted(images) == list(range(n))
     for i in range(n):
-        rgb = cv2.imread(str(seq / "image_2" / f"{i:06d}.png"), cv2.IMREAD_UNCHANGED)
+        rgb = cv2.imread(str(images[i]), cv2.IMREAD_UNCHANGED)
         assert rgb.shape == (H, W, 3) and rgb.dtype == np.uint8
-        labels = cv2.imread(str(out / "labels" / "00" / f"{i:06d}.png"), cv2.IMREAD_UNCHANGED)
-        assert labels.shape == (H, W) and labels.dtype == np.uint8 and labels.max() <= 18
-        assert (seq / "velodyne" / f"{i:06d}.bin").stat().st_size % 16 == 0
+        labels = read_label_png(label_path(out / "labels", "00", i), (H, W))
+        assert labels.max() <= 18
+        scan = read_velodyne(seq / "velodyne" / f"{i:06d}.bin")
+        uv, z, _ = project_lidar(scan, calib.projection("P2"), calib.velo_to_cam0(), (H, W))
+        assert len(uv) > 1000 and (z > 0).all()
     assert list_sequences(out / "gt") == {"00": out / "gt" / "00"}
     dump = PredictionDump.open(out / "gt" / "00")
     assert len(dump) == n and dump.depth_shape == (H, W)

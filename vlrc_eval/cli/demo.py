@@ -1,4 +1,4 @@
-"""``vlrc-eval demo``: the toolkit end to end on data it generates itself."""
+"""``vlrc-eval demo``: the toolkit end to end on a street it generates itself."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,29 +11,57 @@ from ._common import FORMATS
 @click.command("demo")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("vlrc-eval-demo"), show_default=True,
-              help="Folder for the generated data and results (reused when present).")
+              help="Folder for the generated data and results (the sequence is reused when "
+                   "present).")
+@click.option("--frames", default=40, show_default=True, help="Frames to generate.")
+@click.option("--width", default=620, show_default=True,
+              help="image_2 width (half KITTI's 1241, to stay under a minute).")
+@click.option("--height", default=188, show_default=True, help="image_2 height.")
+@click.option("--seed", default=0, show_default=True, help="Street layout and noise.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True)
 @click.option("--quiet", "-q", is_flag=True, help="No notes on stderr.")
-def command(out, fmt, quiet):
-    """Generate a small KITTI-like depth example and evaluate it with the kitti preset."""
-    from ..io.results import write_result
+def command(out, frames, width, height, seed, fmt, quiet):
+    """Generate a ray-cast street (vlrc-eval synth), derive prediction dumps from its ground
+    truth (exact, pose noise, depth noise, scale drift, focal error, world-to-camera poses) and
+    run kitti-seg, depth, pose and intrinsics on each: one table row per dump.
+    """
     from ..io.tables import render_table
-    from ..protocols.depth import DepthConfig, DepthJob, run, summary_table
-    from ..protocols.depth_example import write_example
+    from ..protocols.demo import DemoConfig, run, summary_table
+    from ..protocols.progress import set_enabled
 
-    gt_dir, pred_dir = out / "gt", out / "pred"
-    if not (gt_dir.is_dir() and pred_dir.is_dir() and any(gt_dir.iterdir())):
-        gt_dir, pred_dir = write_example(out)
-    result = run(DepthJob(gt=gt_dir, pred=pred_dir, config=DepthConfig.from_preset("kitti"),
-                          save_vis=out / "vis"))
-    write_result(result, out / "depth.json")
-    rows, columns, title = summary_table(result)
+    set_enabled(not quiet)
+    outcome = run(DemoConfig(frames=frames, width=width, height=height, seed=seed), out)
+    rows, columns, title = summary_table(outcome.rows)
     if fmt == "json":
-        click.echo(result.to_json(), nl=False)
+        click.echo(outcome.summary.to_json(), nl=False)
     else:
         click.echo(render_table(rows, columns, fmt, title=title if fmt == "table" else None),
                    nl=False)
-    if not quiet:
-        click.echo(f"\nwrote {out / 'depth.json'} and pictures in {out / 'vis'}\n"
-                   f"your own data: vlrc-eval depth --gt GT_DIR --pred PRED_DIR --preset kitti "
-                   f"-o result.json", err=True)
+    if quiet:
+        return
+    p = outcome.paths
+    lines = [
+        "",
+        "What the rows are: " + "; ".join(f"{r['dump']} = {r['what']}" for r in outcome.rows)
+        + ".",
+        "Better geometry fuses the views better: exact scores the highest mIoU, the "
+        "world-to-camera dump the lowest.",
+        "",
+        "Open:",
+        f"  {p['pictures']}/         frame, labels and the fused cloud of every dump (PNG)",
+        f"  {p['pose_plots']}/    trajectories, top view, coloured by ATE",
+        f"  {p['cloud']}   labelled PLY (MeshLab, CloudCompare, Open3D)",
+        f"  {p['results']}/          every result JSON ({p['summary'].name}: this table)",
+        "",
+        "Your own data (KITTI Odometry and your model's dumps, DESIGN section 2):",
+        "  vlrc-eval kitti-seg --kitti KITTI_ROOT --sequences 00 --pred YOUR_DUMPS "
+        "--model CLIP.onnx --text-embeddings E.npz --labeler SEGFORMER.onnx -o seg.json",
+        "  vlrc-eval depth --gt GT_DEPTH --pred YOUR_DUMPS/00 --preset kitti -o depth.json",
+        "  vlrc-eval pose --gt KITTI_ROOT/poses/00.txt --pred YOUR_DUMPS/00 -o pose.json",
+        "  vlrc-eval intrinsics --gt KITTI_ROOT/sequences/00/calib.txt --pred YOUR_DUMPS/00 "
+        "-o intrinsics.json",
+        f"  (the same commands on this demo: --kitti {p['kitti']} --pred {p['dumps']}/exact "
+        f"--model {p['models']}/synth_clip.onnx --text-embeddings "
+        f"{p['models']}/synth_clip_text.npz --labels {p['kitti']}/labels)",
+    ]
+    click.echo("\n".join(lines), err=True)

@@ -1,9 +1,10 @@
 """A small dense "vision-language" ONNX model for the synthetic street (DESIGN section 4).
 
-It recognises the synthetic colours, not language. Each pixel's class is read from the
-chromaticity ``rgb / (r + g + b)`` of a 4 x 4 average (the generator's shading and texture scale
-brightness only, :mod:`vlrc_eval.synth.palette`): the squared distance ``d_k`` to the
-chromaticity of each class's surface colour gives
+It recognises the synthetic colours, not language. Each cell of its output grid (stride 4,
+like SegFormer's) reads the mean of the central 2 x 2 pixels of its 4 x 4 block (the cell's
+centre, DESIGN section 1), takes the chromaticity ``rgb / (r + g + b)`` (the generator's
+shading and texture scale brightness only, :mod:`vlrc_eval.synth.palette`), and the squared
+distance ``d_k`` to the chromaticity of each class's surface colour gives
 
 - ``logits``: ``-d_k / sigma^2`` (1, 19, H/4, W/4), a SegFormer-style labeller;
 - ``embeddings``: ``Q softmax(-d / sigma^2)`` (1, 32, H/4, W/4) with Q a fixed (32, 19) matrix
@@ -13,7 +14,7 @@ chromaticity of each class's surface colour gives
 
 Both take ``(rgb / 255 - mean) / std`` NCHW float32 of any size (dynamic axes) and undo the
 normalisation first, so a wrong mean/std in the caller shows up as wrong classes. The graph
-uses only Mul, Add, AveragePool, Conv, Div, Concat and Softmax (opset 17, IR version 8).
+uses only Mul, Add, Slice, AveragePool, Conv, Div, Concat and Softmax (opset 17, IR 8).
 """
 from __future__ import annotations
 
@@ -69,11 +70,16 @@ def build_model(output: str = "embeddings"):
     inits = [const("std", np.reshape(std, (1, 3, 1, 1))),
              const("mean", np.reshape(mean, (1, 3, 1, 1))),
              const("ones", np.ones((1, 3, 1, 1))), const("eps", np.array(1e-6)),
-             const("w_dist", w.reshape(N_CLASSES, 6, 1, 1)), const("b_dist", b)]
+             const("w_dist", w.reshape(N_CLASSES, 6, 1, 1)), const("b_dist", b),
+             numpy_helper.from_array(np.array([1, 1], np.int64), "crop_starts"),
+             numpy_helper.from_array(np.array([2**62, 2**62], np.int64), "crop_ends"),
+             numpy_helper.from_array(np.array([2, 3], np.int64), "crop_axes")]
     nodes = [
         helper.make_node("Mul", ["image", "std"], ["scaled"]),
         helper.make_node("Add", ["scaled", "mean"], ["rgb01"]),
-        helper.make_node("AveragePool", ["rgb01"], ["pooled"], kernel_shape=[4, 4],
+        helper.make_node("Slice", ["rgb01", "crop_starts", "crop_ends", "crop_axes"],
+                         ["shifted"]),
+        helper.make_node("AveragePool", ["shifted"], ["pooled"], kernel_shape=[2, 2],
                          strides=[4, 4]),
         helper.make_node("Conv", ["pooled", "ones"], ["brightness"]),
         helper.make_node("Add", ["brightness", "eps"], ["brightness_eps"]),
@@ -144,6 +150,7 @@ synth_clip.onnx (+ .json sidecar): output "embeddings" (1, {EMBED_DIM}, H/4, W/4
 synth_segformer.onnx (+ .json sidecar): output "logits" (1, {N_CLASSES}, H/4, W/4), ImageNet
   mean/std: usable as the pseudo labeller (--labeler).
 
-Each pixel's class comes from the chromaticity of a 4 x 4 average of the image, matched to
-the colours the generator paints each class with. On real images the output is meaningless.
+Each output cell's class comes from the chromaticity of the central 2 x 2 pixels of its
+4 x 4 block, matched to the colours the generator paints each class with. On real images the
+output is meaningless.
 """

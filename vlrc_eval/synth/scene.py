@@ -383,17 +383,16 @@ def _read_ids(path: Path) -> np.ndarray:
 
 def write_ply(path: str | Path, mesh: SceneMesh) -> Path:
     """Binary little-endian PLY of the mesh with a per-face ``label`` (uchar trainId) and
-    per-vertex Cityscapes palette colours (majority label of the faces is not needed: every
-    vertex belongs to one part). Written atomically, byte-identical for equal meshes."""
+    per-vertex Cityscapes palette colours (every vertex belongs to one part, so to one class;
+    255 = black). Written atomically, byte-identical for equal meshes."""
     from ..io.atomic import atomic_path
-    from .palette import CITYSCAPES_PALETTE
+    from ..io.pointclouds import palette_colors
 
     v = mesh.vertices.astype("<f4")
     n_v, n_t = len(v), len(mesh.triangles)
     vert_label = np.full(n_v, IGNORE, dtype=np.int64)
     vert_label[mesh.triangles.reshape(-1)] = np.repeat(mesh.labels, 3)
-    pal = np.concatenate([CITYSCAPES_PALETTE, np.zeros((256 - N_CLASSES, 3), np.uint8)])
-    colours = pal[np.clip(vert_label, 0, 255)]
+    colours = palette_colors(vert_label)
     vdt = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"),
                     ("blue", "u1")])
     vert = np.empty(n_v, vdt)

@@ -131,8 +131,10 @@ class KittiWriter:
         """rgb: (H, W, 3) uint8 RGB of camera 2. labels: (H, W) uint8 trainIds.
         depth: (H, W) float32 z-depth of camera 2, metres (0 = no surface).
         velodyne: KITTI .bin bytes (float32 x, y, z, reflectance; Velodyne frame)."""
+        from ..io.labels import write_label_png
+
         write_png(self.seq_dir / "image_2" / f"{i:06d}.png", rgb)
-        write_png(self.label_dir / f"{i:06d}.png", labels)
+        write_label_png(self.label_dir / f"{i:06d}.png", labels)
         write_npy(self.gt_dir / "depth" / f"{i:06d}.npy", depth.astype(np.float32))
         write_bytes(self.seq_dir / "velodyne" / f"{i:06d}.bin", velodyne)
 

@@ -1,0 +1,318 @@
+"""``vlrc-eval demo``: the whole toolkit on a generated street where every answer is known.
+
+1. ``vlrc-eval synth`` writes a KITTI-layout sequence into ``DIR/kitti`` (reused when its
+   ``synth.json`` says it was made with the same settings).
+2. Prediction dumps are derived from the ground-truth dump (:data:`DUMPS`): the exact geometry,
+   a degree of pose noise, depth noise, a scale drift, focal lengths 5 % too long, and the
+   classic convention mistake of world-to-camera poses.
+3. ``kitti-seg`` (the synthetic colour model with its text embeddings, the GT label folder as
+   pseudo labels), ``depth`` (kitti preset), ``pose`` (evo's definitions, Sim(3)) and
+   ``intrinsics`` run on each dump; one row per dump gathers the headline numbers.
+4. Outputs: every result JSON (``DIR/results/<dump>/<command>.json`` and
+   ``DIR/results/summary.json``), a labelled PLY of the lifted, fused cloud of one frame for
+   each dump (``DIR/clouds/<dump>/00/%06d.ply``) and PNG pictures (``DIR/pictures``).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..geometry.transforms import invert_se3
+from ..io.tables import Column
+from ..schema import Result
+from .synth import SynthConfig, read_manifest
+
+SEQ = "00"
+
+
+@dataclass(frozen=True)
+class DerivedDump:
+    """A prediction dump made from the ground truth. name: folder name; what: one line.
+    cloud: write the fused cloud of the picture frame (PLY and PNG). plot: the pose plot."""
+
+    name: str
+    what: str
+    cloud: bool = False
+    plot: bool = False
+
+
+DUMPS = (
+    DerivedDump("exact", "the ground-truth geometry", cloud=True),
+    DerivedDump("pose-noise-1deg", "every camera turned 1 deg about a random axis", cloud=True,
+                plot=True),
+    DerivedDump("depth-noise-10pct", "depth times exp(N(0, 0.1^2)) per pixel"),
+    DerivedDump("scale-drift", "depth and positions of frame t scaled by 1 + 0.5 t / (N - 1)",
+                plot=True),
+    DerivedDump("focal-5pct", "fx and fy 5 % too long"),
+    DerivedDump("world-to-camera", "poses inverted (T_cam_world stored as T_world_cam)",
+                cloud=True, plot=True),
+)
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """What the demo generates and evaluates.
+
+    frames, width, height, seed: the generated sequence (half KITTI's size by default, so the
+    whole demo stays under a minute on 2 cores). window: the kitti-seg window (DESIGN: 10).
+    lidar_azimuth: LiDAR columns (1024: half a KITTI scan, ~10,000 scored points a frame).
+    picture_frame: the frame drawn and written as a cloud (default: the middle one).
+    """
+
+    frames: int = 40
+    width: int = 620
+    height: int = 188
+    seed: int = 0
+    window: int = 10
+    lidar_azimuth: int = 1024
+    picture_frame: int | None = None
+
+    def validate(self) -> None:
+        if self.frames < self.window:
+            raise ConfigError(where="--frames", expected=f"at least the window's "
+                              f"{self.window} frames", found=str(self.frames),
+                              fix=f"pass --frames {self.window} or more")
+        if self.picture_frame is not None and not 0 <= self.picture_frame < self.frames:
+            raise ConfigError(where="--picture-frame", expected=f"0 .. {self.frames - 1}",
+                              found=str(self.picture_frame), fix="pick a generated frame")
+
+    @property
+    def frame(self) -> int:
+        return self.frames // 2 if self.picture_frame is None else self.picture_frame
+
+    def synth(self) -> SynthConfig:
+        return SynthConfig(frames=self.frames, seed=self.seed, width=self.width,
+                           height=self.height, sequence=SEQ, lidar_azimuth=self.lidar_azimuth)
+
+
+# --- the dumps -------------------------------------------------------------------------------
+def rotation_about(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    """(3, 3) float64 rotation by ``angle_rad`` about the unit ``axis`` (3,) (Rodrigues)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    S = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle_rad) * S + (1.0 - np.cos(angle_rad)) * S @ S
+
+
+def derive(name: str, depth: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray,
+           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One dump of :data:`DUMPS` from the ground truth.
+
+    depth: (N, H, W) float32, metres, z-depth of camera 2 (0 = sky). T_world_cam: (N, 4, 4)
+    float64 camera-to-world. K: (3, 3) float64 pixels. Returns (depth, T_world_cam, K) of the
+    dump; the inputs are untouched (``depth`` itself is returned when the dump keeps it).
+    """
+    n = len(T_world_cam)
+    poses, K = T_world_cam.copy(), K.copy()
+    if name == "pose-noise-1deg":
+        for i in range(n):
+            poses[i, :3, :3] = poses[i, :3, :3] @ rotation_about(rng.standard_normal(3),
+                                                                 np.deg2rad(1.0))
+    elif name == "depth-noise-10pct":
+        noise = np.exp(0.1 * rng.standard_normal(depth.shape)).astype(np.float32)
+        depth = np.where(depth > 0, depth * noise, 0.0).astype(np.float32)
+    elif name == "scale-drift":
+        s = 1.0 + 0.5 * np.arange(n) / max(n - 1, 1)
+        depth = (depth * s[:, None, None]).astype(np.float32)
+        poses[:, :3, 3] *= s[:, None]
+    elif name == "focal-5pct":
+        K[0, 0] *= 1.05
+        K[1, 1] *= 1.05
+    elif name == "world-to-camera":
+        poses = invert_se3(poses)
+    elif name != "exact":
+        raise ConfigError(where="demo dump", expected=", ".join(d.name for d in DUMPS),
+                          found=repr(name), fix="pick a listed dump")
+    return depth, poses, K
+
+
+def write_dumps(gt_dump: Path, out: Path, seed: int) -> dict[str, Path]:
+    """Write every dump of :data:`DUMPS` as ``out/<name>/00/`` (DESIGN section 2 folders).
+    Returns name -> the dump root (``out/<name>``, a folder of sequences)."""
+    from ..io.atomic import write_text
+    from ..io.dumps import PredictionDump
+    from ..io.trajectories import write_kitti_poses
+    from ..synth.writer import write_npy
+
+    gt = PredictionDump.open(gt_dump, SEQ)
+    depth = np.stack([gt.depth(i) for i in range(len(gt))])
+    frames = [int(f) for f in gt.frames]
+    roots = {}
+    for k, dump in enumerate(DUMPS):
+        d, T, K = derive(dump.name, depth, gt.poses, gt.intrinsics[0],
+                         np.random.default_rng([seed, k]))
+        folder = out / dump.name / SEQ
+        for i, f in enumerate(frames):
+            name = f"{f:06d}.npy"
+            if d is depth:  # the GT's own depth: the same file, not a copy
+                link_or_copy(gt_dump / "depth" / name, folder / "depth" / name)
+            else:
+                write_npy(folder / "depth" / name, d[i])
+        write_kitti_poses(folder / "poses.txt", T)
+        write_text(folder / "intrinsics.txt",
+                   f"{K[0, 0]:.12e} {K[1, 1]:.12e} {K[0, 2]:.12e} {K[1, 2]:.12e}\n")
+        write_text(folder / "README.txt", f"vlrc-eval demo dump '{dump.name}': {dump.what}.\n")
+        roots[dump.name] = out / dump.name
+    return roots
+
+
+def link_or_copy(src: Path, dst: Path) -> None:
+    """Make ``dst`` the file ``src``: a hard link made beside ``dst`` and renamed onto it (so
+    ``dst`` appears whole or not at all), or an atomic copy where hard links are not possible."""
+    import os
+
+    from ..io.atomic import write_bytes
+
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.link-{os.getpid()}")
+    try:
+        tmp.unlink(missing_ok=True)
+        os.link(src, tmp)
+        os.replace(tmp, dst)
+        tmp.unlink(missing_ok=True)  # rename() leaves both names when dst was already src
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        write_bytes(dst, Path(src).read_bytes())
+
+
+# --- the run ---------------------------------------------------------------------------------
+@dataclass
+class DemoOutcome:
+    """What the demo made. rows: one dict per dump (the table). results: dump -> command ->
+    Result. summary: the ``demo`` Result. paths: what to open."""
+
+    rows: list
+    results: dict
+    summary: Result
+    paths: dict
+
+
+def _generate(config: DemoConfig, kitti: Path) -> bool:
+    """Make the sequence unless ``kitti`` already holds it; True when it was generated."""
+    from .synth import run as synth_run
+
+    manifest = read_manifest(kitti)
+    if manifest is not None and manifest.config == asdict(config.synth()) \
+            and (kitti / "gt" / SEQ / "poses.txt").is_file():
+        return False
+    synth_run(config.synth(), kitti)
+    return True
+
+
+def run(config: DemoConfig, out: str | Path) -> DemoOutcome:
+    """Generate (or reuse), derive the dumps, evaluate each with every protocol, draw."""
+    from ..io.results import write_result
+    from .depth import DepthConfig, DepthJob
+    from .depth import run as depth_run
+    from .intrinsics import IntrinsicsJob
+    from .intrinsics import run as intrinsics_run
+    from .kitti_seg import KittiSegConfig, KittiSegJob
+    from .kitti_seg import run as seg_run
+    from .pose import PoseConfig, PoseJob
+    from .pose import run as pose_run
+
+    config.validate()
+    t0 = time.perf_counter()
+    out = Path(out)
+    kitti = out / "kitti"
+    generated = _generate(config, kitti)
+    models = kitti / "models"
+    dumps = write_dumps(kitti / "gt" / SEQ, out / "dumps", config.seed)
+    seg_config = KittiSegConfig(window=config.window)
+    depth_config = DepthConfig.from_preset("kitti")
+    pose_config = PoseConfig.from_preset("none")
+    results: dict = {}
+    rows = []
+    frame = config.frame
+    for dump in DUMPS:
+        pred = dumps[dump.name]
+        seg = seg_run(KittiSegJob(kitti=kitti, pred=pred, model=models / "synth_clip.onnx",
+                                  text_embeddings=models / "synth_clip_text.npz",
+                                  labels=kitti / "labels", sequences=(SEQ,),
+                                  cache=out / "cache", config=seg_config))
+        if dump.cloud:  # every valid pixel of one frame lifted and fused: a one-frame run
+            seg_run(KittiSegJob(kitti=kitti, pred=pred, model=models / "synth_clip.onnx",
+                                text_embeddings=models / "synth_clip_text.npz",
+                                labels=kitti / "labels", sequences=(SEQ,), cache=out / "cache",
+                                save_clouds=out / "clouds" / dump.name,
+                                config=KittiSegConfig(window=config.window,
+                                                      frames=f"{frame}:{frame + 1}")))
+        depth = depth_run(DepthJob(gt=kitti / "gt" / SEQ, pred=pred / SEQ, config=depth_config))
+        pose = pose_run(PoseJob(gt=kitti / "poses" / f"{SEQ}.txt", pred=pred / SEQ,
+                                config=pose_config,
+                                plot=out / "pictures" / "pose" / dump.name if dump.plot
+                                else None))
+        intr = intrinsics_run(IntrinsicsJob(gt=kitti / "sequences" / SEQ / "calib.txt",
+                                            pred=pred / SEQ))
+        results[dump.name] = {"kitti-seg": seg, "depth": depth, "pose": pose,
+                              "intrinsics": intr}
+        for command, result in results[dump.name].items():
+            write_result(result, out / "results" / dump.name / f"{command}.json")
+        rows.append(_row(dump, seg, depth, pose, intr))
+    paths = _pictures(config, out, kitti, dumps)
+    summary = Result(command="demo", config=asdict(config),
+                     inputs={"kitti": str(kitti), "dumps": {k: str(v) for k, v in dumps.items()}},
+                     metrics={"n_dumps": len(rows)},
+                     per_sequence={r["dump"]: {k: v for k, v in r.items() if k not in
+                                               ("dump", "what")} for r in rows},
+                     stats={"seconds": round(time.perf_counter() - t0, 3),
+                            "generated": generated})
+    write_result(summary, out / "results" / "summary.json")
+    paths.update(results=out / "results", summary=out / "results" / "summary.json",
+                 kitti=kitti, dumps=out / "dumps", models=models,
+                 cloud=out / "clouds" / "exact" / SEQ / f"{frame:06d}.ply")
+    return DemoOutcome(rows=rows, results=results, summary=summary, paths=paths)
+
+
+def _row(dump: DerivedDump, seg: Result, depth: Result, pose: Result, intr: Result) -> dict:
+    d, p, k = depth.metrics, pose.metrics, intr.metrics
+    return {"dump": dump.name, "what": dump.what, "miou": seg.metrics.get("miou"),
+            "macc": seg.metrics.get("macc"), "abs_rel": d.get("abs_rel"),
+            "delta1": d.get("delta1"), "ate_rmse": p.get("ate_rmse"),
+            "rpe_rot_rmse_deg": p.get("rpe_rot_rmse_deg"), "afe_px": k.get("afe_px")}
+
+
+def summary_table(rows: list) -> tuple[list, list, str]:
+    columns = [Column("dump", "dump", "str"), Column("miou", "mIoU", "pct", 3),
+               Column("macc", "mAcc", "pct", 3), Column("abs_rel", "AbsRel", "float", 4),
+               Column("delta1", "d1", "pct", 3), Column("ate_rmse", "ATE m", "float", 3),
+               Column("rpe_rot_rmse_deg", "RPE rot deg", "float", 3),
+               Column("afe_px", "AFE px", "float", 2)]
+    return rows, columns, "vlrc-eval demo: one synthetic street, one row per prediction dump"
+
+
+# --- pictures ------------------------------------------------------------------------------
+def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
+    """input frame, GT labels and the fused cloud of every dump (one shared viewpoint)."""
+    import cv2
+
+    from ..io.dumps import PredictionDump
+    from ..io.figures import label_picture
+    from ..io.pointclouds import read_ply
+    from ..io.render_png import add_class_legend, picture_figure, save_cloud_png, save_figure
+
+    frame = config.frame
+    pictures = out / "pictures"
+    rgb = cv2.imread(str(kitti / "sequences" / SEQ / "image_2" / f"{frame:06d}.png"))[:, :, ::-1]
+    labels = cv2.imread(str(kitti / "labels" / SEQ / f"{frame:06d}.png"), cv2.IMREAD_UNCHANGED)
+    fig, ax, side = picture_figure(rgb.shape[:2], side="legend")
+    ax.imshow(np.concatenate([rgb, label_picture(labels)], axis=0), interpolation="nearest")
+    ax.set_title(f"frame {frame}: image_2 (top) and its trainId labels (bottom)")
+    add_class_legend(side, labels)
+    save_figure(fig, pictures / f"frame_{frame:06d}.png")
+    gt = PredictionDump.open(kitti / "gt" / SEQ, SEQ)
+    camera = None
+    for dump in (d for d in DUMPS if d.cloud):
+        cloud = out / "clouds" / dump.name / SEQ / f"{frame:06d}.ply"
+        data = read_ply(cloud)
+        points = np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
+        camera = save_cloud_png(pictures / f"cloud_{dump.name}.png", points,
+                                labels=np.asarray(data["label"]),
+                                title=f"{dump.name}: frame {frame} lifted and fused "
+                                f"({dump.what})", camera=camera, poses=gt.poses,
+                                K=gt.intrinsics, frame_hw=gt.depth_shape)
+    return {"pictures": pictures, "pose_plots": pictures / "pose"}
