@@ -109,3 +109,15 @@ def test_slug_and_target_class():
 def test_config_errors(changes, match):
     with pytest.raises(ConfigError, match=match):
         QueryConfig(**changes).validate()
+
+
+def test_scatter_sum_against_plain():
+    from vlrc_eval.protocols.query import scatter_sum
+
+    rng = np.random.default_rng(0)
+    index = rng.integers(0, 7, 100)
+    values = rng.standard_normal((100, 3))
+    ref = np.zeros((9, 3))
+    for i, v in zip(index, values):
+        ref[i] += v
+    np.testing.assert_allclose(scatter_sum(index, values, 9), ref, atol=1e-12)

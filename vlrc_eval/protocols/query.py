@@ -40,6 +40,7 @@ from ..geometry.lifting import VISIBILITIES, FeatureMap, FeatureStack, backproje
     lift_window, window_range
 from ..io.tables import Column
 from ..schema import Result
+from .kernels import threaded_rows_sum
 from .progress import progress
 
 SCORES = ("cosine", "relevancy")
@@ -119,6 +120,23 @@ def voxelize(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     for j, members in enumerate(trace):
         index[np.asarray(members)] = j
     return np.asarray(down.points, dtype=np.float64), index
+
+
+def scatter_sum(index: np.ndarray, values: np.ndarray, m: int) -> np.ndarray:
+    """``out[j] = sum of values[i] over i with index[i] == j``.
+
+    index: (N,) int in 0..m-1. values: (N, C) float. Returns (m, C) float64. A sparse
+    (m, N) product through scipy (it ships with scikit-image), else one bincount per channel.
+    """
+    values = np.asarray(values)
+    n = index.shape[0]
+    try:
+        from scipy import sparse
+    except ImportError:  # pragma: no cover - scipy ships with scikit-image
+        return np.stack([np.bincount(index, weights=values[:, c], minlength=m)
+                         for c in range(values.shape[1])], axis=1)
+    matrix = sparse.csr_matrix((np.ones(n), (index, np.arange(n))), shape=(m, n))
+    return np.asarray(matrix @ values.astype(np.float64))
 
 
 def majority_labels(index: np.ndarray, labels: np.ndarray, m: int) -> np.ndarray:
@@ -394,10 +412,10 @@ def run(job: QueryJob) -> Result:
             continue
         res = lift_window(f.uv, f.frame - lo, [views[k] for k in range(lo, hi)],
                           stack.window(range(lo, hi)), config.visibility, config.depth_ratio,
-                          "mean-logits")
+                          "mean-logits", rows_sum=threaded_rows_sum)
         if sums is None:
             sums = np.zeros((m, res.scores.shape[1]), dtype=np.float64)
-        np.add.at(sums, f.voxel, res.scores)
+        sums += scatter_sum(f.voxel, res.scores, m)
     seconds_lift = time.perf_counter() - t_lift
     if sums is None:
         raise FileFormatError(where=dump.path, expected="valid depth in the chosen frames",
