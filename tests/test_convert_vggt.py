@@ -56,6 +56,25 @@ def test_convention_camera_centres(tmp_path):
     assert not np.allclose(dump.poses[:, :3, 3], ext[:, :3, 3])
 
 
+def test_raw_pose_encoding(tmp_path):
+    """Only pose_enc saved: decoded as pose_encoding_to_extri_intri does (t, quaternion
+    scalar last, fov_h, fov_w), here encoded with scipy and the FoV definition."""
+    from scipy.spatial.transform import Rotation
+
+    T, K, depth = scene()
+    H, W = depth.shape[1:]
+    K[:, 0, 2], K[:, 1, 2] = W / 2, H / 2  # what the encoding can carry
+    ext = world_to_camera(T)
+    enc = np.hstack([ext[:, :3, 3], Rotation.from_matrix(ext[:, :3, :3]).as_quat(),
+                     2 * np.arctan((H / 2) / K[:, 1, 1])[:, None],
+                     2 * np.arctan((W / 2) / K[:, 0, 0])[:, None]])
+    np.savez(tmp_path / "raw.npz", depth=depth[..., None], pose_enc=enc.astype(np.float32))
+    result = run(ConvertJob(fmt="vggt", src=tmp_path / "raw.npz", out=tmp_path / "d"))
+    dump = PredictionDump.open(tmp_path / "d")
+    assert np.allclose(dump.poses, T, atol=1e-5) and np.allclose(dump.intrinsics, K, rtol=1e-5)
+    assert any("decoded pose_enc" in n for n in result.stats["notes"])
+
+
 def test_folder_source_and_frames(tmp_path):
     T, K, depth = scene()
     (tmp_path / "run").mkdir()
@@ -101,8 +120,14 @@ def test_model_resolution_with_meta(tmp_path):
 def test_errors(tmp_path):
     T, K, depth = scene()
     np.savez(tmp_path / "enc.npz", depth=depth[..., None], pose_enc=np.zeros((4, 9)))
-    with pytest.raises(FileFormatError, match="no extrinsic, intrinsic.*pose_encoding_to_extri"):
+    with pytest.raises(ConventionError, match="unit quaternions and fields of view"):
         run(ConvertJob(fmt="vggt", src=tmp_path / "enc.npz", out=tmp_path / "o"))
+    np.savez(tmp_path / "enc7.npz", depth=depth[..., None], pose_enc=np.ones((4, 7)))
+    with pytest.raises(ShapeError, match=r"pose_enc of shape \(4, 9\)"):
+        run(ConvertJob(fmt="vggt", src=tmp_path / "enc7.npz", out=tmp_path / "o"))
+    np.savez(tmp_path / "none.npz", depth=depth[..., None])
+    with pytest.raises(FileFormatError, match="no extrinsic, intrinsic.*np.savez"):
+        run(ConvertJob(fmt="vggt", src=tmp_path / "none.npz", out=tmp_path / "o"))
     bad = world_to_camera(T)[:, :3].copy()
     bad[2, :3, :3] *= 2.0
     np.savez(tmp_path / "bad.npz", depth=depth, extrinsic=bad, intrinsic=K)
