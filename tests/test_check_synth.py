@@ -37,6 +37,13 @@ def test_check_names_each_mistake(street, with_model):
             assert not result.metrics["usable"]
 
 
+def test_noisy_poses_are_no_convention_mistake(street):
+    root, dumps = street
+    for name in ("noise-0.2", "noise-0.4"):
+        result = run(CheckJob(pred=dumps[name], kitti=root, config=CheckConfig(test_pairs=4)))
+        assert [f.code for f in findings_of(result) if f.severity == "error"] == [], name
+
+
 def test_check_cli_exit_codes(street, capsys):
     root, dumps = street
     with pytest.raises(SystemExit) as exc:

@@ -433,11 +433,17 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
                      findings: list) -> dict:
     """Greedy search over the fixes of STEPS; findings for each fix applied. Returns the
     scores of every hypothesis tried (for the JSON)."""
-    candidates = ["invert-poses", "opengl", "inverse-depth", "K*2", "K/2"]
-    if looks_normalised:
-        candidates.append("K-pixels")
-    if to_grid is not None and not to_grid.is_identity:
-        candidates.append("K-to-grid")
+    candidates = ["invert-poses", "opengl", "inverse-depth"]
+    # a K fix is tried only where it puts the principal point near the grid's centre: a
+    # centred K is not for another resolution, whatever else is wrong with the dump
+    view = pairs[0].target
+    for step in ("K*2", "K/2", "K-pixels", "K-to-grid"):
+        if step == "K-pixels" and not looks_normalised:
+            continue
+        if step == "K-to-grid" and (to_grid is None or to_grid.is_identity):
+            continue
+        if step == "K-pixels" or _centred(apply_steps(view, [step], 1.0, to_grid)):
+            candidates.append(step)
     depth_median = float(np.median(np.concatenate(
         [p.target.depth[np.isfinite(p.target.depth) & (p.target.depth > 0)] for p in pairs])))
     tried: dict = {}
@@ -505,8 +511,17 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
         others = ", ".join(f"{STEPS[k][1]} {tried[k]['objective']:.3f}" for k in candidates
                            if k in tried)
         findings.append(Finding("ok", "conventions", f"the dump as written scores best "
-                                f"({_fmt(final)}; {others})", None, seq))
+                                f"({_fmt(final)}; the score with each fix instead: {others})",
+                                None, seq))
     return tried
+
+
+def _centred(view: ViewGeometry) -> bool:
+    """The principal point within 0.6 .. 1.5 x the centre of the depth grid (both axes)."""
+    h, w = view.depth.shape
+    K = np.asarray(view.K)
+    rx, ry = (K[0, 2] + 0.5) / (w / 2.0), (K[1, 2] + 0.5) / (h / 2.0)
+    return bool(0.6 <= rx <= 1.5 and 0.6 <= ry <= 1.5)
 
 
 def _fmt(s: dict) -> str:
