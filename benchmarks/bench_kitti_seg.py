@@ -178,20 +178,25 @@ def main() -> None:
         print(f"cold run: {cold.stats['model_runs']} model runs, "
               f"{cold.stats['seconds_total']:.1f} s; mIoU {cold.metrics['miou']:.4f}")
         frames = f"0:{args.frames}"
-        lift, total = [], []
+        lift, cpu, total = [], [], []
         for _ in range(args.repeats):
             r = run(job(data, cache, frames))
             assert r.stats["model_runs"] == 0
             lift.append(r.stats["seconds_lifting"] / r.stats["n_frames"])
+            cpu.append(r.stats["cpu_seconds_lifting"] / r.stats["n_frames"])
             total.append(r.stats["seconds_total"] / r.stats["n_frames"])
         pts = r.stats["n_points"] / r.stats["n_frames"]
         fast_fps, e2e_fps = 1.0 / statistics.median(lift), 1.0 / statistics.median(total)
+        cpu_fps, best_fps = 1.0 / statistics.median(cpu), 1.0 / min(lift)
         check = [3, args.frames // 2, args.frames - 2]
         per_point, agree = plain_time(data, fast_labels(data, cache, check), check,
                                       args.plain_points // len(check))
         plain_fps = 1.0 / (per_point * pts)
-        print(f"points per target frame: {pts:.0f}; threads: {os.environ['VLRC_EVAL_THREADS']}")
-        print(f"lifting + scoring (warm cache): {fast_fps:8.1f} target frames/s")
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        print(f"points per target frame: {pts:.0f}; threads: {os.environ['VLRC_EVAL_THREADS']}; "
+              f"cores: {os.cpu_count()}; load average at the start: {load:.1f}")
+        print(f"lifting + scoring (warm cache): {fast_fps:8.1f} target frames/s (median wall; "
+              f"best repeat {best_fps:.1f}; per CPU-second {cpu_fps:.1f})")
         print(f"end to end (warm cache, I/O):   {e2e_fps:8.1f} target frames/s")
         print(f"plain per-view per-point loop:  {plain_fps:8.4f} target frames/s "
               f"({per_point * 1e6:.0f} us a point)")

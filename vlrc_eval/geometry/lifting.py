@@ -314,6 +314,7 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     uv = np.asarray(uv, dtype=np.float64)
     check_shape(uv, ("N", 2), "uv")
     n, V = uv.shape[0], len(views)
+    uv = np.ascontiguousarray(uv.T).T  # column-major: u and v are contiguous
     points, valid, points_cam = _backproject(uv, views[target])
     # row 0 is the target, rows 1.. the other views in window order; (V, N) arrays
     order = [target] + [i for i in range(V) if i != target]
@@ -370,11 +371,12 @@ def _backproject(uv: np.ndarray, view: ViewGeometry):
 def _rigid(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """(N, 3) points moved by a (4, 4) transform (broadcast products, no BLAS call)."""
     T = np.asarray(T, dtype=np.float64)
-    out = pts[:, 0:1] * T[:3, 0]
-    out += pts[:, 1:2] * T[:3, 1]
-    out += pts[:, 2:3] * T[:3, 2]
-    out += T[:3, 3]
-    return out
+    cols = np.ascontiguousarray(pts.T)
+    out = T[:3, 0:1] * cols[0]
+    out += T[:3, 1:2] * cols[1]
+    out += T[:3, 2:3] * cols[2]
+    out += T[:3, 3:4]
+    return out.T
 
 
 def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometry,
@@ -385,13 +387,15 @@ def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometr
     T_t = np.asarray(target.T_world_cam, dtype=np.float64)
     P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
                   for o in others])  # (S, 3, 4): target camera -> pixels of view s
-    pts = np.where(valid[:, None], points_cam, 0.0)
+    pts = np.ascontiguousarray(points_cam.T)  # (3, N): contiguous coordinate rows
+    if not valid.all():
+        pts[:, ~valid] = 0.0
     M = P.transpose(1, 0, 2)  # (3, S, 4): x rows of every view, then y rows, then z rows
     # broadcast products, not BLAS: a (27, 3) x (3, N) product is slower through a threaded
     # BLAS on a loaded machine than three fused multiply-adds
-    hom = M[:, :, 0:1] * pts[:, 0]
-    hom += M[:, :, 1:2] * pts[:, 1]
-    hom += M[:, :, 2:3] * pts[:, 2]
+    hom = M[:, :, 0:1] * pts[0]
+    hom += M[:, :, 1:2] * pts[1]
+    hom += M[:, :, 2:3] * pts[2]
     hom += M[:, :, 3:4]
     z = hom[2]
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -106,6 +106,8 @@ class ClassScorer(_Cached):
         """(h, w, C) float32 class logits, classes in the evaluated order."""
         raw = self.raw(image_path)
         if self.order is not None:
+            if np.array_equal(self.order, np.arange(raw.shape[2])):
+                return raw.astype(np.float32)
             return np.ascontiguousarray(raw[:, :, self.order], dtype=np.float32)
         return class_scores(raw, self.text, self.model.sidecar.logit_scale)
 

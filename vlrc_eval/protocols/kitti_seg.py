@@ -30,7 +30,7 @@ from ..geometry.transforms import rotation_defect
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
-from .kernels import threaded_rows_sum
+from .kernels import parallel_lift
 from .merging import check_mergeable
 from .progress import progress
 
@@ -142,6 +142,7 @@ class _Timer:
     def __init__(self):
         self.io = 0.0
         self.lifting = 0.0
+        self.lifting_cpu = 0.0
 
 
 def _open_models(job: KittiSegJob, cache):
@@ -431,14 +432,14 @@ def run(job: KittiSegJob) -> Result:
                 if f not in stack:
                     stack.put(f, _feature_map(scorer, config, sq, f, cache))
             timer.io += time.perf_counter() - t0 - (scorer.seconds_network - net0)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             window_views = [views[f] for f in range(lo, hi)]
-            res = lift_window(uv, t - lo, window_views, stack.window(range(lo, hi)),
-                              config.visibility, config.depth_ratio, config.fusion,
-                              rows_sum=threaded_rows_sum)
+            res = parallel_lift(uv, t - lo, window_views, stack.window(range(lo, hi)),
+                                config.visibility, config.depth_ratio, config.fusion)
             pred = res.labels
             cm += np.bincount(gt * C + pred, minlength=C * C).reshape(C, C)
             timer.lifting += time.perf_counter() - t0
+            timer.lifting_cpu += time.process_time() - c0
             n_points += len(gt)
             if job.save_clouds is not None:
                 _save_cloud(job.save_clouds, sq, t, window_views, t - lo, stack.window(range(lo, hi)),
@@ -451,7 +452,8 @@ def run(job: KittiSegJob) -> Result:
     seconds_network = scorer.seconds_network + (labeller.seconds_network if labeller else 0.0)
     stats = {"n_points": n_points, "n_frames": total, "model_runs": model_runs,
              "seconds_network": round(seconds_network, 4),
-             "seconds_lifting": round(timer.lifting, 4), "seconds_io": round(timer.io, 4),
+             "seconds_lifting": round(timer.lifting, 4),
+             "cpu_seconds_lifting": round(timer.lifting_cpu, 4), "seconds_io": round(timer.io, 4),
              "seconds_total": round(time.perf_counter() - t_start, 4),
              "cache_hits": cache.hits, "cache_misses": cache.misses,
              "cache_corrupt": cache.corrupt}
@@ -493,8 +495,8 @@ def _save_cloud(folder: Path, sq: _Sequence, t: int, views, target: int, feature
     d = view.depth[depth_px[:, 1], depth_px[:, 0]]
     ok = np.isfinite(d) & (d > 0)
     uv = np.stack([u[keep][ok], v[keep][ok]], axis=1)
-    res = lift_window(uv, target, views, features, config.visibility, config.depth_ratio,
-                      config.fusion, rows_sum=threaded_rows_sum)
+    res = parallel_lift(uv, target, views, features, config.visibility, config.depth_ratio,
+                        config.fusion)
     write_ply(Path(folder) / sq.seq / f"{t:06d}.ply", res.points_world, labels=res.labels)
 
 
