@@ -22,6 +22,14 @@ DEMO_ARGS = ["demo", "--out", "demo", "--quiet"]
 # relative 1e-6 (float32 round-off across machines), with a 1e-12 floor for metrics that are
 # zero up to round-off (the ATE of an exact dump)
 CI_TOLERANCE = ["*=1e-12,0.0001%"]
+# Every metric is judged as "info": the gate asks whether anything moved, whichever way and
+# whatever the metric (counts of the synthetic scene included), not whether it got worse.
+CI_DIRECTIONS = (("*", "info"),)
+
+
+def gate_config() -> CompareConfig:
+    return CompareConfig(tolerances=parse_tolerance_options(CI_TOLERANCE),
+                         directions=CI_DIRECTIONS)
 
 
 def test_baseline_is_committed():
@@ -35,11 +43,10 @@ def test_demo_matches_baseline(tmp_path, monkeypatch, capsys):
         main(DEMO_ARGS)
     assert exc.value.code == 0, capsys.readouterr().err
     capsys.readouterr()
-    config = CompareConfig(tolerances=parse_tolerance_options(CI_TOLERANCE))
-    result = compare_paths(BASELINE, tmp_path / "demo", config)
+    result = compare_paths(BASELINE, tmp_path / "demo", gate_config())
     rows, columns, _ = summary_table(result, only_changes=True)
     moved = render_table(rows, columns) if rows else ""
-    assert result.metrics["n_compared"] > 0
+    assert result.metrics["n_ok"] > 0
     assert not rows, ("the demo's metrics moved against ci/baseline/ (intended? run "
                       "ci/update_baseline.sh and commit the new baseline):\n" + moved)
     assert not result.state["only_base"] and not result.state["only_new"], \
@@ -59,7 +66,6 @@ def test_gate_catches_a_shift(tmp_path, monkeypatch, capsys):
                if isinstance(v, float) and not k.startswith("n_") and v != 0)
     data["metrics"][key] *= 1.0 + 1e-4
     path.write_text(json.dumps(data))
-    config = CompareConfig(tolerances=parse_tolerance_options(CI_TOLERANCE))
-    result = compare_paths(BASELINE, shifted, config)
+    result = compare_paths(BASELINE, shifted, gate_config())
     moved = [r for r in result.state["rows"] if r["status"] != "ok"]
     assert [(r["where"], r["metric"]) for r in moved] == [("overall", key)]

@@ -64,6 +64,8 @@ EXACT: dict[str, str] = {
     "vlrc": LOWER, "photometric": LOWER,
     # fitted quantities and counts: shown, never judged
     "scale": INFO, "shift": INFO, "sim3_scale": INFO, "support": INFO,
+    # synth's description of the generated scene
+    "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
 }
 
 # Then patterns, in order (fnmatch on the metric name).
