@@ -58,6 +58,16 @@ def test_intrinsics_of_the_image_for_a_resized_grid(scene):
     assert [f.code for f in found if f.severity == "error"] == ["intrinsics-image-grid"]
 
 
+def test_normalised_intrinsics_confirmed_by_the_scores(scene):
+    root, s = scene
+    K_norm = np.diag([1.0 / W, 1.0 / H, 1.0]) @ K
+    result, found = _check(root, "normalised", s.depths, s.poses, K_norm)
+    errors = [f for f in found if f.severity == "error"]
+    assert [f.code for f in errors] == ["intrinsics-normalised"]
+    assert "K de-normalised" in errors[0].message  # the scores confirm the structural finding
+    assert "K-pixels" in result.per_sequence["00"]["hypotheses"]
+
+
 def test_apply_steps_are_the_fixes():
     depth = np.full((4, 6), 2.0, np.float32)
     T = np.eye(4)

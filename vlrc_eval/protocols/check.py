@@ -635,7 +635,10 @@ def run(job: CheckJob, feature_fn=None) -> Result:
     job.config.validate()
     model_sha = None
     if job.model is not None and feature_fn is None:
-        feature_fn, model_sha = model_feature_fn(job.model, job.cache, job.device)
+        from .kitti_seg import default_cache_dir
+
+        feature_fn, model_sha = model_feature_fn(job.model, job.cache or default_cache_dir(),
+                                                 job.device)
     findings: list[Finding] = []
     per_sequence: dict = {}
     dumps = _read(findings, None, "dump", lambda: list_sequences(job.pred)) or {}
