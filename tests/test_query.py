@@ -121,3 +121,30 @@ def test_scatter_sum_against_plain():
     for i, v in zip(index, values):
         ref[i] += v
     np.testing.assert_allclose(scatter_sum(index, values, 9), ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_frame_heat_shows_each_pixels_voxel(stride):
+    from types import SimpleNamespace
+
+    from vlrc_eval.geometry.pinhole import GridMap
+    from vlrc_eval.protocols.query import _frame_heat, _Frame
+
+    # image 8x12, depth grid 4x6 (half size): image pixel (u, v) reads cell (u/2-0.25, v/2-0.25)
+    sq = SimpleNamespace(image_hw=(8, 12), depth_hw=(4, 6),
+                         to_depth=GridMap.between((8, 12), (4, 6)))
+    cols, rows = np.meshgrid(np.arange(0, 6, stride), np.arange(0, 4, stride))
+    cells = np.stack([cols.ravel(), rows.ravel()], axis=1)
+    keep = np.ones(len(cells), bool)
+    keep[0] = False  # one cell without valid depth
+    cells = cells[keep]
+    voxel = np.arange(len(cells))[::-1].copy()
+    scores = np.linspace(0.0, 1.0, len(cells))
+    f = _Frame(frame=0, uv=np.zeros((len(cells), 2)), cells=cells, points=np.zeros((0, 3)),
+               rgb=np.zeros((0, 3), np.uint8), labels=None, voxel=voxel)
+    heat = _frame_heat(f, scores, sq, stride)
+    assert heat.shape == (8, 12)
+    for (c, r), vox in zip(cells, voxel):
+        u, v = sq.to_depth.to_image(np.float64(c), np.float64(r))  # the cell's centre pixel
+        assert heat[int(round(v)), int(round(u))] == scores[vox]
+    assert np.isnan(heat[0, 0])  # the pixels of the cell that was not lifted
