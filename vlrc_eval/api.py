@@ -334,7 +334,7 @@ def _evaluate_depth_by_sequence(gts: dict, preds: dict, config) -> Evaluation:
         pred_seq = DepthSequence(name, Path(name), keys,
                                  lambda k, p=p_list: np.asarray(p[k], dtype=np.float32))
         # the protocol's own sequence fit (shared with `vlrc-eval depth`)
-        scale_shift = protocol._sequence_alignment(gt_seq, pred_seq, [(k, k) for k in keys],
+        scale_shift = protocol.sequence_alignment(gt_seq, pred_seq, [(k, k) for k in keys],
                                                    config)
         seq = {"frames": {}, "scale": scale_shift[0], "shift": scale_shift[1]}
         for k in keys:

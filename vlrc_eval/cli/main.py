@@ -85,8 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # not the main thread (embedded use)
         pass
     try:
-        cli.main(args=argv, prog_name="vlrc-eval", standalone_mode=False)
-        code = 0
+        # without standalone mode click returns ctx.exit(n)'s code instead of raising it
+        returned = cli.main(args=argv, prog_name="vlrc-eval", standalone_mode=False)
+        code = returned if isinstance(returned, int) else 0
     except click.exceptions.Exit as exc:
         code = exc.exit_code
     except click.ClickException as exc:

@@ -169,7 +169,7 @@ def run(job: DepthJob) -> Result:
         seq_state: dict = {"frames": {}}
         scale_shift = None
         if config.align_scope == "sequence" and config.align != "none":
-            scale_shift = _sequence_alignment(gt_seq, pred_seq, frames, config)
+            scale_shift = sequence_alignment(gt_seq, pred_seq, frames, config)
             seq_state["scale"], seq_state["shift"] = scale_shift
         def work(keys, gt_seq=gt_seq, pred_seq=pred_seq, scale_shift=scale_shift):
             gt, pred = _load_pair(gt_seq, pred_seq, keys[0], keys[1], config)
@@ -211,7 +211,9 @@ def _load_pair(gt_seq, pred_seq, g_key, p_key, config: DepthConfig):
     return gt, pred
 
 
-def _sequence_alignment(gt_seq, pred_seq, frames, config: DepthConfig) -> tuple[float, float]:
+def sequence_alignment(gt_seq, pred_seq, frames, config: DepthConfig) -> tuple[float, float]:
+    """One (scale, shift) for a whole sequence, fitted over the evaluated pixels of ``frames``
+    ([(gt_key, pred_key)]): median ratio or least squares, as ``config.align`` says."""
     gts, preds = [], []
     stats = {k: 0.0 for k in ("n", "p", "g", "pp", "pg")}
     for g_key, p_key in frames:
