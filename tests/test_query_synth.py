@@ -166,3 +166,48 @@ def test_errors(street, tmp_path):
     np.savez(bad, embeddings=np.eye(3, dtype=np.float32))
     with pytest.raises(FileFormatError, match="a 'prompts' array"):
         run(QueryJob(**{**job(street, tmp_path).__dict__, "text_embeddings": bad}))
+
+
+def test_free_text_through_an_onnx_text_encoder(street, tmp_path):
+    """A toy text encoder (token table + mean, as a CLIP text tower's contract: input_ids (1, L)
+    -> (1, D)) maps 'cars'/'car' to the synthetic model's car direction, every other word to
+    zero, and the negatives to generic mixtures: the free-form question finds the cars."""
+    tokenizers = pytest.importorskip("tokenizers")
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    from vlrc_eval.synth.model import text_embeddings
+
+    prompts, emb = text_embeddings()  # (19, 32) class directions, trainId order
+    words = ["[UNK]", "where", "are", "the", "?", "car", "cars", "object", "things", "stuff",
+             "texture"]
+    table = np.zeros((len(words), emb.shape[1]), np.float32)
+    table[words.index("car")] = table[words.index("cars")] = emb[13]
+    rng = np.random.default_rng(0)
+    for w in ("object", "things", "stuff", "texture"):
+        table[words.index(w)] = emb.T @ rng.uniform(0.2, 1.0, 19)
+    tok = tokenizers.Tokenizer(tokenizers.models.WordLevel({w: i for i, w in enumerate(words)},
+                                                           unk_token="[UNK]"))
+    tok.pre_tokenizer = tokenizers.pre_tokenizers.Whitespace()
+    tok.save(str(tmp_path / "tokenizer.json"))
+    graph = helper.make_graph(
+        [helper.make_node("Gather", ["table", "input_ids"], ["g"], axis=0),
+         helper.make_node("ReduceMean", ["g"], ["out"], axes=[1], keepdims=0)], "text",
+        [helper.make_tensor_value_info("input_ids", TensorProto.INT64, [1, "L"])],
+        [helper.make_tensor_value_info("out", TensorProto.FLOAT, [1, emb.shape[1]])],
+        initializer=[numpy_helper.from_array(table, "table")])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, str(tmp_path / "text.onnx"))
+    base = job(street, tmp_path / "free", queries=("where are the cars?",), score="relevancy")
+    j = QueryJob(**{**base.__dict__, "text_embeddings": None,
+                    "text_encoder": tmp_path / "text.onnx",
+                    "tokenizer": tmp_path / "tokenizer.json"})
+    result = run(j)
+    q = result.metrics["queries"]["where are the cars?"]
+    assert q["target_class"] is None and q["slug"] == "where-are-the-cars"
+    shares = q["selected_share_by_class"]
+    assert shares["car"] >= 0.9 and shares["road"] < 0.5 and shares["building"] < 0.1
+    assert (tmp_path / "free" / "where-are-the-cars" / "heat.ply").is_file()
+    with pytest.raises(ConfigError, match="at least one --text"):
+        run(QueryJob(**{**j.__dict__, "config": QueryConfig()}))
