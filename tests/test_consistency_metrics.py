@@ -129,6 +129,12 @@ def test_cosine_error():
     err, ok = cosine_error(a, b)
     np.testing.assert_allclose(err, [1.0, 0.0, 0.0, 2.0], atol=1e-12)
     assert ok.tolist() == [True, True, False, True]
+    rng = np.random.default_rng(0)
+    x, y = rng.standard_normal((50, 16)), rng.standard_normal((50, 16))
+    e64, _ = cosine_error(x, y)
+    e32, _ = cosine_error(x.astype(np.float32), y.astype(np.float32))
+    assert e32.dtype == np.float64
+    np.testing.assert_allclose(e32, e64, atol=1e-6)
     with pytest.raises(ShapeError, match="f_s of shape"):
         cosine_error(a, b[:, :1])
 

@@ -89,12 +89,15 @@ def cosine_error(f_t: np.ndarray, f_s: np.ndarray,
                  norm_t: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``1 - cos`` of feature vectors, row by row.
 
-    f_t, f_s: (N, D) float, features (any scale). norm_t: (N,) float64 norms of f_t when
-    already known. Returns err (N,) float64 in [0, 2] and ok (N,) bool, False where either
-    vector has zero norm or is not finite (err 0 there).
+    f_t, f_s: (N, D) float, features (any scale); float32 stays float32 (dot products of
+    float32 features, as the models write them), anything else is computed in float64.
+    norm_t: (N,) norms of f_t when already known. Returns err (N,) float64 in [0, 2] and ok
+    (N,) bool, False where either vector has zero norm or is not finite (err 0 there).
     """
-    a = np.asarray(f_t, dtype=np.float64)
-    b = np.asarray(f_s, dtype=np.float64)
+    dtype = np.float32 if np.asarray(f_t).dtype == np.float32 and \
+        np.asarray(f_s).dtype == np.float32 else np.float64
+    a = np.asarray(f_t, dtype=dtype)
+    b = np.asarray(f_s, dtype=dtype)
     check_shape(a, ("N", "D"), "f_t")
     check_shape(b, (a.shape[0], a.shape[1]), "f_s")
     na = np.sqrt(np.einsum("nd,nd->n", a, a)) if norm_t is None else norm_t
@@ -103,7 +106,8 @@ def cosine_error(f_t: np.ndarray, f_s: np.ndarray,
     dot = np.einsum("nd,nd->n", a, b)
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = np.where(ok, dot / np.where(ok, na * nb, 1.0), 1.0)
-    return np.where(ok, 1.0 - np.clip(cos, -1.0, 1.0), 0.0), ok
+    err = np.where(ok, 1.0 - np.clip(cos.astype(np.float64), -1.0, 1.0), 0.0)
+    return err, ok
 
 
 def sample_image(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -133,7 +137,7 @@ class TargetSamples:
     hypotheses of ``check`` and the sources of a window share it).
 
     grid: the scored pixels. image: (Hg, Wg, C) float64 target image on the grid, or None.
-    features: (Hg * Wg, D) float64 target features at the grid's pixels, or None; norms:
+    features: (Hg * Wg, D) float32 target features at the grid's pixels, or None; norms:
     (Hg * Wg,) their norms. mask: (Hg * Wg,) bool target validity mask at the grid's pixels.
     """
 
@@ -160,7 +164,7 @@ def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | 
     image = None if image_t is None else sample_image(image_t, grid.x, grid.y)
     feats = norms = None
     if features_t is not None:
-        feats = features_t.sample(x, y).astype(np.float64)
+        feats = np.asarray(features_t.sample(x, y), dtype=np.float32)
         norms = np.sqrt(np.einsum("nd,nd->n", feats, feats))
     mask = (np.ones(x.shape, bool) if mask_t is None
             else mask_at(np.asarray(mask_t, dtype=bool), x, y))
