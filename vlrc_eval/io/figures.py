@@ -78,11 +78,11 @@ def _panel_figure(n_rows: int, image_hw: Sequence[int], width_in: float = 9.0,
     plt = pyplot()
     h, w = (int(x) for x in image_hw)
     row_in = width_in * h / w + 0.4
-    fig = plt.figure(figsize=(width_in + side_in, row_in * n_rows + 0.35), dpi=110)
+    fig = plt.figure(figsize=(width_in + side_in, row_in * n_rows + 0.1), dpi=110)
     W, H = fig.get_size_inches()
     rows = []
     for i in range(n_rows):
-        bottom = (H - 0.35 - (i + 1) * row_in) / H
+        bottom = (H - 0.1 - (i + 1) * row_in) / H
         ax = fig.add_axes([0.0, bottom, width_in / W, (row_in - 0.4) / H])
         ax.set_axis_off()
         side = fig.add_axes([(width_in + 0.15) / W, bottom + 0.05 * row_in / H,
@@ -124,12 +124,13 @@ def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray 
         a1.set_title("pseudo labels (dense, over the input)", fontsize=10)
     else:
         g = np.asarray(gt_labels).reshape(-1)
-        a1.imshow(points_picture(rgb, uv, label_colours(g)))
+        a1.imshow(points_picture(rgb, uv, label_colours(g), radius=max(1, int(round(W / 600)))))
         shown1 = g
         a1.set_title("pseudo labels at the scored LiDAR points", fontsize=10)
     s1.set_axis_off()
     add_class_legend(s1, shown1, class_names)
-    a2.imshow(points_picture(rgb, uv, label_colours(pred_labels)))
+    dot = max(1, int(round(W / 600)))  # 2 pixels at KITTI's 1241, 1 at 320
+    a2.imshow(points_picture(rgb, uv, label_colours(pred_labels), radius=dot))
     acc = ""
     if gt_labels is not None:
         g = np.asarray(gt_labels).reshape(-1)
