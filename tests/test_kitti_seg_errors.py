@@ -178,3 +178,10 @@ def test_meta_resize_must_match_grid(scene):
     np.savez(scene.pred / "00.npz", **arrays)
     with pytest.raises(FileFormatError, match="meta resize equal to the depth grid"):
         run(_job(scene))
+
+
+def test_sequence_without_images(scene):
+    for p in (scene.kitti / "sequences" / "00" / "image_2").iterdir():
+        p.unlink()
+    with pytest.raises(FileFormatError, match="image_2: expected %06d.png images"):
+        run(_job(scene))

@@ -124,9 +124,10 @@ class WindowFeatures:
     """
 
     def __init__(self, table: np.ndarray, offsets: Sequence[int], maps: Sequence[FeatureMap]):
-        self.table = table
+        self.table = table  # (R, C') float32, C' >= C (zero padding columns are sliced off)
         self.offsets = [int(o) for o in offsets]
         self.maps = list(maps)
+        self.channels = maps[0].channels if maps else table.shape[1]
 
     @classmethod
     def of(cls, maps: Sequence[FeatureMap]) -> "WindowFeatures":
@@ -166,14 +167,16 @@ class FeatureStack:
         if rows > self._rows_per_slot:
             old, old_rows = self._buffer, self._rows_per_slot
             self._rows_per_slot = rows
-            self._buffer = np.zeros((self.slots * rows, channels), dtype=np.float32)
+            # rows padded to a multiple of 4 floats: the sparse product vectorises better
+            padded = -(-channels // 4) * 4
+            self._buffer = np.zeros((self.slots * rows, padded), dtype=np.float32)
             if old is not None:
                 for slot in self._held:
                     self._buffer[slot * rows:slot * rows + old_rows] = \
                         old[slot * old_rows:(slot + 1) * old_rows]
         slot = frame % self.slots
         start = slot * self._rows_per_slot
-        self._buffer[start:start + rows] = fmap.table
+        self._buffer[start:start + rows, :channels] = fmap.table
         self._held[slot] = (frame, fmap)
 
     def window(self, frames: Sequence[int]) -> WindowFeatures:
@@ -318,8 +321,8 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     points, valid, points_cam = _backproject(uv, views[target])
     # row 0 is the target, rows 1.. the other views in window order; (V, N) arrays
     order = [target] + [i for i in range(V) if i != target]
-    X = np.zeros((V, n))
-    Y = np.zeros((V, n))
+    X = np.zeros((V, n), dtype=np.float32)
+    Y = np.zeros((V, n), dtype=np.float32)
     visible = np.zeros((V, n), dtype=bool)
     X[0], Y[0], visible[0] = uv[:, 0], uv[:, 1], True
     if V > 1 and valid.any():
@@ -337,9 +340,12 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     if mean:
         scores = kernel(wf.table, np.ascontiguousarray(rows.transpose(2, 0, 1)).reshape(n, -1),
                         np.ascontiguousarray(weights.transpose(2, 0, 1)).reshape(n, -1))
+        if scores.shape[1] != wf.channels:
+            scores = np.ascontiguousarray(scores[:, :wf.channels])
     else:
         scores = _fuse_per_view(wf.table, [rows[i].T for i in range(V)],
-                                [weights[i].T for i in range(V)], visible, fusion, kernel)
+                                [weights[i].T for i in range(V)], visible, fusion, kernel,
+                                wf.channels)
     visible_windows = np.empty((V, n), dtype=bool)
     visible_windows[order] = visible
     return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
@@ -398,11 +404,15 @@ def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometr
     hom += M[:, :, 2:3] * pts[2]
     hom += M[:, :, 3:4]
     z = hom[2]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # pixel coordinates in float32 (1e-4 px at 2000 px): halves the memory traffic of every
+    # later pass; the projection itself stays float64
+    xd = np.empty((S, n), dtype=np.float32)
+    yd = np.empty((S, n), dtype=np.float32)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv_z = 1.0 / z
-        xd = hom[0] * inv_z
-        yd = hom[1] * inv_z
-    col = lambda vals: np.array(vals, dtype=np.float64)[:, None]  # noqa: E731
+        np.multiply(hom[0], inv_z, out=xd, casting="same_kind")
+        np.multiply(hom[1], inv_z, out=yd, casting="same_kind")
+    col = lambda vals: np.array(vals, dtype=np.float32)[:, None]  # noqa: E731
     gx0 = col([o.to_depth.x0 for o in others])
     gy0 = col([o.to_depth.y0 for o in others])
     gsx = col([o.to_depth.sx for o in others])
@@ -434,7 +444,7 @@ def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeat
     visible). Row j reads the map of window view ``order[j]``; coordinates are clamped to the
     map border (DESIGN section 1)."""
     maps = [wf.maps[i] for i in order]
-    col = lambda vals, dt=np.float64: np.array(vals, dtype=dt)[:, None]  # noqa: E731
+    col = lambda vals, dt=np.float32: np.array(vals, dtype=dt)[:, None]  # noqa: E731
     fsx = col([m.to_grid.sx for m in maps])
     fsy = col([m.to_grid.sy for m in maps])
     bx = (0.5 - col([m.to_grid.x0 for m in maps])) * fsx - 0.5
@@ -443,14 +453,14 @@ def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeat
     fw = col([m.grid_hw[1] for m in maps], np.int32)
     xm = X * fsx
     xm += bx
-    np.clip(xm, 0.0, fw - 1.0, out=xm)
+    np.clip(xm, np.float32(0), (fw - 1).astype(np.float32), out=xm)
     ym = Y * fsy
     ym += by
-    np.clip(ym, 0.0, fh - 1.0, out=ym)
+    np.clip(ym, np.float32(0), (fh - 1).astype(np.float32), out=ym)
     x0 = xm.astype(np.int32)  # xm >= 0: truncation is floor
     y0 = ym.astype(np.int32)
-    ax = (xm - x0).astype(np.float32)
-    ay = (ym - y0).astype(np.float32)
+    ax = xm - x0.astype(np.float32)  # float32 - int32 would promote to float64
+    ay = ym - y0.astype(np.float32)
     dx = (x0 < fw - 1).astype(np.int32)
     dy = (y0 < fh - 1) * fw
     V, n = X.shape
@@ -484,15 +494,15 @@ def _softmax(x: np.ndarray) -> np.ndarray:
 
 
 def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str,
-                   rows_sum: RowsSum) -> np.ndarray:
-    n, channels = visible.shape[1], table.shape[1]
+                   rows_sum: RowsSum, channels: int) -> np.ndarray:
+    n = visible.shape[1]
     acc = np.zeros((n, channels), dtype=np.float64)
     norm = np.zeros(n, dtype=np.float64)
     for rows, weights, m in zip(rows_list, weights_list, visible):
         idx = np.flatnonzero(m)
         if idx.size == 0:
             continue
-        logits = rows_sum(table, rows[idx], weights[idx]).astype(np.float64)
+        logits = rows_sum(table, rows[idx], weights[idx])[:, :channels].astype(np.float64)
         if fusion == "mean-probs":
             acc[idx] += _softmax(logits)
             norm[idx] += 1.0

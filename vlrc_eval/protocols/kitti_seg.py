@@ -262,6 +262,9 @@ class _Sequence:
         self.calib = read_calib(self.dir / "calib.txt") if job.evalset is None else None
         self.P2 = self.calib.projection("P2") if self.calib else None
         self.Tr = self.calib.velo_to_cam0() if self.calib else None
+        if not self.images:
+            raise FileFormatError(where=self.dir / "image_2", expected="%06d.png images",
+                                  found="none", fix="download the KITTI colour images")
         self.image_hw = image_hw(self.image(0 if 0 in self.images else min(self.images)))
         self.depth_hw = dump.depth_shape
         meta = dump.meta
