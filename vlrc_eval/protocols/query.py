@@ -536,7 +536,8 @@ def _write_outputs(job: QueryJob, out: Path, queries, scores, centres, colour, v
         picture, _, _ = render_cloud(centres, scalar_colours(s, vmin, vmax), camera=camera,
                                      poses=poses, K=Ks, frame_hw=depth_hw)
         save_query_panel(folder / "panel.png", rgb, picture,
-                         _frame_heat(mid, s, sq, config.stride), sq.dump.depth(sq.entry(mid.frame)), q, vmin=vmin, vmax=vmax,
+                         _frame_heat(mid, s, sq, config.stride),
+                         sq.dump.depth(sq.entry(mid.frame)), q, vmin=vmin, vmax=vmax,
                          value_label=score_name, tau=config.tau,
                          frame_label=f"{job.sequence}/{mid.frame:06d}")
 
