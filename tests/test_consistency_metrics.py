@@ -220,3 +220,19 @@ def test_exact_geometry_beats_pose_noise_monotonically(scene):
         values = [r[key] for r in results]
         assert all(a < b for a, b in zip(values, values[1:])), (key, values)
 
+
+
+def test_scaling_depth_and_translations_together_changes_nothing(scene):
+    feats = scene.feats()
+    views = scene.views()
+    base = score_pair(views[0], views[2], image_t=scene.rgb01(0), image_s=scene.rgb01(2),
+                      features_t=feats[0], features_s=feats[2])
+    poses = scene.poses.copy()
+    poses[:, :3, 3] *= 3.7
+    scaled = scene.views(poses=poses, depths=[d * 3.7 for d in scene.depths])
+    out = score_pair(scaled[0], scaled[2], image_t=scene.rgb01(0), image_s=scene.rgb01(2),
+                     features_t=feats[0], features_s=feats[2])
+    assert out["n_valid"] == base["n_valid"]
+    for key in ("vlrc", "photometric"):
+        assert scores_from_sums(out)[key] == pytest.approx(scores_from_sums(base)[key],
+                                                           rel=1e-6)

@@ -103,6 +103,39 @@ def test_frames_and_strides(data):
     assert coarse.config["pixel_stride"] == 2
 
 
+def test_depth_grid_cropped_and_resized(data, tmp_path):
+    """A depth grid cut from rows 8..39 of the image and resized to half (meta.json crop)."""
+    from _consistency_scenes import H, K, W, render
+    from vlrc_eval.geometry.pinhole import GridMap
+
+    root, scene, _ = data
+    crop = [0, 8, W, 32]
+    grid = GridMap.between((H, W), (16, W // 2), crop)
+    K_grid = grid.scale_K(K)
+    depths = [render(T, K_grid, (16, W // 2))[0].astype(np.float32) for T in scene.poses]
+    for name, poses in (("crop", scene.poses), ("crop_noisy", None)):
+        if poses is None:
+            poses = scene.poses.copy()
+            poses[1:, :3, 3] += np.random.default_rng(0).normal(0, 0.2, (5, 3))
+        path = tmp_path / name / "00.npz"
+        path.parent.mkdir()
+        np.savez(path, depth=np.stack(depths), poses=poses, intrinsics=K_grid,
+                 meta=np.array(json.dumps({"crop": crop})))
+    exact = run(ConsistencyJob(kitti=root / "kitti", pred=tmp_path / "crop",
+                               config=ConsistencyConfig(features=False, photometric=True)))
+    noisy = run(ConsistencyJob(kitti=root / "kitti", pred=tmp_path / "crop_noisy",
+                               config=ConsistencyConfig(features=False, photometric=True)))
+    (tmp_path / "no_meta").mkdir()
+    np.savez(tmp_path / "no_meta" / "00.npz", depth=np.stack(depths), poses=scene.poses,
+             intrinsics=K_grid)
+    no_meta = run(ConsistencyJob(kitti=root / "kitti", pred=tmp_path / "no_meta",
+                                 config=ConsistencyConfig(features=False, photometric=True)))
+    full = run(_job(root, None))
+    assert exact.metrics["photometric"] < noisy.metrics["photometric"]
+    assert exact.metrics["photometric"] < no_meta.metrics["photometric"]
+    assert exact.metrics["photometric"] < 1.5 * full.metrics["photometric"]
+
+
 def test_photometric_only_and_masks(data, tmp_path):
     root, scene, _ = data
     res = run(_job(root, None, pairs="adjacent"))
