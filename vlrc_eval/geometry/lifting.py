@@ -224,17 +224,8 @@ def backproject(uv: np.ndarray, view: ViewGeometry) -> tuple[np.ndarray, np.ndar
     """
     uv = np.asarray(uv, dtype=np.float64)
     check_shape(uv, ("N", 2), "uv")
-    if view.depth is None:
-        raise ShapeError(expected="the target view's depth map", found="None",
-                         fix="load the depth of the target frame")
-    hd, wd = view.depth.shape
-    xd, yd = view.to_depth.to_map(uv[:, 0], uv[:, 1])
-    inside = (xd >= -0.5) & (xd <= wd - 0.5) & (yd >= -0.5) & (yd <= hd - 0.5)
-    d, valid = sample_valid_depth(view.depth, xd, yd)
-    valid &= inside
-    pts = unproject(np.stack([xd, yd], axis=1), np.where(valid, d, np.nan), view.K)
-    T = np.asarray(view.T_world_cam, dtype=np.float64)
-    return pts @ T[:3, :3].T + T[:3, 3], valid
+    points_world, valid, _ = _backproject(uv, view)
+    return points_world, valid
 
 
 def project_views(points_world: np.ndarray, views: Sequence[ViewGeometry]) -> tuple[
