@@ -430,7 +430,7 @@ def best_scale(pairs, steps, to_grid, centre: float, half_range: int) -> tuple:
 
 def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
                        to_grid: GridMap | None, looks_normalised: bool, seq: str,
-                     findings: list) -> dict:
+                       findings: list) -> dict:
     """Greedy search over the fixes of STEPS; findings for each fix applied. Returns the
     scores of every hypothesis tried (for the JSON)."""
     candidates = ["invert-poses", "opengl", "inverse-depth"]
@@ -444,14 +444,15 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
             continue
         if step == "K-pixels" or _centred(apply_steps(view, [step], 1.0, to_grid)):
             candidates.append(step)
-    depth_median = float(np.median(np.concatenate(
-        [p.target.depth[np.isfinite(p.target.depth) & (p.target.depth > 0)] for p in pairs])))
+    valid = np.concatenate([p.target.depth[np.isfinite(p.target.depth) & (p.target.depth > 0)]
+                            for p in pairs])
+    depth_median = float(np.median(valid)) if valid.size else 1.0
     tried: dict = {}
 
     def score(steps: tuple) -> tuple:
         key = "+".join(steps) or "as-is"
         if key not in tried:
-            inverse = steps.count("inverse-depth") % 2 == 1
+            inverse = "inverse-depth" in steps
             centre = depth_median ** 2 if inverse else 1.0
             c, s = best_scale(pairs, steps, to_grid, centre, 10 if inverse else 4)
             tried[key] = {**s, "scale": c, "steps": list(steps)}
@@ -498,8 +499,7 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
         code, _ = STEPS[step]
         findings.append(Finding("error", code, _message(step, asis, final, current),
                                 _fix(step), seq))
-    s_final = final["scale"] / (depth_median ** 2 if "inverse-depth" in current else 1.0)
-    if not current and abs(math.log2(s_final)) >= math.log2(1.5) \
+    if not current and abs(math.log2(final["scale"])) >= math.log2(1.5) \
             and final["objective"] < (1 - config.margin) * plain["objective"]:
         findings.append(Finding("warning", "depth-scale", f"the scores are best with depth "
                                 f"x {final['scale']:.3g} ({_fmt(final)} against "
