@@ -2,7 +2,8 @@
 
 The scene is the inside of a convex box in the world frame of the first camera (OpenCV axes,
 +y down): the road ``y = 1.5``, two facades ``x = -4`` and ``x = +5`` and a far wall
-``z = 45``; surface points more than 7 m above the camera are sky (depth 0 = invalid, a flat colour).
+``z = 45``; surface points more than 7 m above the camera are sky (depth 0 = invalid, a flat
+colour).
 Being convex, no surface hides another. Every surface point carries a solid texture (a sum of
 plane waves in 3D, so a point has the same colour in every view) and a smooth 6-dim feature
 (slower waves plus which surface it is), standing in for a dense vision-language model.

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from _consistency_scenes import K, street, write_dump, write_kitti
+from _consistency_scenes import K, street, write_kitti
 from vlrc_eval.cli.main import main
 from vlrc_eval.errors import ConfigError
 from vlrc_eval.protocols.check import CheckConfig, CheckJob, findings_of, run, summary_table

@@ -42,7 +42,8 @@ def ref_ssim(a, b):
             ma, mb = pa.mean(0), pb.mean(0)
             va, vb = pa.var(0), pb.var(0)
             cov = ((pa - ma) * (pb - mb)).mean(0)
-            out[r, c] = ((2 * ma * mb + c1) * (2 * cov + c2)) / ((ma ** 2 + mb ** 2 + c1) * (va + vb + c2))
+            out[r, c] = ((2 * ma * mb + c1) * (2 * cov + c2)) / (
+                (ma ** 2 + mb ** 2 + c1) * (va + vb + c2))
     return out
 
 
