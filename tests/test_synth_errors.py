@@ -134,3 +134,44 @@ def test_read_manifest_of_a_folder_without_one(tmp_path):
     assert read_manifest(tmp_path) is None
     (tmp_path / "synth.json").write_text("{")
     assert read_manifest(tmp_path) is None
+
+
+TINY = dict(width=32, height=16, lidar_azimuth=32)
+
+
+def test_never_writes_into_a_folder_of_other_data(tmp_path):
+    kitti = tmp_path / "kitti"
+    (kitti / "sequences" / "00").mkdir(parents=True)
+    (kitti / "sequences" / "00" / "calib.txt").write_text("P0: ...\n")
+    with pytest.raises(ConfigError, match="synth never writes over other data"):
+        run(SynthConfig(frames=2, **TINY), kitti)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ConfigError, match="found a file"):
+        run(SynthConfig(frames=2, **TINY), tmp_path / "file")
+
+
+def test_a_shorter_rerun_leaves_one_consistent_sequence(tmp_path):
+    from vlrc_eval.io.dumps import PredictionDump
+
+    run(SynthConfig(frames=4, **TINY), tmp_path / "s")
+    run(SynthConfig(frames=2, **TINY), tmp_path / "s")
+    dump = PredictionDump.open(tmp_path / "s" / "gt" / "00")
+    assert len(dump) == 2 and dump.poses.shape == (2, 4, 4)
+    assert sorted(p.name for p in (tmp_path / "s" / "labels" / "00").iterdir()) == [
+        "000000.png", "000001.png"]
+    assert len(list((tmp_path / "s" / "sequences" / "00" / "velodyne").iterdir())) == 2
+
+
+def test_an_unfinished_generation_is_not_reused(tmp_path, monkeypatch):
+    import vlrc_eval.synth.lidar as lidar
+
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(lidar, "scan", broken)
+    with pytest.raises(KeyboardInterrupt):
+        run(SynthConfig(frames=2, **TINY), tmp_path / "s")
+    assert (tmp_path / "s" / "synth.json").is_file() and read_manifest(tmp_path / "s") is None
+    monkeypatch.undo()
+    run(SynthConfig(frames=2, **TINY), tmp_path / "s")  # the rerun is allowed and completes
+    assert read_manifest(tmp_path / "s").stats["complete"] is True

@@ -97,6 +97,7 @@ def run(config: SynthConfig, out: str | Path) -> Result:
 
     config.validate()
     out = Path(out)
+    prepare_folder(out, config)
     rng = np.random.default_rng(config.seed)
     inputs: dict = {}
     if config.mesh is None:
@@ -165,9 +166,40 @@ def run(config: SynthConfig, out: str | Path) -> Result:
                  "n_triangles": int(len(mesh.triangles)),
                  "path_length_m": float(np.linalg.norm(np.diff(T_world_cam0[:, :3, 3], axis=0),
                                                        axis=1).sum())},
-        per_class=per_class, stats={"outputs": paths})
+        per_class=per_class, stats={"outputs": paths, "complete": True})
     write_result(result, out / MANIFEST)
     return result
+
+
+FRAME_FILE = re.compile(r"^(\d{6})\.(png|bin|npy)$")
+
+
+def prepare_folder(out: Path, config: SynthConfig) -> None:
+    """Make ``out`` ready: a new or empty folder, or one that ``synth`` wrote before (its
+    ``synth.json``, complete or not). Frames of an earlier, longer run are removed so the
+    folder describes one sequence; anything else in a non-empty folder is refused, so a real
+    KITTI root is never written over. Marks the folder as an incomplete synth output until
+    :func:`run` finishes."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(where=out, expected="a folder for the generated sequence",
+                          found="a file", fix="pass a new or empty folder")
+    manifest = out / MANIFEST
+    if out.is_dir() and any(out.iterdir()):
+        if not manifest.is_file():
+            raise ConfigError(where=out, expected="a new or empty folder, or an earlier "
+                              "'vlrc-eval synth' output (with synth.json)",
+                              found="a folder with other files",
+                              fix="pass a new folder (synth never writes over other data)")
+        seq = config.sequence
+        for folder in (out / "sequences" / seq, out / "labels" / seq, out / "gt" / seq):
+            if not folder.is_dir():
+                continue
+            for path in folder.rglob("*"):
+                m = FRAME_FILE.match(path.name)
+                if m and path.is_file() and int(m.group(1)) >= config.frames:
+                    path.unlink()
+    write_result(Result(command="synth", config=asdict(config), stats={"complete": False}),
+                 manifest)
 
 
 def _sha256(path) -> str:
@@ -181,7 +213,8 @@ def _sha256(path) -> str:
 
 
 def read_manifest(out: str | Path) -> Result | None:
-    """The ``synth.json`` of a generated folder, or None when there is none (or unreadable)."""
+    """The ``synth.json`` of a finished generation in ``out``; None when there is none, it is
+    unreadable, or the generation did not finish."""
     from ..errors import InputError
     from ..io.results import read_result
 
@@ -189,9 +222,10 @@ def read_manifest(out: str | Path) -> Result | None:
     if not path.is_file():
         return None
     try:
-        return read_result(path)
+        result = read_result(path)
     except InputError:
         return None
+    return result if result.stats.get("complete") else None
 
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
