@@ -205,3 +205,35 @@ def test_save_clouds_writes_labelled_ply(scene, tmp_path):
     np.testing.assert_allclose(road["y"], 1.5, atol=1e-3)
     assert tuple(road[0][["red", "green", "blue"]]) == PALETTE[0]
     assert r.metrics["miou"] == 1.0
+
+
+def test_invalid_depth_frame_scores_the_target_view_alone(scene, blurry_model, tmp_path):
+    holes = write_kitti_scene(tmp_path / "holes", n_frames=N, model=False)
+    with np.load(holes.pred / "00.npz") as d:
+        arrays = {k: d[k] for k in d.files}
+    arrays["depth"][4] = 0.0
+    np.savez(holes.pred / "00.npz", **arrays)
+    r = run(_job(holes, tmp_path, model=blurry_model, config=KittiSegConfig(frames="4:5")))
+    rgb = read_rgb(holes.kitti / "sequences" / "00" / "image_2" / "000004.png")
+    own = DenseModel.open(blurry_model).run(rgb).transpose(1, 2, 0)
+    own = own.astype(np.float16).astype(np.float32)
+    uv, lab = scene.uv[4], scene.label_maps[4]
+    pred = [int(np.argmax(__import__("_seg_scenes")._plain_bilinear(own, u, v, (H, W))))
+            for u, v in uv]
+    cm = np.zeros((19, 19), np.int64)
+    np.add.at(cm, (lab[uv[:, 1], uv[:, 0]], pred), 1)
+    np.testing.assert_array_equal(np.asarray(r.state["confusion"]), cm)
+
+
+def test_classes_file(scene, tmp_path):
+    from vlrc_eval.cityscapes import CLASSES
+    from vlrc_eval.errors import ConfigError
+    from vlrc_eval.protocols.kitti_seg import classes_option
+    path = tmp_path / "classes.txt"
+    path.write_text("\n".join(CLASSES) + "\n")
+    assert classes_option(str(path)) == CLASSES
+    path.write_text("road\ncar\n")
+    with pytest.raises(ConfigError, match="19 class names"):
+        KittiSegConfig(classes=classes_option(str(path))).validate()
+    with pytest.raises(ConfigError, match="'cityscapes' or a file"):
+        classes_option(str(tmp_path / "none.txt"))
