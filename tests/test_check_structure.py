@@ -33,7 +33,7 @@ def _codes(tmp_path, name, depth, poses, Kp, kitti=None, **arrays):
 
 def test_good_dump_passes_without_dataset(tmp_path):
     codes, result = _codes(tmp_path, "good", *_good())
-    assert {"ok:depth", "ok:poses", "ok:intrinsics", "info:conventions-skipped"} <= codes
+    assert {"ok:depth", "ok:poses", "ok:intrinsics", "info:conventions-depth-only"} <= codes
     assert not any(c.startswith(("error", "warning")) for c in codes), codes
     assert result.metrics["usable"] is True and result.metrics["n_errors"] == 0
     rows, _, title = summary_table(result)

@@ -1,5 +1,6 @@
 """Done-when of ``check`` on the synthetic street: it names the right mistake for each broken
-dump (inverted poses, disparity, halved intrinsics, OpenGL axes) and passes the exact dump."""
+dump (inverted poses, disparity, halved intrinsics, OpenGL axes) and passes the exact dump --
+on the images (photometric, and with the feature model) and without them (depth agreement)."""
 from __future__ import annotations
 
 import json
@@ -20,13 +21,14 @@ def street(tmp_path_factory):
     return root, make_street(root)
 
 
-@pytest.mark.parametrize("with_model", [False, True], ids=["photometric", "photometric+feature"])
-def test_check_names_each_mistake(street, with_model):
+@pytest.mark.parametrize("mode", ["photometric", "photometric+feature", "depth-only"])
+def test_check_names_each_mistake(street, mode):
     root, dumps = street
-    model = root / "models" / "synth_clip.onnx" if with_model else None
+    model = root / "models" / "synth_clip.onnx" if mode == "photometric+feature" else None
+    kitti = None if mode == "depth-only" else root
     config = CheckConfig(test_pairs=4)
     for name in ("exact",) + tuple(EXPECTED):
-        result = run(CheckJob(pred=dumps[name], kitti=root, model=model, cache=root / "cache",
+        result = run(CheckJob(pred=dumps[name], kitti=kitti, model=model, cache=root / "cache",
                               config=config))
         errors = [f.code for f in findings_of(result) if f.severity == "error"]
         if name == "exact":
@@ -40,8 +42,10 @@ def test_check_names_each_mistake(street, with_model):
 def test_noisy_poses_are_no_convention_mistake(street):
     root, dumps = street
     for name in ("noise-0.2", "noise-0.4"):
-        result = run(CheckJob(pred=dumps[name], kitti=root, config=CheckConfig(test_pairs=4)))
-        assert [f.code for f in findings_of(result) if f.severity == "error"] == [], name
+        for kitti in (root, None):
+            result = run(CheckJob(pred=dumps[name], kitti=kitti,
+                                  config=CheckConfig(test_pairs=4)))
+            assert [f.code for f in findings_of(result) if f.severity == "error"] == [], name
 
 
 def test_check_cli_exit_codes(street, capsys):

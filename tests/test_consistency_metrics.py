@@ -47,8 +47,28 @@ def ref_ssim(a, b):
     return out
 
 
-def ref_score(depth_t, K_t, T_t, K_s, T_s, img_t, img_s, feat_t, feat_s, stride=1):
-    """(vlrc mean, photometric mean, n) by loops; images (H, W, 3) in [0, 1], feats (h, w, D)."""
+def ref_depth(depth, x, y):
+    """Bilinear depth with border clamp; None unless every tap of weight > 0 is valid."""
+    h, w = depth.shape
+    x = min(max(x, 0.0), w - 1.0)
+    y = min(max(y, 0.0), h - 1.0)
+    x0, y0 = int(np.floor(x)), int(np.floor(y))
+    x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
+    fx, fy = x - x0, y - y0
+    total = 0.0
+    for (r, c), wgt in (((y0, x0), (1 - fx) * (1 - fy)), ((y0, x1), fx * (1 - fy)),
+                        ((y1, x0), (1 - fx) * fy), ((y1, x1), fx * fy)):
+        if wgt > 0:
+            if not (np.isfinite(depth[r, c]) and depth[r, c] > 0):
+                return None
+            total += wgt * depth[r, c]
+    return total
+
+
+def ref_score(depth_t, K_t, T_t, K_s, T_s, img_t, img_s, feat_t, feat_s, stride=1,
+              depth_s=None):
+    """(vlrc mean, photometric mean, n, geometric mean) by loops; images (H, W, 3) in [0, 1],
+    feats (h, w, D)."""
     h, w = feat_t.shape[:2]
     Kinv = np.linalg.inv(K_t)
     T_s_inv = np.linalg.inv(T_s)
@@ -58,6 +78,7 @@ def ref_score(depth_t, K_t, T_t, K_s, T_s, img_t, img_s, feat_t, feat_s, stride=
     target = np.zeros((len(rows), len(cols), 3))
     valid = np.zeros((len(rows), len(cols)), bool)
     cos_err = np.zeros((len(rows), len(cols)))
+    geo = []
     for i, r in enumerate(rows):
         for j, c in enumerate(cols):
             target[i, j] = img_t[r, c]
@@ -80,9 +101,14 @@ def ref_score(depth_t, K_t, T_t, K_s, T_s, img_t, img_s, feat_t, feat_s, stride=
             ft = ref_bilinear(feat_t, (c + 0.5) * w / W - 0.5, (r + 0.5) * h / H - 0.5)
             fs = ref_bilinear(feat_s, (u + 0.5) * w / W - 0.5, (v + 0.5) * h / H - 0.5)
             cos_err[i, j] = 1 - ft @ fs / (np.linalg.norm(ft) * np.linalg.norm(fs))
+            if depth_s is not None:
+                ds = ref_depth(depth_s, u, v)
+                if ds is not None:
+                    geo.append(min(abs(z - ds) / ds, 1.0))
     dssim = np.clip((1 - ref_ssim(target, warped)) / 2, 0, 1)
     photo = (0.85 * dssim + 0.15 * np.abs(target - warped)).mean(axis=2)
-    return cos_err[valid].mean(), photo[valid].mean(), int(valid.sum())
+    return (cos_err[valid].mean(), photo[valid].mean(), int(valid.sum()),
+            np.mean(geo) if geo else None)
 
 
 # --- tests --------------------------------------------------------------------------------------
@@ -171,18 +197,23 @@ def test_score_pair_matches_plain_loop(scene, stride):
     T_s = scene.poses[3].copy()
     T_s[:3, 3] += rng.normal(0, 0.05, 3)  # noisy geometry, so the numbers are not trivial
     target = ViewGeometry(T_world_cam=scene.poses[1], K=K, depth=depth, image_hw=(H, W))
-    source = ViewGeometry(T_world_cam=T_s, K=K, depth=None, image_hw=(H, W))
+    depth_s = scene.depths[3].copy()
+    depth_s[20:26, 40:50] = 0.0  # holes in the source's depth too
+    source = ViewGeometry(T_world_cam=T_s, K=K, depth=depth_s, image_hw=(H, W))
     ft, fs = scene.feature_maps[1], scene.feature_maps[3]
     out = score_pair(target, source, stride=stride, image_t=scene.rgb01(1),
                      image_s=scene.rgb01(3), features_t=FeatureMap.from_dense(ft, (H, W)),
-                     features_s=FeatureMap.from_dense(fs, (H, W)))
-    vlrc, photo, n = ref_score(depth, K, scene.poses[1], K, T_s, scene.rgb01(1), scene.rgb01(3),
-                               ft.astype(np.float64), fs.astype(np.float64), stride)
+                     features_s=FeatureMap.from_dense(fs, (H, W)), geometric=True)
+    vlrc, photo, n, geo = ref_score(depth, K, scene.poses[1], K, T_s, scene.rgb01(1),
+                                    scene.rgb01(3), ft.astype(np.float64),
+                                    fs.astype(np.float64), stride, depth_s)
     assert out["n_valid"] == n == out["vlrc_n"] == out["photo_n"]
     assert out["n_depth"] < out["n_grid"]
     scores = scores_from_sums(out)
     assert scores["vlrc"] == pytest.approx(vlrc, rel=1e-5)  # features sampled in float32
     assert scores["photometric"] == pytest.approx(photo, rel=1e-10)
+    assert scores["geometric"] == pytest.approx(geo, rel=1e-10)
+    assert 0 < out["geo_n"] < out["n_valid"]
 
 
 def test_same_frame_scores_zero_and_masks(scene):
@@ -214,10 +245,11 @@ def test_exact_geometry_beats_pose_noise_monotonically(scene):
         views = scene.views(poses=poses)
         sums = add_sums(score_pair(views[t], views[s], image_t=scene.rgb01(t),
                                    image_s=scene.rgb01(s), features_t=feats[t],
-                                   features_s=feats[s])
+                                   features_s=feats[s], geometric=True)
                         for t in range(4) for s in range(4) if s != t)
         results.append(scores_from_sums(sums))
-    for key in ("vlrc", "photometric"):
+    assert results[0]["geometric"] < 5e-3  # convex: exact depth agrees but at plane edges
+    for key in ("vlrc", "photometric", "geometric"):
         values = [r[key] for r in results]
         assert all(a < b for a, b in zip(values, values[1:])), (key, values)
 

@@ -6,7 +6,9 @@ compared with what the source sees at p_s (bilinear, border clamp, DESIGN sectio
 
 - feature score ``1 - cos(F_s(p_s), F_t(p_t))`` of dense model features (the VLRC signal);
 - photometric score, monodepth2's ``alpha (1 - SSIM) / 2 + (1 - alpha) |I_t - I_s(p_s)|``
-  (alpha = 0.85, SSIM on 3x3 windows, channels averaged), ``(1 - SSIM) / 2`` clipped to [0, 1].
+  (alpha = 0.85, SSIM on 3x3 windows, channels averaged), ``(1 - SSIM) / 2`` clipped to [0, 1];
+- optionally a geometric score, the relative disagreement of the warped depth z_s with the
+  source's own predicted depth at p_s (used by ``check`` when no images are given).
 
 Both are averaged over the same valid pixels: valid target depth, z_s > 0, p_s inside the
 source image, and the optional validity masks of both frames. Lower is better.
@@ -27,11 +29,12 @@ import numpy as np
 from .._checks import check_shape
 from ..errors import ShapeError
 from ..geometry.lifting import FeatureMap, ViewGeometry
-from ..geometry.pinhole import bilinear_sample
+from ..geometry.pinhole import bilinear_sample, sample_valid_depth
 from ..geometry.warping import TargetGrid, in_image, relative_pose, warp_pixels
 
 ALPHA = 0.85  # monodepth2's SSIM weight
-SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n")
+SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n",
+            "geo_sum", "geo_n")
 
 
 def box3(x: np.ndarray) -> np.ndarray:
@@ -175,7 +178,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
                image_t: np.ndarray | None = None, image_s: np.ndarray | None = None,
                features_t: FeatureMap | None = None, features_s: FeatureMap | None = None,
                mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
-               alpha: float = ALPHA, prepared: TargetSamples | None = None) -> dict[str, float]:
+               alpha: float = ALPHA, prepared: TargetSamples | None = None,
+               geometric: bool = False) -> dict[str, float]:
     """The sums of one pair (t, s): warp t's pixels into s and compare.
 
     target, source: the predicted geometry (``depth`` of the target is required; K of each
@@ -187,10 +191,13 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     mask_t, mask_s: (H, W) bool at image resolution, True = may be scored; None = all valid.
     prepared: :func:`prepare_target` of this target (then stride, image_t, features_t and
         mask_t are taken from it).
+    geometric: also score the depth agreement ``min(|z_s - D_s(p_s)| / D_s(p_s), 1)`` with the
+        source's own predicted depth (bilinear, only where every tap is valid; needs
+        ``source.depth``), a label-free score that needs no image.
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
-    Returns {n_grid, n_depth, n_valid, vlrc_sum, vlrc_n, photo_sum, photo_n} (float values):
+    Returns {n_grid, n_depth, n_valid, vlrc_sum, vlrc_n, photo_sum, photo_n, geo_sum, geo_n}:
     pixels scored, with valid target depth, valid after warping and masks, and the sums of each
     score over its pixels (the feature score also drops zero-norm feature vectors).
     """
@@ -223,6 +230,10 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
         warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
         photo = photometric_map(it, warped, alpha).ravel()
         out.update(photo_sum=float(photo[idx].sum()), photo_n=float(idx.size))
+    if geometric and source.depth is not None and idx.size:
+        d_s, ok = sample_valid_depth(source.depth, xy_s[idx, 0], xy_s[idx, 1])
+        rel = np.minimum(np.abs(z_s[idx] - d_s) / np.where(ok, d_s, 1.0), 1.0)
+        out.update(geo_sum=float(rel[ok].sum()), geo_n=float(ok.sum()))
     return out
 
 
@@ -236,10 +247,10 @@ def add_sums(entries) -> dict[str, float]:
 
 
 def scores_from_sums(sums: dict) -> dict[str, float | None]:
-    """vlrc = vlrc_sum / vlrc_n, photometric = photo_sum / photo_n (None when no pixel),
-    coverage = n_valid / n_depth (None when no valid depth)."""
+    """vlrc = vlrc_sum / vlrc_n, photometric = photo_sum / photo_n, geometric = geo_sum /
+    geo_n (None when no pixel), coverage = n_valid / n_depth (None when no valid depth)."""
     def ratio(a, b):
         return float(sums[a]) / float(sums[b]) if float(sums.get(b, 0.0)) > 0 else None
 
     return {"vlrc": ratio("vlrc_sum", "vlrc_n"), "photometric": ratio("photo_sum", "photo_n"),
-            "coverage": ratio("n_valid", "n_depth")}
+            "geometric": ratio("geo_sum", "geo_n"), "coverage": ratio("n_valid", "n_depth")}

@@ -390,25 +390,30 @@ class PairData:
 
 
 def evaluate(pairs: Sequence[PairData], steps: Sequence[str], scale: float,
-             to_grid: GridMap | None = None) -> dict:
-    """Pooled scores of ``pairs`` under a hypothesis: {vlrc, photometric, coverage, objective}.
+             to_grid: GridMap | None = None, geometric: bool = False) -> dict:
+    """Pooled scores of ``pairs`` under a hypothesis: {vlrc, photometric, geometric, coverage,
+    objective}.
 
-    objective: the photometric score (mean with the feature score when features are given);
-    inf when fewer than MIN_COVERAGE of the valid pixels land in the other view.
+    objective: the photometric score (mean with the feature score when features are given),
+    or with ``geometric`` (no images) the depth-agreement score; inf when fewer than
+    MIN_COVERAGE of the valid pixels land in the other view.
     """
     sums = cm.add_sums(
         cm.score_pair(apply_steps(p.target, steps, scale, to_grid),
                       apply_steps(p.source, steps, scale, to_grid), prepared=p.prepared,
-                      image_s=p.image_s, features_s=p.features_s) for p in pairs)
+                      image_s=p.image_s, features_s=p.features_s, geometric=geometric)
+        for p in pairs)
     s = cm.scores_from_sums(sums)
-    parts = [v for v in (s["photometric"], s["vlrc"]) if v is not None]
+    parts = ([s["geometric"]] if geometric else [s["photometric"], s["vlrc"]])
+    parts = [v for v in parts if v is not None]
     objective = float(np.mean(parts)) if parts else math.inf
     if s["coverage"] is None or s["coverage"] < MIN_COVERAGE:
         objective = math.inf
     return {**s, "objective": objective}
 
 
-def best_scale(pairs, steps, to_grid, centre: float, half_range: int) -> tuple:
+def best_scale(pairs, steps, to_grid, centre: float, half_range: int,
+               geometric: bool = False) -> tuple:
     """(scale, scores): log search of the depth scale, factors 4^k around ``centre`` with
     2|k| <= half_range, then refined at steps of 2, 2^(1/2) and 2^(1/4)."""
     cache: dict = {}
@@ -416,7 +421,7 @@ def best_scale(pairs, steps, to_grid, centre: float, half_range: int) -> tuple:
     def at(logc: float) -> dict:
         key = round(logc, 6)
         if key not in cache:
-            cache[key] = evaluate(pairs, steps, centre * 2.0 ** logc, to_grid)
+            cache[key] = evaluate(pairs, steps, centre * 2.0 ** logc, to_grid, geometric)
         return cache[key]
 
     def rank(k: float) -> tuple:
@@ -430,7 +435,7 @@ def best_scale(pairs, steps, to_grid, centre: float, half_range: int) -> tuple:
 
 def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
                        to_grid: GridMap | None, looks_normalised: bool, seq: str,
-                       findings: list) -> dict:
+                       findings: list, geometric: bool = False) -> dict:
     """Greedy search over the fixes of STEPS; findings for each fix applied. Returns the
     scores of every hypothesis tried (for the JSON)."""
     candidates = ["invert-poses", "opengl", "inverse-depth"]
@@ -454,7 +459,7 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
         if key not in tried:
             inverse = "inverse-depth" in steps
             centre = depth_median ** 2 if inverse else 1.0
-            c, s = best_scale(pairs, steps, to_grid, centre, 10 if inverse else 4)
+            c, s = best_scale(pairs, steps, to_grid, centre, 10 if inverse else 4, geometric)
             tried[key] = {**s, "scale": c, "steps": list(steps)}
         return tried[key]
 
@@ -465,7 +470,7 @@ def search_conventions(pairs: Sequence[PairData], config: CheckConfig,
         return score(canonical(steps))["objective"]
 
     current: tuple = ()
-    plain = evaluate(pairs, (), 1.0, to_grid)
+    plain = evaluate(pairs, (), 1.0, to_grid, geometric)
     tried["as-is (scale 1)"] = {**plain, "scale": 1.0, "steps": []}
     for _ in range(3):  # add the fix that helps most, while it helps by more than the margin
         options = [canonical(current + (c,)) for c in candidates
@@ -526,6 +531,8 @@ def _centred(view: ViewGeometry) -> bool:
 
 def _fmt(s: dict) -> str:
     parts = []
+    if s.get("geometric") is not None:
+        parts.append(f"depth disagreement {s['geometric']:.3f}")
     if s.get("photometric") is not None:
         parts.append(f"photometric {s['photometric']:.3f}")
     if s.get("vlrc") is not None:
@@ -594,15 +601,17 @@ def check_sequence(name: str, path: Path, job: CheckJob, feature_fn=None) -> tup
     paths = None
     if job.kitti is not None and grid is not None:
         paths = inspect_dataset(dump, job.kitti, grid, findings, name)
-    if job.kitti is None:
-        findings.append(Finding("info", "conventions-skipped", "convention tests need the "
-                                "images", "pass --kitti ROOT to test poses, depth and "
-                                "intrinsics conventions", name))
-        return findings, {}
+    if job.kitti is None and config.conventions:
+        findings.append(Finding("info", "conventions-depth-only", "no images: conventions "
+                                "tested with the depth agreement between views only",
+                                "pass --kitti ROOT to test them on the images (photometric)",
+                                name))
     usable_K = K_ok or looks_normalised or any(f.code == "intrinsics-resolution"
                                                for f in findings)
-    if not (config.conventions and paths and poses_ok and usable_K and grid):
+    if not (config.conventions and (paths or job.kitti is None) and poses_ok and usable_K
+            and grid):
         return findings, {}
+    geometric = job.kitti is None
     source = FrameSource(dump, paths, feature_fn=feature_fn)
     to_grid = None if source.to_depth.is_identity else source.to_depth
     plan = _test_pairs(len(dump), config.test_pairs, config.gap)
@@ -616,7 +625,7 @@ def check_sequence(name: str, path: Path, job: CheckJob, feature_fn=None) -> tup
                                         source.features(t)),
                       source.image(s), source.features(s)) for t, s in plan]
     new: list[Finding] = []
-    tried = search_conventions(pairs, config, to_grid, looks_normalised, name, new)
+    tried = search_conventions(pairs, config, to_grid, looks_normalised, name, new, geometric)
     for f in new:  # a structural finding confirmed by the scores keeps one line
         same = next((g for g in findings if g.code == f.code and g.severity == f.severity), None)
         if same is not None:

@@ -119,14 +119,16 @@ class FrameSource:
 
     geometry(i) -> ViewGeometry; image(i) -> (H, W, 3) float64 RGB in [0, 1];
     features(i) -> FeatureMap; mask(i) -> (H, W) bool or None.
+    Without ``image_paths`` (None) only geometry is available and the depth grid stands in
+    for the image (bounds are the grid's).
     """
 
-    def __init__(self, dump, image_paths: dict[int, Path], *, feature_fn=None,
+    def __init__(self, dump, image_paths: dict[int, Path] | None, *, feature_fn=None,
                  mask_dir: Path | None = None, keep: int = 12, depth_fn=None,
                  poses: np.ndarray | None = None, intrinsics: np.ndarray | None = None):
         self.dump = dump
         self.frames = [int(f) for f in dump.frames]
-        missing = [f for f in self.frames if f not in image_paths]
+        missing = [] if image_paths is None else [f for f in self.frames if f not in image_paths]
         if missing:
             raise FileFormatError(where=dump.path, expected="an image_2 image for every dumped "
                                   "frame", found=f"no image for frame {missing[0]} "
@@ -140,11 +142,15 @@ class FrameSource:
         self.K = dump.intrinsics if intrinsics is None else intrinsics
         self._keep = max(2, keep)
         self._cache: OrderedDict = OrderedDict()
-        first = self._read_rgb(self.frames[0])
-        self.image_hw = tuple(int(x) for x in first.shape[:2])
         self.depth_hw = tuple(int(x) for x in dump.depth_shape)
-        crop = dump.meta.get("crop")
-        self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
+        if image_paths is None:
+            self.image_hw = self.depth_hw
+            self.to_depth = GridMap(0.0, 0.0, 1.0, 1.0)
+        else:
+            first = self._read_rgb(self.frames[0])
+            self.image_hw = tuple(int(x) for x in first.shape[:2])
+            crop = dump.meta.get("crop")
+            self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
 
     def _read_rgb(self, frame: int) -> np.ndarray:
         from ..models.scoring import read_rgb
@@ -174,7 +180,10 @@ class FrameSource:
                                 image_hw=self.image_hw, to_depth=self.to_depth)
         return self._get("geometry", i, make)
 
-    def image(self, i: int) -> np.ndarray:
+    def image(self, i: int) -> np.ndarray | None:
+        if self.image_paths is None:
+            return None
+
         def make():
             rgb = self._read_rgb(self.frames[i])
             if rgb.shape[:2] != self.image_hw:
@@ -186,7 +195,7 @@ class FrameSource:
         return self._get("image", i, make)
 
     def features(self, i: int) -> FeatureMap | None:
-        if self.feature_fn is None:
+        if self.feature_fn is None or self.image_paths is None:
             return None
         frame = self.frames[i]
         return self._get("features", i, lambda: FeatureMap.from_dense(
