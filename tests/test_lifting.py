@@ -240,3 +240,34 @@ def test_threaded_kernel_equals_numpy_kernel():
     np.testing.assert_allclose(a, ref, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(b, ref, rtol=1e-4, atol=1e-4)
     assert threaded_rows_sum(table, rows[:0], weights[:0]).shape == (0, 19)
+
+
+def test_parallel_lift_equals_one_call(monkeypatch):
+    from vlrc_eval.protocols import kernels
+    monkeypatch.setenv("VLRC_EVAL_THREADS", "3")
+    rng = np.random.default_rng(0)
+    poses, depths, labels = _scene(5)
+    feats = [FeatureMap.from_dense(rng.standard_normal((12, 16, 7)), (H, W)) for _ in poses]
+    uv = np.stack([rng.integers(0, W, 13000), rng.integers(0, H, 13000)], 1)
+    for fusion in ("mean-logits", "vote"):
+        a = kernels.parallel_lift(uv, 2, _views(depths, poses), feats, fusion=fusion)
+        b = lift_window(uv, 2, _views(depths, poses), feats, fusion=fusion)
+        np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
+        np.testing.assert_array_equal(a.visible, b.visible)
+        np.testing.assert_array_equal(a.n_views, b.n_views)
+
+
+def test_a_rigid_change_of_world_frame_changes_nothing():
+    rng = np.random.default_rng(0)
+    poses, depths, labels = _scene(6)
+    feats = [FeatureMap.from_dense(rng.standard_normal((24, 32, 5)), (H, W)) for _ in poses]
+    uv = interior_pixels(labels[2], depths[2], margin=1)
+    G = pose(3.0, -1.0, 7.0, 40.0) @ pose(0, 0, 0, 0)
+    G[:3, :3] = G[:3, :3] @ np.array([[1, 0, 0], [0, np.cos(0.3), -np.sin(0.3)],
+                                      [0, np.sin(0.3), np.cos(0.3)]])
+    a = lift_window(uv, 2, _views(depths, poses), feats, visibility_mode="depth")
+    b = lift_window(uv, 2, _views(depths, G @ poses), feats, visibility_mode="depth")
+    np.testing.assert_array_equal(a.n_views, b.n_views)
+    np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
+    np.testing.assert_allclose(b.points_world, a.points_world @ G[:3, :3].T + G[:3, 3],
+                               atol=1e-9)
