@@ -14,13 +14,14 @@ from .consistency import parse_sequences
 @click.argument("pred", type=click.Path(path_type=Path))
 @click.option("--kitti", "kitti", type=click.Path(path_type=Path),
               help="KITTI odometry root: check frames and resolution against it and test the "
-                   "conventions on its images.")
+                   "conventions on its images (else by depth agreement only).")
 @click.option("--sequences", multiple=True, help="Sequences to check, e.g. 00,02 (default: "
                                                   "every dumped sequence).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path),
               help="Dense ONNX feature model: add the feature score to the convention tests.")
 @click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
-              help="Model output cache folder (shared with kitti-seg and consistency).")
+              help="Model output cache folder, shared with kitti-seg and consistency (default "
+                   "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
               show_default=True, help="onnxruntime device of the model.")
 @click.option("--test-pairs", default=6, show_default=True,
@@ -37,9 +38,10 @@ def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margi
     """Validate a prediction dump and detect convention mistakes (exit 1 when unusable).
 
     Shapes, dtypes, finite values, rotations, frame counts, resolution and plausible
-    intrinsics; then, with --kitti, scores the classic mistakes (world-to-camera poses,
-    disparity as depth, intrinsics for another resolution or normalised, OpenGL axes) with the
-    photometric (and, with --model, feature) consistency. See docs/check.md.
+    intrinsics; then scores the classic mistakes (world-to-camera poses, disparity as depth,
+    intrinsics for another resolution or normalised, OpenGL axes): with --kitti by the
+    photometric (and, with --model, feature) consistency on the images, without it by the
+    depth agreement between views. See docs/check.md.
     """
     from ..protocols.check import CheckConfig, CheckJob, run, summary_table
 
