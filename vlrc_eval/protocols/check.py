@@ -8,9 +8,9 @@ convention mistakes by scoring the alternatives with the consistency scores.
    for another resolution, or normalised), a plausible field of view.
 2. Dataset (``--kitti``): the sequence exists, the dumped frames are frames of it, the depth
    grid has the images' aspect ratio (or a ``meta.json`` crop).
-3. Conventions (``--kitti``; a ``--model`` adds the feature score): on a few frame pairs spread
-   over the sequence, the photometric (and feature) consistency of the dump as written is
-   compared with that of each single fix -- poses inverted (world-to-camera given), OpenGL
+3. Conventions: on a few frame pairs spread over the sequence, the consistency of the dump as
+   written -- photometric on the ``--kitti`` images (a ``--model`` adds the feature score), or
+   without images the depth agreement between views -- is compared with that of each single fix -- poses inverted (world-to-camera given), OpenGL
    camera axes (y up, z back), depth inverted (disparity / inverse depth given), intrinsics
    scaled by 2 or 1/2 (another resolution), de-normalised, or scaled from the image to the
    depth grid. Each is scored at its best depth scale (a log search: scale is free in
