@@ -1,7 +1,6 @@
 """The kitti-seg, make-labels and make-evalset commands as a user runs them."""
 import json
 
-import numpy as np
 import pytest
 
 from _seg_scenes import PERFECT_SIDECAR, make_conv_model, write_kitti_scene

@@ -41,7 +41,7 @@ def class_order(model_classes: Sequence[str], classes: Sequence[str], where) -> 
     index = {name: i for i, name in enumerate(model_classes)}
     missing = [c for c in classes if c not in index]
     if missing:
-        raise ModelError(where=where, expected=f"the evaluated classes among the sidecar's "
+        raise ModelError(where=where, expected="the evaluated classes among the sidecar's "
                          "classes", found=f"missing {', '.join(missing[:4])}",
                          fix="list the model's classes (Cityscapes names) in the sidecar")
     return np.array([index[c] for c in classes], dtype=np.intp)

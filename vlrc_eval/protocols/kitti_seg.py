@@ -24,7 +24,7 @@ import numpy as np
 from ..cityscapes import CLASSES, DEFAULT_PROMPT, IGNORE, NUM_CLASSES
 from ..errors import ConfigError, ConventionError, FileFormatError, IncompatibleStateError
 from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
-                                lift_window, window_range)
+                                window_range)
 from ..geometry.pinhole import GridMap
 from ..geometry.transforms import rotation_defect
 from ..io.tables import Column

@@ -10,8 +10,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from ..cityscapes import CLASSES, IGNORE
 from ..io.evalset import FramePoints, write_frame, write_manifest
 from ..io.kitti import (image_paths, list_kitti_sequences, project_lidar, read_calib,
