@@ -63,7 +63,7 @@ EXACT: dict[str, str] = {
     # consistency
     "vlrc": LOWER, "photometric": LOWER,
     # fitted quantities and counts: shown, never judged
-    "scale": INFO, "shift": INFO, "sim3_scale": INFO, "support": INFO,
+    "scale": INFO, "shift": INFO, "sim3_scale": INFO, "support": INFO, "coverage": INFO,
     # synth's description of the generated scene
     "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
 }
