@@ -76,6 +76,7 @@ def test_writes_every_result_a_cloud_and_pictures(demo):
     for line in ("exact", "world-to-camera", "mIoU"):
         assert line in stdout
     assert "Open:" in stderr and "vlrc-eval kitti-seg --kitti" in stderr
+    assert "vlrc-eval check" in stderr
 
 
 def test_the_sequence_is_reused(demo):

@@ -46,6 +46,8 @@ def command(out, frames, width, height, seed, fmt, quiet):
         + ".",
         "Better geometry fuses the views better: exact scores the highest mIoU, the "
         "world-to-camera dump the lowest.",
+        f"Catch that mistake before evaluating: vlrc-eval check {p['dumps']}/world-to-camera "
+        f"--kitti {p['kitti']}",
         "",
         "Open:",
         f"  {p['pictures']}/         frame, labels and the fused cloud of every dump (PNG)",
