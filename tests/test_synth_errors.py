@@ -175,3 +175,14 @@ def test_an_unfinished_generation_is_not_reused(tmp_path, monkeypatch):
     monkeypatch.undo()
     run(SynthConfig(frames=2, **TINY), tmp_path / "s")  # the rerun is allowed and completes
     assert read_manifest(tmp_path / "s").stats["complete"] is True
+
+
+def test_a_png_opencv_cannot_write(tmp_path, monkeypatch):
+    import cv2
+
+    from vlrc_eval.synth.writer import write_png
+
+    monkeypatch.setattr(cv2, "imwrite", lambda *a, **k: False)
+    with pytest.raises(OSError, match="OpenCV could not write the PNG"):
+        write_png(tmp_path / "a.png", np.zeros((4, 4, 3), np.uint8))
+    assert not list(tmp_path.iterdir())  # no temporary file left behind
