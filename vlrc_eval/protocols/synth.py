@@ -121,7 +121,7 @@ def run(config: SynthConfig, out: str | Path) -> Result:
             T_map_cam0 = trajectory.camera_path(line, config.frames, config.step, rng)
             sky_up = (0.0, 0.0, 1.0)
     P, Tr = writer.kitti_calibration(config.width, config.height)
-    calib = KittiCalib(P=P, Tr=Tr, path=out / "calib.txt")
+    calib = KittiCalib(P=P, Tr=Tr, path=out / "sequences" / config.sequence / "calib.txt")
     T_cam0_cam2 = invert_se3(calib.T_cam_cam0("P2"))
     T_world_map = invert_se3(T_map_cam0[0])
     T_world_cam0 = T_world_map @ T_map_cam0
