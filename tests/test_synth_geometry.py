@@ -167,8 +167,10 @@ def test_a_surface_point_has_the_same_colour_in_two_frames(small):
             [points.T, np.ones((1, len(points)))]))[:3]
         uv = (K @ cam_j)[:2] / cam_j[2]
         H, W = dump.depth_shape
-        inside = (cam_j[2] > 0) & (uv[0] >= 0) & (uv[0] <= W - 1) & (uv[1] >= 0) & (uv[1] <= H - 1)
-        ru, rv = np.round(uv[0]).astype(int).clip(0, W - 1), np.round(uv[1]).astype(int).clip(0, H - 1)
+        inside = ((cam_j[2] > 0) & (uv[0] >= 0) & (uv[0] <= W - 1) & (uv[1] >= 0)
+                  & (uv[1] <= H - 1))
+        ru = np.round(uv[0]).astype(int).clip(0, W - 1)
+        rv = np.round(uv[1]).astype(int).clip(0, H - 1)
         seen = inside & (np.abs(dump.depth(j)[rv, ru] - cam_j[2]) < 0.01 * cam_j[2])
         assert seen.sum() > 3000
         a = image[i][ok][seen]

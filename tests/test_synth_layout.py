@@ -102,7 +102,8 @@ def test_other_sizes_resample_the_projections():
     P_full, _ = kitti_calibration()
     K, K_full = P["P2"][:, :3], P_full["P2"][:, :3]
     sx, sy = 620 / KITTI_WIDTH, 188 / KITTI_HEIGHT
-    assert K[0, 0] == pytest.approx(K_full[0, 0] * sx) and K[1, 1] == pytest.approx(K_full[1, 1] * sy)
+    assert K[0, 0] == pytest.approx(K_full[0, 0] * sx)
+    assert K[1, 1] == pytest.approx(K_full[1, 1] * sy)
     assert K[0, 2] == pytest.approx((K_full[0, 2] + 0.5) * sx - 0.5)  # half-pixel rule
     assert K[1, 2] == pytest.approx((K_full[1, 2] + 0.5) * sy - 0.5)
     # the baseline (K^-1 P[:, 3]) does not depend on the image size

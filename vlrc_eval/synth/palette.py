@@ -16,6 +16,9 @@ from ..cityscapes import CLASSES as CITYSCAPES_CLASSES
 from ..cityscapes import IGNORE, NUM_CLASSES as N_CLASSES
 from ..cityscapes import PALETTE
 
+__all__ = ["ALBEDO_VALUE", "CITYSCAPES_CLASSES", "CITYSCAPES_PALETTE", "ID", "IGNORE",
+           "N_CLASSES", "chromaticities", "surface_colours"]
+
 ID = {name: i for i, name in enumerate(CITYSCAPES_CLASSES)}
 
 # (hue in degrees, saturation) per trainId; value is ALBEDO_VALUE for every class.

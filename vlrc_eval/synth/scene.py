@@ -367,13 +367,15 @@ def _read_ids(path: Path) -> np.ndarray:
             ids = np.load(path, allow_pickle=False)
         except (ValueError, OSError, EOFError):
             raise FileFormatError(where=path, expected="a .npy array of ids",
-                                  found="an unreadable file", fix="save it with numpy.save") from None
+                                  found="an unreadable file",
+                                  fix="save it with numpy.save") from None
     else:
         try:
             ids = np.loadtxt(path, dtype=np.float64, ndmin=1)
         except ValueError:
             raise FileFormatError(where=path, expected="one integer id per line",
-                                  found="non-numeric text", fix="write one trainId a line") from None
+                                  found="non-numeric text",
+                                  fix="write one trainId a line") from None
     ids = np.asarray(ids).reshape(-1)
     if ids.dtype.kind not in "iuf" or (ids.dtype.kind == "f" and not np.all(ids == np.round(ids))):
         raise ShapeError(where=path, expected="integer trainIds", found=f"dtype {ids.dtype}",
