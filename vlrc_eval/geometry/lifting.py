@@ -378,16 +378,17 @@ def _rigid(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometry,
                   others: Sequence[ViewGeometry], mode: str, depth_ratio: float):
-    """Image pixels u, v (S, N) float64 of target-camera points in S other views and their
+    """Image pixels u, v (S, N) float32 of target-camera points in S other views and their
     visibility m (S, N) bool (step 4)."""
     n, S = points_cam.shape[0], len(others)
     T_t = np.asarray(target.T_world_cam, dtype=np.float64)
     P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
                   for o in others])  # (S, 3, 4): target camera -> pixels of view s
-    pts = np.ascontiguousarray(points_cam.T)  # (3, N): contiguous coordinate rows
+    pts = np.ascontiguousarray(points_cam.T, dtype=np.float32)  # (3, N) coordinate rows
     if not valid.all():
         pts[:, ~valid] = 0.0
-    M = P.transpose(1, 0, 2)  # (3, S, 4): x rows of every view, then y rows, then z rows
+    # float32 products (relative error ~1e-7: ~1e-4 px at 1000 px from the principal point)
+    M = P.transpose(1, 0, 2).astype(np.float32)  # (3, S, 4): x rows of every view, y.., z..
     # broadcast products, not BLAS: a (27, 3) x (3, N) product is slower through a threaded
     # BLAS on a loaded machine than three fused multiply-adds
     hom = M[:, :, 0:1] * pts[0]
@@ -395,14 +396,10 @@ def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometr
     hom += M[:, :, 2:3] * pts[2]
     hom += M[:, :, 3:4]
     z = hom[2]
-    # pixel coordinates in float32 (1e-4 px at 2000 px): halves the memory traffic of every
-    # later pass; the projection itself stays float64
-    xd = np.empty((S, n), dtype=np.float32)
-    yd = np.empty((S, n), dtype=np.float32)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        inv_z = 1.0 / z
-        np.multiply(hom[0], inv_z, out=xd, casting="same_kind")
-        np.multiply(hom[1], inv_z, out=yd, casting="same_kind")
+        inv_z = np.float32(1.0) / z
+        xd = hom[0] * inv_z
+        yd = hom[1] * inv_z
     col = lambda vals: np.array(vals, dtype=np.float32)[:, None]  # noqa: E731
     gx0 = col([o.to_depth.x0 for o in others])
     gy0 = col([o.to_depth.y0 for o in others])
