@@ -380,7 +380,6 @@ def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometr
                   others: Sequence[ViewGeometry], mode: str, depth_ratio: float):
     """Image pixels u, v (S, N) float32 of target-camera points in S other views and their
     visibility m (S, N) bool (step 4)."""
-    n, S = points_cam.shape[0], len(others)
     T_t = np.asarray(target.T_world_cam, dtype=np.float64)
     P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
                   for o in others])  # (S, 3, 4): target camera -> pixels of view s
