@@ -1,7 +1,8 @@
 """``vlrc-eval demo``: the whole toolkit on a generated street where every answer is known.
 
 1. ``vlrc-eval synth`` writes a KITTI-layout sequence into ``DIR/kitti`` (reused when its
-   ``synth.json`` says it was made with the same settings).
+   ``synth.json`` says it was made with the same settings by the same version; the models
+   are rewritten either way).
 2. Prediction dumps are derived from the ground-truth dump (:data:`DUMPS`): the exact geometry,
    a degree of pose noise, depth noise, a scale drift, focal lengths 5 % too long, and the
    classic convention mistake of world-to-camera poses.
@@ -193,11 +194,15 @@ class DemoOutcome:
 
 def _generate(config: DemoConfig, kitti: Path) -> bool:
     """Make the sequence unless ``kitti`` already holds it; True when it was generated."""
+    from .._version import __version__
+    from ..synth.model import write_models
     from .synth import run as synth_run
 
     manifest = read_manifest(kitti)
     if manifest is not None and manifest.config == asdict(config.synth()) \
+            and manifest.vlrc_eval_version == __version__ \
             and (kitti / "gt" / SEQ / "poses.txt").is_file():
+        write_models(kitti / "models")  # cheap, and byte-identical unless the model changed
         return False
     synth_run(config.synth(), kitti)
     return True
