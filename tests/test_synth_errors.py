@@ -186,3 +186,20 @@ def test_a_png_opencv_cannot_write(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="OpenCV could not write the PNG"):
         write_png(tmp_path / "a.png", np.zeros((4, 4, 3), np.uint8))
     assert not list(tmp_path.iterdir())  # no temporary file left behind
+
+
+def test_a_user_mesh_without_poses_follows_the_street_path(tmp_path):
+    """No --poses: camera 0 rides 1.65 m above z = 0 from the origin along +x (z up)."""
+    mesh = write_ply(tmp_path / "m.ply")
+    text = mesh.read_text()
+    for a, b in (("0 0 0", "-100 -100 0"), ("1 0 0", "100 -100 0"), ("1 1 0", "100 100 0"),
+                 ("0 1 0", "-100 100 0")):
+        text = text.replace(f"\n{a} 128", f"\n{b} 128", 1)
+    mesh.write_text(text)
+    run(SynthConfig(frames=2, width=64, height=32, lidar_azimuth=64, mesh=str(mesh)),
+        tmp_path / "out")
+    depth = np.load(tmp_path / "out" / "gt" / "00" / "depth" / "000000.npy")
+    assert (depth[:12] == 0).all() and (depth[-8:] > 0).all()  # sky above, road below
+    # the bottom row looks down at the road 1.65 m below: z = 1.65 fy / (v - cy)
+    fy, cy = 718.856 * 32 / 376, (185.2157 + 0.5) * 32 / 376 - 0.5
+    assert np.median(depth[-1]) == pytest.approx(1.65 * fy / (31 - cy), rel=0.05)
