@@ -119,3 +119,21 @@ def test_evalset_files(tmp_path):
     (tmp_path / "manifest.json").write_text('{"schema": "other"}')
     with pytest.raises(FileFormatError, match="schema vlrc-eval/evalset"):
         read_manifest(tmp_path)
+
+
+def test_real_kitti_scan_and_calib(shared_fixtures):
+    """A real KITTI scan (mmdetection3d's velodyne_reduced 000008, cropped to the camera FOV)
+    with a real odometry calib (MonoScene's sequence 00): every point is in front, most land
+    inside image_2 (1241 x 376), and the projection agrees with the plain loop's."""
+    from vlrc_eval.io.kitti import read_calib
+    scan = read_velodyne(shared_fixtures / "mmdetection3d" / "000008.bin")
+    assert scan.shape == (17238, 4)
+    calib = read_calib(shared_fixtures / "monoscene" / "calib.txt")
+    P2, Tr = calib.projection("P2"), calib.velo_to_cam0()
+    uv, z, idx = project_lidar(scan, P2, Tr, (376, 1241))
+    assert 0.8 * len(scan) < len(idx) <= len(scan)
+    assert (z > 2.0).all() and z.max() < 90
+    for i in idx[::997]:
+        q = P2 @ Tr @ np.append(scan[i, :3].astype(np.float64), 1.0)
+        j = np.flatnonzero(idx == i)[0]
+        assert (round(q[0] / q[2]), round(q[1] / q[2])) == tuple(uv[j])
