@@ -43,3 +43,15 @@ def test_tables_all_formats():
     assert "| a_b |" in render_table(rows, cols, "markdown")
     latex = render_table(rows, cols, "latex")
     assert r"a\_b" in latex and r"d1 \%" in latex and r"\bottomrule" in latex
+
+
+def test_atomic_files_get_normal_permissions(tmp_path):
+    import os
+    import stat
+
+    from vlrc_eval.io.atomic import write_text
+
+    write_text(tmp_path / "a.txt", "x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o666 & ~mask
