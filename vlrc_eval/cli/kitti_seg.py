@@ -50,10 +50,13 @@ P = click.Path(path_type=Path)
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
 @click.option("--save-clouds", type=click.Path(file_okay=False, path_type=Path),
               help="Write each target frame's lifted, labelled cloud as PLY here.")
+@click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
+              help="Write a picture per target frame (image, pseudo labels, fused prediction "
+                   "at the LiDAR points, depth) and confusion.png here.")
 @output_options
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
-            frames, stride, cache, shard, device, save_clouds, fmt, output, quiet):
+            frames, stride, cache, shard, device, save_clouds, save_vis, fmt, output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (DESIGN section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
@@ -79,7 +82,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                       labeler=labeler, evalset=evalset, text_embeddings=text_embeddings,
                       text_encoder=text_encoder, tokenizer=tokenizer, cache=cache,
                       device=device, shard=parse_shard(shard), save_clouds=save_clouds,
-                      config=config)
+                      save_vis=save_vis, config=config)
     result = run(job)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

@@ -134,6 +134,7 @@ class KittiSegJob:
     device: str = "cpu"
     shard: tuple[int, int] = (0, 1)
     save_clouds: Path | None = None
+    save_vis: Path | None = None
     config: KittiSegConfig = field(default_factory=KittiSegConfig)
 
 
@@ -311,11 +312,14 @@ def image_hw(path: Path) -> tuple[int, int]:
     return read_rgb(path).shape[:2]
 
 
-def reference_points(seq: _Sequence, frame: int, labels_dir: Path | None, labeller):
-    """(uv (M, 2) int64, labels (M,) int64) of a target frame (DESIGN section 5 step 2)."""
+def reference_points(seq: _Sequence, frame: int, labels_dir: Path | None, labeller,
+                     with_label_map: bool = False):
+    """(uv (M, 2) int64, labels (M,) int64) of a target frame (DESIGN section 5 step 2), and
+    with ``with_label_map`` also the (H, W) uint8 pseudo-label image (None from an evalset)."""
     from ..io.evalset import read_frame
     from ..io.kitti import project_lidar, read_velodyne
 
+    labels = None
     if seq.job.evalset is not None:
         pts = read_frame(seq.job.evalset, seq.seq, frame)
         uv, lab = pts.uv, pts.labels.astype(np.int64)
@@ -330,6 +334,8 @@ def reference_points(seq: _Sequence, frame: int, labels_dir: Path | None, labell
     # row-major pixel order keeps the lifting's gathers in cache (the score does not depend
     # on the order of the points)
     order = np.argsort(uv[:, 1] * seq.image_hw[1] + uv[:, 0], kind="stable")
+    if with_label_map:
+        return uv[order], lab[order], labels
     return uv[order], lab[order]
 
 
@@ -421,7 +427,7 @@ def run(job: KittiSegJob) -> Result:
             next(bar, None)
             lo, hi = window_range(t, sq.n, config.window)
             t0 = time.perf_counter()
-            uv, gt = reference_points(sq, t, labels_dir, labeller)
+            uv, gt, label_map = reference_points(sq, t, labels_dir, labeller, True)
             need_depth = config.visibility == "depth"
             for f in list(views):
                 if not lo <= f < hi:
@@ -445,12 +451,24 @@ def run(job: KittiSegJob) -> Result:
             timer.lifting_cpu += time.process_time() - c0
             n_points += len(gt)
             if job.save_clouds is not None:
-                _save_cloud(job.save_clouds, sq, t, window_views, t - lo, stack.window(range(lo, hi)),
-                            config)
+                _save_cloud(job.save_clouds, sq, t, window_views, t - lo,
+                            stack.window(range(lo, hi)), config)
+            if job.save_vis is not None:
+                from ..io.figures import save_seg_vis
+                from ..models.scoring import read_rgb
+
+                save_seg_vis(job.save_vis, seq, t, read_rgb(sq.image(t)), label_map, uv, gt,
+                             pred, views[t].depth, config.classes)
         state["per_sequence"][seq] = cm
         state["confusion"] += cm
     for _ in bar:
         pass
+    if job.save_vis is not None:
+        from ..io.figures import save_seg_confusion
+
+        save_seg_confusion(job.save_vis, state["confusion"], config.classes,
+                           f"kitti-seg confusion ({sum(len(v) for v in plan.values())} frames, "
+                           f"{n_points} points)")
     model_runs = scorer.model_runs + (labeller.model_runs if labeller else 0)
     seconds_network = scorer.seconds_network + (labeller.seconds_network if labeller else 0.0)
     stats = {"n_points": n_points, "n_frames": total, "model_runs": model_runs,
