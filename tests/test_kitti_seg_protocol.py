@@ -237,3 +237,22 @@ def test_classes_file(scene, tmp_path):
         KittiSegConfig(classes=classes_option(str(path))).validate()
     with pytest.raises(ConfigError, match="'cityscapes' or a file"):
         classes_option(str(tmp_path / "none.txt"))
+
+
+def test_folder_dump_at_half_resolution(scene, tmp_path):
+    """A folder dump (depth/%06d.npy, poses.txt, intrinsics.txt) whose depth is on a half-size
+    grid with its own K: the LiDAR pixels map to the grid by DESIGN section 1."""
+    from _seg_scenes import corridor, render
+    from vlrc_eval.geometry.pinhole import GridMap
+    gm = GridMap.between((H, W), (H // 2, W // 2))
+    K_half = gm.scale_K(K)
+    pred = tmp_path / "pred" / "00"
+    (pred / "depth").mkdir(parents=True)
+    for i, T in enumerate(scene.poses):
+        np.save(pred / "depth" / f"{i:06d}.npy", render(corridor(), T, K_half, (H // 2, W // 2))[0])
+    (pred / "poses.txt").write_text("".join(" ".join(f"{x:.12e}" for x in T[:3].ravel()) + "\n"
+                                            for T in scene.poses))
+    (pred / "intrinsics.txt").write_text(f"{K_half[0, 0]} {K_half[1, 1]} {K_half[0, 2]} "
+                                         f"{K_half[1, 2]}\n")
+    r = run(_job(scene, tmp_path, pred=tmp_path / "pred"))
+    assert r.metrics["overall_acc"] > 0.98
