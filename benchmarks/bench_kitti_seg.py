@@ -128,8 +128,10 @@ def plain_time(data: dict, cache_result, frames: list[int], n_points: int) -> tu
         uv = data["uv"][t]
         pick = rng.choice(len(uv), size=min(n_points, len(uv)), replace=False)
         t0 = time.perf_counter()
+        inv_poses = [np.linalg.inv(T) for T in dump.poses]  # once, outside the loops
         labels = [int(np.argmax(plain_fused_logits(int(uv[i, 0]), int(uv[i, 1]), t, dl,
-                                                    dump.poses, dump.intrinsics, ml, (H, W))[0]))
+                                                    dump.poses, dump.intrinsics, ml, (H, W),
+                                                    inv_poses=inv_poses)[0]))
                   for i in pick]
         seconds += time.perf_counter() - t0
         fast = cache_result[t]

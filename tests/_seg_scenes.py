@@ -271,9 +271,10 @@ def _plain_bilinear(grid: np.ndarray, x: float, y: float, image_hw: tuple) -> np
 
 def plain_fused_logits(u: int, v: int, t: int, depths, poses, Ks, logit_maps, image_hw,
                        window: int = 10, visibility: str = "bounds",
-                       ratio: float = 0.25) -> tuple[np.ndarray, int]:
+                       ratio: float = 0.25, inv_poses=None) -> tuple[np.ndarray, int]:
     """Mean-logits of one target pixel by loops (depth grid = image grid). Returns the fused
-    (C,) float64 logits and the number of views that counted."""
+    (C,) float64 logits and the number of views that counted. ``inv_poses``: the inverses of
+    ``poses`` computed once by the caller (else per call)."""
     n = len(depths)
     lo = 0 if n <= window else min(max(t - window // 2, 0), n - window)
     hi = min(lo + window, n)
@@ -288,7 +289,7 @@ def plain_fused_logits(u: int, v: int, t: int, depths, poses, Ks, logit_maps, im
     for s in range(lo, hi):
         if s == t:
             continue
-        Xs = np.linalg.inv(poses[s]) @ Xw
+        Xs = (np.linalg.inv(poses[s]) if inv_poses is None else inv_poses[s]) @ Xw
         z = Xs[2]
         if z <= 0:
             continue
