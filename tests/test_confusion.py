@@ -74,3 +74,19 @@ def test_errors():
         add_confusions([])
     with pytest.raises(ShapeError, match="confusion matrix of shape"):
         add_confusions([np.zeros((2, 2), int), np.zeros((3, 3), int)])
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 18), st.integers(0, 18)), min_size=0, max_size=200),
+       st.integers(1, 5), st.randoms(use_true_random=False))
+def test_property_merge_order_does_not_matter(pairs, parts, rnd):
+    gt = np.array([p[0] for p in pairs], dtype=np.int64)
+    pred = np.array([p[1] for p in pairs], dtype=np.int64)
+    shards = [confusion_matrix(gt[i::parts], pred[i::parts], 19) for i in range(parts)]
+    rnd.shuffle(shards)
+    merged = add_confusions(shards)
+    np.testing.assert_array_equal(merged, confusion_matrix(gt, pred, 19))
+    assert segmentation_scores(merged) == segmentation_scores(confusion_matrix(gt, pred, 19))

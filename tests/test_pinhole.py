@@ -85,3 +85,30 @@ def test_sample_valid_depth_rules():
     np.testing.assert_allclose(d[:2], [1.0, 2.5])
     assert ok.tolist() == [True, True, False, True]  # tap on the 0 pixel -> invalid
     assert d[3] == 4.0  # integer coordinates read the pixel itself
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(fx=st.floats(50, 2000), fy=st.floats(50, 2000), cx=st.floats(-100, 1500),
+       cy=st.floats(-100, 500), u=st.floats(-500, 2000), v=st.floats(-500, 800),
+       d=st.floats(0.05, 500))
+def test_property_unproject_then_project_returns_the_pixel(fx, fy, cx, cy, u, v, d):
+    K_ = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    pts = unproject(np.array([[u, v]]), np.array([d]), K_)
+    uv, z = project(pts, K_)
+    np.testing.assert_allclose(uv[0], [u, v], rtol=1e-9, atol=1e-7)
+    assert z[0] == pytest.approx(d)
+
+
+@settings(max_examples=60, deadline=None)
+@given(H=st.integers(2, 400), W=st.integers(2, 1300), h=st.integers(1, 200),
+       w=st.integers(1, 700), x=st.floats(-0.5, 1300), y=st.floats(-0.5, 400))
+def test_property_gridmap_inverse_and_half_pixel_rule(H, W, h, w, x, y):
+    gm = GridMap.between((H, W), (h, w))
+    xm, ym = gm.to_map(np.array([x]), np.array([y]))
+    np.testing.assert_allclose(xm, (x + 0.5) * w / W - 0.5, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(ym, (y + 0.5) * h / H - 0.5, rtol=1e-12, atol=1e-9)
+    xb, yb = gm.to_image(xm, ym)
+    np.testing.assert_allclose([xb[0], yb[0]], [x, y], rtol=1e-9, atol=1e-7)
