@@ -210,7 +210,8 @@ def save_confusion_png(path: str | Path, confusion: np.ndarray,
                         color="white" if v > 0.5 else "black")
     bar = fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
     bar.set_label("share of the row's ground-truth points", fontsize=8)
-    ax.set_title(title or "confusion matrix (row-normalised, %)", fontsize=10)
+    ax.set_title(f"{title or 'confusion matrix'}\n(each row divided by its ground-truth "
+                 "count; cells in %)", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
 
