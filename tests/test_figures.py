@@ -102,6 +102,8 @@ def test_cloud_png_colour_bar_and_auto_view(tmp_path):
         render_png.save_cloud_png(tmp_path / "x.png", pts, values=pts[:, 0], labels=pts[:, 0])
     with pytest.raises(ShapeError, match="500 values"):
         render_png.save_cloud_png(tmp_path / "x.png", pts, values=pts[:3, 0], camera=cam)
+    with pytest.raises(ShapeError, match="500 labels"):
+        render_png.save_cloud_png(tmp_path / "x.png", pts, labels=np.zeros(3, int), camera=cam)
     with pytest.raises(ShapeError, match="a camera, or the sequence's poses"):
         render_png.save_cloud_png(tmp_path / "x.png", pts, values=pts[:, 0])
     assert not (tmp_path / "x.png").exists()

@@ -162,6 +162,13 @@ def test_errors(street, tmp_path):
         run(QueryJob(**{**job(street, tmp_path).__dict__, "sequence": "07"}))
     with pytest.raises(ConfigError, match="frames inside the sequence"):
         run(job(street, tmp_path, frames="50:60"))
+    empty = tmp_path / "empty" / "00.npz"
+    empty.parent.mkdir()
+    gt = np.load(street / "dumps" / "noise-0.5" / "00.npz")
+    np.savez(empty, depth=np.zeros_like(gt["depth"]), poses=gt["poses"],
+             intrinsics=gt["intrinsics"])
+    with pytest.raises(FileFormatError, match="valid depth in the chosen frames"):
+        run(job(street, tmp_path, pred=empty.parent, frames="0:2"))
     bad = tmp_path / "no_prompts.npz"
     np.savez(bad, embeddings=np.eye(3, dtype=np.float32))
     with pytest.raises(FileFormatError, match="a 'prompts' array"):
