@@ -271,3 +271,14 @@ def test_a_rigid_change_of_world_frame_changes_nothing():
     np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
     np.testing.assert_allclose(b.points_world, a.points_world @ G[:3, :3].T + G[:3, 3],
                                atol=1e-9)
+
+
+def test_tune_allocator_opt_out(monkeypatch):
+    from vlrc_eval.protocols.kernels import tune_allocator
+    tune_allocator.cache_clear()
+    monkeypatch.setenv("VLRC_EVAL_MALLOC_TUNING", "0")
+    assert tune_allocator() is False
+    tune_allocator.cache_clear()
+    monkeypatch.delenv("VLRC_EVAL_MALLOC_TUNING")
+    import sys
+    assert tune_allocator() is sys.platform.startswith("linux")

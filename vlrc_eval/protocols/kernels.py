@@ -86,3 +86,30 @@ def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode:
                       depth_valid=np.concatenate([r.depth_valid for r in results]),
                       points_world=np.concatenate([r.points_world for r in results]),
                       visible=np.concatenate([r.visible for r in results], axis=1))
+
+
+@lru_cache(maxsize=1)
+def tune_allocator() -> bool:
+    """Keep freed heap memory for reuse (glibc only; once per process).
+
+    The lifting makes a few dozen temporaries of about 1 MB per target frame. glibc hands
+    blocks that size back to the kernel on free (mmap / heap trimming), so every new temporary
+    page-faults in fresh zeroed pages: a third of the lifting time. Raising the mmap threshold
+    to 32 MB and the trim threshold to 128 MB keeps them in the heap (freed memory stays
+    mapped, up to 128 MB at the heap's top). Set ``VLRC_EVAL_MALLOC_TUNING=0`` to leave the
+    allocator alone. Returns whether the settings were applied.
+    """
+    import ctypes
+    import sys
+
+    if os.environ.get("VLRC_EVAL_MALLOC_TUNING", "1") == "0" or not sys.platform.startswith(
+            "linux"):
+        return False
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+        ok = libc.mallopt(M_MMAP_THRESHOLD, 32 << 20) == 1
+        ok = libc.mallopt(M_TRIM_THRESHOLD, 128 << 20) == 1 and ok
+        return ok
+    except (OSError, AttributeError):  # not glibc (musl, macOS): nothing to tune
+        return False

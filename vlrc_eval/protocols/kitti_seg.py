@@ -30,7 +30,7 @@ from ..geometry.transforms import rotation_defect
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
-from .kernels import parallel_lift
+from .kernels import parallel_lift, tune_allocator
 from .merging import check_mergeable
 from .progress import progress
 
@@ -392,6 +392,7 @@ def run(job: KittiSegJob) -> Result:
     t_start = time.perf_counter()
     config = job.config
     config.validate()
+    tune_allocator()
     if job.evalset is None and job.labels is None and job.labeler is None:
         raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx or "
                           "--evalset DIR", found="none", fix="pass the pseudo labels")
