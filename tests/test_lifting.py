@@ -280,5 +280,7 @@ def test_tune_allocator_opt_out(monkeypatch):
     assert tune_allocator() is False
     tune_allocator.cache_clear()
     monkeypatch.delenv("VLRC_EVAL_MALLOC_TUNING")
+    import platform
     import sys
-    assert tune_allocator() is sys.platform.startswith("linux")
+    glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
+    assert tune_allocator() is glibc
