@@ -258,8 +258,8 @@ def add_colour_bar(fig, cax, cmap: str, vmin: float, vmax: float, label: str = "
     bar.ax.tick_params(labelsize=8)
     if tau is not None and vmin <= tau <= vmax:
         bar.ax.axhline(tau, color="black", linewidth=2.5)
-        label = f"{label} (black line: tau = {tau:g})" if label else f"tau = {tau:g}"
-    bar.set_label(label, fontsize=9)
+        label = f"{label}\n(black line: tau = {tau:g})" if label else f"tau = {tau:g}"
+    bar.set_label(label, fontsize=8)
     return bar
 
 

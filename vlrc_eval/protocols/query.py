@@ -511,7 +511,10 @@ def _write_outputs(job: QueryJob, out: Path, queries, scores, centres, colour, v
     for qi, q in enumerate(queries):
         folder = out / slug(q)
         s = scores[qi]
-        vmin, vmax = value_range(s)  # 2nd..98th percentile, widened to show tau
+        if config.score == "relevancy":
+            vmin, vmax = 0.0, 1.0  # LERF's range; 0.5 = no better than a negative
+        else:
+            vmin, vmax = value_range(s)  # 2nd..98th percentile, widened to show tau
         vmin, vmax = min(vmin, config.tau - 0.05), max(vmax, config.tau + 0.05)
         write_ply(folder / "heat.ply", centres, colors=scalar_colours(s, vmin, vmax))
         sel = s > config.tau
