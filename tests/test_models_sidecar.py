@@ -28,6 +28,7 @@ def test_full_sidecar_roundtrip(tmp_path):
 
 @pytest.mark.parametrize("data, match", [
     ({"ouptut": "logits"}, "unknown key.*ouptut"),
+    ({"note": ["not", "a", "string"]}, '"note" as a string'),
     ({"output": "features"}, '"output" "logits" or "embeddings"'),
     ({"classes": "road"}, '"classes" as a list'),
     ({"classes": ["a", "a"]}, "distinct class names"),

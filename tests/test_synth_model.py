@@ -55,6 +55,9 @@ def test_sidecars_and_text_embeddings_follow_design_section_4(seq):
     note = onnx.load(str(models / "synth_clip.onnx")).doc_string
     assert "not language" in note
     assert "not language" in (models / "README.txt").read_text()
+    import json
+
+    assert "not language" in json.loads((models / "synth_clip.json").read_text())["note"]
 
 
 @pytest.mark.parametrize("output", ["embeddings", "logits"])

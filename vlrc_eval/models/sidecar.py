@@ -19,7 +19,8 @@ from pathlib import Path
 from ..cityscapes import CLASSES
 from ..errors import ModelError
 
-SIDECAR_KEYS = ("output", "classes", "mean", "std", "input_size", "logit_scale")
+SIDECAR_KEYS = ("output", "classes", "mean", "std", "input_size", "logit_scale", "note")
+# "note": free text for people (what the model is, what it is not); never read by the code
 OUTPUTS = ("logits", "embeddings")
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
 CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
@@ -90,6 +91,9 @@ def parse_sidecar(data, where: str | Path, base: Sidecar | None = None) -> Sidec
         raise ModelError(where=where, expected=f"only the keys {', '.join(SIDECAR_KEYS)}",
                          found=f"unknown key(s) {', '.join(unknown)}",
                          fix="remove or correct them (DESIGN section 4)")
+    if "note" in data and not isinstance(data["note"], str):
+        raise ModelError(where=where, expected='"note" as a string', found=repr(data["note"]),
+                         fix="write the note as one JSON string")
     kw = {}
     if "output" in data:
         if data["output"] not in OUTPUTS:

@@ -251,7 +251,7 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
                       to_grid=GridMap.between(image_hw, image_hw), rows=rows.astype(np.intp))
 
 
-class _Sequence:
+class SequenceInputs:
     """One sequence's inputs, read per frame."""
 
     def __init__(self, job: KittiSegJob, seq: str, dump, n_frames: int):
@@ -312,7 +312,7 @@ def image_hw(path: Path) -> tuple[int, int]:
     return read_rgb(path).shape[:2]
 
 
-def reference_points(seq: _Sequence, frame: int, labels_dir: Path | None, labeller,
+def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeller,
                      with_label_map: bool = False):
     """(uv (M, 2) int64, labels (M,) int64) of a target frame (DESIGN section 5 step 2), and
     with ``with_label_map`` also the (H, W) uint8 pseudo-label image (None from an evalset)."""
@@ -420,7 +420,7 @@ def run(job: KittiSegJob) -> Result:
             state["per_sequence"][seq] = cm
             continue
         t0 = time.perf_counter()
-        sq = _Sequence(job, seq, dumps[seq], lengths[seq])
+        sq = SequenceInputs(job, seq, dumps[seq], lengths[seq])
         timer.io += time.perf_counter() - t0
         stack = FeatureStack(min(config.window, sq.n))
         views: dict[int, ViewGeometry] = {}
@@ -493,7 +493,7 @@ def run(job: KittiSegJob) -> Result:
     return finalize(config_dict(config, job.shard), inputs, _jsonable_state(state), stats)
 
 
-def _feature_map(scorer, config: KittiSegConfig, sq: _Sequence, frame: int, cache) -> FeatureMap:
+def _feature_map(scorer, config: KittiSegConfig, sq: SequenceInputs, frame: int, cache) -> FeatureMap:
     image = sq.image(frame)
     scores = scorer.scores(image)
     if config.regions == "none":
@@ -502,7 +502,7 @@ def _feature_map(scorer, config: KittiSegConfig, sq: _Sequence, frame: int, cach
     return pool_regions(scores, ids, sq.image_hw)
 
 
-def _save_cloud(folder: Path, sq: _Sequence, t: int, views, target: int, features,
+def _save_cloud(folder: Path, sq: SequenceInputs, t: int, views, target: int, features,
                 config: KittiSegConfig) -> None:
     """Lift every valid pixel of the target's depth grid and write a palette-coloured PLY."""
     from ..io.pointclouds import write_ply

@@ -320,7 +320,7 @@ def run(job: QueryJob) -> Result:
     from ..models.cache import OutputCache
     from ..models.onnx_model import DenseModel
     from ..models.scoring import ClassScorer, read_rgb
-    from .kitti_seg import (KittiSegJob, _Sequence, default_cache_dir, ensure_label,
+    from .kitti_seg import (KittiSegJob, SequenceInputs, default_cache_dir, ensure_label,
                             parse_frames)
 
     t_start = time.perf_counter()
@@ -348,7 +348,7 @@ def run(job: QueryJob) -> Result:
                               fix="pass --pred the folder holding the sequence's dump")
     dump = PredictionDump.open(available[job.sequence], job.sequence)
     n = sequence_length(job.kitti, job.sequence)
-    sq = _Sequence(KittiSegJob(kitti=Path(job.kitti), pred=Path(job.pred),
+    sq = SequenceInputs(KittiSegJob(kitti=Path(job.kitti), pred=Path(job.pred),
                                model=Path(job.model)), job.sequence, dump, n)
     start, stop = parse_frames(config.frames)
     targets = list(range(start or 0, min(stop if stop is not None else n, n)))

@@ -114,7 +114,7 @@ def sidecar(output: str) -> dict:
     """The DESIGN section 4 sidecar of :func:`build_model` (``output``)."""
     mean, std = (CLIP_MEAN, CLIP_STD) if output == "embeddings" else (IMAGENET_MEAN, IMAGENET_STD)
     return {"output": output, "classes": list(CITYSCAPES_CLASSES), "mean": list(mean),
-            "std": list(std), "input_size": None, "logit_scale": 100.0}
+            "std": list(std), "input_size": None, "logit_scale": 100.0, "note": NOTE}
 
 
 def write_models(folder: str | Path) -> dict[str, Path]:
