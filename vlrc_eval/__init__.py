@@ -11,8 +11,11 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
+from . import _threads
 from ._version import __version__
 from .errors import VlrcEvalError
+
+_threads.apply_to_native_libraries()  # VLRC_EVAL_THREADS -> OMP/BLAS/OpenCV, before they load
 
 _LAZY = {"Result": "vlrc_eval.schema"}
 # The Python API (docs/api.md): evaluate_depth, DepthMetric, evaluate, compare, load, ...

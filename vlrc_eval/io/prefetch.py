@@ -11,12 +11,15 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, Iterator, TypeVar
 
+from .. import _threads
+
 T = TypeVar("T")
 R = TypeVar("R")
 
 
 def default_workers() -> int:
-    return max(1, min(4, os.cpu_count() or 1))
+    """``VLRC_EVAL_THREADS`` if set, else the CPU count, at most 4 (``vlrc_eval._threads``)."""
+    return _threads.requested() or max(1, min(4, os.cpu_count() or 1))
 
 
 def ordered_map(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None,

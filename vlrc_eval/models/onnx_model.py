@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _threads
 from .._lazy import onnxruntime
 from ..errors import ConfigError, ModelError
 from .sidecar import Sidecar, read_sidecar
@@ -90,6 +91,10 @@ class DenseModel:
         ort = onnxruntime()
         options = ort.SessionOptions()
         options.log_severity_level = 3
+        threads = _threads.requested()
+        if threads is not None:  # else onnxruntime's default (one thread per core)
+            options.intra_op_num_threads = threads
+            options.inter_op_num_threads = 1
         try:
             session = ort.InferenceSession(str(path), sess_options=options, providers=providers)
         except Exception as exc:  # onnxruntime raises its own exception types

@@ -10,15 +10,14 @@ from functools import lru_cache
 
 import numpy as np
 
+from .. import _threads
+
 MIN_ROWS_PER_THREAD = 4096
 
 
 def thread_count() -> int:
-    """``VLRC_EVAL_THREADS`` if set, else the CPU count (at most 8)."""
-    env = os.environ.get("VLRC_EVAL_THREADS", "").strip()
-    if env.isdigit() and int(env) > 0:
-        return int(env)
-    return max(1, min(os.cpu_count() or 1, 8))
+    """``VLRC_EVAL_THREADS`` if set, else the CPU count (at most 8); see ``vlrc_eval._threads``."""
+    return _threads.thread_count()
 
 
 @lru_cache(maxsize=4)

@@ -1,0 +1,43 @@
+"""The one thread-count knob, ``VLRC_EVAL_THREADS``, read by every threaded path. Leaf module.
+
+Honoured by: the lifting kernels (``protocols.kernels``), the per-frame prefetch
+(``io.prefetch``) and onnxruntime sessions (``models.onnx_model``: intra-op threads). When set,
+it is also copied into ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
+``NUMEXPR_NUM_THREADS`` and ``OPENCV_FOR_THREADS_NUM`` (unless those are set already) by
+:func:`apply_to_native_libraries`, which the package runs at import, before numpy loads its
+BLAS and before OpenCV starts its thread pool. No result depends on the count: every threaded path splits work into pieces
+whose results are put back together in input order (docs/reproducibility.md).
+"""
+from __future__ import annotations
+
+import os
+
+ENV = "VLRC_EVAL_THREADS"
+NATIVE_ENVS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "NUMEXPR_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
+MAX_DEFAULT = 8
+
+
+def requested() -> int | None:
+    """The positive integer in ``VLRC_EVAL_THREADS``, or None when unset or not one."""
+    env = os.environ.get(ENV, "").strip()
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    return None
+
+
+def thread_count() -> int:
+    """``VLRC_EVAL_THREADS`` if set, else the CPU count (at most 8)."""
+    return requested() or max(1, min(os.cpu_count() or 1, MAX_DEFAULT))
+
+
+def apply_to_native_libraries() -> None:
+    """Copy ``VLRC_EVAL_THREADS`` into the OpenMP / BLAS thread variables that are not set.
+
+    Takes effect for libraries loaded afterwards (numpy's BLAS reads them when it loads).
+    """
+    n = requested()
+    if n is None:
+        return
+    for name in NATIVE_ENVS:
+        os.environ.setdefault(name, str(n))
