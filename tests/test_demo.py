@@ -73,6 +73,11 @@ def test_writes_every_result_a_cloud_and_pictures(demo):
     pictures = sorted(p.name for p in (out / "pictures").rglob("*.png"))
     assert "frame_000005.png" in pictures and "cloud_exact.png" in pictures
     assert "00.png" in pictures  # pose plots
+    assert "confusion.png" in pictures and "000005.png" in pictures  # kitti-seg --save-vis
+    import cv2
+
+    panel = cv2.imread(str(out / "query" / "car" / "panel.png"))
+    assert panel is not None and panel.shape[0] > 200 and panel.std() > 10
     for line in ("exact", "world-to-camera", "mIoU"):
         assert line in stdout
     assert "Open:" in stderr and "vlrc-eval kitti-seg --kitti" in stderr

@@ -52,6 +52,9 @@ def command(out, frames, width, height, seed, fmt, quiet):
         "Open:",
         f"  {p['pictures']}/         frame, labels and the fused cloud of every dump (PNG)",
         f"  {p['pose_plots']}/    trajectories, top view, coloured by ATE",
+        f"  {p['seg_pictures']}/     exact dump: input | labels | fused 3D prediction | depth, "
+        "and the confusion matrix",
+        f"  {p['query']}/car/panel.png   \"car\" queried in 3D: frame, cloud, heat map, depth",
         f"  {p['cloud']}   labelled PLY (MeshLab, CloudCompare, Open3D)",
         f"  {p['results']}/          every result JSON ({p['summary'].name}: this table)",
         "",

@@ -244,6 +244,8 @@ def run(config: DemoConfig, out: str | Path) -> DemoOutcome:
                                 text_embeddings=models / "synth_clip_text.npz",
                                 labels=kitti / "labels", sequences=(SEQ,), cache=out / "cache",
                                 save_clouds=out / "clouds" / dump.name,
+                                save_vis=(out / "pictures" / "seg" if dump.name == "exact"
+                                          else None),
                                 config=KittiSegConfig(window=config.window,
                                                       frames=f"{frame}:{frame + 1}")))
         depth = depth_run(DepthJob(gt=kitti / "gt" / SEQ, pred=pred / SEQ, config=depth_config))
@@ -259,6 +261,7 @@ def run(config: DemoConfig, out: str | Path) -> DemoOutcome:
             write_result(result, out / "results" / dump.name / f"{command}.json")
         rows.append(_row(dump, seg, depth, pose, intr))
     paths = _pictures(config, out, kitti, dumps)
+    paths.update(_exact_pictures(config, out, kitti, dumps["exact"], results["exact"]))
     summary = Result(command="demo", config=asdict(config),
                      inputs={"kitti": str(kitti), "dumps": {k: str(v) for k, v in dumps.items()}},
                      metrics={"n_dumps": len(rows)},
@@ -291,6 +294,27 @@ def summary_table(rows: list) -> tuple[list, list, str]:
 
 
 # --- pictures ------------------------------------------------------------------------------
+def _exact_pictures(config: DemoConfig, out: Path, kitti: Path, pred: Path,
+                    results: dict) -> dict:
+    """The exact dump's figures: the whole run's confusion matrix (the one-frame --save-vis run
+    drew the frame panel) and a text query for "car" (the seed paper's figure panel)."""
+    from ..io.figures import save_seg_confusion
+    from .query import QueryConfig, QueryJob
+    from .query import run as query_run
+
+    seg = results["kitti-seg"]
+    save_seg_confusion(out / "pictures" / "seg", seg.state["confusion"],
+                       title=f"exact dump, all {seg.stats.get('n_frames', '')} frames".strip())
+    models = kitti / "models"
+    frame = config.frame
+    query_run(QueryJob(kitti=kitti, sequence=SEQ, pred=pred, model=models / "synth_clip.onnx",
+                       out=out / "query", text_embeddings=models / "synth_clip_text.npz",
+                       labels=kitti / "labels", cache=out / "cache",
+                       config=QueryConfig(queries=("car",), window=config.window,
+                                          frames=f"{frame}:{frame + 1}", stride=2)))
+    return {"seg_pictures": out / "pictures" / "seg", "query": out / "query"}
+
+
 def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
     """input frame, GT labels and the fused cloud of every dump (one shared viewpoint)."""
     import cv2
