@@ -1,0 +1,55 @@
+"""A longer KITTI-layout street for the interruption, concurrency and reproducibility tests.
+
+``write_street`` is ``_seg_scenes.write_kitti_scene`` at a chosen image size (the camera's K
+scales with it), with the pseudo labels as a folder and, optionally, a second dump whose depth
+is off by a seeded per-pixel factor (so the metrics are not all 1.0 and depend on every frame).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from _seg_scenes import (PERFECT_SIDECAR, calib_text, corridor, interior_pixels,
+                         make_conv_model, palette_image, render, street_poses,
+                         velodyne_from_pixels, write_png)
+
+
+def camera(h: int, w: int) -> np.ndarray:
+    """(3, 3) float64 K in pixels for an (h, w) image (focal 0.6 w, centre at the middle)."""
+    return np.array([[0.6 * w, 0.0, (w - 1) / 2], [0.0, 0.6 * w, (h - 1) / 2], [0, 0, 1.0]])
+
+
+def write_street(root: Path, n_frames: int, hw: tuple = (48, 160), seq: str = "00",
+                 stride: int = 3, noise: float = 0.15, seed: int = 0) -> SimpleNamespace:
+    """KITTI sequence ``seq`` (image_2, velodyne, calib, times), labels, a noisy dump, a model.
+
+    The dump's depth is the rendered z-depth times ``exp(N(0, noise))`` per pixel (seeded), its
+    poses and K exact. Returns kitti, pred, labels, model, n, hw, K.
+    """
+    root = Path(root)
+    rng = np.random.default_rng(seed)
+    h, w = hw
+    K = camera(h, w)
+    seq_dir = root / "kitti" / "sequences" / seq
+    poses = street_poses(n_frames, step=0.5, seed=seed)
+    scene = corridor()
+    depths = []
+    for i, T in enumerate(poses):
+        depth, labels = render(scene, T, K, hw)
+        write_png(seq_dir / "image_2" / f"{i:06d}.png", palette_image(labels))
+        write_png(root / "labels" / seq / f"{i:06d}.png", labels)
+        uv = interior_pixels(labels, depth, margin=1, stride=stride)
+        velo = seq_dir / "velodyne" / f"{i:06d}.bin"
+        velo.parent.mkdir(parents=True, exist_ok=True)
+        velodyne_from_pixels(uv, depth, K).tofile(velo)
+        depths.append(depth * np.exp(rng.normal(0.0, noise, depth.shape)).astype(np.float32))
+    (seq_dir / "calib.txt").write_text(calib_text(K_=K))
+    (seq_dir / "times.txt").write_text("".join(f"{0.1 * i:.6e}\n" for i in range(n_frames)))
+    pred = root / "pred"
+    pred.mkdir(parents=True, exist_ok=True)
+    np.savez(pred / f"{seq}.npz", depth=np.stack(depths), poses=poses, intrinsics=K)
+    model = make_conv_model(root / "models" / "perfect.onnx", sidecar=PERFECT_SIDECAR)
+    return SimpleNamespace(kitti=root / "kitti", pred=pred, labels=root / "labels", model=model,
+                           n=n_frames, hw=hw, K=K, seq=seq, root=root)
