@@ -1,4 +1,6 @@
-"""A longer KITTI-layout street for the interruption, concurrency and reproducibility tests.
+"""A longer KITTI-layout street for the interruption, concurrency and reproducibility tests,
+and the checks they share (the kitti-seg command line, the compared parts of a result, a
+cache folder's integrity).
 
 ``write_street`` is ``_seg_scenes.write_kitti_scene`` at a chosen image size (the camera's K
 scales with it), with the pseudo labels as a folder and, optionally, a second dump whose depth
@@ -6,6 +8,8 @@ is off by a seeded per-pixel factor (so the metrics are not all 1.0 and depend o
 """
 from __future__ import annotations
 
+import json
+import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -53,3 +57,49 @@ def write_street(root: Path, n_frames: int, hw: tuple = (48, 160), seq: str = "0
     model = make_conv_model(root / "models" / "perfect.onnx", sidecar=PERFECT_SIDECAR)
     return SimpleNamespace(kitti=root / "kitti", pred=pred, labels=root / "labels", model=model,
                            n=n_frames, hw=hw, K=K, seq=seq, root=root)
+
+
+def kitti_seg_args(street, cache, out=None, labeller: bool = False) -> list[str]:
+    """kitti-seg with the label folder, or with the labeller (which writes its label folder
+    into the cache)."""
+    labels = ["--labeler", str(street.model)] if labeller else ["--labels", str(street.labels)]
+    args = [sys.executable, "-m", "vlrc_eval", "kitti-seg", "--kitti", str(street.kitti),
+            "--pred", str(street.pred), "--model", str(street.model), *labels,
+            "--cache", str(cache), "--format", "json", "-q"]
+    return args + (["-o", str(out)] if out is not None else [])
+
+
+def compared_parts(result: dict) -> dict:
+    """The parts of a result that must be identical between runs (stats hold timings)."""
+    return {k: json.dumps(result[k], sort_keys=True)
+            for k in ("metrics", "per_sequence", "per_class", "state")}
+
+
+def cache_files(cache) -> list:
+    return sorted(p for p in cache.rglob("*") if p.is_file())
+
+
+def check_cache_intact(cache: Path, hw: tuple) -> tuple[int, int]:
+    """Every file in a kitti-seg cache folder is a whole cache entry or a whole label PNG.
+
+    Returns (number of entries, number of label PNGs)."""
+    import cv2
+
+    from vlrc_eval.models.cache import OutputCache
+
+    entries = labels = 0
+    store = OutputCache(cache / "outputs")
+    for path in cache_files(cache):
+        rel = path.relative_to(cache)
+        assert not path.name.startswith(".") and ".tmp" not in path.name, rel
+        if rel.parts[0] == "outputs":
+            assert path.suffix == ".vlrc" and path.parent.name == path.stem[:2], rel
+            assert store.get(path.stem) is not None, f"{rel} is not a whole entry"
+            entries += 1
+        else:
+            assert rel.parts[0] == "labels" and path.suffix == ".png", rel
+            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            assert image is not None and image.shape == tuple(hw), f"{rel} is not whole"
+            labels += 1
+    assert store.corrupt == 0
+    return entries, labels

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from _depth_data import write_npy
+from _long_scene import check_cache_intact, compared_parts, kitti_seg_args, write_street
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -44,55 +45,7 @@ HW = (64, 224)
 
 @pytest.fixture(scope="module")
 def street(tmp_path_factory):
-    from _long_scene import write_street
-
     return write_street(tmp_path_factory.mktemp("street"), KITTI_SEG_FRAMES, HW)
-
-
-def kitti_seg_args(street, cache, out=None, labeller: bool = False) -> list[str]:
-    """kitti-seg with the label folder, or with the labeller (which writes its label folder
-    into the cache)."""
-    labels = ["--labeler", str(street.model)] if labeller else ["--labels", str(street.labels)]
-    args = [sys.executable, "-m", "vlrc_eval", "kitti-seg", "--kitti", str(street.kitti),
-            "--pred", str(street.pred), "--model", str(street.model), *labels,
-            "--cache", str(cache), "--format", "json", "-q"]
-    return args + (["-o", str(out)] if out is not None else [])
-
-
-def compared_parts(result: dict) -> dict:
-    """The parts of a result that must be identical between runs (stats hold timings)."""
-    return {k: json.dumps(result[k], sort_keys=True)
-            for k in ("metrics", "per_sequence", "per_class", "state")}
-
-
-def cache_files(cache) -> list:
-    return sorted(p for p in cache.rglob("*") if p.is_file())
-
-
-def check_cache_intact(cache) -> tuple[int, int]:
-    """Every file in a kitti-seg cache folder is a whole cache entry or a whole label PNG.
-
-    Returns (number of entries, number of label PNGs)."""
-    import cv2
-
-    from vlrc_eval.models.cache import OutputCache
-
-    entries = labels = 0
-    store = OutputCache(cache / "outputs")
-    for path in cache_files(cache):
-        rel = path.relative_to(cache)
-        assert not path.name.startswith(".") and ".tmp" not in path.name, rel
-        if rel.parts[0] == "outputs":
-            assert path.suffix == ".vlrc" and path.parent.name == path.stem[:2], rel
-            assert store.get(path.stem) is not None, f"{rel} is not a whole entry"
-            entries += 1
-        else:
-            assert rel.parts[0] == "labels" and path.suffix == ".png", rel
-            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            assert image is not None and image.shape == HW, f"{rel} is not whole"
-            labels += 1
-    assert store.corrupt == 0
-    return entries, labels
 
 
 @pytest.mark.parametrize("sig,labeller", [(signal.SIGINT, False), (signal.SIGTERM, True)],
@@ -103,7 +56,7 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     whole = json.loads(done.stdout)
-    whole_entries, whole_labels = check_cache_intact(whole_cache)
+    whole_entries, whole_labels = check_cache_intact(whole_cache, street.hw)
     assert whole_labels == (KITTI_SEG_FRAMES if labeller else 0)
 
     cache, out = tmp_path / "cache", tmp_path / "res" / "seg.json"
@@ -119,7 +72,7 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
     assert proc.returncode == 130, err  # (0 would mean the run ended before the signal)
     assert "interrupted" in err and "Traceback" not in err
     assert list(out.parent.iterdir()) == []  # no result, no temporary file
-    entries, labels = check_cache_intact(cache)
+    entries, labels = check_cache_intact(cache, street.hw)
     print(f"killed with {entries} of {whole_entries} entries, {labels} label PNGs")
     assert 10 <= entries < whole_entries  # killed mid-way, and what is there is whole
 
@@ -136,4 +89,4 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
     if not labeller:  # (with the labeller, model_runs counts both networks)
         assert result["stats"]["model_runs"] < result["stats"]["n_frames"] == KITTI_SEG_FRAMES
     assert compared_parts(result) == compared_parts(whole)
-    assert check_cache_intact(cache) == (whole_entries, whole_labels)
+    assert check_cache_intact(cache, street.hw) == (whole_entries, whole_labels)
