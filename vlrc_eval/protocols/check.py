@@ -38,6 +38,7 @@ from ..geometry.transforms import invert_se3
 from ..io.tables import Column
 from ..metrics import consistency as cm
 from ..schema import Result
+from .provenance import list_record
 
 SEVERITIES = ("error", "warning", "info", "ok")
 OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV <-> OpenGL camera axes (its own inverse)
@@ -668,9 +669,10 @@ def run(job: CheckJob, feature_fn=None) -> Result:
     warnings = sum(f.severity == "warning" for f in findings)
     metrics = {"usable": errors == 0, "n_errors": errors, "n_warnings": warnings,
                "n_sequences": len(names)}
-    config = {**asdict(job.config), "model_sha256": model_sha}
+    config = {**asdict(job.config), "model_sha256": model_sha, "preset": None}
     inputs = {"pred": str(job.pred), "kitti": None if job.kitti is None else str(job.kitti),
-              "model": None if job.model is None else str(job.model)}
+              "model": None if job.model is None else str(job.model), "model_sha256": model_sha,
+              **list_record("sequences", names)}
     return Result(command="check", config=config, inputs=inputs, metrics=metrics,
                   per_sequence=per_sequence,
                   stats={"seconds": round(time.perf_counter() - t0, 3)})

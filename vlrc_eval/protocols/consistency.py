@@ -311,16 +311,18 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
                               fix="dump every sequence passed to --sequences")
     index, count = job.shard
     start, stop = _frame_range(config.frames)
-    plans, counter = [], 0
+    plans, counter, targets = [], 0, {}
     for name in names:
         dump = PredictionDump.open(dumps[name], name)
         frames = dump.frames
         plan = []
+        targets[name] = []  # (every shard's, for inputs)
         for target, sources in frame_pairs(len(dump), config.pairs, config.window):
             f = int(frames[target])
             if f < start or (stop is not None and f >= stop) \
                     or (f - start) % config.frame_stride:
                 continue
+            targets[name].append(f)
             if counter % count == index:
                 plan.append((target, sources))
             counter += 1
@@ -338,9 +340,11 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
                                                              lambda: next(bar, None))}
     for _ in bar:
         pass
+    from .provenance import frames_record
+
     inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "sequences": names,
-              "model": None if job.model is None else str(job.model),
-              "masks": None if job.masks is None else str(job.masks)}
+              "model": None if job.model is None else str(job.model), "model_sha256": model_sha,
+              "masks": None if job.masks is None else str(job.masks), **frames_record(targets)}
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
     return finalize(config_dict(config, job.shard), inputs, state, stats)
 
@@ -355,6 +359,7 @@ def _frame_range(frames: str | None) -> tuple[int, int | None]:
 def config_dict(config: ConsistencyConfig, shard: tuple[int, int] = (0, 1)) -> dict:
     out = asdict(config)
     out["shard"] = f"{shard[0]}/{shard[1]}"
+    out["preset"] = None  # consistency has no presets: the settings above are the protocol
     return out
 
 

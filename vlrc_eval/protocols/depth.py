@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
-from ..io.depth_sources import (list_digest, open_depth_source, pair_frames, pair_sequences,
+from ..io.depth_sources import (open_depth_source, pair_frames, pair_sequences,
                                 sort_key)
 from ..io.prefetch import ordered_map
 from ..io.tables import Column
@@ -25,6 +25,7 @@ from ..schema import Result
 from .merging import check_mergeable
 from .presets import preset_settings
 from .progress import progress
+from .provenance import list_record
 
 ALIGNS = ("median", "scale", "scale-shift", "none")
 SCOPES = ("image", "sequence")
@@ -194,7 +195,8 @@ def run(job: DepthJob) -> Result:
                               f" < {config.max_depth} m inside the {config.crop} crop",
                               found="no valid pixel in any frame",
                               fix="check the GT scale (--gt-png-scale) and the depth range")
-    inputs = {"gt": str(job.gt), "pred": str(job.pred), "frames_sha256": list_digest(names),
+    inputs = {"gt": str(job.gt), "pred": str(job.pred), **list_record("frames", names),
+              **list_record("sequences", [p[0] for p in pairs]),
               "n_frames_listed": len(names), "matched_by": matched_by}
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
     return finalize(config_dict(config, job.shard), inputs, state, stats)

@@ -21,6 +21,7 @@ from ..metrics import intrinsics as im
 from ..schema import Result
 from .merging import check_mergeable
 from .progress import progress
+from .provenance import list_record
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,8 @@ def run(job: IntrinsicsJob) -> Result:
     seqs = pair_sequences(job.gt, job.pred)
     index, count = job.shard
     state: dict = {"sequences": {}}
-    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {}}
+    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {},
+                    **list_record("sequences", [s[0] for s in seqs])}
     chosen = [s for k, s in enumerate(seqs) if k % count == index]
     for name, gt_path, pred_path in progress(chosen, "intrinsics", length=len(chosen)):
         gt = read_intrinsics(gt_path, job.gt_format, config.camera)
@@ -150,6 +152,7 @@ def config_dict(config: IntrinsicsConfig, shard: tuple[int, int] = (0, 1)) -> di
     for k in ("gt_size", "pred_size"):
         out[k] = None if out[k] is None else list(out[k])
     out["shard"] = f"{shard[0]}/{shard[1]}"
+    out["preset"] = None  # intrinsics has no presets: the settings above are the protocol
     return out
 
 
@@ -174,8 +177,7 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 def merge_results(results: Sequence[Result]) -> Result:
     check_mergeable(results, "intrinsics")
     merged: dict = {"sequences": {}}
-    inputs: dict = {"gt": results[0].inputs.get("gt"), "pred": results[0].inputs.get("pred"),
-                    "sequences": {}}
+    inputs: dict = {**results[0].inputs, "sequences": {}}  # (the lists' digests are shared)
     for r in results:
         for name, entry in r.state.get("sequences", {}).items():
             if name in merged["sequences"]:

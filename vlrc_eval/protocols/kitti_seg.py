@@ -266,7 +266,9 @@ class SequenceInputs:
         if not self.images:
             raise FileFormatError(where=self.dir / "image_2", expected="%06d.png images",
                                   found="none", fix="download the KITTI colour images")
+        self.image_hw = None
         self.image_hw = image_hw(self.image(0 if 0 in self.images else min(self.images)))
+        dump.check_counts()
         self.depth_hw = dump.depth_shape
         meta = dump.meta
         crop = meta.get("crop")
@@ -283,7 +285,13 @@ class SequenceInputs:
         if frame not in self.images:
             raise FileFormatError(where=self.dir / "image_2", expected=f"{frame:06d}.png",
                                   found="no such file", fix="download the full sequence")
-        return self.images[frame]
+        path = self.images[frame]
+        if self.image_hw is not None and image_hw(path) != self.image_hw:
+            H, W = image_hw(path)
+            raise FileFormatError(where=path, expected=f"the sequence's image size "
+                                  f"{self.image_hw[1]}x{self.image_hw[0]}", found=f"{W}x{H}",
+                                  fix="give every image_2 frame of a sequence one size")
+        return path
 
     def entry(self, frame: int) -> int:
         return self.dump.index_of(frame)
@@ -296,7 +304,7 @@ class SequenceInputs:
             raise ConventionError(where=self.dump.path, expected=f"a rigid camera-to-world pose "
                                   f"for frame {frame}", found="a non-rotation or a non-SE(3) "
                                   "matrix", fix="write T_world_cam as [R t; 0 0 0 1]")
-        depth = self.dump.depth(i) if with_depth else None
+        depth = self.dump.checked_depth(i) if with_depth else None
         return ViewGeometry(T_world_cam=T, K=self.K[i], depth=depth, image_hw=self.image_hw,
                             to_depth=self.to_depth)
 
@@ -479,7 +487,9 @@ def run(job: KittiSegJob) -> Result:
              "seconds_total": round(time.perf_counter() - t_start, 4),
              "cache_hits": cache.hits, "cache_misses": cache.misses,
              "cache_corrupt": cache.corrupt}
-    from ..io.depth_sources import list_digest
+    from dataclasses import replace
+
+    from .provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "model": str(job.model),
               "model_sha256": scorer.model.sha256, "model_output": scorer.model.output,
@@ -488,7 +498,7 @@ def run(job: KittiSegJob) -> Result:
                               "labeler" if job.labeler else "folder"),
               "labeler_sha256": labeller.model.sha256 if labeller else None,
               "sequences": list(plan), "device": job.device,
-              "frames_sha256": list_digest([f"{s}/{f}" for s, fs in plan.items() for f in fs]),
+              **frames_record(plan_targets(replace(job, shard=(0, 1)), lengths)),
               **text_info}
     return finalize(config_dict(config, job.shard), inputs, _jsonable_state(state), stats)
 
@@ -532,6 +542,7 @@ def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1)) -> dict
     out = asdict(config)
     out["classes"] = list(config.classes)
     out["shard"] = f"{shard[0]}/{shard[1]}"
+    out["preset"] = None  # kitti-seg has no presets: the settings above are the protocol
     return out
 
 

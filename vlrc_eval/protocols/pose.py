@@ -29,6 +29,7 @@ from ..schema import Result
 from .merging import check_mergeable
 from .presets import preset_settings
 from .progress import progress
+from .provenance import list_record
 
 DELTA_UNITS = ("frames", "m")
 MATCHES = ("time", "index-if-same-length")
@@ -212,7 +213,8 @@ def run(job: PoseJob) -> Result:
     index, count = job.shard
     chosen = [s for k, s in enumerate(seqs) if k % count == index]
     state: dict = {"sequences": {}}
-    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {}}
+    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {},
+                    **list_record("sequences", [s[0] for s in seqs])}
     for name, gt_path, pred_path in progress(chosen, "pose", length=len(chosen)):
         gt = read_trajectory(gt_path, job.gt_format, allow_duplicate_stamps=True)
         pred = read_trajectory(pred_path, job.pred_format)
@@ -302,8 +304,7 @@ def merge_results(results: Sequence[Result]) -> Result:
     """Combine shard results (split by sequence) from their per-sequence state; exact."""
     check_mergeable(results, "pose")
     merged: dict = {"sequences": {}}
-    inputs: dict = {"gt": results[0].inputs.get("gt"), "pred": results[0].inputs.get("pred"),
-                    "sequences": {}}
+    inputs: dict = {**results[0].inputs, "sequences": {}}  # (the lists' digests are shared)
     for r in results:
         for name, entry in r.state.get("sequences", {}).items():
             if name in merged["sequences"]:

@@ -41,6 +41,7 @@ from ..geometry.lifting import VISIBILITIES, FeatureMap, FeatureStack, backproje
 from ..io.tables import Column
 from ..schema import Result
 from .kernels import threaded_rows_sum
+from .provenance import frames_record
 from .progress import progress
 
 SCORES = ("cosine", "relevancy")
@@ -457,7 +458,8 @@ def run(job: QueryJob) -> Result:
                            for r in rows}}
     inputs = {"kitti": str(job.kitti), "sequence": job.sequence, "pred": str(dump.path),
               "model": str(job.model), "model_sha256": model.sha256,
-              "labels": str(job.labels) if job.labels is not None else None, **text_info}
+              "labels": str(job.labels) if job.labels is not None else None,
+              **frames_record({job.sequence: [f.frame for f in frames]}), **text_info}
     stats = {"model_runs": scorer.model_runs, "seconds_network": round(scorer.seconds_network, 4),
              "seconds_fusion": round(seconds_lift, 4), "seconds_voxels": round(seconds_voxel, 4),
              "seconds_total": round(time.perf_counter() - t_start, 4),
@@ -467,6 +469,7 @@ def run(job: QueryJob) -> Result:
                                        "frames/%06d.png"]}}
     cfg = asdict(config)
     cfg["queries"], cfg["negatives"] = list(queries), list(config.negatives)
+    cfg["preset"] = None  # query has no presets: the settings above are the protocol
     result = Result(command="query", config=cfg, inputs=inputs, metrics=metrics, stats=stats)
     from ..io.results import write_result
 

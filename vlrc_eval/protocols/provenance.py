@@ -1,0 +1,30 @@
+"""What a result records about its inputs (docs/reproducibility.md).
+
+Every evaluation result's ``inputs`` holds, besides the paths given, ``<name>_sha256``: the
+sha256 of a sorted input list (one item a line, no trailing newline) and ``n_<name>`` its
+length, for the lists the command reads: ``sequences`` (sequence names) and, for commands that
+evaluate frames, ``frames`` (``<seq>/<frame:06d>``). The lists are those of the whole
+evaluation, all ``--shard`` parts together, so every shard and the merged result record the
+same inputs. Models are recorded as ``model_sha256`` (the sha256 of the ONNX file's bytes).
+"""
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+from ..io.depth_sources import list_digest
+
+
+def frame_names(frames: Mapping[str, Iterable[int]]) -> list[str]:
+    """``<seq>/<frame:06d>`` of every (sequence, frame), sorted."""
+    return sorted(f"{seq}/{int(f):06d}" for seq, fs in frames.items() for f in fs)
+
+
+def list_record(name: str, items: Iterable[str]) -> dict:
+    """``{"<name>_sha256": sha256 of the sorted items, "n_<name>": their count}``."""
+    items = sorted(str(i) for i in items)
+    return {f"{name}_sha256": list_digest(items), f"n_{name}": len(items)}
+
+
+def frames_record(frames: Mapping[str, Iterable[int]]) -> dict:
+    """:func:`list_record` of the sequences and of the frames of ``frames`` (seq -> frames)."""
+    return {**list_record("sequences", frames), **list_record("frames", frame_names(frames))}
