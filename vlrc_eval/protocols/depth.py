@@ -25,7 +25,7 @@ from ..schema import Result
 from .merging import check_mergeable
 from .presets import preset_settings
 from .progress import progress
-from .provenance import list_record
+from .provenance import frame_name, list_record
 
 ALIGNS = ("median", "scale", "scale-shift", "none")
 SCOPES = ("image", "sequence")
@@ -152,7 +152,7 @@ def run(job: DepthJob) -> Result:
     for s_idx, (name, gt_seq, pred_seq) in enumerate(pairs):
         frames, how = pair_frames(gt_seq, pred_seq)
         matched_by[name] = how
-        names += [f"{name}/{g}" for g, _ in frames]
+        names += [frame_name(name, g) for g, _ in frames]
         if config.align_scope == "sequence":
             if s_idx % count == index:
                 plan.append((name, gt_seq, pred_seq, frames))

@@ -11,12 +11,21 @@ from __future__ import annotations
 
 from typing import Iterable, Mapping
 
+import numpy as np
+
 from ..io.depth_sources import list_digest
 
 
+def frame_name(seq: str, frame: int | str) -> str:
+    """``<seq>/<frame:06d>`` (a frame key that is not an index, e.g. a file stem: as it is)."""
+    if isinstance(frame, (int, np.integer)):
+        return f"{seq}/{int(frame):06d}"
+    return f"{seq}/{frame}"
+
+
 def frame_names(frames: Mapping[str, Iterable[int]]) -> list[str]:
-    """``<seq>/<frame:06d>`` of every (sequence, frame), sorted."""
-    return sorted(f"{seq}/{int(f):06d}" for seq, fs in frames.items() for f in fs)
+    """:func:`frame_name` of every (sequence, frame), sorted."""
+    return sorted(frame_name(seq, f) for seq, fs in frames.items() for f in fs)
 
 
 def list_record(name: str, items: Iterable[str]) -> dict:
