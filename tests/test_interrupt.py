@@ -1,11 +1,13 @@
 """An interrupted run (SIGINT or SIGTERM mid-sequence) leaves no partial output behind."""
 from __future__ import annotations
 
+import ast
 import json
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,3 +92,70 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
         assert result["stats"]["model_runs"] < result["stats"]["n_frames"] == KITTI_SEG_FRAMES
     assert compared_parts(result) == compared_parts(whole)
     assert check_cache_intact(cache, street.hw) == (whole_entries, whole_labels)
+
+
+# --- every writer goes through io/atomic ------------------------------------------------------
+WRITE_CALLS = {"save", "savez", "savez_compressed", "imwrite", "savefig", "tofile",
+               "write_point_cloud", "write_triangle_mesh", "write_image"}
+
+
+def _temporary_names(tree) -> set[str]:
+    """Names bound to a temporary path: ``with atomic_path(...) as N`` and ``N = ...mkdtemp``."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.withitem) and isinstance(node.optional_vars, ast.Name) and \
+                "atomic_path" in ast.unparse(node.context_expr):
+            names.add(node.optional_vars.id)
+        if isinstance(node, ast.Assign) and "mkdtemp(" in ast.unparse(node.value):
+            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
+    return names
+
+
+def _root(node):
+    while isinstance(node, (ast.BinOp, ast.Attribute, ast.Call, ast.Subscript)):
+        if isinstance(node, ast.Call):
+            if not (isinstance(node.func, ast.Name) and node.func.id in ("str", "Path")
+                    and node.args):
+                return None
+            node = node.args[0]
+        else:
+            node = node.left if isinstance(node, ast.BinOp) else node.value
+    return node.id if isinstance(node, ast.Name) else None
+
+
+def unsafe_writes(path) -> list[str]:
+    """File writes in a module that do not land on a temporary path of io/atomic."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    temporary = _temporary_names(tree)
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        func, target = node.func, None
+        if isinstance(func, ast.Attribute) and func.attr in ("write_text", "write_bytes"):
+            target = func.value  # pathlib's (the io.atomic functions are plain names)
+        elif isinstance(func, ast.Attribute) and func.attr in WRITE_CALLS:
+            target = func.value if func.attr == "tofile" else (node.args or [None])[0]
+        elif isinstance(func, ast.Name) and func.id == "open" and len(node.args) > 1 and \
+                isinstance(node.args[1], ast.Constant) and set("wax+") & set(node.args[1].value):
+            target = node.args[0]
+        else:
+            continue
+        if _root(target) not in temporary:
+            found.append(f"{path}:{node.lineno}: {ast.unparse(node)[:70]}")
+    return found
+
+
+def test_every_writer_is_atomic(tmp_path):
+    import vlrc_eval
+
+    package = Path(vlrc_eval.__file__).parent
+    found = [w for p in sorted(package.rglob("*.py")) if p.name != "atomic.py"
+             for w in unsafe_writes(p)]
+    assert found == []  # write through io.atomic (atomic_path, write_text, write_bytes)
+    probe = tmp_path / "probe.py"  # the guard itself finds plain writes
+    probe.write_text("def f(p, a):\n    np.save(p, a)\n    with atomic_path(p) as tmp:\n"
+                     "        np.save(tmp, a)\n    Path(p).write_text('x')\n"
+                     "    with open(p / 'x', 'wb') as h:\n        h.write(b'')\n")
+    assert [w.split(": ", 1)[1] for w in unsafe_writes(probe)] == [
+        "np.save(p, a)", "Path(p).write_text('x')", "open(p / 'x', 'wb')"]

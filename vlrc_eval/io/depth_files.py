@@ -134,18 +134,22 @@ def _read_pfm(path: Path) -> np.ndarray:
 
 
 def write_pfm(path: str | Path, depth: np.ndarray) -> None:
-    """Write a single-channel little-endian PFM (used by tests and converters)."""
+    """Write a single-channel little-endian PFM (used by tests and converters), atomically."""
+    from .atomic import write_bytes
+
     depth = np.asarray(depth, dtype="<f4")
     header = f"Pf\n{depth.shape[1]} {depth.shape[0]}\n-1.0\n".encode()
-    Path(path).write_bytes(header + depth[::-1].tobytes())
+    write_bytes(path, header + depth[::-1].tobytes())
 
 
 def write_dpt(path: str | Path, depth: np.ndarray) -> None:
-    """Write a Sintel .dpt file (used by tests)."""
+    """Write a Sintel .dpt file (used by tests), atomically."""
+    from .atomic import write_bytes
+
     depth = np.asarray(depth, dtype="<f4")
     header = np.array([SINTEL_TAG], "<f4").tobytes() + np.array(
         [depth.shape[1], depth.shape[0]], "<i4").tobytes()
-    Path(path).write_bytes(header + depth.tobytes())
+    write_bytes(path, header + depth.tobytes())
 
 
 def _short(exc: BaseException) -> str:
