@@ -53,6 +53,21 @@ def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margi
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     if not result.metrics["usable"]:
+        _echo_verdict(pred, result)
         # SystemExit, not ctx.exit: the entry point runs click with standalone_mode=False,
         # where click returns ctx.exit's code instead of raising it.
         sys.exit(1)
+
+
+def _echo_verdict(pred, result) -> None:
+    """The one ``error:`` line of an unusable dump: its first error finding and fix."""
+    from ..protocols.check import findings_of
+
+    errors = [f for f in findings_of(result) if f.severity == "error"]
+    first = errors[0] if errors else None
+    what = first.message if first else "not usable"
+    seq = f" (sequence {first.sequence})" if first and first.sequence else ""
+    more = f" and {len(errors) - 1} more error(s) in the table" if len(errors) > 1 else ""
+    fix = (first.fix if first and first.fix else "see the table").rstrip(".")
+    click.echo(" ".join(f"error: {pred}: not usable{seq}: {what}{more}. Fix: {fix}".split()),
+               err=True)

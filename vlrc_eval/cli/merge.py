@@ -19,7 +19,10 @@ def command(results, fmt, output, quiet):
     from ..io.results import read_result
     from ..protocols.registry import protocol_module
 
+    from ..protocols.merging import check_mergeable
+
     loaded = [read_result(p) for p in results]
+    check_mergeable(loaded, loaded[0].command, names=results)  # errors name the file
     module = protocol_module(loaded[0].command)
     merged = module.merge_results(loaded)
     rows, columns, title = module.summary_table(merged)

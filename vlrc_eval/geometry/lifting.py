@@ -329,8 +329,9 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     rows, weights = _window_taps(X, Y, scale, wf, order)  # (V, 4, N)
     kernel = rows_sum or weighted_rows_sum
     if mean:
-        scores = kernel(wf.table, np.ascontiguousarray(rows.transpose(2, 0, 1)).reshape(n, -1),
-                        np.ascontiguousarray(weights.transpose(2, 0, 1)).reshape(n, -1))
+        taps = rows.shape[0] * rows.shape[1]  # V * 4 (explicit: N may be 0)
+        scores = kernel(wf.table, np.ascontiguousarray(rows.transpose(2, 0, 1)).reshape(n, taps),
+                        np.ascontiguousarray(weights.transpose(2, 0, 1)).reshape(n, taps))
         if scores.shape[1] != wf.channels:
             scores = np.ascontiguousarray(scores[:, :wf.channels])
     else:

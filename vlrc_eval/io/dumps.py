@@ -62,6 +62,29 @@ def _is_sequence_folder(path: Path) -> bool:
                                              "intrinsics.npy"))
 
 
+def _check_meta_values(meta: dict, where: Path) -> None:
+    """FileFormatError unless crop is 4 finite numbers with w, h > 0, resize 2 positive
+    numbers and depth_scale a positive number."""
+    fix = 'write {"crop": [x0, y0, w, h], "resize": [W, H]} (DESIGN section 2)'
+    for key, count in (("crop", 4), ("resize", 2)):
+        if key not in meta:
+            continue
+        value = meta[key]
+        ok = isinstance(value, list) and len(value) == count and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+            for v in value)
+        if ok and not all(v > 0 for v in value[count - 2:]):
+            ok = False
+        if not ok:
+            raise FileFormatError(where=where, expected=f"'{key}' as {count} finite numbers "
+                                  "(the last two positive)", found=repr(value)[:60], fix=fix)
+    scale = meta.get("depth_scale", 1.0)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0 \
+            or not np.isfinite(scale):
+        raise FileFormatError(where=where, expected="'depth_scale' a positive number",
+                              found=repr(scale)[:60], fix="write the PNG value per metre")
+
+
 @dataclass
 class PredictionDump:
     """One sequence of predictions.
@@ -166,6 +189,9 @@ class PredictionDump:
             raise FileFormatError(where=self.path, expected="a 'depth' array (N, H, W)",
                                   found=f"keys {self._npz_keys}", fix="add the depth maps")
         stack = load_member(self.path, "depth")
+        if stack.dtype.kind not in "fiu":
+            raise ShapeError(where=self.path, expected="numeric depth (float32)",
+                             found=f"dtype {stack.dtype}", fix="save depth as float32 metres")
         if stack.ndim != 3:
             raise ShapeError(where=self.path, expected="depth of shape (N, H, W)",
                              found=f"shape {tuple(stack.shape)}", fix="stack one map per frame")
@@ -196,6 +222,7 @@ class PredictionDump:
             raise FileFormatError(where=where, expected=f"only keys {sorted(META_KEYS)}",
                                   found=f"{sorted(meta) if isinstance(meta, dict) else meta!r}",
                                   fix="remove the unknown keys")
+        _check_meta_values(meta, where)
         return meta
 
     def depth(self, i: int) -> np.ndarray:
@@ -213,6 +240,18 @@ class PredictionDump:
             raise FileFormatError(where=self.path / "depth", expected=f"{frame:06d}.npy",
                                   found="no such file", fix="dump every frame's depth")
         return read_depth(files[frame], png_scale=float(self.meta.get("depth_scale", 256.0)))
+
+    def checked_depth(self, i: int) -> np.ndarray:
+        """:meth:`depth`, and a ShapeError when the map is not on the dump's depth grid
+        (:attr:`depth_shape`, entry 0's): one K and one meta.json describe one grid."""
+        depth = self.depth(i)
+        if depth.shape != self.depth_shape:
+            where = self.path if self.is_npz else self._depth_files.get(int(self.frames[i]))
+            raise ShapeError(where=where, expected=f"the dump's depth grid "
+                             f"{self.depth_shape[1]}x{self.depth_shape[0]} (entry 0's)",
+                             found=f"{depth.shape[1]}x{depth.shape[0]}",
+                             fix="write every depth map of a sequence on one grid")
+        return depth
 
     @cached_property
     def depth_shape(self) -> tuple[int, int]:
@@ -261,6 +300,21 @@ class PredictionDump:
         poses = np.asarray(poses, dtype=np.float64)
         check_finite(poses, "poses", where=str(where), fix="write finite camera-to-world poses")
         return poses
+
+    def check_counts(self) -> None:
+        """ShapeError unless the poses (and an npz's depth stack) hold one entry per frame."""
+        n = len(self)
+        counts = {"poses": self.poses.shape[0]}
+        if self.is_npz:
+            counts["depth maps"] = self._depth_stack.shape[0]
+        for what, count in counts.items():
+            if count != n:
+                where = self.path if self.is_npz else next(
+                    (p for p in (self.path / "poses.npy", self.path / "poses.txt")
+                     if p.is_file()), self.path)
+                raise ShapeError(where=where, expected=f"{n} {what}, one per frame of the "
+                                 "dump", found=f"{count}", fix="write one depth map and one "
+                                 "pose per frame")
 
     @cached_property
     def intrinsics(self) -> np.ndarray:

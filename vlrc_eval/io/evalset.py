@@ -15,6 +15,7 @@ shared and versioned; ``kitti-seg --evalset`` scores exactly these points.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,7 +63,7 @@ def read_frame(root: str | Path, seq: str, frame: int) -> FramePoints:
     try:
         with np.load(path, allow_pickle=False) as data:
             uv, labels, z = data["uv"], data["labels"], data["z"]
-    except (KeyError, ValueError, OSError) as exc:
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise FileFormatError(where=path, expected="an npz with uv, labels, z",
                               found=f"an unreadable file ({exc.__class__.__name__})",
                               fix="rebuild the set with 'vlrc-eval make-evalset'") from None
@@ -100,6 +101,8 @@ def read_manifest(root: str | Path) -> dict:
             or data.get("schema_version") != VERSION or not isinstance(data.get("sequences"),
                                                                          dict):
         raise FileFormatError(where=path, expected=f"schema {SCHEMA} version {VERSION}",
-                              found=repr(data.get("schema") if isinstance(data, dict) else data),
+                              found=(f"schema {data.get('schema')!r} version "
+                                     f"{data.get('schema_version')!r}" if isinstance(data, dict)
+                                     else type(data).__name__),
                               fix="rebuild the set with 'vlrc-eval make-evalset'")
     return data

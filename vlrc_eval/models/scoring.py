@@ -109,7 +109,7 @@ class ClassScorer(_Cached):
             if np.array_equal(self.order, np.arange(raw.shape[2])):
                 return raw.astype(np.float32)
             return np.ascontiguousarray(raw[:, :, self.order], dtype=np.float32)
-        return class_scores(raw, self.text, self.model.sidecar.logit_scale)
+        return class_scores(raw, self.text, self.model.sidecar.logit_scale, self.model.path)
 
 
 class Labeller(_Cached):

@@ -9,6 +9,7 @@ Class scores of a (D, h, w) embedding map are ``logit_scale * cos(f, t_k)``.
 """
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Sequence
 
@@ -51,7 +52,7 @@ def load_text_embeddings(path: str | Path, n_classes: int) -> tuple[list[str], n
     except FileNotFoundError:
         raise FileFormatError(where=path, expected="a text-embedding .npz", found="no such file",
                               fix="check --text-embeddings") from None
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise FileFormatError(where=path, expected="a text-embedding .npz",
                               found=f"an unreadable file ({exc.__class__.__name__})",
                               fix="save prompts and embeddings with numpy.savez") from None
@@ -133,17 +134,25 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
     return normalize_rows(emb)
 
 
-def class_scores(embeddings: np.ndarray, text: np.ndarray, logit_scale: float) -> np.ndarray:
+def check_text_dimension(dim: int, text: np.ndarray, where=None) -> None:
+    """ModelError (naming ``where``, the image model) unless the image embeddings' dimension
+    ``dim`` equals the text embeddings' D. text: (C, D) float."""
+    if dim != text.shape[1]:
+        raise ModelError(where=where, expected=f"image embeddings of dimension {text.shape[1]} "
+                         "(the text embeddings')", found=f"dimension {dim}",
+                         fix="use text embeddings of the same vision-language model")
+
+
+def class_scores(embeddings: np.ndarray, text: np.ndarray, logit_scale: float,
+                 where=None) -> np.ndarray:
     """``logit_scale * cos(f, t_k)`` at every cell.
 
     embeddings: (h, w, D) float, dense image features. text: (C, D) float32 unit rows.
+    where: the image model's path, named in the error when the dimensions differ.
     Returns (h, w, C) float32 class scores.
     """
     f = np.asarray(embeddings, dtype=np.float32)
-    if f.shape[-1] != text.shape[1]:
-        raise ModelError(expected=f"image embeddings of dimension {text.shape[1]} (the text "
-                         "embeddings')", found=f"dimension {f.shape[-1]}",
-                         fix="use text embeddings of the same vision-language model")
+    check_text_dimension(f.shape[-1], text, where)
     h, w, d = f.shape
     flat = normalize_rows(f.reshape(h * w, d))
     return (np.float32(logit_scale) * (flat @ text.T)).reshape(h, w, -1)

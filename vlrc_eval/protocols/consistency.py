@@ -137,7 +137,7 @@ class FrameSource:
         self.image_paths = image_paths
         self.feature_fn = feature_fn
         self.mask_dir = mask_dir
-        self.depth_fn = depth_fn or dump.depth
+        self.depth_fn = depth_fn or getattr(dump, "checked_depth", None) or dump.depth
         self.poses = dump.poses if poses is None else poses
         self.K = dump.intrinsics if intrinsics is None else intrinsics
         self._keep = max(2, keep)
@@ -314,6 +314,7 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
     plans, counter, targets = [], 0, {}
     for name in names:
         dump = PredictionDump.open(dumps[name], name)
+        dump.check_counts()
         frames = dump.frames
         plan = []
         targets[name] = []  # (every shard's, for inputs)

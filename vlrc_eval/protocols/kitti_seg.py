@@ -111,8 +111,16 @@ def classes_option(value: str | None) -> tuple[str, ...]:
     if not path.is_file():
         raise ConfigError(where="--classes", expected="'cityscapes' or a file of 19 names",
                           found=repr(value), fix="pass --classes cityscapes")
-    names = tuple(line.strip() for line in path.read_text(encoding="utf-8").splitlines()
-                  if line.strip())
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise FileFormatError(where=path, expected="UTF-8 text, one class name per line",
+                              found="other bytes", fix="save the class list as UTF-8 text") from None
+    names = tuple(line.strip() for line in text.splitlines() if line.strip())
+    if len(names) != NUM_CLASSES:
+        raise ConfigError(where=path, expected=f"{NUM_CLASSES} class names (the trainIds "
+                              f"0..{NUM_CLASSES - 1} of the pseudo labels)",
+                              found=f"{len(names)}", fix="list one name per trainId, one a line")
     return names
 
 
@@ -414,6 +422,10 @@ def run(job: KittiSegJob) -> Result:
     labels_dir = None
     if job.evalset is None:
         labels_dir = labels_folder(job.labels, labeller, cache_root)
+    else:
+        from ..io.evalset import read_manifest
+
+        read_manifest(job.evalset)
     timer.io += time.perf_counter() - t0
 
     C = len(config.classes)

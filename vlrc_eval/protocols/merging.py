@@ -10,20 +10,32 @@ from ..schema import Result
 SHARD_KEYS = ("shard",)
 
 
-def check_mergeable(results: Sequence[Result], command: str) -> None:
+def check_mergeable(results: Sequence[Result], command: str,
+                    names: Sequence | None = None) -> None:
+    """IncompatibleStateError unless every result is of ``command``, of one configuration
+    (but for the shard) and carries a ``state`` with the first one's keys. names: the file of
+    each result (named in the error), when known."""
     if not results:
         raise IncompatibleStateError(expected="at least one result", found="none",
                                      fix="pass the shard JSON files")
-    for r in results:
+    names = list(names) if names is not None else [None] * len(results)
+    for r, where in zip(results, names):
         if r.command != command:
-            raise IncompatibleStateError(expected=f"results of '{command}'",
+            raise IncompatibleStateError(where=where, expected=f"results of '{command}'",
                                          found=f"a result of '{r.command}'",
                                          fix="merge results of one command only")
     base = {k: v for k, v in results[0].config.items() if k not in SHARD_KEYS}
-    for r in results[1:]:
+    for r, where in zip(results[1:], names[1:]):
         other = {k: v for k, v in r.config.items() if k not in SHARD_KEYS}
         if other != base:
             diff = sorted(k for k in set(base) | set(other) if base.get(k) != other.get(k))
-            raise IncompatibleStateError(expected="results of one configuration",
+            raise IncompatibleStateError(where=where, expected="results of one configuration",
                                          found=f"different {', '.join(diff)}",
                                          fix="merge shards of the same evaluation only")
+    keys = sorted(results[0].state)
+    for r, where in zip(results, names):
+        if not r.state or sorted(r.state) != keys:
+            raise IncompatibleStateError(where=where, expected="a 'state' with the sums and "
+                                         f"counts merge needs (keys {', '.join(keys) or '-'})",
+                                         found=f"keys {', '.join(sorted(r.state)) or 'none'}",
+                                         fix="merge unmodified results written with -o")

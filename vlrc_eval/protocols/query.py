@@ -321,6 +321,7 @@ def run(job: QueryJob) -> Result:
     from ..models.cache import OutputCache
     from ..models.onnx_model import DenseModel
     from ..models.scoring import ClassScorer, read_rgb
+    from ..models.text import check_text_dimension
     from .kitti_seg import (KittiSegJob, SequenceInputs, default_cache_dir, ensure_label,
                             parse_frames)
 
@@ -407,6 +408,7 @@ def run(job: QueryJob) -> Result:
             if k not in stack:
                 raw = scorer.raw(sq.image(k))
                 h, w, d = raw.shape
+                check_text_dimension(d, text, job.model)
                 unit = unit_rows(raw.reshape(h * w, d)).reshape(h, w, d)
                 stack.put(k, FeatureMap.from_dense(unit, sq.image_hw))
         if len(f.uv) == 0:

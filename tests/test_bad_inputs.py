@@ -1,0 +1,1262 @@
+"""The bad-input corpus: every command on every broken input it reads exits 1 with exactly
+one ``error:`` line on stderr that names the broken file and says how to fix it.
+
+One valid world is built once (``_bad_inputs.build_base``: ``vlrc-eval synth`` at 160x48,
+6 frames); each case copies the part it breaks into a folder whose name holds a space and
+non-ASCII letters, breaks one thing and runs the real command in this process. CASES is the
+table (command, case, builder, expected substring); docs/errors.md says how to add a row.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pytest
+
+from _bad_inputs import (BAD_DIR, H, N, W, Base, build_base, copy, npz_arrays, rewrite_json,
+                         rewrite_npz, run_cli, truncate)
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory) -> Base:
+    return build_base(tmp_path_factory.mktemp("base"))
+
+
+@dataclass(frozen=True)
+class Case:
+    command: str
+    name: str
+    build: Callable[[Base, Path], tuple[list, str]]  # (args, the name the error must say)
+    expect: str  # a substring of the error line (case-insensitive)
+
+    @property
+    def id(self) -> str:
+        return f"{self.command}:{self.name}"
+
+
+CASES: list[Case] = []
+
+
+def case(command: str, name: str, expect: str):
+    def register(build):
+        CASES.append(Case(command, name, build, expect))
+        return build
+    return register
+
+
+# ---- shared breakages ---------------------------------------------------------------------
+
+def _npz_dump(b: Base, d: Path, **changes) -> Path:
+    """A folder of sequences holding 00.npz with some members changed."""
+    pred = copy(b.npz_dumps, d / "pred")
+    drop = tuple(k for k, v in changes.items() if v is None)
+    rewrite_npz(pred / "00.npz", drop=drop, **{k: v for k, v in changes.items() if v is not None})
+    return pred
+
+
+def _arrays(b: Base) -> dict:
+    return npz_arrays(b.npz_dumps / "00.npz")
+
+
+def _scaled_rotation(b: Base) -> np.ndarray:
+    poses = _arrays(b)["poses"].copy()
+    poses[3, :3, :3] *= 1.2
+    return poses
+
+
+def _nan_poses(b: Base) -> np.ndarray:
+    poses = _arrays(b)["poses"].copy()
+    poses[2, 0, 3] = np.nan
+    return poses
+
+
+def _kitti_copy(b: Base, d: Path) -> Path:
+    """A KITTI root of its own (sequences/, poses/) to break."""
+    root = d / "kitti"
+    copy(b.kitti / "sequences", root / "sequences")
+    copy(b.kitti / "poses", root / "poses")
+    return root
+
+
+def _kitti_broken(b: Base, d: Path, what: str) -> tuple[Path, Path]:
+    root = _kitti_copy(b, d)
+    seq = root / "sequences" / "00"
+    if what == "velodyne-truncated":
+        target = truncate(seq / "velodyne" / "000002.bin", 0.5003)
+    elif what == "velodyne-empty":
+        target = seq / "velodyne" / "000002.bin"
+        target.write_bytes(b"")
+    elif what == "image-truncated":
+        target = truncate(seq / "image_2" / "000001.png", 0.4)
+    elif what == "image-missing":
+        target = seq / "image_2" / "000003.png"
+        target.unlink()
+    elif what == "image-size":
+        import cv2
+        target = seq / "image_2" / "000001.png"
+        cv2.imwrite(str(target), np.zeros((H // 2, W // 2, 3), np.uint8))
+    elif what == "calib-no-P2":
+        target = seq / "calib.txt"
+        target.write_text("".join(l for l in target.read_text().splitlines(True)
+                                  if not l.startswith("P2")))
+    elif what == "calib-no-Tr":
+        target = seq / "calib.txt"
+        target.write_text("".join(l for l in target.read_text().splitlines(True)
+                                  if not l.startswith("Tr")))
+    elif what == "calib-short-row":
+        target = seq / "calib.txt"
+        target.write_text(target.read_text().replace("P2:", "P2: 1 2 3\nP9:", 1))
+    elif what == "calib-empty":
+        target = seq / "calib.txt"
+        target.write_text("")
+    else:
+        raise AssertionError(what)
+    return root, target
+
+
+def _labels_broken(b: Base, d: Path, what: str) -> tuple[Path, Path]:
+    import cv2
+
+    labels = copy(b.labels, d / "labels")
+    target = labels / "00" / "000002.png"
+    if what == "out-of-range":
+        lab = cv2.imread(str(target), cv2.IMREAD_UNCHANGED)
+        lab[5:9, 10:20] = 40
+        cv2.imwrite(str(target), lab)
+    elif what == "colour":
+        cv2.imwrite(str(target), np.zeros((H, W, 3), np.uint8))
+    elif what == "size":
+        cv2.imwrite(str(target), np.zeros((H // 2, W // 2), np.uint8))
+    elif what == "truncated":
+        truncate(target, 0.3)
+    elif what == "missing":
+        target.unlink()
+    elif what == "uint16":
+        cv2.imwrite(str(target), np.zeros((H, W), np.uint16))
+    else:
+        raise AssertionError(what)
+    return labels, target
+
+
+def _not_onnx(b: Base, d: Path, model: Path) -> Path:
+    target = d / "models" / model.name
+    copy(model.with_suffix(".json"), target.with_suffix(".json"))
+    target.write_bytes(b"this is not an ONNX protobuf\x00\xff" * 10)
+    return target
+
+
+def _truncated_onnx(b: Base, d: Path, model: Path) -> Path:
+    target = copy(model, d / "models" / model.name)
+    copy(model.with_suffix(".json"), target.with_suffix(".json"))
+    return truncate(target, 0.5)
+
+
+def _sidecar(b: Base, d: Path, model: Path, **changes) -> tuple[Path, Path]:
+    target = copy(model, d / "models" / model.name)
+    side = copy(model.with_suffix(".json"), target.with_suffix(".json"))
+    rewrite_json(side, **changes)
+    return target, side
+
+
+def _sidecar_text(b: Base, d: Path, model: Path, text: str) -> tuple[Path, Path]:
+    target = copy(model, d / "models" / model.name)
+    side = target.with_suffix(".json")
+    side.write_text(text)
+    return target, side
+
+
+def _wrong_output_model(d: Path, channels: int, output: str = "logits") -> Path:
+    """A valid ONNX model whose output has ``channels`` channels, with a 19-class sidecar."""
+    from _seg_scenes import make_conv_model
+
+    from vlrc_eval.cityscapes import CLASSES
+
+    path = d / "models" / "wrong_output.onnx"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    make_conv_model(path, out_channels=channels)
+    path.with_suffix(".json").write_text(json.dumps({
+        "output": output, "classes": list(CLASSES), "mean": [0.5] * 3, "std": [0.5] * 3,
+        "input_size": None, "logit_scale": 100.0}))
+    return path
+
+
+def _rank3_model(d: Path) -> Path:
+    """A valid ONNX model whose output is (1, h, w): no class axis."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    from vlrc_eval.cityscapes import CLASSES
+
+    path = d / "models" / "rank3.onnx"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    graph = helper.make_graph(
+        [helper.make_node("ReduceMean", ["image"], ["logits"], axes=[1], keepdims=0)], "g",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, None, None])],
+        [helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, None, None])])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, path)
+    path.with_suffix(".json").write_text(json.dumps({
+        "output": "logits", "classes": list(CLASSES), "mean": [0.5] * 3, "std": [0.5] * 3,
+        "input_size": None}))
+    return path
+
+
+def _text_npz(b: Base, d: Path, **changes) -> Path:
+    target = copy(b.text, d / "text.npz")
+    drop = tuple(k for k, v in changes.items() if v is None)
+    return rewrite_npz(target, drop=drop, **{k: v for k, v in changes.items() if v is not None})
+
+
+def _result(b: Base, d: Path, name: str = "result.json", **changes) -> Path:
+    target = copy(b.result, d / name)
+    return rewrite_json(target, **changes)
+
+
+def _seg_args(b: Base, d: Path, kitti=None, pred=None, model=None, labels=None, extra=()):
+    model = model or b.clip
+    args = ["kitti-seg", "--kitti", kitti or b.kitti, "--pred", pred or b.npz_dumps,
+            "--model", model, "--labels", labels or b.labels, "--cache", d / "cache",
+            "--window", "4", "-q"]
+    if "clip" in Path(model).name and "--text-embeddings" not in extra:
+        args += ["--text-embeddings", b.text]
+    return args + list(extra)
+
+
+def _query_args(b: Base, d: Path, kitti=None, pred=None, model=None, extra=()):
+    args = ["query", "--kitti", kitti or b.kitti, "--sequence", "00", "--pred",
+            pred or b.npz_dumps, "--model", model or b.clip, "--cache", d / "cache",
+            "--out", d / "query out", "--no-pictures", "--window", "3", "--stride", "4", "-q"]
+    if "--text-embeddings" not in extra:
+        args += ["--text-embeddings", b.text]
+    return args + list(extra)
+
+
+def _cons_args(b: Base, d: Path, kitti=None, pred=None, model=None, extra=()):
+    return ["consistency", "--kitti", kitti or b.kitti, "--pred", pred or b.npz_dumps,
+            "--model", model or b.clip, "--cache", d / "cache", "--window", "3", "-q",
+            *extra]
+
+
+def _labels_args(b: Base, d: Path, kitti=None, labeler=None, extra=()):
+    return ["make-labels", "--kitti", kitti or b.kitti, "--labeler", labeler or b.segformer,
+            "--out", d / "labels out", "-q", *extra]
+
+
+def _evalset_args(b: Base, d: Path, kitti=None, labels=None, extra=()):
+    return ["make-evalset", "--kitti", kitti or b.kitti, "--labels", labels or b.labels,
+            "--out", d / "evalset out", "-q", *extra]
+
+
+def _gt_folder(b: Base, d: Path) -> Path:
+    """A copy of the GT folder dump gt/00 (depth/*.npy, poses.txt, intrinsics.txt)."""
+    return copy(b.gt_dump / "00", d / "gt dump")
+
+
+# ---- depth --------------------------------------------------------------------------------
+
+def _depth_args(gt, pred):
+    return ["depth", "--gt", gt, "--pred", pred, "-q"]
+
+
+@case("depth", "empty-npy", "unreadable")
+def _(b, d):
+    pred = _gt_folder(b, d)
+    (pred / "depth" / "000002.npy").write_bytes(b"")
+    return _depth_args(b.gt_dump / "00", pred), "000002.npy"
+
+
+@case("depth", "truncated-npy", "unreadable")
+def _(b, d):
+    pred = _gt_folder(b, d)
+    truncate(pred / "depth" / "000002.npy", 0.5)
+    return _depth_args(b.gt_dump / "00", pred), "000002.npy"
+
+
+@case("depth", "string-dtype", "dtype")
+def _(b, d):
+    pred = _gt_folder(b, d)
+    np.save(pred / "depth" / "000002.npy", np.full((H, W), "x"))
+    return _depth_args(b.gt_dump / "00", pred), "000002.npy"
+
+
+@case("depth", "3d-frame", "shape")
+def _(b, d):
+    pred = _gt_folder(b, d)
+    np.save(pred / "depth" / "000002.npy", np.ones((2, H, W), np.float32))
+    return _depth_args(b.gt_dump / "00", pred), "000002.npy"
+
+
+@case("depth", "missing-frame", "lacking 3")
+def _(b, d):
+    pred = _gt_folder(b, d)
+    (pred / "depth" / "000003.npy").unlink()
+    return _depth_args(b.gt_dump / "00", pred), "gt dump"
+
+
+@case("depth", "npz-no-depth-member", "depth")
+def _(b, d):
+    pred = _npz_dump(b, d, depth=None)
+    return _depth_args(b.gt_dump / "00", pred / "00.npz"), "00.npz"
+
+
+@case("depth", "npz-depth-fewer-frames", "6")
+def _(b, d):
+    pred = _npz_dump(b, d, depth=_arrays(b)["depth"][:4])
+    return _depth_args(b.gt_dump / "00", pred / "00.npz"), "00.npz"
+
+
+@case("depth", "gt-truncated-png", "cannot decode")
+def _(b, d):
+    import cv2
+    gt = d / "gt png"
+    gt.mkdir(parents=True)
+    for i in range(N):
+        cv2.imwrite(str(gt / f"{i:06d}.png"), np.full((H, W), 2560, np.uint16))
+    truncate(gt / "000004.png", 0.3)
+    return _depth_args(gt, b.npz_dumps / "00.npz"), "000004.png"
+
+
+@case("depth", "gt-8bit-png", "16-bit")
+def _(b, d):
+    import cv2
+    gt = d / "gt png"
+    gt.mkdir(parents=True)
+    for i in range(N):
+        cv2.imwrite(str(gt / f"{i:06d}.png"), np.full((H, W), 2560 if i != 1 else 25,
+                                                      np.uint16 if i != 1 else np.uint8))
+    return _depth_args(gt, b.npz_dumps / "00.npz"), "000001.png"
+
+
+@case("depth", "not-a-depth-file", "")
+def _(b, d):
+    pred = d / "pred.npz"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("depth: 1 2 3\n")
+    return _depth_args(b.gt_dump / "00", pred), "pred.npz"
+
+
+# ---- pose ---------------------------------------------------------------------------------
+
+def _pose_args(gt, pred, *extra):
+    return ["pose", "--gt", gt, "--pred", pred, "-q", *extra]
+
+
+def _kitti_rows(b: Base, d: Path, name: str = "pred.txt") -> Path:
+    return copy(b.kitti / "poses" / "00.txt", d / name)
+
+
+@case("pose", "empty-file", "empty")
+def _(b, d):
+    pred = d / "pred.txt"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("")
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.txt"
+
+
+@case("pose", "truncated-row", "values")
+def _(b, d):
+    pred = _kitti_rows(b, d)
+    pred.write_text(pred.read_text()[:-40] + "\n")
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.txt"
+
+
+@case("pose", "nan", "finite")
+def _(b, d):
+    pred = _kitti_rows(b, d)
+    rows = pred.read_text().splitlines()
+    rows[2] = " ".join(["nan"] + rows[2].split()[1:])
+    pred.write_text("\n".join(rows) + "\n")
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.txt"
+
+
+@case("pose", "inf-in-npy", "finite")
+def _(b, d):
+    pred = d / "pred.npy"
+    pred.parent.mkdir(parents=True)
+    poses = _arrays(b)["poses"].copy()
+    poses[1, 1, 3] = np.inf
+    np.save(pred, poses)
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.npy"
+
+
+@case("pose", "non-rotation", "rotation")
+def _(b, d):
+    pred = d / "pred.npy"
+    pred.parent.mkdir(parents=True)
+    np.save(pred, _scaled_rotation(b))
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.npy"
+
+
+@case("pose", "npy-wrong-shape", "(N, 4, 4)")
+def _(b, d):
+    pred = d / "pred.npy"
+    pred.parent.mkdir(parents=True)
+    np.save(pred, np.zeros((N, 3, 3)))
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.npy"
+
+
+@case("pose", "npy-truncated", "")
+def _(b, d):
+    pred = d / "pred.npy"
+    pred.parent.mkdir(parents=True)
+    np.save(pred, _arrays(b)["poses"])
+    truncate(pred, 0.6)
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.npy"
+
+
+@case("pose", "binary-garbage", "")
+def _(b, d):
+    pred = d / "pred.txt"
+    pred.parent.mkdir(parents=True)
+    pred.write_bytes(np.random.default_rng(0).integers(0, 256, 500, dtype=np.uint8).tobytes())
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.txt"
+
+
+@case("pose", "frame-count", "6")
+def _(b, d):
+    pred = d / "pred.txt"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("".join((b.kitti / "poses" / "00.txt").read_text().splitlines(True)[:4]))
+    return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.txt"
+
+
+@case("pose", "tum-bad-row", "TUM")
+def _(b, d):
+    pred = d / "pred.tum"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("0 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 0 1\n0.2 0 0 2 0 0\n")
+    return _pose_args(b.kitti / "poses" / "00.txt", pred, "--pred-format", "tum"), "pred.tum"
+
+
+@case("pose", "tum-zero-quaternion", "quaternion")
+def _(b, d):
+    pred = d / "pred.tum"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("".join(f"{i * 0.1:.1f} 0 0 {i} 0 0 0 {int(i != 2)}\n" for i in range(N)))
+    return _pose_args(b.kitti / "poses" / "00.txt", pred, "--pred-format", "tum"), "pred.tum"
+
+
+@case("pose", "dump-non-rotation", "rotation")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_scaled_rotation(b))
+    return _pose_args(b.kitti / "poses" / "00.txt", pred / "00.npz"), "00.npz"
+
+
+@case("pose", "dump-poses-fewer-than-depth", "")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_arrays(b)["poses"][:4])
+    return _pose_args(b.kitti / "poses" / "00.txt", pred / "00.npz"), "00.npz"
+
+
+@case("pose", "calib-not-calib", "P2")
+def _(b, d):
+    calib = d / "calib.txt"
+    calib.parent.mkdir(parents=True)
+    calib.write_text("hello world\n")
+    return _pose_args(b.kitti / "poses" / "00.txt", b.npz_dumps / "00.npz", "--calib",
+                      calib), "calib.txt"
+
+
+@case("pose", "missing-sequence", "01")
+def _(b, d):
+    pred = copy(b.npz_dumps / "00.npz", d / "pred" / "01.npz")
+    return _pose_args(b.kitti, pred.parent), "01"
+
+
+# ---- intrinsics ---------------------------------------------------------------------------
+
+def _intr_args(gt, pred, *extra):
+    return ["intrinsics", "--gt", gt, "--pred", pred, "-q", *extra]
+
+
+@case("intrinsics", "calib-no-P2", "P2")
+def _(b, d):
+    root, calib = _kitti_broken(b, d, "calib-no-P2")
+    return _intr_args(calib, b.npz_dumps / "00.npz"), "calib.txt"
+
+
+@case("intrinsics", "calib-short-row", "12")
+def _(b, d):
+    root, calib = _kitti_broken(b, d, "calib-short-row")
+    return _intr_args(calib, b.npz_dumps / "00.npz"), "calib.txt"
+
+
+@case("intrinsics", "text-three-values", "fx fy cx cy")
+def _(b, d):
+    pred = d / "K.txt"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("100 100 80\n")
+    return _intr_args(b.seq / "calib.txt", pred, "--pred-format", "text"), "K.txt"
+
+
+@case("intrinsics", "negative-focal", "focal")
+def _(b, d):
+    K = _arrays(b)["intrinsics"].copy()
+    K[0, 0] = -K[0, 0]
+    pred = _npz_dump(b, d, intrinsics=K)
+    return _intr_args(b.seq / "calib.txt", pred / "00.npz"), "00.npz"
+
+
+@case("intrinsics", "nan-K", "finite")
+def _(b, d):
+    pred = d / "K.npy"
+    pred.parent.mkdir(parents=True)
+    K = _arrays(b)["intrinsics"].copy()
+    K[1, 2] = np.nan
+    np.save(pred, K)
+    return _intr_args(b.seq / "calib.txt", pred), "K.npy"
+
+
+@case("intrinsics", "npy-wrong-shape", "3, 3")
+def _(b, d):
+    pred = d / "K.npy"
+    pred.parent.mkdir(parents=True)
+    np.save(pred, np.eye(2))
+    return _intr_args(b.seq / "calib.txt", pred), "K.npy"
+
+
+@case("intrinsics", "sintel-cam-truncated", "")
+def _(b, d):
+    from vlrc_eval.io.intrinsics_files import SINTEL_TAG  # noqa: F401 (the format exists)
+    gt = d / "sintel" / "alley_1"
+    gt.mkdir(parents=True)
+    data = np.array([202021.25], "<f4").tobytes() + np.eye(3).tobytes() + np.eye(4)[:3].tobytes()
+    for i in range(3):
+        (gt / f"frame_{i + 1:04d}.cam").write_bytes(data)
+    truncate(gt / "frame_0002.cam", 0.5)
+    pred = d / "K.txt"
+    pred.write_text("500 500 80 24\n")
+    return _intr_args(gt, pred, "--gt-format", "sintel"), "frame_0002.cam"
+
+
+@case("intrinsics", "text-garbage", "")
+def _(b, d):
+    pred = d / "K.txt"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("fx=100 fy=100\n")
+    return _intr_args(b.seq / "calib.txt", pred, "--pred-format", "text"), "K.txt"
+
+
+# ---- kitti-seg ----------------------------------------------------------------------------
+
+for _what, _expect in (("velodyne-truncated", "multiple of 16"), ("image-truncated", ""), ("image-missing", ""), ("image-size", "160x48"),
+                       ("calib-no-P2", "P2"), ("calib-no-Tr", "Tr"), ("calib-empty", "")):
+    def _build(b, d, what=_what):
+        root, target = _kitti_broken(b, d, what)
+        return _seg_args(b, d, kitti=root), target.name
+    case("kitti-seg", _what, _expect)(_build)
+
+for _what, _expect in (("out-of-range", "trainIds"), ("colour", "single-channel"),
+                       ("size", "160x48"), ("truncated", ""), ("missing", ""),
+                       ("uint16", "8-bit")):
+    def _build(b, d, what=_what):
+        labels, target = _labels_broken(b, d, what)
+        return _seg_args(b, d, labels=labels), target.name
+    case("kitti-seg", f"labels-{_what}", _expect)(_build)
+
+
+@case("kitti-seg", "model-not-onnx", "ONNX")
+def _(b, d):
+    model = _not_onnx(b, d, b.clip)
+    return _seg_args(b, d, model=model), model.name
+
+
+@case("kitti-seg", "model-truncated", "ONNX")
+def _(b, d):
+    model = _truncated_onnx(b, d, b.segformer)
+    return _seg_args(b, d, model=model), model.name
+
+
+@case("kitti-seg", "model-7-channels", "19")
+def _(b, d):
+    model = _wrong_output_model(d, 7)
+    return _seg_args(b, d, model=model), model.name
+
+
+@case("kitti-seg", "model-rank3-output", "(1, C, h, w)")
+def _(b, d):
+    model = _rank3_model(d)
+    return _seg_args(b, d, model=model), model.name
+
+
+@case("kitti-seg", "sidecar-unknown-key", "unknown")
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, outptu="logits")
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "sidecar-bad-json", "JSON")
+def _(b, d):
+    model, side = _sidecar_text(b, d, b.segformer, '{"output": "logits",')
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "sidecar-not-object", "object")
+def _(b, d):
+    model, side = _sidecar_text(b, d, b.segformer, '["logits"]')
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "sidecar-bad-output", "embeddings")
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, output="probabilities")
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "sidecar-std-zero", "std")
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, std=[0.0, 1.0, 1.0])
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "sidecar-mean-2", "mean")
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, mean=[0.5, 0.5])
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "text-wrong-dim", "dimension 16")
+def _(b, d):
+    text = _text_npz(b, d, embeddings=np.ones((19, 16), np.float32))
+    return _seg_args(b, d, extra=["--text-embeddings", text]), b.clip.name
+
+
+@case("kitti-seg", "text-no-embeddings", "embeddings")
+def _(b, d):
+    text = _text_npz(b, d, embeddings=None)
+    return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
+
+
+@case("kitti-seg", "text-nan", "finite")
+def _(b, d):
+    emb = npz_arrays(b.text)["embeddings"].copy()
+    emb[3, 4] = np.nan
+    text = _text_npz(b, d, embeddings=emb)
+    return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
+
+
+@case("kitti-seg", "text-truncated", "")
+def _(b, d):
+    text = truncate(copy(b.text, d / "text.npz"), 0.5)
+    return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
+
+
+@case("kitti-seg", "text-5-rows", "19")
+def _(b, d):
+    a = npz_arrays(b.text)
+    text = _text_npz(b, d, prompts=a["prompts"][:5], embeddings=a["embeddings"][:5])
+    return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
+
+
+@case("kitti-seg", "dump-nan-poses", "finite")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_nan_poses(b))
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-non-rotation", "rotation")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_scaled_rotation(b))
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-frame-counts", "")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_arrays(b)["poses"][:5])
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-depth-int", "")
+def _(b, d):
+    pred = _npz_dump(b, d, depth=np.full((N, H, W), "a"))
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-depth-2d", "")
+def _(b, d):
+    pred = _npz_dump(b, d, depth=np.ones((H, W), np.float32))
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-K-wrong-shape", "")
+def _(b, d):
+    pred = _npz_dump(b, d, intrinsics=np.ones((4,)))
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-truncated-npz", "")
+def _(b, d):
+    pred = copy(b.npz_dumps, d / "pred")
+    truncate(pred / "00.npz", 0.7)
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-empty-npz", "")
+def _(b, d):
+    pred = copy(b.npz_dumps, d / "pred")
+    (pred / "00.npz").write_bytes(b"")
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-frames-out-of-range", "")
+def _(b, d):
+    pred = _npz_dump(b, d, frames=np.arange(N) + 100)
+    return _seg_args(b, d, pred=pred), "00.npz"
+
+
+@case("kitti-seg", "dump-folder-poses-truncated", "")
+def _(b, d):
+    pred = copy(b.gt_dump, d / "pred")
+    p = pred / "00" / "poses.txt"
+    p.write_text(p.read_text()[:-30])
+    return _seg_args(b, d, pred=pred), "poses.txt"
+
+
+@case("kitti-seg", "dump-folder-meta-bad", "")
+def _(b, d):
+    pred = copy(b.gt_dump, d / "pred")
+    (pred / "00" / "meta.json").write_text('{"crop": [0, 0, 10]}')
+    return _seg_args(b, d, pred=pred), "meta.json"
+
+
+@case("kitti-seg", "dump-folder-meta-not-json", "")
+def _(b, d):
+    pred = copy(b.gt_dump, d / "pred")
+    (pred / "00" / "meta.json").write_text('crop = 1')
+    return _seg_args(b, d, pred=pred), "meta.json"
+
+
+@case("kitti-seg", "dump-folder-depth-resolution", "")
+def _(b, d):
+    pred = copy(b.gt_dump, d / "pred")
+    np.save(pred / "00" / "depth" / "000003.npy", np.ones((H // 2, W // 2), np.float32))
+    return _seg_args(b, d, pred=pred), "000003.npy"
+
+
+@case("kitti-seg", "missing-sequence", "05")
+def _(b, d):
+    return _seg_args(b, d, extra=["--sequences", "05"]), "05"
+
+
+@case("kitti-seg", "evalset-truncated-frame", "")
+def _(b, d):
+    ev = copy(b.evalset, d / "evalset")
+    truncate(ev / "00" / "000002.npz", 0.5)
+    args = [a for a in _seg_args(b, d) if True]
+    i = args.index("--labels")
+    args[i:i + 2] = ["--evalset", ev]
+    return args, "000002.npz"
+
+
+@case("kitti-seg", "evalset-manifest-version", "")
+def _(b, d):
+    ev = copy(b.evalset, d / "evalset")
+    rewrite_json(ev / "manifest.json", schema_version=7)
+    args = _seg_args(b, d)
+    i = args.index("--labels")
+    args[i:i + 2] = ["--evalset", ev]
+    return args, "manifest.json"
+
+
+@case("kitti-seg", "evalset-labels-out-of-range", "")
+def _(b, d):
+    ev = copy(b.evalset, d / "evalset")
+    f = ev / "00" / "000001.npz"
+    a = npz_arrays(f)
+    key = next(k for k in a if "label" in k)
+    a[key] = a[key].copy()
+    a[key][:3] = 77
+    rewrite_npz(f, **a)
+    args = _seg_args(b, d)
+    i = args.index("--labels")
+    args[i:i + 2] = ["--evalset", ev]
+    return args, "000001.npz"
+
+
+@case("kitti-seg", "classes-file-5-names", "19")
+def _(b, d):
+    f = d / "classes.txt"
+    f.parent.mkdir(parents=True)
+    f.write_text("road\ncar\nsky\ntree\nperson\n")
+    return _seg_args(b, d, extra=["--classes", f]), "classes.txt"
+
+
+@case("kitti-seg", "regions-wrong-size", "")
+def _(b, d):
+    import cv2
+    reg = d / "regions" / "00"
+    reg.mkdir(parents=True)
+    for i in range(N):
+        cv2.imwrite(str(reg / f"{i:06d}.png"), np.zeros((H // 2, W), np.uint16))
+    return _seg_args(b, d, extra=["--regions", reg.parent]), "000000.png"
+
+
+# ---- make-labels --------------------------------------------------------------------------
+
+@case("make-labels", "labeler-not-onnx", "ONNX")
+def _(b, d):
+    model = _not_onnx(b, d, b.segformer)
+    return _labels_args(b, d, labeler=model), model.name
+
+
+@case("make-labels", "labeler-embeddings", "logits")
+def _(b, d):
+    return _labels_args(b, d, labeler=b.clip), "synth_clip"
+
+
+@case("make-labels", "labeler-7-channels", "19")
+def _(b, d):
+    model = _wrong_output_model(d, 7)
+    return _labels_args(b, d, labeler=model), model.name
+
+
+@case("make-labels", "labeler-sidecar-unknown-key", "unknown")
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, colour="yes")
+    return _labels_args(b, d, labeler=model), side.name
+
+
+@case("make-labels", "image-truncated", "")
+def _(b, d):
+    root, target = _kitti_broken(b, d, "image-truncated")
+    return _labels_args(b, d, kitti=root), target.name
+
+
+@case("make-labels", "missing-sequence", "07")
+def _(b, d):
+    return _labels_args(b, d, extra=["--sequences", "07"]), "07"
+
+
+# ---- make-evalset -------------------------------------------------------------------------
+
+for _what, _expect in (("velodyne-truncated", "multiple of 16"), ("calib-no-Tr", "Tr"),
+                       ("image-missing", "")):
+    def _build(b, d, what=_what):
+        root, target = _kitti_broken(b, d, what)
+        return _evalset_args(b, d, kitti=root), target.name
+    case("make-evalset", _what, _expect)(_build)
+
+for _what, _expect in (("out-of-range", "trainIds"), ("size", "160x48"), ("missing", "")):
+    def _build(b, d, what=_what):
+        labels, target = _labels_broken(b, d, what)
+        return _evalset_args(b, d, labels=labels), target.name
+    case("make-evalset", f"labels-{_what}", _expect)(_build)
+
+
+# ---- query --------------------------------------------------------------------------------
+
+@case("query", "model-not-onnx", "ONNX")
+def _(b, d):
+    model = _not_onnx(b, d, b.clip)
+    return _query_args(b, d, model=model), model.name
+
+
+@case("query", "model-logits", "embeddings")
+def _(b, d):
+    return _query_args(b, d, model=b.segformer), "synth_segformer"
+
+
+@case("query", "text-wrong-dim", "dimension 16")
+def _(b, d):
+    text = _text_npz(b, d, embeddings=np.ones((19, 16), np.float32))
+    return _query_args(b, d, extra=["--text-embeddings", text]), b.clip.name
+
+
+@case("query", "missing-sequence", "05")
+def _(b, d):
+    args = _query_args(b, d)
+    args[args.index("--sequence") + 1] = "05"
+    return args, "05"
+
+
+@case("query", "dump-non-rotation", "rotation")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_scaled_rotation(b))
+    return _query_args(b, d, pred=pred), "00.npz"
+
+
+@case("query", "image-truncated", "")
+def _(b, d):
+    root, target = _kitti_broken(b, d, "image-truncated")
+    return _query_args(b, d, kitti=root), target.name
+
+
+@case("query", "labels-out-of-range", "trainIds")
+def _(b, d):
+    labels, target = _labels_broken(b, d, "out-of-range")
+    return _query_args(b, d, extra=["--labels", labels]), target.name
+
+
+# ---- consistency --------------------------------------------------------------------------
+
+@case("consistency", "model-not-onnx", "ONNX")
+def _(b, d):
+    model = _not_onnx(b, d, b.clip)
+    return _cons_args(b, d, model=model), model.name
+
+
+@case("consistency", "dump-nan-poses", "finite")
+def _(b, d):
+    pred = _npz_dump(b, d, poses=_nan_poses(b))
+    return _cons_args(b, d, pred=pred), "00.npz"
+
+
+@case("consistency", "dump-frame-counts", "")
+def _(b, d):
+    pred = _npz_dump(b, d, depth=_arrays(b)["depth"][:5])
+    return _cons_args(b, d, pred=pred), "00.npz"
+
+
+@case("consistency", "image-missing", "no image for frame 3")
+def _(b, d):
+    root, target = _kitti_broken(b, d, "image-missing")
+    return _cons_args(b, d, kitti=root), "00.npz"
+
+
+@case("consistency", "mask-wrong-size", "")
+def _(b, d):
+    import cv2
+    mask = d / "masks" / "00"
+    mask.mkdir(parents=True)
+    for i in range(N):
+        cv2.imwrite(str(mask / f"{i:06d}.png"), np.full((H // 2, W // 2), 255, np.uint8))
+    return _cons_args(b, d, extra=["--mask", mask.parent]), "000000.png"
+
+
+@case("consistency", "missing-sequence", "04")
+def _(b, d):
+    return _cons_args(b, d, extra=["--sequences", "04"]), "04"
+
+
+# ---- check --------------------------------------------------------------------------------
+
+@case("check", "truncated-npz", "")
+def _(b, d):
+    pred = copy(b.npz_dumps, d / "pred")
+    truncate(pred / "00.npz", 0.6)
+    return ["check", pred, "-q", "--no-conventions"], "00.npz"
+
+
+@case("check", "not-a-dump", "")
+def _(b, d):
+    pred = d / "pred"
+    pred.mkdir(parents=True)
+    (pred / "notes.txt").write_text("hello\n")
+    return ["check", pred, "-q", "--no-conventions"], "pred"
+
+
+@case("check", "model-not-onnx", "ONNX")
+def _(b, d):
+    model = _not_onnx(b, d, b.clip)
+    return ["check", b.npz_dumps, "--kitti", b.kitti, "--model", model, "--cache",
+            d / "cache", "-q"], model.name
+
+
+@case("check", "kitti-image-truncated", "")
+def _(b, d):
+    root, target = _kitti_broken(b, d, "image-truncated")
+    return ["check", b.npz_dumps, "--kitti", root, "-q"], target.name
+
+
+# ---- synth --------------------------------------------------------------------------------
+
+def _synth_args(d: Path, *extra):
+    return ["synth", d / "out", "--frames", "3", "--width", "64", "--height", "32",
+            "--lidar-azimuth", "64", "-q", *extra]
+
+
+@case("synth", "mesh-not-a-mesh", "")
+def _(b, d):
+    mesh = d / "mesh.ply"
+    mesh.parent.mkdir(parents=True)
+    mesh.write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+    return _synth_args(d, "--mesh", mesh), "mesh.ply"
+
+
+@case("synth", "mesh-labels-wrong-length", "")
+def _(b, d):
+    mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
+    labels = d / "labels.npy"
+    np.save(labels, np.zeros(7, np.uint8))
+    return _synth_args(d, "--mesh", mesh, "--mesh-labels", labels), "labels.npy"
+
+
+@case("synth", "mesh-labels-out-of-range", "")
+def _(b, d):
+    mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
+    labels = d / "labels.npy"
+    n = len(np.load(b.kitti / "scene" / "mesh_labels.npy"))
+    np.save(labels, np.full(n, 99, np.int64))
+    return _synth_args(d, "--mesh", mesh, "--mesh-labels", labels), "labels.npy"
+
+
+@case("synth", "poses-non-rotation", "rotation")
+def _(b, d):
+    mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
+    poses = d / "poses.txt"
+    poses.write_text("2 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
+    return _synth_args(d, "--mesh", mesh, "--poses", poses), "poses.txt"
+
+
+@case("synth", "out-holds-other-data", "")
+def _(b, d):
+    out = d / "out"
+    out.mkdir(parents=True)
+    (out / "thesis.tex").write_text("\\documentclass{article}\n")
+    return _synth_args(d), "out"
+
+
+# ---- demo ---------------------------------------------------------------------------------
+
+def _demo_args(out: Path):
+    return ["demo", "--out", out, "--frames", "10", "--width", "160", "--height", "48", "-q"]
+
+
+@case("demo", "kitti-folder-holds-other-data", "")
+def _(b, d):
+    out = d / "demo out"
+    (out / "kitti").mkdir(parents=True)
+    (out / "kitti" / "thesis.tex").write_text("\\documentclass{article}\n")
+    return _demo_args(out), "kitti"
+
+
+@case("demo", "dumps-is-a-file", "")
+def _(b, d):
+    out = d / "demo out"
+    out.mkdir(parents=True)
+    (out / "dumps").write_text("not a folder\n")
+    return _demo_args(out), "dumps"
+
+
+# ---- compare and merge --------------------------------------------------------------------
+
+@case("compare", "schema-version", "schema_version")
+def _(b, d):
+    new = _result(b, d, "new.json", schema_version=2)
+    return ["compare", b.result, new, "-q"], "new.json"
+
+
+@case("compare", "other-schema", "schema")
+def _(b, d):
+    new = _result(b, d, "new.json", schema="someone-else/v3")
+    return ["compare", b.result, new, "-q"], "new.json"
+
+
+@case("compare", "truncated-json", "JSON")
+def _(b, d):
+    new = truncate(_result(b, d, "new.json"), 0.5)
+    return ["compare", b.result, new, "-q"], "new.json"
+
+
+@case("compare", "json-list", "")
+def _(b, d):
+    new = d / "new.json"
+    new.parent.mkdir(parents=True)
+    new.write_text("[1, 2, 3]")
+    return ["compare", b.result, new, "-q"], "new.json"
+
+
+@case("compare", "metrics-not-object", "")
+def _(b, d):
+    new = _result(b, d, "new.json", metrics=[1, 2])
+    return ["compare", b.result, new, "-q"], "new.json"
+
+
+@case("compare", "empty-file", "")
+def _(b, d):
+    new = d / "new.json"
+    new.parent.mkdir(parents=True)
+    new.write_text("")
+    return ["compare", b.result, new, "-q"], "new.json"
+
+
+@case("merge", "schema-version", "schema_version")
+def _(b, d):
+    shard = _result(b, d, "shard.json", schema_version=0)
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+@case("merge", "truncated-json", "JSON")
+def _(b, d):
+    shard = truncate(_result(b, d, "shard.json"), 0.5)
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+@case("merge", "no-state", "state")
+def _(b, d):
+    shard = _result(b, d, "shard.json", state=None)
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+@case("merge", "state-garbage", "")
+def _(b, d):
+    shard = _result(b, d, "shard.json", state={"sums": "x"})
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+@case("merge", "other-command", "")
+def _(b, d):
+    shard = _result(b, d, "shard.json", schema="vlrc-eval/pose")
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+@case("merge", "not-json", "JSON")
+def _(b, d):
+    shard = d / "shard.json"
+    shard.parent.mkdir(parents=True)
+    shard.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00")
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+# ---- convert ------------------------------------------------------------------------------
+
+def _conv_args(fmt: str, src, d: Path, *extra):
+    return ["convert", "--from", fmt, src, d / "converted", "-q", *extra]
+
+
+def _vggt(b: Base, d: Path, **changes) -> Path:
+    src = copy(b.root / "vggt", d / "vggt")
+    drop = tuple(k for k, v in changes.items() if v is None)
+    rewrite_npz(src / "predictions.npz", drop=drop,
+                **{k: v for k, v in changes.items() if v is not None})
+    return src
+
+
+@case("convert", "vggt-no-extrinsic", "extrinsic")
+def _(b, d):
+    return _conv_args("vggt", _vggt(b, d, extrinsic=None), d), "predictions.npz"
+
+
+@case("convert", "vggt-non-rotation", "rotation")
+def _(b, d):
+    ext = npz_arrays(b.root / "vggt" / "predictions.npz")["extrinsic"].copy()
+    ext[2, :3, :3] *= 0.5
+    return _conv_args("vggt", _vggt(b, d, extrinsic=ext), d), "predictions.npz"
+
+
+@case("convert", "vggt-inf-intrinsic", "finite")
+def _(b, d):
+    K = npz_arrays(b.root / "vggt" / "predictions.npz")["intrinsic"].copy()
+    K[1, 0, 0] = np.inf
+    return _conv_args("vggt", _vggt(b, d, intrinsic=K), d), "predictions.npz"
+
+
+@case("convert", "vggt-depth-count", "")
+def _(b, d):
+    dep = npz_arrays(b.root / "vggt" / "predictions.npz")["depth"][:4]
+    return _conv_args("vggt", _vggt(b, d, depth=dep), d), "predictions.npz"
+
+
+@case("convert", "vggt-truncated", "")
+def _(b, d):
+    src = copy(b.root / "vggt", d / "vggt")
+    truncate(src / "predictions.npz", 0.5)
+    return _conv_args("vggt", src, d), "predictions.npz"
+
+
+@case("convert", "vggt-image-size-mismatch", "518x154 grid")
+def _(b, d):
+    return _conv_args("vggt", copy(b.root / "vggt", d / "vggt"), d, "--image-size",
+                      "1242x375"), "--image-size"
+
+
+@case("convert", "monst3r-traj-columns", "8")
+def _(b, d):
+    src = copy(b.root / "monst3r", d / "monst3r")
+    traj = src / "pred_traj.txt"
+    rows = traj.read_text().splitlines()
+    rows[1] = " ".join(rows[1].split()[:6])
+    traj.write_text("\n".join(rows) + "\n")
+    return _conv_args("monst3r", src, d), "pred_traj.txt"
+
+
+@case("convert", "monst3r-frame-count", "")
+def _(b, d):
+    src = copy(b.root / "monst3r", d / "monst3r")
+    (src / "frame_0005.npy").unlink()
+    return _conv_args("monst3r", src, d), "monst3r"
+
+
+@case("convert", "monst3r-intrinsics-garbage", "")
+def _(b, d):
+    src = copy(b.root / "monst3r", d / "monst3r")
+    (src / "pred_intrinsics.txt").write_text("focal: 500\n")
+    return _conv_args("monst3r", src, d), "pred_intrinsics.txt"
+
+
+@case("convert", "monst3r-depth-truncated", "")
+def _(b, d):
+    src = copy(b.root / "monst3r", d / "monst3r")
+    truncate(src / "frame_0002.npy", 0.5)
+    return _conv_args("monst3r", src, d), "frame_0002.npy"
+
+
+@case("convert", "monst3r-zero-quaternion", "quaternion")
+def _(b, d):
+    src = copy(b.root / "monst3r", d / "monst3r")
+    traj = src / "pred_traj.txt"
+    rows = traj.read_text().splitlines()
+    rows[2] = " ".join(rows[2].split()[:4] + ["0", "0", "0", "0"])
+    traj.write_text("\n".join(rows) + "\n")
+    return _conv_args("monst3r", src, d), "pred_traj.txt"
+
+
+@case("convert", "monst3r-missing-traj", "pred_traj.txt")
+def _(b, d):
+    src = copy(b.root / "monst3r", d / "monst3r")
+    (src / "pred_traj.txt").unlink()
+    return _conv_args("monst3r", src, d), "monst3r"
+
+
+@case("convert", "dust3r-no-depthmaps", "depthmaps")
+def _(b, d):
+    src = copy(b.root / "dust3r.npz", d / "dust3r.npz")
+    rewrite_npz(src, drop=("depthmaps",))
+    return _conv_args("dust3r", src, d), "dust3r.npz"
+
+
+@case("convert", "dust3r-poses-shape", "")
+def _(b, d):
+    src = copy(b.root / "dust3r.npz", d / "dust3r.npz")
+    rewrite_npz(src, cams2world=np.zeros((N, 3, 3)))
+    return _conv_args("dust3r", src, d), "dust3r.npz"
+
+
+@case("convert", "dust3r-nan-depth-count", "")
+def _(b, d):
+    src = copy(b.root / "dust3r.npz", d / "dust3r.npz")
+    rewrite_npz(src, depthmaps=np.ones((N, H, W, 3), np.float32))
+    return _conv_args("dust3r", src, d), "dust3r.npz"
+
+
+@case("convert", "npy-folder-empty", "")
+def _(b, d):
+    src = d / "npy"
+    src.mkdir(parents=True)
+    return _conv_args("npy", src, d), "npy"
+
+
+# ---- the tests ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_bad_input_gives_one_error_line(c: Case, base: Base, tmp_path, capsys):
+    d = tmp_path / BAD_DIR
+    args, culprit = c.build(base, d)
+    code, _, err = run_cli(args, capsys)
+    assert code == 1, f"exit {code}, stderr:\n{err}"
+    assert "Traceback" not in err, err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert culprit in err, f"the error does not name {culprit!r}: {err}"
+    assert "Fix:" in err, f"no fix: {err}"
+    assert c.expect.lower() in err.lower(), f"expected {c.expect!r} in {err}"
+
+
+def test_every_command_has_cases():
+    from vlrc_eval.cli.main import COMMANDS
+
+    assert {c.command for c in CASES} == set(COMMANDS)
