@@ -1260,3 +1260,167 @@ def test_every_command_has_cases():
     from vlrc_eval.cli.main import COMMANDS
 
     assert {c.command for c in CASES} == set(COMMANDS)
+
+
+# ---- the raises the corpus added, each by its type ------------------------------------------
+
+def test_valid_inputs_at_a_path_with_spaces_and_non_ascii(base, tmp_path, capsys):
+    """The same commands succeed on valid inputs under BAD_DIR (only the breakage fails)."""
+    d = tmp_path / BAD_DIR
+    kitti = copy(base.kitti, d / "kitti ü")
+    pred = copy(base.npz_dumps, d / "préd")
+    args = _seg_args(base, d, kitti=kitti, pred=pred, model=kitti / "models" / base.clip.name,
+                     labels=kitti / "labels", extra=["--text-embeddings", kitti / "models" /
+                                                     base.text.name, "-o", d / "rés.json"])
+    code, _, err = run_cli(args, capsys)
+    assert code == 0, err
+    code, _, err = run_cli(["merge", d / "rés.json", "-o", d / "mergé.json"], capsys)
+    assert code == 0, err
+    assert json.loads((d / "mergé.json").read_text())["metrics"]["miou"] == \
+        json.loads((d / "rés.json").read_text())["metrics"]["miou"]
+
+
+def test_empty_scan_scores_nothing(base, tmp_path, capsys):
+    """A frame whose scan is empty (or all ignore) has no reference point: the lifting of
+    zero points returns zero rows, and the frame adds nothing to the confusion matrix."""
+    root, _ = _kitti_broken(base, tmp_path, "velodyne-truncated")
+    (root / "sequences" / "00" / "velodyne" / "000002.bin").write_bytes(b"")
+    out = tmp_path / "r.json"
+    code, _, err = run_cli(_seg_args(base, tmp_path, kitti=root, extra=["--frames", "2:3",
+                                                                      "-o", out]), capsys)
+    assert code == 0, err
+    assert np.asarray(json.loads(out.read_text())["state"]["confusion"]).sum() == 0
+
+
+def test_dump_check_counts_and_grid(base, tmp_path):
+    from vlrc_eval.errors import ShapeError
+    from vlrc_eval.io.dumps import PredictionDump
+
+    a = _arrays(base)
+    path = _npz_dump(base, tmp_path, poses=a["poses"][:5]) / "00.npz"
+    with pytest.raises(ShapeError, match="expected 6 poses, one per frame"):
+        PredictionDump.open(path).check_counts()
+    path = _npz_dump(base, tmp_path / "b", depth=a["depth"][:4]) / "00.npz"
+    with pytest.raises(ShapeError, match="expected 4 poses"):
+        PredictionDump.open(path).check_counts()
+    path = _npz_dump(base, tmp_path / "c", depth=a["depth"][:4], frames=np.arange(6)) / "00.npz"
+    with pytest.raises(ShapeError, match="expected 6 depth maps"):
+        PredictionDump.open(path).check_counts()
+    PredictionDump.open(base.npz_dumps / "00.npz").check_counts()  # the valid one passes
+    folder = _gt_folder(base, tmp_path)
+    np.save(folder / "depth" / "000003.npy", np.ones((H // 2, W // 2), np.float32))
+    dump = PredictionDump.open(folder)
+    assert dump.depth(3).shape == (H // 2, W // 2)  # depth() reads what is there
+    with pytest.raises(ShapeError, match="depth grid 160x48 .*found 80x24"):
+        dump.checked_depth(3)
+    path = _npz_dump(base, tmp_path / "d", depth=np.full((N, H, W), "a")) / "00.npz"
+    with pytest.raises(ShapeError, match="numeric depth"):
+        PredictionDump.open(path).depth(0)
+
+
+@pytest.mark.parametrize("meta, match", [
+    ({"crop": [0, 0, 10]}, "'crop' as 4 finite numbers"),
+    ({"crop": [0, 0, 0, 48]}, "'crop' as 4"),
+    ({"crop": [0, 0, "w", 48]}, "'crop' as 4"),
+    ({"resize": [160, -48]}, "'resize' as 2"),
+    ({"resize": [True, 48]}, "'resize' as 2"),
+    ({"depth_scale": 0}, "'depth_scale' a positive number"),
+    ({"depth_scale": "256"}, "'depth_scale' a positive number"),
+])
+def test_dump_meta_values(base, tmp_path, meta, match):
+    from vlrc_eval.errors import FileFormatError
+    from vlrc_eval.io.dumps import PredictionDump
+
+    folder = _gt_folder(base, tmp_path)
+    (folder / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(FileFormatError, match=match):
+        PredictionDump.open(folder).meta
+    (folder / "meta.json").write_text(json.dumps({"crop": [0, 0.5, 160, 47.5],
+                                                  "resize": [160, 48], "depth_scale": 256}))
+    assert PredictionDump.open(folder).meta["resize"] == [160, 48]
+
+
+def test_sequence_images_share_one_size(base, tmp_path):
+    from vlrc_eval.errors import FileFormatError
+    from vlrc_eval.io.dumps import PredictionDump
+    from vlrc_eval.protocols.kitti_seg import KittiSegJob, SequenceInputs
+
+    root, _ = _kitti_broken(base, tmp_path, "image-size")
+    job = KittiSegJob(kitti=root, pred=base.npz_dumps, model=base.clip, labels=base.labels)
+    sq = SequenceInputs(job, "00", PredictionDump.open(base.npz_dumps / "00.npz"), N)
+    assert sq.image(0).name == "000000.png"
+    with pytest.raises(FileFormatError, match="000001.png: expected the sequence's image size "
+                       "160x48, found 80x24"):
+        sq.image(1)
+
+
+def test_classes_file(tmp_path):
+    from vlrc_eval.errors import ConfigError, FileFormatError
+    from vlrc_eval.protocols.kitti_seg import classes_option
+
+    path = tmp_path / "classes.txt"
+    path.write_bytes(b"road\n\xff\xfe car\n")
+    with pytest.raises(FileFormatError, match="classes.txt: expected UTF-8 text"):
+        classes_option(str(path))
+    path.write_text("road\ncar\n")
+    with pytest.raises(ConfigError, match="classes.txt: expected 19 class names .* found 2"):
+        classes_option(str(path))
+
+
+def test_text_embeddings_readers(base, tmp_path):
+    from vlrc_eval.errors import FileFormatError, ModelError
+    from vlrc_eval.models.text import check_text_dimension, class_scores, load_text_embeddings
+
+    bad = truncate(copy(base.text, tmp_path / "t.npz"), 0.5)
+    with pytest.raises(FileFormatError, match="t.npz: expected a text-embedding .npz, found an "
+                       "unreadable file"):
+        load_text_embeddings(bad, 19)
+    text = np.eye(19, 16, dtype=np.float32)
+    with pytest.raises(ModelError, match="m.onnx: expected image embeddings of dimension 16 "
+                       ".*found dimension 32"):
+        check_text_dimension(32, text, "m.onnx")
+    with pytest.raises(ModelError, match="dimension 16"):
+        class_scores(np.ones((2, 3, 32), np.float32), text, 100.0, where="m.onnx")
+    check_text_dimension(16, text, "m.onnx")
+
+
+def test_evalset_readers(base, tmp_path):
+    from vlrc_eval.errors import FileFormatError
+    from vlrc_eval.io.evalset import read_frame, read_manifest
+
+    ev = copy(base.evalset, tmp_path / "ev")
+    truncate(ev / "00" / "000002.npz", 0.5)
+    with pytest.raises(FileFormatError, match="000002.npz: expected an npz with uv, labels, z"):
+        read_frame(ev, "00", 2)
+    rewrite_json(ev / "manifest.json", schema_version=7)
+    with pytest.raises(FileFormatError, match="manifest.json: expected schema vlrc-eval/evalset "
+                       "version 1, found schema 'vlrc-eval/evalset' version 7"):
+        read_manifest(ev)
+
+
+def test_merge_names_the_shard(base, tmp_path):
+    from vlrc_eval.errors import IncompatibleStateError
+    from vlrc_eval.io.results import read_result
+    from vlrc_eval.protocols.merging import check_mergeable
+
+    good = read_result(base.result)
+    for changes, match in (({"state": None}, "found keys none"),
+                           ({"state": {"sums": 1}}, "found keys sums"),
+                           ({"schema": "vlrc-eval/pose"}, "found a result of 'pose'"),
+                           ({"config": {"preset": "nyu"}}, "different")):
+        other = read_result(_result(base, tmp_path / str(len(match)), "s.json", **changes))
+        with pytest.raises(IncompatibleStateError, match=f"s.json: .*{match}"):
+            check_mergeable([good, other], "depth", names=["a.json", "s.json"])
+        with pytest.raises(IncompatibleStateError, match=match):
+            check_mergeable([good, other], "depth")
+    check_mergeable([good, good], "depth", names=["a.json", "b.json"])
+
+
+def test_check_prints_one_verdict_line(base, tmp_path, capsys):
+    pred = _npz_dump(base, tmp_path, poses=_scaled_rotation(base))
+    code, out, err = run_cli(["check", pred, "--no-conventions"], capsys)
+    assert code == 1 and "NOT usable" in out
+    assert err.count("\n") == 1 and err.startswith(f"error: {pred}: not usable (sequence 00): ")
+    assert "Fix: " in err
+    code, out, err = run_cli(["check", base.npz_dumps, "--no-conventions", "-q"], capsys)
+    assert code == 0 and err == ""
