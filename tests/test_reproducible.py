@@ -98,7 +98,8 @@ def file_sha256(path) -> str:
 
 def check_recorded(result: dict, preset, sequences, frames=None, model=None) -> None:
     assert result["vlrc_eval_version"] == vlrc_eval.__version__
-    assert "preset" in result["config"] and result["config"]["preset"] == preset
+    # the preset where the command has presets; the others have none (config is the protocol)
+    assert result["config"].get("preset", "no presets") == preset
     inputs = result["inputs"]
     assert inputs["sequences_sha256"] == digest(sequences)
     assert inputs["n_sequences"] == len(sequences)
@@ -123,7 +124,7 @@ def test_kitti_seg(seg_street, tmp_path, capsys):
     one = check_reproducible(args, tmp_path, capsys,
                              fresh=lambda tag: ["--cache", tmp_path / f"cache-{tag}"])
     assert 0 < one["metrics"]["miou"] < 1  # noisy depth: the numbers depend on every frame
-    check_recorded(one, None, ["00"], [f"00/{i:06d}" for i in range(s.n)], s.model)
+    check_recorded(one, "no presets", ["00"], [f"00/{i:06d}" for i in range(s.n)], s.model)
     assert one["inputs"]["labeler_sha256"] is None
 
 
@@ -185,7 +186,7 @@ def test_consistency(consistency_data, tmp_path, capsys):
             "--photometric", "--window", "3"]
     one = check_reproducible(args, tmp_path, capsys,
                              fresh=lambda tag: ["--cache", tmp_path / f"cache-{tag}"])
-    check_recorded(one, None, ["00"], [f"00/{i:06d}" for i in range(6)], model)
+    check_recorded(one, "no presets", ["00"], [f"00/{i:06d}" for i in range(6)], model)
 
 
 # --- what the other commands record --------------------------------------------------------
@@ -200,7 +201,7 @@ def test_intrinsics_records_its_inputs(tmp_path, capsys):
         np.save(tmp_path / "pred" / f"{name}.npy", K)
     args = ["intrinsics", "--gt", tmp_path / "gt", "--pred", tmp_path / "pred"]
     one = run_here([*args, "-q"], capsys)
-    check_recorded(one, None, ["a", "b"])
+    check_recorded(one, "no presets", ["a", "b"])
     merged, _ = run_sharded(args, 2, tmp_path, capsys)
     same_numbers(one, merged)
 
@@ -223,7 +224,7 @@ def test_query_records_its_inputs(synth_street, tmp_path, capsys):
                        root / "models" / "synth_clip_text.npz", "--text", "car",
                        "--frames", "1:3", "--cache", tmp_path / "cache", "--out",
                        tmp_path / "q", "--no-pictures", "-q"], capsys)
-    check_recorded(result, None, ["00"], ["00/000001", "00/000002"], model)
+    check_recorded(result, "no presets", ["00"], ["00/000001", "00/000002"], model)
 
 
 def test_check_records_its_inputs(synth_street, tmp_path, capsys):
@@ -233,4 +234,4 @@ def test_check_records_its_inputs(synth_street, tmp_path, capsys):
         main(["check", str(root / "gt"), "--kitti", str(root), "--model", str(model),
               "--cache", str(tmp_path / "cache"), "--format", "json", "-q"])
     result = json.loads(capsys.readouterr().out)
-    check_recorded(result, None, ["00"], model=model)
+    check_recorded(result, "no presets", ["00"], model=model)

@@ -669,7 +669,7 @@ def run(job: CheckJob, feature_fn=None) -> Result:
     warnings = sum(f.severity == "warning" for f in findings)
     metrics = {"usable": errors == 0, "n_errors": errors, "n_warnings": warnings,
                "n_sequences": len(names)}
-    config = {**asdict(job.config), "model_sha256": model_sha, "preset": None}
+    config = {**asdict(job.config), "model_sha256": model_sha}
     inputs = {"pred": str(job.pred), "kitti": None if job.kitti is None else str(job.kitti),
               "model": None if job.model is None else str(job.model), "model_sha256": model_sha,
               **list_record("sequences", names)}

@@ -360,7 +360,6 @@ def _frame_range(frames: str | None) -> tuple[int, int | None]:
 def config_dict(config: ConsistencyConfig, shard: tuple[int, int] = (0, 1)) -> dict:
     out = asdict(config)
     out["shard"] = f"{shard[0]}/{shard[1]}"
-    out["preset"] = None  # consistency has no presets: the settings above are the protocol
     return out
 
 

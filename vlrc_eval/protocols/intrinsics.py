@@ -152,7 +152,6 @@ def config_dict(config: IntrinsicsConfig, shard: tuple[int, int] = (0, 1)) -> di
     for k in ("gt_size", "pred_size"):
         out[k] = None if out[k] is None else list(out[k])
     out["shard"] = f"{shard[0]}/{shard[1]}"
-    out["preset"] = None  # intrinsics has no presets: the settings above are the protocol
     return out
 
 

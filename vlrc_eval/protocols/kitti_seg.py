@@ -554,7 +554,6 @@ def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1)) -> dict
     out = asdict(config)
     out["classes"] = list(config.classes)
     out["shard"] = f"{shard[0]}/{shard[1]}"
-    out["preset"] = None  # kitti-seg has no presets: the settings above are the protocol
     return out
 
 

@@ -471,7 +471,6 @@ def run(job: QueryJob) -> Result:
                                        "frames/%06d.png"]}}
     cfg = asdict(config)
     cfg["queries"], cfg["negatives"] = list(queries), list(config.negatives)
-    cfg["preset"] = None  # query has no presets: the settings above are the protocol
     result = Result(command="query", config=cfg, inputs=inputs, metrics=metrics, stats=stats)
     from ..io.results import write_result
 
