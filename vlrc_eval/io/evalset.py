@@ -15,7 +15,6 @@ shared and versioned; ``kitti-seg --evalset`` scores exactly these points.
 from __future__ import annotations
 
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,7 +62,7 @@ def read_frame(root: str | Path, seq: str, frame: int) -> FramePoints:
     try:
         with np.load(path, allow_pickle=False) as data:
             uv, labels, z = data["uv"], data["labels"], data["z"]
-    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+    except Exception as exc:  # zipfile/numpy raise many types on damaged archives
         raise FileFormatError(where=path, expected="an npz with uv, labels, z",
                               found=f"an unreadable file ({exc.__class__.__name__})",
                               fix="rebuild the set with 'vlrc-eval make-evalset'") from None

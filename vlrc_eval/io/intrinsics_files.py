@@ -157,7 +157,7 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
     if fmt == "npy":
         try:
             K = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError):
+        except Exception:  # numpy raises many types on damaged headers
             raise FileFormatError(where=path, expected="an .npy of (3, 3) or (N, 3, 3) K",
                                   found="an unreadable file", fix="re-save it with numpy.save") from None
         if K.dtype.kind not in "iuf":

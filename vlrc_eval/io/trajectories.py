@@ -251,7 +251,7 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
     elif fmt == "npy":
         try:
             arr = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError):
+        except Exception:  # numpy raises many types on damaged headers
             raise FileFormatError(where=path, expected="an .npy of (N, 4, 4) poses",
                                   found="an unreadable file", fix="re-save it with numpy.save") from None
         if arr.ndim == 3 and arr.shape[1:] == (3, 4):

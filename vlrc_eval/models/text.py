@@ -9,7 +9,6 @@ Class scores of a (D, h, w) embedding map are ``logit_scale * cos(f, t_k)``.
 """
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 from typing import Sequence
 
@@ -52,7 +51,7 @@ def load_text_embeddings(path: str | Path, n_classes: int) -> tuple[list[str], n
     except FileNotFoundError:
         raise FileFormatError(where=path, expected="a text-embedding .npz", found="no such file",
                               fix="check --text-embeddings") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except Exception as exc:  # zipfile/numpy raise many types on damaged archives
         raise FileFormatError(where=path, expected="a text-embedding .npz",
                               found=f"an unreadable file ({exc.__class__.__name__})",
                               fix="save prompts and embeddings with numpy.savez") from None

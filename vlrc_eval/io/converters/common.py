@@ -66,7 +66,7 @@ class ArrayStore:
         target = self.path / f"{key}.npy"
         try:
             return np.load(target, mmap_mode="r", allow_pickle=False)
-        except (ValueError, OSError, EOFError):
+        except Exception:  # numpy raises many types on damaged headers
             raise FileFormatError(where=target, expected="a NumPy .npy array",
                                   found="an unreadable file", fix="re-save it with numpy.save") from None
 
@@ -159,7 +159,7 @@ def load_npy_map(path: Path) -> np.ndarray:
     """(H, W) float32 from a per-frame .npy ((H, W), (1, H, W) or (H, W, 1))."""
     try:
         array = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (ValueError, OSError, EOFError):
+    except Exception:  # numpy raises many types on damaged headers
         raise FileFormatError(where=path, expected="a NumPy .npy depth map",
                               found="an unreadable file", fix="re-save it with numpy.save") from None
     if array.ndim == 3 and 1 in (array.shape[0], array.shape[-1]):
