@@ -1240,6 +1240,90 @@ def _(b, d):
     return _conv_args("npy", src, d), "npy"
 
 
+# ---- more of each kind -------------------------------------------------------------------------
+
+@case("depth", "missing-sequence", "01")
+def _(b, d):
+    pred = copy(b.gt_dump / "00", d / "pred" / "01")
+    return _depth_args(b.gt_dump, pred.parent), "01"
+
+
+@case("intrinsics", "missing-sequence", "01")
+def _(b, d):
+    pred = copy(b.npz_dumps / "00.npz", d / "pred" / "01.npz")
+    return _intr_args(b.kitti, pred.parent), "01"
+
+
+@case("pose", "gt-root-poses-truncated", "values")
+def _(b, d):
+    root = _kitti_copy(b, d)
+    gt = root / "poses" / "00.txt"
+    gt.write_text(gt.read_text()[:-25] + "\n")
+    return _pose_args(root, b.npz_dumps), "00.txt"
+
+
+@case("kitti-seg", "labeler-not-onnx", "ONNX")
+def _(b, d):
+    model = _not_onnx(b, d, b.segformer)
+    args = _seg_args(b, d)
+    i = args.index("--labels")
+    args[i:i + 2] = ["--labeler", model]
+    return args, model.name
+
+
+@case("query", "text-not-in-npz", "unicorn")
+def _(b, d):
+    return _query_args(b, d, extra=["--text", "unicorn"]), "synth_clip_text.npz"
+
+
+@case("merge", "other-config", "different")
+def _(b, d):
+    shard = _result(b, d, "shard.json", config={**json.loads(b.result.read_text())["config"],
+                                                "min_depth": 0.5})
+    return ["merge", b.result, shard, "-q"], "shard.json"
+
+
+@case("compare", "folder-missing-result", "")
+def _(b, d):
+    old, new = d / "old", d / "new"
+    copy(b.result, old / "depth" / "kitti.json")
+    (new / "depth").mkdir(parents=True)
+    return ["compare", old, new, "-q"], "kitti.json"
+
+
+@case("check", "folder-meta-bad", "meta.json")
+def _(b, d):
+    pred = copy(b.gt_dump, d / "pred")
+    (pred / "00" / "meta.json").write_text('{"resize": [160]}')
+    return ["check", pred, "-q", "--no-conventions"], "meta.json"
+
+
+@case("synth", "poses-nan", "")
+def _(b, d):
+    mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
+    poses = d / "poses.txt"
+    poses.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" + "1 0 0 nan 0 1 0 0 0 0 1 0\n" * 2)
+    return _synth_args(d, "--mesh", mesh, "--poses", poses), "poses.txt"
+
+
+@case("synth", "mesh-labels-text-garbage", "")
+def _(b, d):
+    mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
+    labels = d / "labels.txt"
+    labels.write_text("road car sky\n")
+    return _synth_args(d, "--mesh", mesh, "--mesh-labels", labels), "labels.txt"
+
+
+@case("convert", "vggt-folder-npy-truncated", "")
+def _(b, d):
+    src = d / "vggt npy"
+    src.mkdir(parents=True)
+    for k, v in npz_arrays(b.root / "vggt" / "predictions.npz").items():
+        np.save(src / f"{k}.npy", v)
+    truncate(src / "depth.npy", 0.5)
+    return _conv_args("vggt", src, d), "depth.npy"
+
+
 # ---- the tests ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
@@ -1424,3 +1508,13 @@ def test_check_prints_one_verdict_line(base, tmp_path, capsys):
     assert "Fix: " in err
     code, out, err = run_cli(["check", base.npz_dumps, "--no-conventions", "-q"], capsys)
     assert code == 0 and err == ""
+
+
+def test_synth_user_poses_must_be_finite(base, tmp_path):
+    from vlrc_eval.errors import ShapeError
+    from vlrc_eval.protocols.synth import SynthConfig, _user_poses
+
+    poses = tmp_path / "poses.txt"
+    poses.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 inf 0 1 0 0 0 0 1 0\n")
+    with pytest.raises(ShapeError, match="poses.txt: expected finite values in poses"):
+        _user_poses(SynthConfig(frames=2, poses=str(poses)))

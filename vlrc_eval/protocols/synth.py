@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import check_finite
 from ..errors import ConfigError, ShapeError
 from ..geometry.transforms import invert_se3, is_rotation
 from ..io.kitti import KittiCalib
@@ -82,6 +83,8 @@ def _user_poses(config: SynthConfig) -> np.ndarray:
                          "(--frames)", found=f"{len(poses)}",
                          fix=f"pass --frames {len(poses)} or more poses")
     poses = poses[: config.frames]
+    check_finite(poses, "poses", where=str(config.poses),
+                 fix="write finite camera-to-world poses")
     if not np.all(is_rotation(poses[:, :3, :3])):
         raise ShapeError(where=config.poses, expected="rotations in the 3x3 blocks",
                          found="non-orthonormal rows", fix="write camera-to-world SE(3) poses")
