@@ -235,3 +235,30 @@ def test_check_records_its_inputs(synth_street, tmp_path, capsys):
               "--cache", str(tmp_path / "cache"), "--format", "json", "-q"])
     result = json.loads(capsys.readouterr().out)
     check_recorded(result, "no presets", ["00"], model=model)
+
+
+# --- the knob reaches every threaded path -----------------------------------------------------
+def test_one_knob_sets_every_thread_count(seg_street, monkeypatch):
+    from vlrc_eval.io.prefetch import default_workers
+    from vlrc_eval.models.onnx_model import DenseModel
+    from vlrc_eval.protocols.kernels import thread_count
+
+    monkeypatch.setenv("VLRC_EVAL_THREADS", "3")
+    assert thread_count() == 3 and default_workers() == 3
+    options = DenseModel.open(seg_street.model, "cpu").session.get_session_options()
+    assert options.intra_op_num_threads == 3 and options.inter_op_num_threads == 1
+    for bad in ("0", "four", ""):  # not a positive integer: the defaults
+        monkeypatch.setenv("VLRC_EVAL_THREADS", bad)
+        assert thread_count() == max(1, min(os.cpu_count() or 1, 8))
+        assert default_workers() == max(1, min(4, os.cpu_count() or 1))
+    env = {k: v for k, v in os.environ.items() if k not in NATIVE_ENVS}
+    env.update(VLRC_EVAL_THREADS="3", OPENBLAS_NUM_THREADS="2")
+    code = ("import os, vlrc_eval; import numpy, cv2; print(' '.join(os.environ[k] for k in "
+            f"{NATIVE_ENVS!r}), cv2.getNumThreads())")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=60)
+    assert done.returncode == 0, done.stderr
+    values = done.stdout.split()
+    # every native variable set from the knob, but the one set by hand; OpenCV's pool follows
+    assert values[:-1] == ["3" if k != "OPENBLAS_NUM_THREADS" else "2" for k in NATIVE_ENVS]
+    assert values[-1] == "3"
