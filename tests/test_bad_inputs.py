@@ -440,6 +440,14 @@ def _(b, d):
     return _pose_args(b.kitti / "poses" / "00.txt", pred, "--pred-format", "tum"), "pred.tum"
 
 
+@case("pose", "tum-stamps-backwards", "increasing")
+def _(b, d):
+    pred = d / "pred.tum"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("0.2 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 0 1\n")
+    return _pose_args(b.kitti / "poses" / "00.txt", pred, "--pred-format", "tum"), "pred.tum"
+
+
 @case("pose", "dump-non-rotation", "rotation")
 def _(b, d):
     pred = _npz_dump(b, d, poses=_scaled_rotation(b))
@@ -1226,7 +1234,7 @@ def _(b, d):
     return _conv_args("dust3r", src, d), "dust3r.npz"
 
 
-@case("convert", "dust3r-nan-depth-count", "")
+@case("convert", "dust3r-depth-rgb-channels", "(N, H, W)")
 def _(b, d):
     src = copy(b.root / "dust3r.npz", d / "dust3r.npz")
     rewrite_npz(src, depthmaps=np.ones((N, H, W, 3), np.float32))

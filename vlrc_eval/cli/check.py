@@ -66,6 +66,7 @@ def _echo_verdict(pred, result) -> None:
     errors = [f for f in findings_of(result) if f.severity == "error"]
     first = errors[0] if errors else None
     what = first.message if first else "not usable"
+    what = what[len(f"{pred}: "):] if what.startswith(f"{pred}: ") else what  # named once
     seq = f" (sequence {first.sequence})" if first and first.sequence else ""
     more = f" and {len(errors) - 1} more error(s) in the table" if len(errors) > 1 else ""
     fix = (first.fix if first and first.fix else "see the table").rstrip(".")
