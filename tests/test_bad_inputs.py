@@ -331,7 +331,7 @@ def _(b, d):
     return _depth_args(gt, b.npz_dumps / "00.npz"), "000001.png"
 
 
-@case("depth", "not-a-depth-file", "")
+@case("depth", "not-a-depth-file", ".npz archive")
 def _(b, d):
     pred = d / "pred.npz"
     pred.parent.mkdir(parents=True)
@@ -399,7 +399,7 @@ def _(b, d):
     return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.npy"
 
 
-@case("pose", "npy-truncated", "")
+@case("pose", "npy-truncated", "unreadable")
 def _(b, d):
     pred = d / "pred.npy"
     pred.parent.mkdir(parents=True)
@@ -408,7 +408,7 @@ def _(b, d):
     return _pose_args(b.kitti / "poses" / "00.txt", pred), "pred.npy"
 
 
-@case("pose", "binary-garbage", "")
+@case("pose", "binary-garbage", "binary data")
 def _(b, d):
     pred = d / "pred.txt"
     pred.parent.mkdir(parents=True)
@@ -454,7 +454,7 @@ def _(b, d):
     return _pose_args(b.kitti / "poses" / "00.txt", pred / "00.npz"), "00.npz"
 
 
-@case("pose", "dump-poses-fewer-than-depth", "")
+@case("pose", "dump-poses-fewer-than-depth", "as many frames as poses")
 def _(b, d):
     pred = _npz_dump(b, d, poses=_arrays(b)["poses"][:4])
     return _pose_args(b.kitti / "poses" / "00.txt", pred / "00.npz"), "00.npz"
@@ -527,7 +527,7 @@ def _(b, d):
     return _intr_args(b.seq / "calib.txt", pred), "K.npy"
 
 
-@case("intrinsics", "sintel-cam-truncated", "")
+@case("intrinsics", "sintel-cam-truncated", "172 bytes")
 def _(b, d):
     from vlrc_eval.io.intrinsics_files import SINTEL_TAG  # noqa: F401 (the format exists)
     gt = d / "sintel" / "alley_1"
@@ -541,7 +541,7 @@ def _(b, d):
     return _intr_args(gt, pred, "--gt-format", "sintel"), "frame_0002.cam"
 
 
-@case("intrinsics", "text-garbage", "")
+@case("intrinsics", "text-garbage", "rows of 4 or 9 values")
 def _(b, d):
     pred = d / "K.txt"
     pred.parent.mkdir(parents=True)
@@ -551,16 +551,17 @@ def _(b, d):
 
 # ---- kitti-seg ----------------------------------------------------------------------------
 
-for _what, _expect in (("velodyne-truncated", "multiple of 16"), ("image-truncated", ""), ("image-missing", ""), ("image-size", "160x48"),
-                       ("calib-no-P2", "P2"), ("calib-no-Tr", "Tr"), ("calib-empty", "")):
+for _what, _expect in (("velodyne-truncated", "multiple of 16"), ("image-truncated", "readable image"),
+                       ("image-missing", "no such file"), ("image-size", "160x48"),
+                       ("calib-no-P2", "P2"), ("calib-no-Tr", "Tr"), ("calib-empty", "'P2:' line")):
     def _build(b, d, what=_what):
         root, target = _kitti_broken(b, d, what)
         return _seg_args(b, d, kitti=root), target.name
     case("kitti-seg", _what, _expect)(_build)
 
 for _what, _expect in (("out-of-range", "trainIds"), ("colour", "single-channel"),
-                       ("size", "160x48"), ("truncated", ""), ("missing", ""),
-                       ("uint16", "8-bit")):
+                       ("size", "160x48"), ("truncated", "unreadable"),
+                       ("missing", "no such file"), ("uint16", "8-bit")):
     def _build(b, d, what=_what):
         labels, target = _labels_broken(b, d, what)
         return _seg_args(b, d, labels=labels), target.name
@@ -647,7 +648,7 @@ def _(b, d):
     return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
 
 
-@case("kitti-seg", "text-truncated", "")
+@case("kitti-seg", "text-truncated", "unreadable")
 def _(b, d):
     text = truncate(copy(b.text, d / "text.npz"), 0.5)
     return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
@@ -672,51 +673,51 @@ def _(b, d):
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-frame-counts", "")
+@case("kitti-seg", "dump-frame-counts", "6 poses, one per frame")
 def _(b, d):
     pred = _npz_dump(b, d, poses=_arrays(b)["poses"][:5])
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-depth-int", "")
+@case("kitti-seg", "dump-depth-int", "numeric depth")
 def _(b, d):
     pred = _npz_dump(b, d, depth=np.full((N, H, W), "a"))
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-depth-2d", "")
+@case("kitti-seg", "dump-depth-2d", "(N, H, W)")
 def _(b, d):
     pred = _npz_dump(b, d, depth=np.ones((H, W), np.float32))
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-K-wrong-shape", "")
+@case("kitti-seg", "dump-K-wrong-shape", "(3, 3) or (N, 3, 3)")
 def _(b, d):
     pred = _npz_dump(b, d, intrinsics=np.ones((4,)))
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-truncated-npz", "")
+@case("kitti-seg", "dump-truncated-npz", ".npz archive")
 def _(b, d):
     pred = copy(b.npz_dumps, d / "pred")
     truncate(pred / "00.npz", 0.7)
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-empty-npz", "")
+@case("kitti-seg", "dump-empty-npz", ".npz archive")
 def _(b, d):
     pred = copy(b.npz_dumps, d / "pred")
     (pred / "00.npz").write_bytes(b"")
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-frames-out-of-range", "")
+@case("kitti-seg", "dump-frames-out-of-range", "prediction for frame 0")
 def _(b, d):
     pred = _npz_dump(b, d, frames=np.arange(N) + 100)
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-folder-poses-truncated", "")
+@case("kitti-seg", "dump-folder-poses-truncated", "12 values a row")
 def _(b, d):
     pred = copy(b.gt_dump, d / "pred")
     p = pred / "00" / "poses.txt"
@@ -724,21 +725,21 @@ def _(b, d):
     return _seg_args(b, d, pred=pred), "poses.txt"
 
 
-@case("kitti-seg", "dump-folder-meta-bad", "")
+@case("kitti-seg", "dump-folder-meta-bad", "'crop' as 4")
 def _(b, d):
     pred = copy(b.gt_dump, d / "pred")
     (pred / "00" / "meta.json").write_text('{"crop": [0, 0, 10]}')
     return _seg_args(b, d, pred=pred), "meta.json"
 
 
-@case("kitti-seg", "dump-folder-meta-not-json", "")
+@case("kitti-seg", "dump-folder-meta-not-json", "invalid JSON")
 def _(b, d):
     pred = copy(b.gt_dump, d / "pred")
     (pred / "00" / "meta.json").write_text('crop = 1')
     return _seg_args(b, d, pred=pred), "meta.json"
 
 
-@case("kitti-seg", "dump-folder-depth-resolution", "")
+@case("kitti-seg", "dump-folder-depth-resolution", "depth grid 160x48")
 def _(b, d):
     pred = copy(b.gt_dump, d / "pred")
     np.save(pred / "00" / "depth" / "000003.npy", np.ones((H // 2, W // 2), np.float32))
@@ -750,7 +751,7 @@ def _(b, d):
     return _seg_args(b, d, extra=["--sequences", "05"]), "05"
 
 
-@case("kitti-seg", "evalset-truncated-frame", "")
+@case("kitti-seg", "evalset-truncated-frame", "uv, labels, z")
 def _(b, d):
     ev = copy(b.evalset, d / "evalset")
     truncate(ev / "00" / "000002.npz", 0.5)
@@ -760,7 +761,7 @@ def _(b, d):
     return args, "000002.npz"
 
 
-@case("kitti-seg", "evalset-manifest-version", "")
+@case("kitti-seg", "evalset-manifest-version", "version 7")
 def _(b, d):
     ev = copy(b.evalset, d / "evalset")
     rewrite_json(ev / "manifest.json", schema_version=7)
@@ -770,7 +771,7 @@ def _(b, d):
     return args, "manifest.json"
 
 
-@case("kitti-seg", "evalset-labels-out-of-range", "")
+@case("kitti-seg", "evalset-labels-out-of-range", "labels 0..18")
 def _(b, d):
     ev = copy(b.evalset, d / "evalset")
     f = ev / "00" / "000001.npz"
@@ -793,7 +794,7 @@ def _(b, d):
     return _seg_args(b, d, extra=["--classes", f]), "classes.txt"
 
 
-@case("kitti-seg", "regions-wrong-size", "")
+@case("kitti-seg", "regions-wrong-size", "160x48")
 def _(b, d):
     import cv2
     reg = d / "regions" / "00"
@@ -828,7 +829,7 @@ def _(b, d):
     return _labels_args(b, d, labeler=model), side.name
 
 
-@case("make-labels", "image-truncated", "")
+@case("make-labels", "image-truncated", "readable image")
 def _(b, d):
     root, target = _kitti_broken(b, d, "image-truncated")
     return _labels_args(b, d, kitti=root), target.name
@@ -842,13 +843,13 @@ def _(b, d):
 # ---- make-evalset -------------------------------------------------------------------------
 
 for _what, _expect in (("velodyne-truncated", "multiple of 16"), ("calib-no-Tr", "Tr"),
-                       ("image-missing", "")):
+                       ("image-missing", "no such file")):
     def _build(b, d, what=_what):
         root, target = _kitti_broken(b, d, what)
         return _evalset_args(b, d, kitti=root), target.name
     case("make-evalset", _what, _expect)(_build)
 
-for _what, _expect in (("out-of-range", "trainIds"), ("size", "160x48"), ("missing", "")):
+for _what, _expect in (("out-of-range", "trainIds"), ("size", "160x48"), ("missing", "no such file")):
     def _build(b, d, what=_what):
         labels, target = _labels_broken(b, d, what)
         return _evalset_args(b, d, labels=labels), target.name
@@ -887,7 +888,7 @@ def _(b, d):
     return _query_args(b, d, pred=pred), "00.npz"
 
 
-@case("query", "image-truncated", "")
+@case("query", "image-truncated", "readable image")
 def _(b, d):
     root, target = _kitti_broken(b, d, "image-truncated")
     return _query_args(b, d, kitti=root), target.name
@@ -913,7 +914,7 @@ def _(b, d):
     return _cons_args(b, d, pred=pred), "00.npz"
 
 
-@case("consistency", "dump-frame-counts", "")
+@case("consistency", "dump-frame-counts", "5 poses, one per frame")
 def _(b, d):
     pred = _npz_dump(b, d, depth=_arrays(b)["depth"][:5])
     return _cons_args(b, d, pred=pred), "00.npz"
@@ -925,7 +926,7 @@ def _(b, d):
     return _cons_args(b, d, kitti=root), "00.npz"
 
 
-@case("consistency", "mask-wrong-size", "")
+@case("consistency", "mask-wrong-size", "160x48")
 def _(b, d):
     import cv2
     mask = d / "masks" / "00"
@@ -942,14 +943,14 @@ def _(b, d):
 
 # ---- check --------------------------------------------------------------------------------
 
-@case("check", "truncated-npz", "")
+@case("check", "truncated-npz", ".npz archive")
 def _(b, d):
     pred = copy(b.npz_dumps, d / "pred")
     truncate(pred / "00.npz", 0.6)
     return ["check", pred, "-q", "--no-conventions"], "00.npz"
 
 
-@case("check", "not-a-dump", "")
+@case("check", "not-a-dump", "not usable")
 def _(b, d):
     pred = d / "pred"
     pred.mkdir(parents=True)
@@ -964,7 +965,7 @@ def _(b, d):
             d / "cache", "-q"], model.name
 
 
-@case("check", "kitti-image-truncated", "")
+@case("check", "kitti-image-truncated", "readable image")
 def _(b, d):
     root, target = _kitti_broken(b, d, "image-truncated")
     return ["check", b.npz_dumps, "--kitti", root, "-q"], target.name
@@ -977,7 +978,7 @@ def _synth_args(d: Path, *extra):
             "--lidar-azimuth", "64", "-q", *extra]
 
 
-@case("synth", "mesh-not-a-mesh", "")
+@case("synth", "mesh-not-a-mesh", "triangle mesh")
 def _(b, d):
     mesh = d / "mesh.ply"
     mesh.parent.mkdir(parents=True)
@@ -985,7 +986,7 @@ def _(b, d):
     return _synth_args(d, "--mesh", mesh), "mesh.ply"
 
 
-@case("synth", "mesh-labels-wrong-length", "")
+@case("synth", "mesh-labels-wrong-length", "one per triangle")
 def _(b, d):
     mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
     labels = d / "labels.npy"
@@ -993,7 +994,7 @@ def _(b, d):
     return _synth_args(d, "--mesh", mesh, "--mesh-labels", labels), "labels.npy"
 
 
-@case("synth", "mesh-labels-out-of-range", "")
+@case("synth", "mesh-labels-out-of-range", "trainIds 0..18")
 def _(b, d):
     mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
     labels = d / "labels.npy"
@@ -1010,7 +1011,7 @@ def _(b, d):
     return _synth_args(d, "--mesh", mesh, "--poses", poses), "poses.txt"
 
 
-@case("synth", "out-holds-other-data", "")
+@case("synth", "out-holds-other-data", "other files")
 def _(b, d):
     out = d / "out"
     out.mkdir(parents=True)
@@ -1024,7 +1025,7 @@ def _demo_args(out: Path):
     return ["demo", "--out", out, "--frames", "10", "--width", "160", "--height", "48", "-q"]
 
 
-@case("demo", "kitti-folder-holds-other-data", "")
+@case("demo", "kitti-folder-holds-other-data", "other files")
 def _(b, d):
     out = d / "demo out"
     (out / "kitti").mkdir(parents=True)
@@ -1032,7 +1033,7 @@ def _(b, d):
     return _demo_args(out), "kitti"
 
 
-@case("demo", "dumps-is-a-file", "")
+@case("demo", "dumps-is-a-file", "Not a directory")
 def _(b, d):
     out = d / "demo out"
     out.mkdir(parents=True)
@@ -1060,7 +1061,7 @@ def _(b, d):
     return ["compare", b.result, new, "-q"], "new.json"
 
 
-@case("compare", "json-list", "")
+@case("compare", "json-list", "JSON object")
 def _(b, d):
     new = d / "new.json"
     new.parent.mkdir(parents=True)
@@ -1068,13 +1069,13 @@ def _(b, d):
     return ["compare", b.result, new, "-q"], "new.json"
 
 
-@case("compare", "metrics-not-object", "")
+@case("compare", "metrics-not-object", "'metrics'")
 def _(b, d):
     new = _result(b, d, "new.json", metrics=[1, 2])
     return ["compare", b.result, new, "-q"], "new.json"
 
 
-@case("compare", "empty-file", "")
+@case("compare", "empty-file", "invalid JSON")
 def _(b, d):
     new = d / "new.json"
     new.parent.mkdir(parents=True)
@@ -1100,13 +1101,13 @@ def _(b, d):
     return ["merge", b.result, shard, "-q"], "shard.json"
 
 
-@case("merge", "state-garbage", "")
+@case("merge", "state-garbage", "found keys sums")
 def _(b, d):
     shard = _result(b, d, "shard.json", state={"sums": "x"})
     return ["merge", b.result, shard, "-q"], "shard.json"
 
 
-@case("merge", "other-command", "")
+@case("merge", "other-command", "of 'pose'")
 def _(b, d):
     shard = _result(b, d, "shard.json", schema="vlrc-eval/pose")
     return ["merge", b.result, shard, "-q"], "shard.json"
@@ -1153,13 +1154,13 @@ def _(b, d):
     return _conv_args("vggt", _vggt(b, d, intrinsic=K), d), "predictions.npz"
 
 
-@case("convert", "vggt-depth-count", "")
+@case("convert", "vggt-depth-count", "one per depth map")
 def _(b, d):
     dep = npz_arrays(b.root / "vggt" / "predictions.npz")["depth"][:4]
     return _conv_args("vggt", _vggt(b, d, depth=dep), d), "predictions.npz"
 
 
-@case("convert", "vggt-truncated", "")
+@case("convert", "vggt-truncated", ".npz archive")
 def _(b, d):
     src = copy(b.root / "vggt", d / "vggt")
     truncate(src / "predictions.npz", 0.5)
@@ -1182,21 +1183,21 @@ def _(b, d):
     return _conv_args("monst3r", src, d), "pred_traj.txt"
 
 
-@case("convert", "monst3r-frame-count", "")
+@case("convert", "monst3r-frame-count", "one per frame_*.npy")
 def _(b, d):
     src = copy(b.root / "monst3r", d / "monst3r")
     (src / "frame_0005.npy").unlink()
     return _conv_args("monst3r", src, d), "monst3r"
 
 
-@case("convert", "monst3r-intrinsics-garbage", "")
+@case("convert", "monst3r-intrinsics-garbage", "rows of 9 or 4")
 def _(b, d):
     src = copy(b.root / "monst3r", d / "monst3r")
     (src / "pred_intrinsics.txt").write_text("focal: 500\n")
     return _conv_args("monst3r", src, d), "pred_intrinsics.txt"
 
 
-@case("convert", "monst3r-depth-truncated", "")
+@case("convert", "monst3r-depth-truncated", "unreadable")
 def _(b, d):
     src = copy(b.root / "monst3r", d / "monst3r")
     truncate(src / "frame_0002.npy", 0.5)
@@ -1227,7 +1228,7 @@ def _(b, d):
     return _conv_args("dust3r", src, d), "dust3r.npz"
 
 
-@case("convert", "dust3r-poses-shape", "")
+@case("convert", "dust3r-poses-shape", "(N, 4, 4)")
 def _(b, d):
     src = copy(b.root / "dust3r.npz", d / "dust3r.npz")
     rewrite_npz(src, cams2world=np.zeros((N, 3, 3)))
@@ -1241,7 +1242,7 @@ def _(b, d):
     return _conv_args("dust3r", src, d), "dust3r.npz"
 
 
-@case("convert", "npy-folder-empty", "")
+@case("convert", "npy-folder-empty", "depth.npy")
 def _(b, d):
     src = d / "npy"
     src.mkdir(parents=True)
@@ -1291,7 +1292,7 @@ def _(b, d):
     return ["merge", b.result, shard, "-q"], "shard.json"
 
 
-@case("compare", "folder-missing-result", "")
+@case("compare", "folder-missing-result", "no such file")
 def _(b, d):
     old, new = d / "old", d / "new"
     copy(b.result, old / "depth" / "kitti.json")
@@ -1306,7 +1307,7 @@ def _(b, d):
     return ["check", pred, "-q", "--no-conventions"], "meta.json"
 
 
-@case("synth", "poses-nan", "")
+@case("synth", "poses-nan", "finite")
 def _(b, d):
     mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
     poses = d / "poses.txt"
@@ -1314,7 +1315,7 @@ def _(b, d):
     return _synth_args(d, "--mesh", mesh, "--poses", poses), "poses.txt"
 
 
-@case("synth", "mesh-labels-text-garbage", "")
+@case("synth", "mesh-labels-text-garbage", "integer id")
 def _(b, d):
     mesh = copy(b.kitti / "scene" / "mesh.ply", d / "mesh.ply")
     labels = d / "labels.txt"
@@ -1322,7 +1323,7 @@ def _(b, d):
     return _synth_args(d, "--mesh", mesh, "--mesh-labels", labels), "labels.txt"
 
 
-@case("convert", "vggt-folder-npy-truncated", "")
+@case("convert", "vggt-folder-npy-truncated", "unreadable")
 def _(b, d):
     src = d / "vggt npy"
     src.mkdir(parents=True)

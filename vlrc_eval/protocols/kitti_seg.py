@@ -115,7 +115,8 @@ def classes_option(value: str | None) -> tuple[str, ...]:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise FileFormatError(where=path, expected="UTF-8 text, one class name per line",
-                              found="other bytes", fix="save the class list as UTF-8 text") from None
+                              found="other bytes",
+                              fix="save the class list as UTF-8 text") from None
     names = tuple(line.strip() for line in text.splitlines() if line.strip())
     if len(names) != NUM_CLASSES:
         raise ConfigError(where=path, expected=f"{NUM_CLASSES} class names (the trainIds "
