@@ -1170,7 +1170,7 @@ def _(b, d):
 @case("convert", "vggt-image-size-mismatch", "518x154 grid")
 def _(b, d):
     return _conv_args("vggt", copy(b.root / "vggt", d / "vggt"), d, "--image-size",
-                      "1242x375"), "--image-size"
+                      "1242x375"), "vggt"
 
 
 @case("convert", "monst3r-traj-columns", "8")
@@ -1527,3 +1527,14 @@ def test_synth_user_poses_must_be_finite(base, tmp_path):
     poses.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 inf 0 1 0 0 0 0 1 0\n")
     with pytest.raises(ShapeError, match="poses.txt: expected finite values in poses"):
         _user_poses(SynthConfig(frames=2, poses=str(poses)))
+
+
+def test_preprocess_grid_error_names_the_source():
+    from vlrc_eval.errors import ConventionError
+    from vlrc_eval.io.converters.preprocess import preprocess_for
+
+    with pytest.raises(ConventionError, match=r"--image-size/--preprocess: expected a 518x154 "
+                       r"grid .* found depth maps of 160x48 in run/predictions\.npz"):
+        preprocess_for("vggt-crop", (1242, 375), (160, 48), "run/predictions.npz")
+    with pytest.raises(ConventionError, match="found depth maps of 160x48. Fix"):
+        preprocess_for("vggt-crop", (1242, 375), (160, 48))

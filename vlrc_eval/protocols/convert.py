@@ -86,7 +86,8 @@ def run(job: ConvertJob) -> Result:
     recipe = job.preprocess or conv.recipe
     resolution = job.resolution or ("original" if job.image_size else "model")
     notes = list(conv.notes)
-    pre = preprocess_for(recipe, job.image_size, conv.grid_size) if job.image_size else None
+    pre = preprocess_for(recipe, job.image_size, conv.grid_size, job.src) if job.image_size \
+        else None
     if resolution == "original":
         depth = lambda i: depth_to_original(conv.depth(i), pre)  # noqa: E731
         K = pre.intrinsics_to_original(conv.intrinsics)

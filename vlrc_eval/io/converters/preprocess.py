@@ -105,11 +105,12 @@ def _resized_and_box(recipe: str, W0: int, H0: int) -> tuple[tuple[int, int], tu
 
 
 def preprocess_for(recipe: str, image_size: tuple[int, int],
-                   grid_size: tuple[int, int] | None = None) -> Preprocess:
+                   grid_size: tuple[int, int] | None = None, source=None) -> Preprocess:
     """The Preprocess of ``recipe`` on an original image of ``image_size`` (W0, H0).
 
     grid_size: (Wg, Hg) of the converted depth; checked against the recipe (``none`` takes it
     as given). Raises ConventionError when they disagree (wrong --image-size / --preprocess).
+    source: the converted files (named in that error), when known.
     """
     W0, H0 = (int(x) for x in image_size)
     if W0 <= 0 or H0 <= 0:
@@ -126,7 +127,8 @@ def preprocess_for(recipe: str, image_size: tuple[int, int],
     if grid_size is not None and tuple(int(g) for g in grid_size) != grid:
         raise ConventionError(where="--image-size/--preprocess",
                               expected=f"a {grid[0]}x{grid[1]} grid ({recipe} of a {W0}x{H0} "
-                              "image)", found=f"depth maps of {grid_size[0]}x{grid_size[1]}",
+                              "image)", found=f"depth maps of {grid_size[0]}x{grid_size[1]}"
+                              + (f" in {source}" if source is not None else ""),
                               fix="give the size of the images the model was fed and the "
                               "preprocessing it ran (docs/convert.md)")
     crop = (left * W0 / W1, top * H0 / H1, (right - left) * W0 / W1, (bottom - top) * H0 / H1)
