@@ -1538,3 +1538,22 @@ def test_preprocess_grid_error_names_the_source():
         preprocess_for("vggt-crop", (1242, 375), (160, 48), "run/predictions.npz")
     with pytest.raises(ConventionError, match="found depth maps of 160x48. Fix"):
         preprocess_for("vggt-crop", (1242, 375), (160, 48))
+
+
+def test_depth_reads_a_folder_of_npz_dumps(base, tmp_path, capsys):
+    """PRED/<seq>.npz dumps are a folder of sequences (they were read as one sequence of
+    per-frame files, and failed with 'lacking 1, 2, 3'); per-frame .npz maps stay frames."""
+    from vlrc_eval.io.depth_sources import open_depth_source
+
+    seqs, multi = open_depth_source(base.npz_dumps, 256.0)
+    assert multi and list(seqs) == ["00"] and len(seqs["00"].keys) == N
+    code, out, err = run_cli(["depth", "--gt", base.gt_dump, "--pred", base.npz_dumps,
+                              "--format", "json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["metrics"]["n_frames"] == N
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(3):
+        np.savez(frames / f"{i:06d}.npz", depth=np.ones((H, W), np.float32))
+    seqs, multi = open_depth_source(frames, 256.0)
+    assert not multi and len(seqs["frames"].keys) == 3

@@ -103,8 +103,24 @@ def _single(path: Path, png_scale: float) -> DepthSequence | None:
     if path.is_dir():
         if (path / "depth").is_dir():
             return _folder_sequence(path.name, path / "depth", png_scale)
+        if _holds_npz_dumps(path):
+            return None  # PRED/<seq>.npz dumps: a folder of sequences
         return _folder_sequence(path.name, path, png_scale)
     return None
+
+
+def _holds_npz_dumps(folder: Path) -> bool:
+    """True when the folder's first .npz is a prediction dump (members depth and poses or
+    intrinsics, DESIGN section 2) rather than one frame's depth map."""
+    first = next((f for f in sorted(folder.iterdir()) if f.suffix.lower() == ".npz"
+                  and f.is_file() and not f.name.startswith(".")), None)
+    if first is None:
+        return False
+    try:
+        keys = set(npz_keys(first))
+    except FileFormatError:  # damaged: reading it as a frame says so
+        return False
+    return "depth" in keys and bool(keys & {"poses", "intrinsics"})
 
 
 def open_depth_source(path: str | Path, png_scale: float) -> tuple[dict[str, DepthSequence], bool]:
