@@ -463,3 +463,88 @@ def test_the_seeds_are_valid():
     assert run_on({"t.txt": TUM_ROWS}, _trajectory("t.txt", "tum")) is not None
     assert run_on({"t.txt": KITTI13_ROWS}, _trajectory("t.txt", "kitti-indexed")) is not None
     assert run_on({"t.npy": NPY_POSES}, _trajectory("t.npy", "npy")) is not None
+
+
+# ---- synth: a user's mesh, its labels and poses -----------------------------------------------
+
+PLY = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+       b"property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+       b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+
+
+@SETTINGS
+@given(damaged(PLY), st.sampled_from([b"13\n", _npy(np.array([13], np.int64))]))
+def test_user_mesh_and_labels(mesh, labels):
+    from vlrc_eval.synth.scene import load_mesh
+
+    name = "ids.npy" if labels.startswith(b"\x93NUMPY") else "ids.txt"
+
+    def reader(root):
+        scene = load_mesh(root / "m.ply", root / name)
+        assert len(scene.triangles) == len(scene.labels) >= 1
+    run_on({"m.ply": mesh, name: labels}, reader)
+
+
+@SETTINGS
+@given(st.one_of(damaged(b"13\n255\n0\n"), damaged(_npy(np.array([13, 255, 0], np.int64)))))
+def test_mesh_label_ids(data):
+    from vlrc_eval.synth.scene import _read_ids
+
+    name = "ids.npy" if data.startswith(b"\x93NUMPY") else "ids.txt"
+
+    def reader(root):
+        ids = _read_ids(root / name)
+        assert ids.dtype == np.int64 and ids.ndim == 1
+    run_on({name: data}, reader)
+
+
+@SETTINGS
+@given(damaged(KITTI_ROWS * 2))
+def test_synth_user_poses(data):
+    from vlrc_eval.protocols.synth import SynthConfig, _user_poses
+
+    def reader(root):
+        valid_poses(_user_poses(SynthConfig(frames=2, poses=str(root / "p.txt"))), 2)
+    run_on({"p.txt": data}, reader)
+
+
+@SETTINGS
+@given(damaged(b"0.0\n0.1\n0.2\n"))
+def test_kitti_times(data):
+    from vlrc_eval.io.kitti import read_times
+
+    def reader(root):
+        assert read_times(root / "times.txt").ndim == 1
+    run_on({"times.txt": data}, reader)
+
+
+def _header_damaged(array: np.ndarray) -> bytes:
+    """An .npy whose header dict numpy's parser chokes on (TokenError, not ValueError)."""
+    data = bytearray(_npy(array))
+    data[10] = 0
+    return bytes(data)
+
+
+def test_damaged_npy_header_is_a_file_format_error(tmp_path):
+    import pytest
+
+    from vlrc_eval.errors import FileFormatError
+    from vlrc_eval.io.converters.common import ArrayStore, load_npy_map
+    from vlrc_eval.io.intrinsics_files import read_intrinsics
+    from vlrc_eval.io.trajectories import read_trajectory
+    from vlrc_eval.synth.scene import _read_ids
+
+    for name, array in (("p.npy", _T), ("K.npy", _K[0]), ("d.npy", _D[0]),
+                        ("ids.npy", np.arange(3)), ("s/depth.npy", _D)):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_bytes(_header_damaged(array))
+    with pytest.raises(FileFormatError, match="p.npy: expected an .npy of .N, 4, 4. poses"):
+        read_trajectory(tmp_path / "p.npy", "npy")
+    with pytest.raises(FileFormatError, match="K.npy: expected an .npy of .3, 3. or"):
+        read_intrinsics(tmp_path / "K.npy", "npy")
+    with pytest.raises(FileFormatError, match="d.npy: expected a NumPy .npy depth map"):
+        load_npy_map(tmp_path / "d.npy")
+    with pytest.raises(FileFormatError, match="depth.npy: expected a NumPy .npy array"):
+        ArrayStore(tmp_path / "s", "arrays").load("depth")
+    with pytest.raises(FileFormatError, match="ids.npy: expected a .npy array of ids"):
+        _read_ids(tmp_path / "ids.npy")

@@ -365,7 +365,7 @@ def _read_ids(path: Path) -> np.ndarray:
     if path.suffix == ".npy":
         try:
             ids = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError):
+        except Exception:  # numpy raises many types on damaged headers
             raise FileFormatError(where=path, expected="a .npy array of ids",
                                   found="an unreadable file",
                                   fix="save it with numpy.save") from None
