@@ -3,6 +3,7 @@ InputError (FileFormatError, ShapeError, ...) -- never another exception."""
 from __future__ import annotations
 
 import io
+import os
 import tempfile
 import zipfile
 from pathlib import Path
@@ -17,8 +18,17 @@ from vlrc_eval.io.kitti import read_calib
 from vlrc_eval.io.results import read_result
 from vlrc_eval.io.trajectories import read_kitti_poses
 
-SETTINGS = settings(max_examples=60, deadline=None,
+# Deterministic by default (the same examples every run); VLRC_FUZZ_EXAMPLES=500 hunts with
+# that many random examples per property instead (docs/errors.md).
+HUNT = int(os.environ.get("VLRC_FUZZ_EXAMPLES", "0") or 0)
+
+
+def fuzz_settings(max_examples: int) -> settings:
+    return settings(max_examples=HUNT or max_examples, deadline=None, derandomize=not HUNT,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+SETTINGS = fuzz_settings(60)
 
 
 def _npy_bytes(array: np.ndarray) -> bytes:

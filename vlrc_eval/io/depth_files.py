@@ -122,7 +122,12 @@ def _read_pfm(path: Path) -> np.ndarray:
                               found="something else", fix="check that this is a .pfm file")
     channels = 3 if match.group(1) == b"PF" else 1
     width, height = int(match.group(2)), int(match.group(3))
-    scale = float(match.group(4))
+    try:
+        scale = float(match.group(4))
+    except ValueError:  # the pattern admits '-.', '1e', ...
+        raise FileFormatError(where=path, expected="a PFM scale (a number)",
+                              found=repr(match.group(4).decode("ascii")),
+                              fix="check that this is a .pfm file") from None
     count = width * height * channels
     start = match.end()
     if len(raw) - start < 4 * count:

@@ -100,9 +100,18 @@ def depth_stack(array: np.ndarray, where: str) -> np.ndarray:
     return array
 
 
+def as_float(array: np.ndarray, what: str, where: str) -> np.ndarray:
+    """``array`` as float64; ShapeError when it is not numeric (strings, bytes, objects)."""
+    array = np.asarray(array)
+    if array.dtype.kind not in "biuf":
+        raise ShapeError(where=where, expected=f"numeric {what}", found=f"dtype {array.dtype}",
+                         fix=f"save the {what} as float")
+    return array.astype(np.float64)
+
+
 def as_poses(array: np.ndarray, where: str, n: int | None = None) -> np.ndarray:
     """(N, 4, 4) float64 from (N, 4, 4) or (N, 3, 4); rotations and finiteness checked."""
-    poses = strip_batch(np.asarray(array, dtype=np.float64), 3)
+    poses = strip_batch(as_float(array, "poses", where), 3)
     if poses.ndim == 2 and poses.shape in ((4, 4), (3, 4)):
         poses = poses[None]
     if poses.ndim != 3 or poses.shape[1:] not in ((4, 4), (3, 4)):
@@ -127,7 +136,7 @@ def as_poses(array: np.ndarray, where: str, n: int | None = None) -> np.ndarray:
 
 def as_intrinsics(array: np.ndarray, where: str, n: int) -> np.ndarray:
     """(N, 3, 3) float64 from (3, 3) or (N, 3, 3), finite, positive focal lengths."""
-    K = strip_batch(np.asarray(array, dtype=np.float64), 3)
+    K = strip_batch(as_float(array, "intrinsics", where), 3)
     if K.shape == (3, 3):
         K = np.repeat(K[None], n, axis=0)
     if K.ndim != 3 or K.shape[1:] != (3, 3) or K.shape[0] not in (1, n):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import FileFormatError, ShapeError
-from .common import (ArrayStore, Converted, as_intrinsics, as_poses, depth_stack,
+from .common import (ArrayStore, Converted, as_float, as_intrinsics, as_poses, depth_stack,
                      frame_indices, strip_batch)
 
 DESCRIPTION = "DUSt3R / MASt3R global-alignment arrays (cams2world, focals or intrinsics, depthmaps)"
@@ -72,7 +72,7 @@ def read(src: Path, frame_start: int = 0, frame_step: int = 1, **_) -> Converted
     if store.has("intrinsics"):
         K = as_intrinsics(store.load("intrinsics"), store.where("intrinsics"), n)
     else:
-        focals = np.asarray(store.load("focals"), dtype=np.float64).reshape(-1)
+        focals = as_float(store.load("focals"), "focals", store.where("focals")).reshape(-1)
         if focals.size == 1:
             focals = np.repeat(focals, n)
         if focals.size != n:
@@ -80,7 +80,12 @@ def read(src: Path, frame_start: int = 0, frame_step: int = 1, **_) -> Converted
                              found=f"{focals.size}", fix="save scene.get_focals()")
         pp_key = store.first("pp", "principal_points")
         if pp_key is not None:
-            pp = np.asarray(store.load(pp_key), dtype=np.float64).reshape(-1, 2)
+            pp = as_float(store.load(pp_key), "principal points", store.where(pp_key))
+            if pp.size % 2:
+                raise ShapeError(where=store.where(pp_key), expected=f"({n}, 2) principal "
+                                 "points", found=f"{pp.size} values", fix="save "
+                                 "scene.get_principal_points()")
+            pp = pp.reshape(-1, 2)
             if len(pp) == 1:
                 pp = np.repeat(pp, n, axis=0)
             if len(pp) != n:

@@ -24,7 +24,7 @@ import numpy as np
 from ..._checks import check_finite
 from ...errors import ConventionError, FileFormatError, ShapeError
 from ...geometry.transforms import invert_se3, quat_xyzw_to_matrix
-from .common import (ArrayStore, Converted, as_intrinsics, as_poses, depth_stack,
+from .common import (ArrayStore, Converted, as_float, as_intrinsics, as_poses, depth_stack,
                      frame_indices, strip_batch)
 
 DESCRIPTION = "VGGT predictions.npz (extrinsic world-to-camera 3x4, intrinsic, depth)"
@@ -69,7 +69,7 @@ def decode_pose_enc(pose_enc: np.ndarray, where: str, n: int,
     pose_enc: (N, 9) float: t (3), quaternion xyzw (4), fov_h, fov_w (radians).
     grid_hw: (H, W) of the grid the encoding was decoded for (the depth maps').
     """
-    enc = strip_batch(np.asarray(pose_enc, dtype=np.float64), 2)
+    enc = strip_batch(as_float(pose_enc, "pose_enc", where), 2)
     if enc.ndim != 2 or enc.shape != (n, 9):
         raise ShapeError(where=where, expected=f"pose_enc of shape ({n}, 9)",
                          found=f"shape {tuple(enc.shape)}",
