@@ -1333,6 +1333,41 @@ def _(b, d):
     return _conv_args("vggt", src, d), "depth.npy"
 
 
+def _tokenizer(d: Path) -> Path:
+    tokenizers = pytest.importorskip("tokenizers")
+    tok = tokenizers.Tokenizer(tokenizers.models.WordLevel({"[UNK]": 0, "a": 1, "car": 2},
+                                                           unk_token="[UNK]"))
+    tok.pre_tokenizer = tokenizers.pre_tokenizers.Whitespace()
+    path = d / "tokenizer.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tok.save(str(path))
+    return path
+
+
+def _text_encoder_args(b: Base, d: Path, encoder: Path, tokenizer: Path) -> list:
+    args = _seg_args(b, d, extra=["--text-encoder", encoder, "--tokenizer", tokenizer])
+    i = args.index("--text-embeddings")
+    del args[i:i + 2]
+    return args
+
+
+@case("kitti-seg", "tokenizer-garbage", "tokenizer.json")
+def _(b, d):
+    pytest.importorskip("tokenizers")
+    tok = d / "tokenizer.json"
+    tok.parent.mkdir(parents=True)
+    tok.write_text("{not json")
+    return _text_encoder_args(b, d, _not_onnx(b, d, b.clip), tok), "tokenizer.json"
+
+
+@case("kitti-seg", "text-encoder-not-onnx", "onnxruntime can load")
+def _(b, d):
+    encoder = d / "text.onnx"
+    tok = _tokenizer(d)
+    encoder.write_bytes(b"\x00garbage" * 8)
+    return _text_encoder_args(b, d, encoder, tok), "text.onnx"
+
+
 # ---- the tests ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
