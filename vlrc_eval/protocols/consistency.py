@@ -28,7 +28,7 @@ from ..geometry.pinhole import GridMap
 from ..io.tables import Column
 from ..metrics import consistency as cm
 from ..schema import Result
-from .merging import check_mergeable
+from .merging import check_mergeable, merged_stats
 from .progress import progress
 
 PAIRS = ("window", "adjacent")
@@ -416,9 +416,7 @@ def merge_results(results: Sequence[Result]) -> Result:
                                              f"{name} twice", fix="merge each shard once")
             target["frames"].update(seq.get("frames", {}))
     config = dict(results[0].config, shard="merged")
-    stats = {"merged_from": len(results),
-             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
-    return finalize(config, results[0].inputs, merged, stats)
+    return finalize(config, results[0].inputs, merged, merged_stats(results))
 
 
 COLUMNS = [Column("name", "sequence", "str"), Column("vlrc", "VLRC (1-cos)", "float", 4),

@@ -22,7 +22,7 @@ from ..io.prefetch import ordered_map
 from ..io.tables import Column
 from ..metrics import depth as dm
 from ..schema import Result
-from .merging import check_mergeable
+from .merging import check_mergeable, merged_stats
 from .presets import preset_settings
 from .progress import progress
 from .provenance import frame_name, list_record
@@ -302,9 +302,7 @@ def merge_results(results: Sequence[Result]) -> Result:
                 if k in seq:
                     target[k] = seq[k]
     config = dict(results[0].config, shard="merged")
-    stats = {"merged_from": len(results),
-             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
-    return finalize(config, results[0].inputs, merged, stats)
+    return finalize(config, results[0].inputs, merged, merged_stats(results))
 
 
 COLUMNS = [Column("name", "sequence", "str"), Column("abs_rel", "AbsRel"),

@@ -14,12 +14,12 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
+from ..errors import ConfigError, FileFormatError, ShapeError
 from ..io.intrinsics_files import IntrinsicsSeries, list_intrinsics, read_intrinsics
 from ..io.tables import Column
 from ..metrics import intrinsics as im
 from ..schema import Result
-from .merging import check_mergeable
+from .merging import merge_sequence_states, merged_stats
 from .progress import progress
 from .provenance import list_record
 
@@ -174,21 +174,8 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 
 
 def merge_results(results: Sequence[Result]) -> Result:
-    check_mergeable(results, "intrinsics")
-    merged: dict = {"sequences": {}}
-    inputs: dict = {**results[0].inputs, "sequences": {}}  # (the lists' digests are shared)
-    for r in results:
-        for name, entry in r.state.get("sequences", {}).items():
-            if name in merged["sequences"]:
-                raise IncompatibleStateError(expected="disjoint shards",
-                                             found=f"sequence {name} twice",
-                                             fix="merge each shard once")
-            merged["sequences"][name] = entry
-            inputs["sequences"][name] = r.inputs.get("sequences", {}).get(name)
-    config = dict(results[0].config, shard="merged")
-    stats = {"merged_from": len(results),
-             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
-    return finalize(config, inputs, merged, stats)
+    config, inputs, merged = merge_sequence_states(results, "intrinsics")
+    return finalize(config, inputs, merged, merged_stats(results))
 
 
 COLUMNS = [Column("name", "sequence", "str"), Column("afe_fx_px", "AFE fx px", digits=2),

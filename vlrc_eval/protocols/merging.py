@@ -39,3 +39,29 @@ def check_mergeable(results: Sequence[Result], command: str,
                                          f"counts merge needs (keys {', '.join(keys) or '-'})",
                                          found=f"keys {', '.join(sorted(r.state)) or 'none'}",
                                          fix="merge unmodified results written with -o")
+
+
+def merged_stats(results: Sequence[Result]) -> dict:
+    """``stats`` of a merge: how many shards, and their seconds added up."""
+    return {"merged_from": len(results),
+            "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
+
+
+def merge_sequence_states(results: Sequence[Result], command: str) -> tuple[dict, dict, dict]:
+    """Shards split by sequence (pose, intrinsics): union their ``state.sequences`` and
+    ``inputs.sequences``; a sequence in two shards is refused.
+
+    Returns (config, inputs, state) for the protocol's ``finalize``.
+    """
+    check_mergeable(results, command)
+    merged: dict = {"sequences": {}}
+    inputs: dict = {**results[0].inputs, "sequences": {}}  # (the lists' digests are shared)
+    for r in results:
+        for name, entry in r.state.get("sequences", {}).items():
+            if name in merged["sequences"]:
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"sequence {name} twice",
+                                             fix="merge each shard once")
+            merged["sequences"][name] = entry
+            inputs["sequences"][name] = r.inputs.get("sequences", {}).get(name)
+    return dict(results[0].config, shard="merged"), inputs, merged

@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
+from ..errors import ConfigError, FileFormatError, ShapeError
 from ..geometry.alignment import ALIGNMENTS, align_poses
 from ..geometry.transforms import invert_se3
 from ..io.tables import Column
@@ -26,7 +26,7 @@ from ..io.trajectories import (Trajectory, associate_stamps, find_kitti_calib,
                                list_trajectories, read_trajectory)
 from ..metrics import trajectory as tm
 from ..schema import Result
-from .merging import check_mergeable
+from .merging import merge_sequence_states, merged_stats
 from .presets import preset_settings
 from .progress import progress
 from .provenance import list_record
@@ -302,21 +302,8 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 
 def merge_results(results: Sequence[Result]) -> Result:
     """Combine shard results (split by sequence) from their per-sequence state; exact."""
-    check_mergeable(results, "pose")
-    merged: dict = {"sequences": {}}
-    inputs: dict = {**results[0].inputs, "sequences": {}}  # (the lists' digests are shared)
-    for r in results:
-        for name, entry in r.state.get("sequences", {}).items():
-            if name in merged["sequences"]:
-                raise IncompatibleStateError(expected="disjoint shards",
-                                             found=f"sequence {name} twice",
-                                             fix="merge each shard once")
-            merged["sequences"][name] = entry
-            inputs["sequences"][name] = r.inputs.get("sequences", {}).get(name)
-    config = dict(results[0].config, shard="merged")
-    stats = {"merged_from": len(results),
-             "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
-    return finalize(config, inputs, merged, stats)
+    config, inputs, merged = merge_sequence_states(results, "pose")
+    return finalize(config, inputs, merged, merged_stats(results))
 
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
