@@ -63,3 +63,15 @@ def note(message: str, quiet: bool = False) -> None:
     """A note on stderr (not part of the result)."""
     if not quiet:
         click.echo(f"note: {message}", err=True)
+
+
+def model_runtime_options(func: Callable) -> Callable:
+    """--cache and --device, shared by the commands that run a dense ONNX model."""
+    func = click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
+                        show_default=True,
+                        help="onnxruntime device (cuda needs onnxruntime-gpu).")(func)
+    func = click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
+                        help="Model output cache folder, shared by kitti-seg, query, "
+                             "consistency and check (default $VLRC_EVAL_CACHE or "
+                             "~/.cache/vlrc-eval).")(func)
+    return func

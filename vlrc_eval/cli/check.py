@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options
+from ._common import emit, output_options, model_runtime_options
 from .consistency import parse_sequences
 
 
@@ -19,11 +19,6 @@ from .consistency import parse_sequences
                                                   "every dumped sequence).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path),
               help="Dense ONNX feature model: add the feature score to the convention tests.")
-@click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
-              help="Model output cache folder, shared with kitti-seg and consistency (default "
-                   "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
-@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
-              show_default=True, help="onnxruntime device of the model.")
 @click.option("--test-pairs", default=6, show_default=True,
               help="Frame pairs per sequence for the convention tests.")
 @click.option("--gap", default=1, show_default=True, help="Frame distance of those pairs.")
@@ -33,6 +28,7 @@ from .consistency import parse_sequences
               help="Depth maps inspected per sequence, evenly spread (0 = all).")
 @click.option("--no-conventions", is_flag=True, help="Only the structural checks.")
 @output_options
+@model_runtime_options
 def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margin, max_frames,
             no_conventions, fmt, output, quiet):
     """Validate a prediction dump and detect convention mistakes (exit 1 when unusable).

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options, parse_shard
+from ._common import emit, output_options, parse_shard, model_runtime_options
 
 
 def parse_sequences(values) -> tuple[str, ...] | None:
@@ -38,14 +38,10 @@ def parse_sequences(values) -> tuple[str, ...] | None:
               help="Score every k-th pixel of the depth grid (both axes).")
 @click.option("--alpha", default=0.85, show_default=True,
               help="SSIM weight of the photometric error (monodepth2: 0.85).")
-@click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
-              help="Model output cache folder, shared with kitti-seg (default "
-                   "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
-@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
-              show_default=True, help="onnxruntime device of the model.")
 @click.option("--shard", help="Score shard I of N of the target frames (I/N); combine with "
                               "'vlrc-eval merge'.")
 @output_options
+@model_runtime_options
 def command(kitti, sequences, pred, model, pairs, window, masks, photometric, frames,
             frame_stride, pixel_stride, alpha, cache, device, shard, fmt, output, quiet):
     """Label-free geometry score: features (and pixels) warped across views; lower is better.

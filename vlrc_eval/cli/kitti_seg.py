@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options, parse_shard
+from ._common import emit, output_options, parse_shard, model_runtime_options
 
 P = click.Path(path_type=Path)
 
@@ -44,16 +44,14 @@ P = click.Path(path_type=Path)
 @click.option("--frames", help="Target frames START:STOP (STOP exclusive).")
 @click.option("--stride", default=1, show_default=True, type=int, help="Evaluate every k-th "
               "target frame.")
-@click.option("--cache", type=P, help="Cache folder for model outputs (default "
-              "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
 @click.option("--shard", help="Evaluate shard I of N (I/N); combine with 'vlrc-eval merge'.")
-@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
 @click.option("--save-clouds", type=click.Path(file_okay=False, path_type=Path),
               help="Write each target frame's lifted, labelled cloud as PLY here.")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write a picture per target frame (image, pseudo labels, fused prediction "
                    "at the LiDAR points, depth) and confusion.png here.")
 @output_options
+@model_runtime_options
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
             frames, stride, cache, shard, device, save_clouds, save_vis, fmt, output, quiet):

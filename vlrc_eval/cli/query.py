@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options
+from ._common import emit, note, output_options, model_runtime_options
 
 
 @click.command("query")
@@ -44,14 +44,12 @@ from ._common import emit, note, output_options
               help="Lift every STRIDE-th row and column of the depth grid.")
 @click.option("--labels", type=click.Path(path_type=Path),
               help="LABELS/SS/%06d.png trainIds: report how much of each class a query selects.")
-@click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
-              help="Model output cache (default $VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")
-@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("vlrc-query"), show_default=True,
               help="Output folder (PLY, PNG, cloud.npz, query.json).")
 @click.option("--no-pictures", is_flag=True, help="Write the PLY and npz files only.")
 @output_options
+@model_runtime_options
 def command(kitti, sequence, pred, model, texts, text_embeddings, text_encoder, tokenizer,
             frames, tau, score, voxel, window, visibility, depth_ratio, stride, labels, cache,
             device, out, no_pictures, fmt, output, quiet):
