@@ -13,41 +13,7 @@ def read_numeric_rows(path: str | Path, what: str, widths: tuple[int, ...]) -> n
 
     Returns (R, width) float64; every row must have one width from ``widths``.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileFormatError(where=path, expected=what, found="no such file",
-                              fix="check the path")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise FileFormatError(where=path, expected=f"{what} as text",
-                              found="binary data", fix="pass the text file") from None
-    rows, width = [], None
-    for lineno, line in enumerate(text.splitlines(), 1):
-        line = line.split("#", 1)[0].strip().replace(",", " ")
-        if not line:
-            continue
-        parts = line.split()
-        if width is None:
-            width = len(parts)
-            if width not in widths:
-                raise FileFormatError(where=path, line=lineno, expected=f"{what}: rows of "
-                                      f"{' or '.join(map(str, widths))} values",
-                                      found=f"{width} values",
-                                      fix="check the file's format")
-        if len(parts) != width:
-            raise FileFormatError(where=path, line=lineno, expected=f"{width} values a row",
-                                  found=f"{len(parts)} values",
-                                  fix="every row must have the same number of values")
-        try:
-            rows.append([float(x) for x in parts])
-        except ValueError:
-            raise FileFormatError(where=path, line=lineno, expected="numbers",
-                                  found=repr(line[:40]), fix="remove the non-numeric text") from None
-    if not rows:
-        raise FileFormatError(where=path, expected=what, found="an empty file",
-                              fix="write one row per frame")
-    return np.asarray(rows, dtype=np.float64)
+    return _read_rows_with_lines(Path(path), what, widths)[0]
 
 
 def rows_to_poses(rows: np.ndarray) -> np.ndarray:
@@ -116,8 +82,10 @@ class Trajectory:
                           self.path, pick(self.lines))
 
 
-def _read_rows_with_lines(path: Path, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """(R, width) float64 rows and their (R,) 1-based line numbers; any width accepted."""
+def _read_rows_with_lines(path: Path, what: str, widths: tuple[int, ...] | None = None
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """(R, width) float64 rows and their (R,) 1-based line numbers; any width unless
+    ``widths`` lists the allowed ones (checked on the first row)."""
     if not path.is_file():
         raise FileFormatError(where=path, expected=what, found="no such file",
                               fix="check the path")
@@ -134,6 +102,10 @@ def _read_rows_with_lines(path: Path, what: str) -> tuple[np.ndarray, np.ndarray
         parts = line.split()
         if width is None:
             width = len(parts)
+            if widths is not None and width not in widths:
+                raise FileFormatError(where=path, line=lineno, expected=f"{what}: rows of "
+                                      f"{' or '.join(map(str, widths))} values",
+                                      found=f"{width} values", fix="check the file's format")
         if len(parts) != width:
             raise FileFormatError(where=path, line=lineno, expected=f"{width} values a row "
                                   "(as on the first row)", found=f"{len(parts)} values",
