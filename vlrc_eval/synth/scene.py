@@ -370,8 +370,12 @@ def _read_ids(path: Path) -> np.ndarray:
                                   found="an unreadable file",
                                   fix="save it with numpy.save") from None
     else:
+        import warnings
+
         try:
-            ids = np.loadtxt(path, dtype=np.float64, ndmin=1)
+            with warnings.catch_warnings():  # an empty file: the count check below says so
+                warnings.simplefilter("ignore", UserWarning)
+                ids = np.loadtxt(path, dtype=np.float64, ndmin=1)
         except ValueError:
             raise FileFormatError(where=path, expected="one integer id per line",
                                   found="non-numeric text",
