@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns (and exits with) the exit code."""
     from ..errors import VlrcEvalError
 
+    console = argv is None  # the console script / python -m, not a call from Python
     argv = sys.argv[1:] if argv is None else argv
     debug = "--debug" in argv or os.environ.get("VLRC_EVAL_DEBUG") == "1"
     try:
@@ -93,10 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     except click.ClickException as exc:
         exc.show()
         code = exc.exit_code
-    except click.Abort:
-        click.echo("error: interrupted", err=True)
-        code = 130
-    except KeyboardInterrupt:
+    except (click.Abort, KeyboardInterrupt):  # SIGINT, or SIGTERM turned into one
         click.echo("error: interrupted; partial outputs were not written, rerun to resume",
                    err=True)
         code = 130
@@ -105,6 +103,14 @@ def main(argv: list[str] | None = None) -> int:
             raise
         code = 1
         click.echo(f"error: {_describe(exc)}", err=True)
+    if code == 130 and console:
+        # Every output is already cleaned up (atomic writes unwound, thread pools joined).
+        # A KeyboardInterrupt that passed through a C extension's PyRun_* call leaves the
+        # interpreter marked "unhandled", and it would then kill itself with SIGINT at exit
+        # (exit status -2) whatever we return; leave with the status we chose instead.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
     sys.exit(code)
 
 
