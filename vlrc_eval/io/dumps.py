@@ -24,6 +24,7 @@ import numpy as np
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
 from .depth_files import DEPTH_SUFFIXES, read_depth
+from .intrinsics_files import read_K_text
 from .npz_members import load_member, npz_keys
 from .trajectories import read_kitti_poses, read_numeric_rows
 
@@ -324,13 +325,7 @@ class PredictionDump:
             K, where = found
         elif (self.path / "intrinsics.txt").is_file():
             where = self.path / "intrinsics.txt"
-            rows = read_numeric_rows(where, "intrinsics (fx fy cx cy, or 9 values)", (4, 9))
-            if rows.shape[1] == 4:
-                K = np.zeros((rows.shape[0], 3, 3))
-                K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2] = rows.T
-                K[:, 2, 2] = 1.0
-            else:
-                K = rows.reshape(-1, 3, 3)
+            K = read_K_text(where, "intrinsics (fx fy cx cy, or 9 values)")
         else:
             raise FileFormatError(where=self.path, expected="intrinsics.txt or intrinsics.npy",
                                   found="neither", fix="write K in pixels")

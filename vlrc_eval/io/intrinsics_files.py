@@ -76,6 +76,18 @@ def _kitti_image_size(calib_path: Path) -> tuple[int, int] | None:
     return None
 
 
+def read_K_text(path: str | Path,
+                what: str = "intrinsics (fx fy cx cy, or 9 values, a line)",
+                widths: tuple[int, ...] = (4, 9)) -> np.ndarray:
+    """K from text: ``fx fy cx cy`` or the 9 values of K, one camera a line.
+
+    Returns (N, 3, 3) float64, pixels (unchecked: callers check shape and values).
+    """
+    from .trajectories import read_numeric_rows
+
+    return _rows_to_K(read_numeric_rows(path, what, widths), Path(path))
+
+
 def _rows_to_K(rows: np.ndarray, where: Path) -> np.ndarray:
     if rows.shape[1] == 4:
         K = np.zeros((rows.shape[0], 3, 3))
@@ -131,8 +143,6 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
 
     camera: the KITTI projection whose K is used for a calib.txt (P2 = image_2).
     """
-    from .trajectories import read_numeric_rows
-
     path = Path(path)
     if not path.exists():
         raise FileFormatError(where=path, expected="an intrinsics file or folder",
@@ -168,8 +178,7 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
         return IntrinsicsSeries(K, None if single else np.arange(len(K), dtype=np.int64), None,
                                 fmt, path)
     if fmt == "text":
-        rows = read_numeric_rows(path, "intrinsics (fx fy cx cy, or 9 values, a line)", (4, 9))
-        K = _check_K(_rows_to_K(rows, path), path)
+        K = _check_K(read_K_text(path), path)
         return IntrinsicsSeries(K, None if len(K) == 1 else np.arange(len(K), dtype=np.int64),
                                 None, fmt, path)
     if fmt == "dump":

@@ -20,6 +20,7 @@ import numpy as np
 from ...errors import ConfigError, FileFormatError, ShapeError
 from ...geometry.transforms import quat_xyzw_to_matrix
 from ..npz_members import load_member
+from ..intrinsics_files import read_K_text
 from ..trajectories import read_numeric_rows
 from .common import (Converted, as_intrinsics, as_poses, frame_indices, load_npy_map,
                      numbered_files)
@@ -50,13 +51,7 @@ def read_traj(path: Path, quat_order: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def read_intrinsics(path: Path, n: int) -> np.ndarray:
-    rows = read_numeric_rows(path, "intrinsics (9 values of K, or fx fy cx cy, a line)", (9, 4))
-    if rows.shape[1] == 4:
-        K = np.zeros((rows.shape[0], 3, 3))
-        K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2] = rows.T
-        K[:, 2, 2] = 1.0
-    else:
-        K = rows.reshape(-1, 3, 3)
+    K = read_K_text(path, "intrinsics (9 values of K, or fx fy cx cy, a line)", (9, 4))
     return as_intrinsics(K, str(path), n)
 
 
