@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import FileFormatError
 from .depth_files import DEPTH_SUFFIXES, read_depth
-from .npz_members import load_member, npz_keys
+from .npz_members import load_member, load_npy, npz_keys
 
 FrameKey = Union[int, str]
 
@@ -69,11 +69,7 @@ def _folder_sequence(name: str, folder: Path, png_scale: float) -> DepthSequence
 
 def _stack_sequence(name: str, path: Path) -> DepthSequence:
     if path.suffix == ".npy":
-        try:
-            stack = np.load(path, mmap_mode="r", allow_pickle=False)
-        except Exception:  # numpy raises many types on damaged headers
-            raise FileFormatError(where=path, expected="a .npy depth stack (N, H, W)",
-                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        stack = load_npy(path, "a .npy depth stack (N, H, W)", mmap=True)
         frames = np.arange(stack.shape[0] if stack.ndim else 0)
     else:
         keys = npz_keys(path)

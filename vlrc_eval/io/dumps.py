@@ -24,8 +24,8 @@ import numpy as np
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
 from .depth_files import DEPTH_SUFFIXES, read_depth
-from .intrinsics_files import read_K_text
-from .npz_members import load_member, npz_keys
+from .intrinsics_files import as_K_stack, read_K_text
+from .npz_members import load_member, load_npy, npz_keys
 from .trajectories import read_kitti_poses, read_numeric_rows
 
 META_KEYS = {"crop", "resize", "depth_scale"}
@@ -273,11 +273,7 @@ class PredictionDump:
         where = self.path / f"{key}.npy"
         if not where.is_file():
             return None
-        try:
-            return np.load(where, allow_pickle=False), where
-        except Exception:  # numpy raises many types on damaged headers
-            raise FileFormatError(where=where, expected=f"a .npy {shape} array",
-                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        return load_npy(where, f"a .npy {shape} array"), where
 
     @cached_property
     def poses(self) -> np.ndarray:
@@ -329,13 +325,7 @@ class PredictionDump:
         else:
             raise FileFormatError(where=self.path, expected="intrinsics.txt or intrinsics.npy",
                                   found="neither", fix="write K in pixels")
-        K = np.asarray(K, dtype=np.float64)
-        if K.shape == (3, 3):
-            K = K[None]
-        if K.ndim != 3 or K.shape[1:] != (3, 3):
-            raise ShapeError(where=where, expected="intrinsics of shape (3, 3) or (N, 3, 3)",
-                             found=f"shape {tuple(K.shape)}", fix="write K in pixels")
-        check_finite(K, "intrinsics", where=str(where))
+        K = as_K_stack(K, where)
         n = len(self)
         if K.shape[0] == 1 and n != 1:
             K = np.repeat(K, n, axis=0)

@@ -14,6 +14,7 @@ import numpy as np
 
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
+from .npz_members import load_npy
 
 SINTEL_TAG = 202021.25
 SINTEL_SIZE = (1024, 436)  # every MPI Sintel frame (W, H)
@@ -97,7 +98,8 @@ def _rows_to_K(rows: np.ndarray, where: Path) -> np.ndarray:
     return rows.reshape(-1, 3, 3)
 
 
-def _check_K(K: np.ndarray, where: Path) -> np.ndarray:
+def as_K_stack(K: np.ndarray, where: Path) -> np.ndarray:
+    """(3, 3) or (N, 3, 3) -> (N, 3, 3) float64 finite K; ShapeError naming ``where``."""
     K = np.asarray(K, dtype=np.float64)
     if K.shape == (3, 3):
         K = K[None]
@@ -105,6 +107,12 @@ def _check_K(K: np.ndarray, where: Path) -> np.ndarray:
         raise ShapeError(where=where, expected="intrinsics of shape (3, 3) or (N, 3, 3)",
                          found=f"shape {tuple(K.shape)}", fix="write K in pixels")
     check_finite(K, "intrinsics", where=str(where))
+    return K
+
+
+def _check_K(K: np.ndarray, where: Path) -> np.ndarray:
+    """as_K_stack, and positive focal lengths."""
+    K = as_K_stack(K, where)
     if np.any(K[:, 0, 0] <= 0) or np.any(K[:, 1, 1] <= 0):
         bad = int(np.argmax((K[:, 0, 0] <= 0) | (K[:, 1, 1] <= 0)))
         raise ShapeError(where=where, expected="positive focal lengths fx, fy (pixels)",
@@ -165,11 +173,7 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
         return IntrinsicsSeries(_check_K(K, calib_path), None, _kitti_image_size(calib_path),
                                 fmt, calib_path)
     if fmt == "npy":
-        try:
-            K = np.load(path, allow_pickle=False)
-        except Exception:  # numpy raises many types on damaged headers
-            raise FileFormatError(where=path, expected="an .npy of (3, 3) or (N, 3, 3) K",
-                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        K = load_npy(path, "an .npy of (3, 3) or (N, 3, 3) K")
         if K.dtype.kind not in "iuf":
             raise ShapeError(where=path, expected="a numeric K array", found=f"dtype {K.dtype}",
                              fix="save K as float64")

@@ -65,3 +65,15 @@ def load_member(path: str | Path, key: str) -> np.ndarray:
         raise FileFormatError(where=path, expected=f"a readable .npz member '{key}'",
                               found=f"a damaged archive ({' '.join(str(exc).split())[:60]})",
                               fix="re-save it with numpy.savez") from None
+
+
+def load_npy(path: str | Path, expected: str, mmap: bool = False,
+             fix: str = "re-save it with numpy.save") -> np.ndarray:
+    """``np.load`` of one ``.npy`` (memory-mapped when ``mmap``); a file numpy cannot read
+    (numpy raises many exception types on damaged headers) becomes one FileFormatError:
+    ``<path>: expected <expected>, found an unreadable file. Fix: <fix>``."""
+    try:
+        return np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+    except Exception:  # ValueError, EOFError, SyntaxError, TokenError, OSError, ...
+        raise FileFormatError(where=path, expected=expected, found="an unreadable file",
+                              fix=fix) from None

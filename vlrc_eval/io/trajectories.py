@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError
+from .npz_members import load_npy
 
 
 def read_numeric_rows(path: str | Path, what: str, widths: tuple[int, ...]) -> np.ndarray:
@@ -221,11 +222,7 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
                                   f"({len(poses)})", found=f"{len(frames)} frames",
                                   fix="write one frame index per pose")
     elif fmt == "npy":
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except Exception:  # numpy raises many types on damaged headers
-            raise FileFormatError(where=path, expected="an .npy of (N, 4, 4) poses",
-                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        arr = load_npy(path, "an .npy of (N, 4, 4) poses")
         if arr.ndim == 3 and arr.shape[1:] == (3, 4):
             full = np.tile(np.eye(4), (arr.shape[0], 1, 1))
             full[:, :3] = arr

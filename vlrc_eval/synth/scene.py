@@ -363,12 +363,9 @@ def _read_ids(path: Path) -> np.ndarray:
         raise FileFormatError(where=path, expected="a class-id file (.npy or text)",
                               found="no such file", fix="check --mesh-labels")
     if path.suffix == ".npy":
-        try:
-            ids = np.load(path, allow_pickle=False)
-        except Exception:  # numpy raises many types on damaged headers
-            raise FileFormatError(where=path, expected="a .npy array of ids",
-                                  found="an unreadable file",
-                                  fix="save it with numpy.save") from None
+        from ..io.npz_members import load_npy
+
+        ids = load_npy(path, "a .npy array of ids", fix="save it with numpy.save")
     else:
         import warnings
 

@@ -11,7 +11,7 @@ import numpy as np
 from ..._checks import check_finite
 from ...errors import ConventionError, FileFormatError, ShapeError
 from ...geometry.transforms import rotation_defect
-from ..npz_members import load_member, npz_keys
+from ..npz_members import load_member, load_npy, npz_keys
 
 
 @dataclass
@@ -64,11 +64,7 @@ class ArrayStore:
         if self.path.is_file():
             return load_member(self.path, key)
         target = self.path / f"{key}.npy"
-        try:
-            return np.load(target, mmap_mode="r", allow_pickle=False)
-        except Exception:  # numpy raises many types on damaged headers
-            raise FileFormatError(where=target, expected="a NumPy .npy array",
-                                  found="an unreadable file", fix="re-save it with numpy.save") from None
+        return load_npy(target, "a NumPy .npy array", mmap=True)
 
     def where(self, key: str) -> str:
         return str(self.path) + (f" [{key}]" if self.path.is_file() else f"/{key}.npy")
@@ -166,11 +162,7 @@ def numbered_files(folder: Path, pattern: str) -> dict[int, Path]:
 
 def load_npy_map(path: Path) -> np.ndarray:
     """(H, W) float32 from a per-frame .npy ((H, W), (1, H, W) or (H, W, 1))."""
-    try:
-        array = np.load(path, mmap_mode="r", allow_pickle=False)
-    except Exception:  # numpy raises many types on damaged headers
-        raise FileFormatError(where=path, expected="a NumPy .npy depth map",
-                              found="an unreadable file", fix="re-save it with numpy.save") from None
+    array = load_npy(path, "a NumPy .npy depth map", mmap=True)
     if array.ndim == 3 and 1 in (array.shape[0], array.shape[-1]):
         array = array.reshape(array.shape[1:] if array.shape[0] == 1 else array.shape[:-1])
     if array.ndim != 2 or array.dtype.kind not in "biuf":
