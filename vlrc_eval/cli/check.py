@@ -50,8 +50,9 @@ def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margi
     emit(result, rows, columns, fmt, output, title, quiet)
     if not result.metrics["usable"]:
         _echo_verdict(pred, result)
-        # SystemExit, not ctx.exit: the entry point runs click with standalone_mode=False,
-        # where click returns ctx.exit's code instead of raising it.
+        # SystemExit, not ctx.exit: with standalone_mode=False (our entry point, the Python
+        # API, tests) click returns ctx.exit's code instead of raising it; SystemExit ends
+        # the command with status 1 however it was called.
         sys.exit(1)
 
 

@@ -72,6 +72,7 @@ def command(base, new, tols, higher, lower, force, levels, only_changes, fmt, ou
     if regressed(result):
         n = result.metrics["n_regressed"]
         click.echo(f"regressed: {n} metric(s) got worse beyond tolerance", err=True)
-        # SystemExit, not ctx.exit: the entry point runs click with standalone_mode=False,
-        # where click returns ctx.exit's code instead of raising it.
+        # SystemExit, not ctx.exit: with standalone_mode=False (our entry point, the Python
+        # API, tests) click returns ctx.exit's code instead of raising it; SystemExit ends
+        # the command with status 1 however it was called.
         raise SystemExit(1)
