@@ -150,3 +150,44 @@ def test_merge_plumbing_errors():
         check_mergeable([], "depth")
     with pytest.raises(IncompatibleStateError, match="a result of depth.*'demo'"):
         protocol_module("demo")
+
+
+# --- ONNX models that load but do not fit DESIGN section 4 -----------------------------------
+def _model(tmp_path, name, nodes, inputs=("x",), output_shape=None, initializers=()):
+    import onnx
+    from onnx import TensorProto, helper
+
+    ins = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1, 3, "h", "w"]) for n in inputs]
+    out = helper.make_tensor_value_info("y", TensorProto.FLOAT, output_shape)
+    graph = helper.make_graph(nodes, name, ins, [out], initializer=list(initializers))
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    path = tmp_path / f"{name}.onnx"
+    onnx.save(model, str(path))
+    (tmp_path / f"{name}.json").write_text(json.dumps({"output": "embeddings"}))
+    return path
+
+
+def test_onnx_model_shape_errors(tmp_path):
+    from onnx import TensorProto, helper
+
+    from vlrc_eval.errors import ModelError
+    from vlrc_eval.models.onnx_model import DenseModel
+
+    rgb = np.full((8, 8, 3), 128, np.uint8)
+    two = _model(tmp_path, "two", [helper.make_node("Add", ["x", "z"], ["y"])], inputs=("x", "z"))
+    with pytest.raises(ModelError, match=r"one image input \(1, 3, H, W\), found 2 inputs"):
+        DenseModel.open(two, "cpu")
+    batch = _model(tmp_path, "batch", [helper.make_node("Concat", ["x", "x"], ["y"], axis=0)])
+    with pytest.raises(ModelError, match="batch size 1 in the output, found batch 2"):
+        DenseModel.open(batch, "cpu").run(rgb)
+    inf = helper.make_tensor("inf", TensorProto.FLOAT, [1], [float("inf")])
+    nan = _model(tmp_path, "nan", [helper.make_node("Mul", ["x", "inf"], ["y"])],
+                 initializers=[inf])
+    with pytest.raises(ModelError, match="finite outputs, found NaN or inf"):
+        DenseModel.open(nan, "cpu").run(rgb)
+    shape = helper.make_tensor("shape", TensorProto.INT64, [4], [1, 3, 4, 4])
+    fixed = _model(tmp_path, "fixed", [helper.make_node("Reshape", ["x", "shape"], ["y"])],
+                   initializers=[shape])
+    with pytest.raises(ModelError, match=r"a model that runs on an \(1, 3, H, W\) float32 image"):
+        DenseModel.open(fixed, "cpu").run(rgb)
