@@ -10,7 +10,7 @@ plane waves in 3D, so a point has the same colour in every view) and a smooth 6-
 
 ``street(n)`` gives n frames of a camera driving forward 0.6 m a frame with a slow left turn:
 poses (T_world_cam), z-depth, 8-bit RGB, and feature maps at a quarter of the resolution
-(rendered at that grid's own pixel centres, DESIGN section 1).
+(rendered at that grid's own pixel centres, docs/design.md section 1).
 """
 from __future__ import annotations
 
@@ -190,7 +190,7 @@ def write_kitti(root, scene: Street, seq: str = "00"):
 
 
 def write_dump(path, depths, poses, K_pred=K, frames=None):
-    """A DESIGN section 2 npz dump."""
+    """A docs/design.md section 2 npz dump."""
     from pathlib import Path
 
     path = Path(path)

@@ -254,7 +254,7 @@ def write_kitti_scene(root: Path, seq: str = "00", n_frames: int = 6, scene: lis
                            poses=poses, uv=uvs, seq=seq, root=root)
 
 
-# --- an independent, plainly written reference of DESIGN section 5 (one point, one view) -----
+# --- an independent, plainly written reference of docs/design.md section 5 (one point, one view) --
 def _plain_bilinear(grid: np.ndarray, x: float, y: float, image_hw: tuple) -> np.ndarray:
     """Read a (h, w, C) map made for an image of ``image_hw`` at image point (x, y)."""
     h, w = grid.shape[:2]

@@ -111,7 +111,7 @@ def test_depth_and_K_back_to_the_original(recipe, size):
     K0 = pinhole(0.8 * W0, W0 / 2 - 3.5, H0 / 2 + 2.0)
     pre = preprocess_for(recipe, (W0, H0))
     sx, sy = pre.scale()
-    # K on the grid, from the DESIGN section 1 mapping written out plainly
+    # K on the grid, from the docs/design.md section 1 mapping written out plainly
     Kg = K0.copy()
     Kg[0, 0], Kg[1, 1] = K0[0, 0] * sx, K0[1, 1] * sy
     Kg[0, 2] = (K0[0, 2] - pre.crop[0] + 0.5) * sx - 0.5

@@ -1,4 +1,4 @@
-"""Prediction dumps (DESIGN section 2): npz and folder forms read the same."""
+"""Prediction dumps (docs/design.md section 2): npz and folder forms read the same."""
 import json
 
 import numpy as np

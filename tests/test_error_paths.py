@@ -152,7 +152,7 @@ def test_merge_plumbing_errors():
         protocol_module("demo")
 
 
-# --- ONNX models that load but do not fit DESIGN section 4 -----------------------------------
+# --- ONNX models that load but do not fit docs/design.md section 4 --------------------------------
 def _model(tmp_path, name, nodes, inputs=("x",), output_shape=None, initializers=()):
     import onnx
     from onnx import TensorProto, helper

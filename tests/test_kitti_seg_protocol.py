@@ -1,4 +1,4 @@
-"""kitti-seg end to end on small generated KITTI-layout scenes (DESIGN section 5)."""
+"""kitti-seg end to end on small generated KITTI-layout scenes (docs/design.md section 5)."""
 import numpy as np
 import pytest
 
@@ -241,7 +241,7 @@ def test_classes_file(scene, tmp_path):
 
 def test_folder_dump_at_half_resolution(scene, tmp_path):
     """A folder dump (depth/%06d.npy, poses.txt, intrinsics.txt) whose depth is on a half-size
-    grid with its own K: the LiDAR pixels map to the grid by DESIGN section 1."""
+    grid with its own K: the LiDAR pixels map to the grid by docs/design.md section 1."""
     from _seg_scenes import corridor, render
     from vlrc_eval.geometry.pinhole import GridMap
     gm = GridMap.between((H, W), (H // 2, W // 2))

@@ -1,4 +1,4 @@
-"""geometry.lifting: window, back-projection, visibility, fusion (DESIGN section 5)."""
+"""geometry.lifting: window, back-projection, visibility, fusion (docs/design.md section 5)."""
 import numpy as np
 import pytest
 

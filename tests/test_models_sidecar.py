@@ -1,4 +1,4 @@
-"""models.sidecar: DESIGN section 4 sidecar, defaults and unknown-key rejection."""
+"""models.sidecar: docs/design.md section 4 sidecar, defaults and unknown-key rejection."""
 import json
 
 import pytest

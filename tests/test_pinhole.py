@@ -1,4 +1,5 @@
-"""geometry.pinhole: unproject/project, the DESIGN section 1 resampling map, bilinear taps."""
+"""geometry.pinhole: unproject/project, the docs/design.md section 1 resampling map, bilinear
+taps."""
 import numpy as np
 import pytest
 

@@ -109,7 +109,7 @@ def lidar_label_agreement(root: Path, i: int):
     label_img = cv2.imread(str(root / "labels" / "00" / f"{i:06d}.png"), cv2.IMREAD_UNCHANGED)
     H, W = label_img.shape
     hom = np.concatenate([scan[:, :3].astype(np.float64), np.ones((len(scan), 1))], axis=1).T
-    p = calib.projection("P2") @ calib.velo_to_cam0() @ hom  # DESIGN section 3
+    p = calib.projection("P2") @ calib.velo_to_cam0() @ hom  # docs/design.md section 3
     z = p[2]
     with np.errstate(divide="ignore", invalid="ignore"):
         u, v = np.round(p[0] / z), np.round(p[1] / z)

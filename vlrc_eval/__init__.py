@@ -1,7 +1,7 @@
 """vlrc-eval: evaluate feed-forward 3D reconstruction models from prediction dumps.
 
 Depth, camera motion, intrinsics and the VLRC KITTI zero-shot open-vocabulary 3D segmentation
-protocol. Conventions are DESIGN section 1: OpenCV camera axes, z-depth in metres,
+protocol. Conventions are docs/design.md section 1: OpenCV camera axes, z-depth in metres,
 camera-to-world poses ``T_world_cam``, K in pixels with pixel centres at integer coordinates.
 
 Attributes are imported lazily, so ``import vlrc_eval`` (and ``vlrc-eval --help``) stay light.

@@ -32,7 +32,7 @@ PathLike = (str, Path)
 
 
 class Evaluation:
-    """One protocol's result (DESIGN section 7) with conveniences.
+    """One protocol's result (docs/design.md section 7) with conveniences.
 
     result: the :class:`vlrc_eval.Result` envelope (``to_dict``, ``to_json``, ``state``, ...).
     metrics: headline numbers, plain fractions, None = undefined; ``ev["abs_rel"]`` reads one.

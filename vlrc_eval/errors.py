@@ -63,7 +63,7 @@ class ConventionError(InputError):
 
 
 class ModelError(InputError):
-    """An ONNX model or its sidecar disagrees with DESIGN section 4."""
+    """An ONNX model or its sidecar disagrees with docs/design.md section 4."""
 
 
 class SchemaError(InputError):

@@ -1,4 +1,4 @@
-"""The result envelope of DESIGN section 7. Leaf module: stdlib + numpy only.
+"""The result envelope of docs/design.md section 7. Leaf module: stdlib + numpy only.
 
 Every command produces a :class:`Result`; ``to_json`` gives the canonical bytes
 (``sort_keys=True``, ``allow_nan=False``, undefined values as null) so that the same inputs
@@ -114,7 +114,7 @@ class Result:
         known = {f.name for f in dataclasses.fields(cls)} | {"schema"}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise SchemaError(where=where, expected="only the keys of DESIGN section 7",
+            raise SchemaError(where=where, expected="only the keys of docs/design.md section 7",
                               found=f"unknown key(s) {', '.join(unknown)}",
                               fix="pass an unmodified vlrc-eval result")
         kwargs = {}

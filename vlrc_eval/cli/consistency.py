@@ -20,7 +20,7 @@ def parse_sequences(values) -> tuple[str, ...] | None:
 @click.option("--sequences", multiple=True,
               help="Sequences to score, e.g. 00,02 (default: every dumped sequence).")
 @click.option("--pred", required=True, type=click.Path(path_type=Path),
-              help="Prediction dump: folder of <seq>.npz / <seq>/ (DESIGN section 2).")
+              help="Prediction dump: folder of <seq>.npz / <seq>/ (docs/design.md section 2).")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path),
               help="Dense ONNX feature model (embeddings, e.g. CLIP- or DINO-style; sidecar "
                    "NAME.json).")

@@ -40,7 +40,7 @@ FORMAT_NAMES = ("vggt", "monst3r", "cut3r", "dust3r", "mast3r", "npy")
 @output_options
 def command(source_format, src, out, image_size, preprocess, resolution, quat_order, poses_are,
             frame_start, frame_step, overwrite, fmt, output, quiet):
-    """Write the DESIGN section 2 dump OUT (a folder, or OUT.npz) from a model's own output.
+    """Write the docs/design.md section 2 dump OUT (a folder, or OUT.npz) from a model's own output.
 
     Conventions of every format, with their sources: docs/convert.md.
     """

@@ -58,7 +58,7 @@ def command(out, frames, width, height, seed, fmt, quiet):
         f"  {p['cloud']}   labelled PLY (MeshLab, CloudCompare, Open3D)",
         f"  {p['results']}/          every result JSON ({p['summary'].name}: this table)",
         "",
-        "Your own data (KITTI Odometry and your model's dumps, DESIGN section 2):",
+        "Your own data (KITTI Odometry and your model's dumps, docs/design.md section 2):",
         "  vlrc-eval kitti-seg --kitti KITTI_ROOT --sequences 00 --pred YOUR_DUMPS "
         "--model CLIP.onnx --text-embeddings E.npz --labeler SEGFORMER.onnx -o seg.json",
         "  vlrc-eval depth --gt GT_DEPTH --pred YOUR_DUMPS/00 --preset kitti -o depth.json",

@@ -15,7 +15,7 @@ P = click.Path(path_type=Path)
 @click.option("--sequences", help="Comma-separated sequences, e.g. 00,08 (default: every "
               "KITTI sequence that has a dump).")
 @click.option("--pred", required=True, type=P, help="Prediction dumps: PRED/<seq>.npz or "
-              "PRED/<seq>/ (DESIGN section 2).")
+              "PRED/<seq>/ (docs/design.md section 2).")
 @click.option("--model", required=True, type=P, help="Dense vision-language model NAME.onnx "
               "(+ NAME.json sidecar).")
 @click.option("--text-embeddings", type=P, help="Class text embeddings .npz (prompts, "
@@ -55,7 +55,7 @@ P = click.Path(path_type=Path)
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
             frames, stride, cache, shard, device, save_clouds, save_vis, fmt, output, quiet):
-    """KITTI zero-shot open-vocabulary 3D segmentation (DESIGN section 5): mIoU, mAcc.
+    """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
     dense model's class logits over a W-frame window and scores the argmax against the pseudo

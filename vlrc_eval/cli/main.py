@@ -63,7 +63,7 @@ class LazyGroup(click.Group):
 def cli(ctx: click.Context, debug: bool) -> None:
     """Evaluate 3D reconstruction models from prediction dumps.
 
-    Conventions (DESIGN section 1): OpenCV camera axes, z-depth in metres, camera-to-world
+    Conventions (docs/design.md section 1): OpenCV camera axes, z-depth in metres, camera-to-world
     poses T_world_cam, K in pixels with pixel centres at integer coordinates.
     """
     ctx.ensure_object(dict)

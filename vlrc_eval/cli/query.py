@@ -35,7 +35,7 @@ from ._common import emit, note, output_options, model_runtime_options
 @click.option("--voxel", type=float, default=0.1, show_default=True,
               help="Voxel size of the merged cloud (metres, the dump's unit).")
 @click.option("--window", type=int, default=10, show_default=True,
-              help="Frames fused per lifted frame (DESIGN section 5).")
+              help="Frames fused per lifted frame (docs/design.md section 5).")
 @click.option("--visibility", type=click.Choice(["bounds", "depth"]), default="bounds",
               show_default=True, help="Which window views see a point.")
 @click.option("--depth-ratio", type=float, default=0.25, show_default=True,

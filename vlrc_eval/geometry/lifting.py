@@ -1,9 +1,10 @@
-"""Window reprojection and multi-view fusion of dense per-pixel scores (DESIGN section 5).
+"""Window reprojection and multi-view fusion of dense per-pixel scores (docs/design.md section 5).
 
 For a target frame t and the pixels p = (u, v) of its image (LiDAR pixels in ``kitti-seg``):
 
 1. ``window_range``: ``lo = clamp(t - W // 2, 0, N - W)``, frames ``lo .. lo + W - 1``.
-2. back-project p with the predicted depth and K of frame t (depth read at p, DESIGN section 1
+2. back-project p with the predicted depth and K of frame t (depth read at p, docs/design.md
+section 1
    resampling when the depth grid is not the image grid), move it to the world with
    ``T_world_cam[t]``, project it into every window frame s with ``T_world_cam[s]^-1`` and K_s.
 3. visibility ``m_s``: z_s > 0 and inside the image (``bounds``); ``depth`` also needs
@@ -80,7 +81,7 @@ class FeatureMap:
     table: (R, C) float32 rows of scores (class logits, or D-dim embeddings).
     grid_hw: (h, w) of the output grid; cell ``row * w + col`` reads ``table[rows[cell]]``.
     rows: (h * w,) intp cell -> table row (region pooling), or None (row = cell, R = h * w).
-    to_grid: image pixels -> grid pixels (DESIGN section 1 for a whole-image output).
+    to_grid: image pixels -> grid pixels (docs/design.md section 1 for a whole-image output).
     """
 
     table: np.ndarray
@@ -256,7 +257,7 @@ def project_views(points_world: np.ndarray, views: Sequence[ViewGeometry]) -> tu
 
 def visibility(u: np.ndarray, v: np.ndarray, xd: np.ndarray, yd: np.ndarray, z: np.ndarray,
                view: ViewGeometry, mode: str = "bounds", depth_ratio: float = 0.25) -> np.ndarray:
-    """m_s of DESIGN section 5 step 4 for one view.
+    """m_s of docs/design.md section 5 step 4 for one view.
 
     u, v: (N,) float64 image pixels; xd, yd: (N,) depth-grid pixels; z: (N,) metres.
     Returns (N,) bool: z > 0 and 0 <= u <= W - 1, 0 <= v <= H - 1; in ``depth`` mode also
@@ -282,7 +283,7 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
                 features: Sequence[FeatureMap] | WindowFeatures, visibility_mode: str = "bounds",
                 depth_ratio: float = 0.25, fusion: str = "mean-logits",
                 rows_sum: RowsSum | None = None) -> LiftResult:
-    """Fuse the window's per-pixel scores at the target frame's pixels (DESIGN section 5).
+    """Fuse the window's per-pixel scores at the target frame's pixels (docs/design.md section 5).
 
     uv: (N, 2) float, image pixels of the target frame (u = column, v = row); row-major
         order (sorted by v, then u) is fastest (the gathers then stay in cache).
@@ -430,7 +431,7 @@ def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeat
     """Bilinear taps of every (view row, point): rows (V, 4, N) int32 into ``wf.table`` and
     weights (V, 4, N) float32, multiplied by ``scale`` (V, N) (0 where the view is not
     visible). Row j reads the map of window view ``order[j]``; coordinates are clamped to the
-    map border (DESIGN section 1)."""
+    map border (docs/design.md section 1)."""
     maps = [wf.maps[i] for i in order]
     col = lambda vals, dt=np.float32: np.array(vals, dtype=dt)[:, None]  # noqa: E731
     fsx = col([m.to_grid.sx for m in maps])

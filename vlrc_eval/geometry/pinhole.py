@@ -1,10 +1,11 @@
-"""Pinhole cameras and the resampling map between pixel grids (DESIGN section 1). Numpy only.
+"""Pinhole cameras and the resampling map between pixel grids (docs/design.md section 1). Numpy
+only.
 
 Convention: OpenCV camera axes (+x right, +y down, +z forward); depth is z-depth; the centre of
 pixel (col u, row v) sits at integer (u, v); K is (3, 3) in pixels of the grid it belongs to.
 
 Two grids of one image (the RGB image of size (H, W) and a map of size (h, w) made from it, e.g.
-a depth map, a logit map) are related by the half-pixel rule of DESIGN section 1::
+a depth map, a logit map) are related by the half-pixel rule of docs/design.md section 1::
 
     x' = (x + 0.5) * w / W - 0.5,    y' = (y + 0.5) * h / H - 0.5
 
@@ -63,7 +64,7 @@ class GridMap:
 
     ``x' = (x - x0 + 0.5) * sx - 0.5`` with ``sx = w / cw`` (same for y): the map of size (h, w)
     was made from the crop ``[x0, y0, cw, ch]`` of the image (the whole image by default), with
-    half-pixel centres (DESIGN section 1, align_corners=False).
+    half-pixel centres (docs/design.md section 1, align_corners=False).
     """
 
     x0: float
@@ -109,7 +110,8 @@ class GridMap:
 
 def resample_coords(x: np.ndarray, y: np.ndarray, image_hw: Sequence[int],
                     map_hw: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
-    """DESIGN section 1: where image point (x, y) reads a (h, w) map made for an (H, W) image.
+    """docs/design.md section 1: where image point (x, y) reads a (h, w) map made for an (H, W)
+    image.
 
     x, y: (...) float, image pixels. Returns (x', y'): (...) float64, map pixels (unclamped).
     """
@@ -119,7 +121,7 @@ def resample_coords(x: np.ndarray, y: np.ndarray, image_hw: Sequence[int],
 
 def bilinear_taps(xm: np.ndarray, ym: np.ndarray, h: int, w: int,
                   dtype=np.float32) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear taps with border clamping (replicate padding, DESIGN section 1).
+    """Bilinear taps with border clamping (replicate padding, docs/design.md section 1).
 
     xm, ym: (N,) float, map pixels (any value: clamped to [0, w-1] x [0, h-1]).
     Returns cells: (N, 4) intp flat indices ``row * w + col`` of the taps (x0y0, x1y0, x0y1,

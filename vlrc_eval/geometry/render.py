@@ -3,7 +3,7 @@
 Open3D's offscreen renderer needs a GPU or a software Vulkan stack (and takes over a minute a
 frame on a bare machine), so pictures of clouds are made here by projecting the points:
 
-1. every point goes through the virtual camera (``T_world_cam``, ``K``; DESIGN section 1
+1. every point goes through the virtual camera (``T_world_cam``, ``K``; docs/design.md section 1
    conventions), points with ``z <= near`` are dropped;
 2. each point covers the pixels of a disc of ``radius`` pixels around its rounded projection
    (pixel centres at integer coordinates; radius 0 is one pixel);

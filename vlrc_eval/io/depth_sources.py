@@ -107,7 +107,7 @@ def _single(path: Path, png_scale: float) -> DepthSequence | None:
 
 def _holds_npz_dumps(folder: Path) -> bool:
     """True when the folder's first .npz is a prediction dump (members depth and poses or
-    intrinsics, DESIGN section 2) rather than one frame's depth map."""
+    intrinsics, docs/design.md section 2) rather than one frame's depth map."""
     first = next((f for f in sorted(folder.iterdir()) if f.suffix.lower() == ".npz"
                   and f.is_file() and not f.name.startswith(".")), None)
     if first is None:

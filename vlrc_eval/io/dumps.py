@@ -1,4 +1,4 @@
-"""Prediction dumps (DESIGN section 2): what a model under test writes.
+"""Prediction dumps (docs/design.md section 2): what a model under test writes.
 
 One sequence is ``PRED/<seq>.npz`` or a folder ``PRED/<seq>/``::
 
@@ -53,7 +53,7 @@ def list_sequences(root: str | Path) -> dict[str, Path]:
     if not out:
         raise FileFormatError(where=root, expected="<seq>.npz files or <seq>/ folders with "
                               "depth/, poses and intrinsics", found="none",
-                              fix="write the dump as in DESIGN section 2")
+                              fix="write the dump as in docs/design.md section 2")
     return out
 
 
@@ -66,7 +66,7 @@ def _is_sequence_folder(path: Path) -> bool:
 def _check_meta_values(meta: dict, where: Path) -> None:
     """FileFormatError unless crop is 4 finite numbers with w, h > 0, resize 2 positive
     numbers and depth_scale a positive number."""
-    fix = 'write {"crop": [x0, y0, w, h], "resize": [W, H]} (DESIGN section 2)'
+    fix = 'write {"crop": [x0, y0, w, h], "resize": [W, H]} (docs/design.md section 2)'
     for key, count in (("crop", 4), ("resize", 2)):
         if key not in meta:
             continue
@@ -107,7 +107,8 @@ class PredictionDump:
         keys = npz_keys(path) if path.is_file() else []
         if path.is_file() and not keys:
             raise FileFormatError(where=path, expected="an .npz with depth, poses, intrinsics",
-                                  found="no arrays", fix="write the dump as in DESIGN section 2")
+                                  found="no arrays",
+                                  fix="write the dump as in docs/design.md section 2")
         return cls(path=path, name=name or path.stem, _npz_keys=keys)
 
     @property
@@ -160,7 +161,8 @@ class PredictionDump:
                                 or (self.path / "poses.npy").is_file()):
             return int(self.poses.shape[0])
         raise FileFormatError(where=self.path, expected="depth or poses to count the frames",
-                              found="neither", fix="write depth and poses as in DESIGN section 2")
+                              found="neither",
+                              fix="write depth and poses as in docs/design.md section 2")
 
     def __len__(self) -> int:
         return len(self.frames)

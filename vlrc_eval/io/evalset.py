@@ -9,7 +9,8 @@ Layout::
                                    labels (M,) uint8 trainIds (255 already dropped),
                                    z (M,) float32 LiDAR depth in camera 2 (metres)
 
-Built once from the Velodyne scans and the pseudo labels (DESIGN section 5 step 2), it can be
+Built once from the Velodyne scans and the pseudo labels (docs/design.md section 5 step 2), it can
+be
 shared and versioned; ``kitti-seg --evalset`` scores exactly these points.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Intrinsics inputs of ``vlrc-eval intrinsics`` (DESIGN section 3).
+"""Intrinsics inputs of ``vlrc-eval intrinsics`` (docs/design.md section 3).
 
 Ground truth: Sintel ``.cam`` files (one per frame, in a sequence folder), a KITTI ``calib.txt``
 (K of P2 by default), ``.npy`` (3, 3) or (N, 3, 3), or text (``fx fy cx cy`` or 9 values a

@@ -1,4 +1,4 @@
-"""KITTI Odometry layout (DESIGN section 3).
+"""KITTI Odometry layout (docs/design.md section 3).
 
 ``ROOT/sequences/SS/{image_2/%06d.png, velodyne/%06d.bin, calib.txt, times.txt}`` and
 ``ROOT/poses/SS.txt``.
@@ -149,7 +149,7 @@ def read_velodyne(path: str | Path) -> np.ndarray:
 
 def project_lidar(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray,
                   image_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """LiDAR into image_2 (DESIGN section 3): ``p = P2 @ Tr @ [x y z 1]``, keep z > 0, pixel
+    """LiDAR into image_2 (docs/design.md section 3): ``p = P2 @ Tr @ [x y z 1]``, keep z > 0, pixel
     ``(round(u), round(v))`` inside the image (numpy rounding: half to even).
 
     points_velo: (N, 3+) float, Velodyne frame. P2: (3, 4) float64. Tr: (4, 4) float64,

@@ -1,4 +1,4 @@
-"""Pseudo-label folders (DESIGN section 3): ``LABELS/SS/%06d.png`` of Cityscapes trainIds.
+"""Pseudo-label folders (docs/design.md section 3): ``LABELS/SS/%06d.png`` of Cityscapes trainIds.
 
 Values 0..18 are classes, 255 is ignore; anything else is an error (a colour PNG or labelIds
 instead of trainIds is the usual mistake).

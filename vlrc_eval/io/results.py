@@ -1,4 +1,4 @@
-"""Reading and writing result JSON files (DESIGN section 7)."""
+"""Reading and writing result JSON files (docs/design.md section 7)."""
 from __future__ import annotations
 
 import json

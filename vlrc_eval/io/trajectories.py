@@ -43,12 +43,12 @@ def write_kitti_poses(path: str | Path, poses: np.ndarray) -> None:
 
 
 # --- trajectories for `vlrc-eval pose` ------------------------------------------------------
-# Formats (recognised from the content; DESIGN section 3):
+# Formats (recognised from the content; docs/design.md section 3):
 #   tum            t tx ty tz qx qy qz qw        (8 values a row; timestamps in seconds)
 #   kitti          12 values a row               (3x4 row-major top of T_world_cam, frame = row)
 #   kitti-indexed  frame_idx + 12 values a row   (kitti-odom-eval's form; may skip frames)
 #   npy            (T, 4, 4) or (T, 3, 4) array  (T_world_cam, frame = entry)
-#   dump           a prediction dump (DESIGN section 2): poses + frames, camera of image_2
+#   dump           a prediction dump (docs/design.md section 2): poses + frames, camera of image_2
 
 TRAJECTORY_FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
 ROTATION_TOL = 1e-4  # max |R^T R - I| accepted (KITTI files carry 6-7 digits: ~1e-7)

@@ -1,4 +1,4 @@
-"""Confusion matrices and the segmentation scores of DESIGN section 5 step 6. Numpy only.
+"""Confusion matrices and the segmentation scores of docs/design.md section 5 step 6. Numpy only.
 
 Rows are ground truth, columns prediction, int64 counts. IoU_k = TP / (TP + FP + FN), undefined
 (None) when the union is 0; Acc_k = TP / (TP + FN), undefined when class k has no ground-truth

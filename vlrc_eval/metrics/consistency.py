@@ -1,8 +1,9 @@
-"""Label-free geometry consistency (DESIGN section 6, "VLRC"): feature and photometric scores.
+"""Label-free geometry consistency (docs/design.md section 6, "VLRC"): feature and photometric
+scores.
 
 For a frame pair (t, s) every scored pixel p of the target's depth grid is warped into the
 source with the predicted depth, pose and intrinsics (:mod:`vlrc_eval.geometry.warping`) and
-compared with what the source sees at p_s (bilinear, border clamp, DESIGN section 1):
+compared with what the source sees at p_s (bilinear, border clamp, docs/design.md section 1):
 
 - feature score ``1 - cos(F_s(p_s), F_t(p_t))`` of dense model features (the VLRC signal);
 - photometric score, monodepth2's ``alpha (1 - SSIM) / 2 + (1 - alpha) |I_t - I_s(p_s)|``

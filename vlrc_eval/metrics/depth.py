@@ -1,4 +1,4 @@
-"""Depth metrics (DESIGN section 6), as sums that merge exactly.
+"""Depth metrics (docs/design.md section 6), as sums that merge exactly.
 
 Formulas follow monodepth2's ``compute_errors`` (abs_rel, sq_rel, rmse, rmse_log, delta1..3)
 plus log10 and the scale-invariant log error ``silog = sqrt(mean(d^2) - mean(d)^2)`` with

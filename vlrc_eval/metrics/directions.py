@@ -1,6 +1,7 @@
 """Which way is better for each metric, and how much change counts (for ``compare``).
 
-Numpy-free tables: the metric names of every protocol's result JSON (DESIGN section 6/7) with
+Numpy-free tables: the metric names of every protocol's result JSON (docs/design.md section 6/7)
+with
 their direction (``higher`` better, ``lower`` better, or ``info`` = a count or fitted quantity
 that is shown but never judged) and the default tolerance under which a change is "ok".
 
@@ -47,8 +48,9 @@ ERROR_TOL = Tolerance(abs=1e-9, rel=1e-3)
 INFO_TOL = Tolerance(abs=0.0, rel=0.0)
 
 # Exact names first. Sources: depth (metrics/depth.py, monodepth2), pose / intrinsics
-# (issue 3: evo's APE/RPE, kitti-odom-eval, AFE/RFE), kitti-seg (issue 4 / DESIGN section 5),
-# consistency (issue 7 / DESIGN section 6: 1 - cos, lower is better).
+# (issue 3: evo's APE/RPE, kitti-odom-eval, AFE/RFE), kitti-seg (issue 4 / docs/design.md section
+# 5),
+# consistency (issue 7 / docs/design.md section 6: 1 - cos, lower is better).
 EXACT: dict[str, str] = {
     # depth
     "abs_rel": LOWER, "sq_rel": LOWER, "rmse": LOWER, "rmse_log": LOWER, "log10": LOWER,

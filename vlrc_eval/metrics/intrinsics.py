@@ -1,4 +1,5 @@
-"""Focal-length errors (DESIGN section 6): AFE = |f_pred - f_gt| in pixels, RFE = AFE / f_gt.
+"""Focal-length errors (docs/design.md section 6): AFE = |f_pred - f_gt| in pixels, RFE = AFE /
+f_gt.
 Numpy only, no files.
 """
 from __future__ import annotations
@@ -37,7 +38,7 @@ def rescale_intrinsics(K: np.ndarray, grid_size: tuple[int, int], image_size: tu
     K: (..., 3, 3) float, pixels of the grid. grid_size: (w, h) of the grid.
     image_size: (W, H) of the image. crop: (x0, y0, cw, ch) in image pixels that the grid was
     resized from (default the whole image).
-    Returns (..., 3, 3) float64. Pixel centres at integer coordinates (DESIGN section 1):
+    Returns (..., 3, 3) float64. Pixel centres at integer coordinates (docs/design.md section 1):
     ``x = (x' + 0.5) cw / w - 0.5 + x0``, so ``fx = fx' cw / w`` and
     ``cx = (cx' + 0.5) cw / w - 0.5 + x0``.
     """

@@ -1,4 +1,4 @@
-"""On-disk cache of per-frame model outputs (DESIGN section 4).
+"""On-disk cache of per-frame model outputs (docs/design.md section 4).
 
 An entry is keyed by the model's sha256, its preprocessing and the image's content (sha256 of
 the image file's bytes), never by the geometry under test: evaluating a second reconstruction

@@ -1,4 +1,4 @@
-"""Dense ONNX models (DESIGN section 4): one float32 NCHW RGB image in, one map out.
+"""Dense ONNX models (docs/design.md section 4): one float32 NCHW RGB image in, one map out.
 
 ``DenseModel.open(path, device)`` reads ``NAME.onnx`` and its sidecar, starts an onnxruntime
 session (CPU, or CUDA where onnxruntime-gpu is installed) and checks what can be checked
@@ -63,7 +63,8 @@ def _static(dim) -> int | None:
 class DenseModel:
     """A dense model: ``run(rgb)`` -> (C, h, w) float32 logits or (D, h, w) embeddings.
 
-    path: the .onnx file; sha256: its digest (cache key); sidecar: DESIGN section 4 settings;
+    path: the .onnx file; sha256: its digest (cache key); sidecar: docs/design.md section 4
+    settings;
     providers: the onnxruntime providers the session uses.
     """
 
@@ -173,7 +174,7 @@ class DenseModel:
 
     def run(self, rgb: np.ndarray) -> np.ndarray:
         """rgb: (H, W, 3) uint8 RGB. Returns (C, h, w) float32 logits (sidecar class order) or
-        (D, h, w) float32 embeddings; the map covers the whole image (DESIGN section 1)."""
+        (D, h, w) float32 embeddings; the map covers the whole image (docs/design.md section 1)."""
         try:
             out = self.session.run([self.output_name], {self.input_name: self.preprocess(rgb)})[0]
         except ModelError:

@@ -3,7 +3,8 @@
 ``ClassScorer``: a dense model (logits or embeddings) + text embeddings -> (h, w, C) float32
 class logits at the model's output grid, classes in the evaluated order.
 ``Labeller``: a SegFormer-style logits model -> (H, W) uint8 trainIds at the image's size
-(logits upsampled bilinearly to the image, half-pixel centres, then argmax; DESIGN section 3).
+(logits upsampled bilinearly to the image, half-pixel centres, then argmax; docs/design.md section
+3).
 
 Both cache the network's output (float16 dense outputs, uint8 labels) under the model's
 sha256 + preprocessing + the image's content; ``model_runs`` and ``seconds_network`` count

@@ -1,4 +1,4 @@
-"""The model sidecar ``NAME.json`` of DESIGN section 4.
+"""The model sidecar ``NAME.json`` of docs/design.md section 4.
 
 ``{"output": "logits" | "embeddings", "classes": [...], "mean": [r, g, b], "std": [r, g, b],
 "input_size": [H, W] | null, "logit_scale": 100.0}``; every key is optional, unknown keys are
@@ -85,12 +85,12 @@ def parse_sidecar(data, where: str | Path, base: Sidecar | None = None) -> Sidec
     base = base or Sidecar()
     if not isinstance(data, dict):
         raise ModelError(where=where, expected="a JSON object", found=type(data).__name__,
-                         fix="write the sidecar as in DESIGN section 4")
+                         fix="write the sidecar as in docs/design.md section 4")
     unknown = sorted(set(data) - set(SIDECAR_KEYS))
     if unknown:
         raise ModelError(where=where, expected=f"only the keys {', '.join(SIDECAR_KEYS)}",
                          found=f"unknown key(s) {', '.join(unknown)}",
-                         fix="remove or correct them (DESIGN section 4)")
+                         fix="remove or correct them (docs/design.md section 4)")
     if "note" in data and not isinstance(data["note"], str):
         raise ModelError(where=where, expected='"note" as a string', found=repr(data["note"]),
                          fix="write the note as one JSON string")

@@ -1,4 +1,5 @@
-"""Text embeddings of class prompts and the class scores of embedding models (DESIGN section 4).
+"""Text embeddings of class prompts and the class scores of embedding models (docs/design.md
+section 4).
 
 Prompts default to ``"a photo of a [CLASS]."`` over the 19 Cityscapes classes. Embeddings come
 from an ``.npz`` (``prompts`` (C,) str, ``embeddings`` (C, D) float) or from an ONNX text

@@ -102,7 +102,7 @@ def _read(findings: list, seq: str, what: str, func: Callable):
         return func()
     except InputError as exc:
         findings.append(Finding("error", f"unreadable-{what}", str(exc).split(". Fix:")[0],
-                                exc.fix or "write the dump as in DESIGN section 2", seq))
+                                exc.fix or "write the dump as in docs/design.md section 2", seq))
         return None
 
 
@@ -269,7 +269,7 @@ def inspect_intrinsics(K: np.ndarray, grid_hw: tuple[int, int], findings: list,
                                     f"the {Wd}x{Hd} depth grid: K is for a grid of about "
                                     f"{Wd * r:.0f}x{Hd * r:.0f}",
                                     f"scale fx, fy, cx, cy by {factor:.3g} to the depth grid "
-                                    f"(DESIGN section 2: K is for the depth grid)", seq))
+                                    f"(docs/design.md section 2: K is for the depth grid)", seq))
         else:
             findings.append(Finding("error", "intrinsics-principal-point", f"the principal "
                                     f"point ({c_x:.1f}, {c_y:.1f}) is far from the centre of "
@@ -562,11 +562,11 @@ def _fix(step: str) -> str:
         "opengl": "right-multiply every pose by diag(1, -1, -1, 1) (OpenGL -> OpenCV axes)",
         "inverse-depth": "write z-depth = focal * baseline / disparity (or 1 / inverse depth, "
                          "in the poses' scale)",
-        "K*2": "multiply fx, fy, cx, cy by 2 (K for the depth grid, DESIGN section 2)",
-        "K/2": "divide fx, fy, cx, cy by 2 (K for the depth grid, DESIGN section 2)",
+        "K*2": "multiply fx, fy, cx, cy by 2 (K for the depth grid, docs/design.md section 2)",
+        "K/2": "divide fx, fy, cx, cy by 2 (K for the depth grid, docs/design.md section 2)",
         "K-pixels": "multiply the first row of K by the grid width and the second by its height",
-        "K-to-grid": "scale K from the image to the depth grid (DESIGN section 1 half-pixel "
-                     "rule)",
+        "K-to-grid": ("scale K from the image to the depth grid (docs/design.md section 1 "
+                      "half-pixel rule)"),
     }[step]
 
 

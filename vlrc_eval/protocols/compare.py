@@ -1,6 +1,7 @@
 """``vlrc-eval compare``: metric regressions between two results (or two folders of results).
 
-Works on the Result envelope alone (DESIGN section 7), so it knows every protocol, present and
+Works on the Result envelope alone (docs/design.md section 7), so it knows every protocol, present
+and
 future: it compares every numeric metric both results share, overall (``metrics``), per
 sequence (``per_sequence``) and per class (``per_class``), judging each by its direction
 (metrics/directions.py: higher or lower is better) and tolerance. A change within tolerance is

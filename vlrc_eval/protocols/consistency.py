@@ -1,4 +1,4 @@
-"""``vlrc-eval consistency``: the label-free VLRC geometry score (DESIGN section 6).
+"""``vlrc-eval consistency``: the label-free VLRC geometry score (docs/design.md section 6).
 
 For frame pairs (t, s) of each sequence, every scored pixel of t's depth grid is warped into s
 with the predicted depth, pose and intrinsics and compared there (:mod:`vlrc_eval.metrics.
@@ -6,7 +6,7 @@ consistency`): ``1 - cos`` of the dense features of an ONNX model (``vlrc``) and
 ``photometric``, monodepth2's SSIM + L1 error (``photometric``). Lower is better; no ground
 truth is read.
 
-Pairs: ``window`` -- every other frame s of t's window (DESIGN section 5 step 1, default 10
+Pairs: ``window`` -- every other frame s of t's window (docs/design.md section 5 step 1, default 10
 frames, the kitti-seg window); ``adjacent`` -- (t, t + 1). Frames are the dump's entries in
 their order. Values are pooled over pixels: a pair's value is its pixel mean, a frame's the
 mean over the pixels of all its pairs, and so on up to the overall value, so ``state`` (the
@@ -233,7 +233,8 @@ def read_mask(folder: Path, frame: int, image_hw: tuple[int, int]) -> np.ndarray
 def model_feature_fn(model_path: Path, cache_dir: Path | None, device: str = "cpu"):
     """(function image_path -> (h, w, D) float32 model output, the model's sha256).
 
-    Any dense ONNX model of DESIGN section 4 works: an embeddings model's D-dim features, or a
+    Any dense ONNX model of docs/design.md section 4 works: an embeddings model's D-dim features,
+    or a
     logits model's class logits used as features. Outputs go through the kitti-seg output
     cache (same key, product "dense-hwc", so both commands share the cached entries).
     """

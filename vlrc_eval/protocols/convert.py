@@ -1,4 +1,4 @@
-"""``vlrc-eval convert``: a model's own output files -> a DESIGN section 2 prediction dump.
+"""``vlrc-eval convert``: a model's own output files -> a docs/design.md section 2 prediction dump.
 
 The converter (io/converters/<format>.py) reads depth, poses and K on the model's grid and
 says which preprocessing the model's loader ran. With ``--image-size`` (the size of the images

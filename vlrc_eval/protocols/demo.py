@@ -59,7 +59,8 @@ class DemoConfig:
     """What the demo generates and evaluates.
 
     frames, width, height, seed: the generated sequence (half KITTI's size by default, so the
-    whole demo stays under a minute on 2 cores). window: the kitti-seg window (DESIGN: 10).
+    whole demo stays under a minute on 2 cores). window: the kitti-seg window (docs/design.md
+    section 5: 10).
     lidar_azimuth: LiDAR columns (1024: half a KITTI scan, ~10,000 scored points a frame).
     picture_frame: the frame drawn and written as a cloud (default: the middle one).
     """
@@ -132,7 +133,7 @@ def derive(name: str, depth: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray,
 
 
 def write_dumps(gt_dump: Path, out: Path, seed: int) -> dict[str, Path]:
-    """Write every dump of :data:`DUMPS` as ``out/<name>/00/`` (DESIGN section 2 folders).
+    """Write every dump of :data:`DUMPS` as ``out/<name>/00/`` (docs/design.md section 2 folders).
     Returns name -> the dump root (``out/<name>``, a folder of sequences)."""
     from ..io.atomic import write_text
     from ..io.dumps import PredictionDump

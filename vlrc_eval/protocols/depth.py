@@ -1,4 +1,4 @@
-"""``vlrc-eval depth``: depth metrics under the published protocols (DESIGN section 6).
+"""``vlrc-eval depth``: depth metrics under the published protocols (docs/design.md section 6).
 
 Per frame: resize the prediction to the GT grid (bilinear, half-pixel centres; disparity is
 resized before inversion, as monodepth2 does), mask ``min < gt < max`` inside the crop, align

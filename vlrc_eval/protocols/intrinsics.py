@@ -1,4 +1,4 @@
-"""``vlrc-eval intrinsics``: focal-length errors AFE (px) and RFE (DESIGN section 6).
+"""``vlrc-eval intrinsics``: focal-length errors AFE (px) and RFE (docs/design.md section 6).
 
 Per sequence: read the ground-truth and predicted K, pair them by frame, bring the predicted K
 to the ground-truth image size (a dump's K is for its depth grid: scaled by image / grid,

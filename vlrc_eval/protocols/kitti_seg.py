@@ -1,6 +1,6 @@
 """``vlrc-eval kitti-seg``: the KITTI zero-shot open-vocabulary 3D segmentation protocol.
 
-DESIGN section 5, per evaluated target frame t of a sequence of N frames (N = lines of
+docs/design.md section 5, per evaluated target frame t of a sequence of N frames (N = lines of
 ``times.txt``): window ``lo = clamp(t - W // 2, 0, N - W)``; reference points = the LiDAR points
 of frame t in image_2 (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded pixel inside the image) with
 the pseudo label at their pixel, 255 dropped; lifting with the dump's depth, K and
@@ -68,7 +68,7 @@ def parse_frames(value: str | None) -> tuple[int | None, int | None]:
 
 @dataclass(frozen=True)
 class KittiSegConfig:
-    """Protocol settings that decide the numbers (DESIGN section 5)."""
+    """Protocol settings that decide the numbers (docs/design.md section 5)."""
 
     window: int = 10
     visibility: str = "bounds"
@@ -244,7 +244,8 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
     """Average class logits inside regions (before lifting).
 
     scores: (h, w, C) float32 logits at the model grid. ids: (H, W) int region ids at the image.
-    Every image pixel reads the logits bilinearly (DESIGN section 1); a region's score is the
+    Every image pixel reads the logits bilinearly (docs/design.md section 1); a region's score is
+    the
     mean over its pixels. Returns a FeatureMap at the image grid whose cells read their region.
     """
     H, W = image_hw
@@ -331,7 +332,7 @@ def image_hw(path: Path) -> tuple[int, int]:
 
 def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeller,
                      with_label_map: bool = False):
-    """(uv (M, 2) int64, labels (M,) int64) of a target frame (DESIGN section 5 step 2), and
+    """(uv (M, 2) int64, labels (M,) int64) of a target frame (docs/design.md section 5 step 2), and
     with ``with_label_map`` also the (H, W) uint8 pseudo-label image (None from an evalset)."""
     from ..io.evalset import read_frame
     from ..io.kitti import project_lidar, read_velodyne
@@ -403,7 +404,7 @@ def _open_dumps(job: KittiSegJob) -> tuple[dict, dict]:
 
 
 def run(job: KittiSegJob) -> Result:
-    """Evaluate ``job`` (DESIGN section 5); raises InputError subclasses on bad input."""
+    """Evaluate ``job`` (docs/design.md section 5); raises InputError subclasses on bad input."""
     from ..models.cache import OutputCache
 
     t_start = time.perf_counter()

@@ -1,8 +1,9 @@
 """``vlrc-eval make-evalset``: the scored points of every frame, written once.
 
 Per frame: the LiDAR points projected into image_2 (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded
-pixel inside the image; DESIGN section 3) with the pseudo label at their pixel, label 255
-dropped (DESIGN section 5 step 2). ``kitti-seg --evalset DIR`` then scores exactly these points.
+pixel inside the image; docs/design.md section 3) with the pseudo label at their pixel, label 255
+dropped (docs/design.md section 5 step 2). ``kitti-seg --evalset DIR`` then scores exactly these
+points.
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 The labeller is a SegFormer-style ONNX model (logits (1, 19, H/4, W/4)); its logits are
 upsampled bilinearly to the image (half-pixel centres) and the argmax is written as trainIds
-(DESIGN section 3). Existing, readable PNGs are kept, so an interrupted run resumes and a
+(docs/design.md section 3). Existing, readable PNGs are kept, so an interrupted run resumes and a
 second run costs nothing.
 """
 from __future__ import annotations

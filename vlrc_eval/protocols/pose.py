@@ -1,4 +1,5 @@
-"""``vlrc-eval pose``: ATE, RPE and KITTI t_err / r_err (DESIGN section 6), evo's definitions.
+"""``vlrc-eval pose``: ATE, RPE and KITTI t_err / r_err (docs/design.md section 6), evo's
+definitions.
 
 Per sequence: read both trajectories (format from the content), pair them (TUM stamps
 associated like evo, frame indices, or row by row for equal lengths), align the estimate
@@ -255,7 +256,7 @@ def config_dict(config: PoseConfig, shard: tuple[int, int] = (0, 1)) -> dict:
 
 
 def metrics_of(entry: dict, config: dict) -> dict:
-    """A sequence's metrics (DESIGN keys) from its state entry."""
+    """A sequence's metrics (the keys of docs/design.md section 6) from its state entry."""
     a, t, r = entry["ate"], entry["rpe_trans"], entry["rpe_rot_deg"]
     out = {f"ate_{k}": a[k] for k in tm.STAT_KEYS}
     out.update(rpe_trans_rmse=t["rmse"], rpe_trans_mean=t["mean"], rpe_rot_rmse_deg=r["rmse"],

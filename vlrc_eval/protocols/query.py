@@ -3,7 +3,7 @@
 For each chosen frame t (``--frames START:STOP``, dataset frame indices):
 
 1. every valid pixel of t's depth grid (every ``stride``-th row and column) is lifted with the
-   dump's depth, K and ``T_world_cam`` (DESIGN section 5 step 3), and its embedding is fused
+   dump's depth, K and ``T_world_cam`` (docs/design.md section 5 step 3), and its embedding is fused
    over t's window exactly as ``kitti-seg`` fuses logits (window, visibility, mean of the
    bilinear samples of every visible view; :func:`vlrc_eval.geometry.lifting.lift_window`);
    each view's embeddings are made unit length per cell before fusion, so every view weighs
@@ -12,7 +12,8 @@ For each chosen frame t (``--frames START:STOP``, dataset frame indices):
    with Open3D (``voxel_down_sample_and_trace``: a voxel's position is the mean of its points);
    a voxel's feature is the mean of its points' fused features, its colour the mean of their
    image colours, its label (with ``--labels``) the most frequent label of its pixels;
-3. every voxel is scored against every query: ``cosine`` = cos(f3D, t_q) (DESIGN section 5), or
+3. every voxel is scored against every query: ``cosine`` = cos(f3D, t_q) (docs/design.md section
+5), or
    ``relevancy`` = LERF's score (Kerr et al. 2023, ``get_relevancy`` of the LERF code):
    ``min_k softmax(T * [cos(f, t_q), cos(f, t_neg_k)])_0`` over the canonical negatives
    "object", "things", "stuff", "texture", temperature T = 10; 0.5 means "no better than a

@@ -1,8 +1,8 @@
-"""A small dense "vision-language" ONNX model for the synthetic street (DESIGN section 4).
+"""A small dense "vision-language" ONNX model for the synthetic street (docs/design.md section 4).
 
 It recognises the synthetic colours, not language. Each cell of its output grid (stride 4,
 like SegFormer's) reads the mean of the central 2 x 2 pixels of its 4 x 4 block (the cell's
-centre, DESIGN section 1), takes the chromaticity ``rgb / (r + g + b)`` (the generator's
+centre, docs/design.md section 1), takes the chromaticity ``rgb / (r + g + b)`` (the generator's
 shading and texture scale brightness only, :mod:`vlrc_eval.synth.palette`), and the squared
 distance ``d_k`` to the chromaticity of each class's surface colour gives
 
@@ -111,7 +111,7 @@ def build_model(output: str = "embeddings"):
 
 
 def sidecar(output: str) -> dict:
-    """The DESIGN section 4 sidecar of :func:`build_model` (``output``)."""
+    """The docs/design.md section 4 sidecar of :func:`build_model` (``output``)."""
     mean, std = (CLIP_MEAN, CLIP_STD) if output == "embeddings" else (IMAGENET_MEAN, IMAGENET_STD)
     return {"output": output, "classes": list(CITYSCAPES_CLASSES), "mean": list(mean),
             "std": list(std), "input_size": None, "logit_scale": 100.0, "note": NOTE}

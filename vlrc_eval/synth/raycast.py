@@ -1,7 +1,8 @@
 """Ray casting a :class:`~vlrc_eval.synth.scene.SceneMesh` with Open3D's RaycastingScene.
 
 :meth:`Renderer.render` gives, for a pinhole camera, the z-depth (OpenCV axes, pixel centres at
-integer coordinates, DESIGN section 1), the trainId of the surface each pixel sees (sky where
+integer coordinates, docs/design.md section 1), the trainId of the surface each pixel sees (sky
+where
 the ray hits nothing) and a shaded, textured RGB image. Shading is view-independent (ambient
 plus Lambert from a fixed sun, with cast shadows) and the texture is fixed to the surfaces, so a
 surface point has the same colour in every frame up to 8-bit rounding.

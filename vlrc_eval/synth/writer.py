@@ -1,5 +1,5 @@
-"""Writing a generated sequence in the KITTI Odometry layout (DESIGN section 3) and the
-ground-truth geometry as a prediction dump (DESIGN section 2).
+"""Writing a generated sequence in the KITTI Odometry layout (docs/design.md section 3) and the
+ground-truth geometry as a prediction dump (docs/design.md section 2).
 
 Layout under ``OUT``::
 
@@ -56,7 +56,7 @@ def kitti_calibration(width: int = KITTI_WIDTH,
     """KITTI 00's P0..P3 for an image of (height, width), and Tr.
 
     At 1241 x 376 the values are KITTI's own. At another size the projections are those of the
-    same cameras resampled to that grid (DESIGN section 1's half-pixel rule,
+    same cameras resampled to that grid (docs/design.md section 1's half-pixel rule,
     ``x' = (x + 0.5) * width / 1241 - 0.5``): P' = A P. Baselines are unchanged.
     Returns P: name -> (3, 4) float64, pixels; Tr: (4, 4) float64, T_cam0_velo.
     """

@@ -1,4 +1,4 @@
-"""Importers: the files popular 3D models write -> a DESIGN section 2 prediction dump.
+"""Importers: the files popular 3D models write -> a docs/design.md section 2 prediction dump.
 
 One module per source format; each has ``read(src, **options) -> Converted`` (common.py),
 ``DESCRIPTION`` and ``DEFAULT_RECIPE`` (the preprocessing its loader runs, preprocess.py).

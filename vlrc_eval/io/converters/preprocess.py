@@ -1,9 +1,11 @@
 """How a model's preprocessing cut its input grid from the original image, and its inverse.
 
 A model sees the original image (W0, H0) resized to (W1, H1) and then cropped (or padded) to
-its grid (Wg, Hg). In DESIGN section 2's ``meta.json`` terms that is ``crop = [x0, y0, w, h]``
+its grid (Wg, Hg). In docs/design.md section 2's ``meta.json`` terms that is ``crop = [x0, y0, w,
+h]``
 in the original image's pixel-corner coordinates (fractional, and outside the image for
-padding) followed by ``resize = [Wg, Hg]``; with pixel centres at integers (DESIGN section 1)
+padding) followed by ``resize = [Wg, Hg]``; with pixel centres at integers (docs/design.md section
+1)
 an original pixel (u0, v0) sits on the grid at::
 
     ug = (u0 - x0 + 0.5) * Wg / w - 0.5,    vg = (v0 - y0 + 0.5) * Hg / h - 0.5
@@ -17,7 +19,7 @@ Recipes (each restated from the model's own code, docs/convert.md cites the line
   512 (``round``), then a centred crop to multiples of 16 (``((2 * c) // 16) * 8`` half sizes;
   a square image is cut to 4:3).
 - ``dust3r-224``: ``load_images(size=224)``: the short side to 224, centred square crop.
-- ``none``: the grid is the whole image resized (DESIGN's default).
+- ``none``: the grid is the whole image resized (docs/design.md section 2's default).
 """
 from __future__ import annotations
 
@@ -46,7 +48,7 @@ class Preprocess:
     recipe: str
 
     def meta(self) -> dict:
-        """DESIGN section 2 ``meta.json`` content."""
+        """docs/design.md section 2 ``meta.json`` content."""
         return {"crop": [float(c) for c in self.crop], "resize": [int(s) for s in self.grid_size]}
 
     def scale(self) -> tuple[float, float]:
@@ -139,7 +141,7 @@ def depth_to_original(depth_grid: np.ndarray, pre: Preprocess) -> np.ndarray:
     """Resample a grid depth map onto the original image.
 
     depth_grid: (Hg, Wg) float32, z-depth on the model grid; <= 0, NaN, inf invalid.
-    Returns (H0, W0) float32: bilinear (half-pixel centres, border replicated, DESIGN
+    Returns (H0, W0) float32: bilinear (half-pixel centres, border replicated, docs/design.md
     section 1) where the four neighbours are valid; 0 where any is invalid or where the pixel
     lies outside the part of the image the model saw (a crop's cut rows, say).
     """

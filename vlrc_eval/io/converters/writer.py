@@ -1,4 +1,4 @@
-"""Write a Converted sequence as a DESIGN section 2 dump: a folder or one ``.npz``.
+"""Write a Converted sequence as a docs/design.md section 2 dump: a folder or one ``.npz``.
 
 Folder: ``depth/<frame:06d>.npy`` (float32), ``poses.npy`` (N, 4, 4) float64 T_world_cam,
 ``intrinsics.npy`` (N, 3, 3) float64, ``frames.txt``, and ``meta.json`` when the depth stays
@@ -51,7 +51,7 @@ def write_dump(out: str | Path, n: int, depth: Callable[[int], np.ndarray],
 
     depth: i -> (H, W) float32 z-depth of entry i (all of one size).
     poses: T_world_cam (N, 4, 4) float64. intrinsics: (N, 3, 3) float64, pixels of the depth
-    grid. frames: (N,) int64. meta: DESIGN section 2 meta.json content or None.
+    grid. frames: (N,) int64. meta: docs/design.md section 2 meta.json content or None.
     """
     out = Path(out)
     _prepare_target(out, overwrite)
