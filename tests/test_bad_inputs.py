@@ -1471,11 +1471,10 @@ def test_dump_meta_values(base, tmp_path, meta, match):
 def test_sequence_images_share_one_size(base, tmp_path):
     from vlrc_eval.errors import FileFormatError
     from vlrc_eval.io.dumps import PredictionDump
-    from vlrc_eval.protocols.kitti_seg import KittiSegJob, SequenceInputs
+    from vlrc_eval.io.kitti_frames import SequenceInputs
 
     root, _ = _kitti_broken(base, tmp_path, "image-size")
-    job = KittiSegJob(kitti=root, pred=base.npz_dumps, model=base.clip, labels=base.labels)
-    sq = SequenceInputs(job, "00", PredictionDump.open(base.npz_dumps / "00.npz"), N)
+    sq = SequenceInputs(root, "00", PredictionDump.open(base.npz_dumps / "00.npz"), N)
     assert sq.image(0).name == "000000.png"
     with pytest.raises(FileFormatError, match="000001.png: expected the sequence's image size "
                        "160x48, found 80x24"):

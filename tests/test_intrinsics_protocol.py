@@ -10,8 +10,8 @@ import pytest
 
 from vlrc_eval.cli.main import main
 from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
-from vlrc_eval.io.intrinsics_files import (list_intrinsics, png_size, read_intrinsics,
-                                           read_sintel_cam)
+from vlrc_eval.io.images import png_size
+from vlrc_eval.io.intrinsics_files import list_intrinsics, read_intrinsics, read_sintel_cam
 from vlrc_eval.metrics.intrinsics import focal_errors, rescale_intrinsics
 from vlrc_eval.protocols.intrinsics import (IntrinsicsConfig, IntrinsicsJob, merge_results,
                                             run)

@@ -211,8 +211,7 @@ def test_region_ids(data):
 @SETTINGS
 @given(damaged(_png(np.zeros((2, 3, 3), np.uint8))))
 def test_rgb_image(data):
-    from vlrc_eval.models.scoring import read_rgb
-    from vlrc_eval.protocols.kitti_seg import image_hw
+    from vlrc_eval.io.images import image_hw, read_rgb
 
     def reader(root):
         rgb = read_rgb(root / "000000.png")

@@ -14,6 +14,7 @@ import numpy as np
 
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
+from .images import png_size
 from .npz_members import load_npy
 
 SINTEL_TAG = 202021.25
@@ -54,18 +55,6 @@ def read_sintel_cam(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                               found=f"{tag!r}", fix="pass a Sintel .cam file (little-endian)")
     values = np.frombuffer(data[4:4 + 21 * 8], dtype="<f8")
     return values[:9].reshape(3, 3).copy(), values[9:].reshape(3, 4).copy()
-
-
-def png_size(path: Path) -> tuple[int, int] | None:
-    """(W, H) from a PNG's IHDR header, None when it is not a PNG."""
-    try:
-        with open(path, "rb") as handle:
-            head = handle.read(24)
-    except OSError:
-        return None
-    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
-        return None
-    return struct.unpack(">II", head[16:24])
 
 
 def _kitti_image_size(calib_path: Path) -> tuple[int, int] | None:

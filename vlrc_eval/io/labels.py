@@ -65,3 +65,22 @@ def write_label_png(path: str | Path, labels: np.ndarray) -> Path:
             raise FileFormatError(where=path, expected="a writable PNG", found="a write error",
                                   fix="check the output folder")
     return Path(path)
+
+
+def ensure_label(labeller, folder: Path, seq: str, frame: int, image_path: Path,
+                 image_hw) -> np.ndarray:
+    """(H, W) uint8 trainIds of a frame: read from ``folder``, or made by ``labeller`` (an
+    object with ``labels(image_path) -> (H, W) uint8``, or None) once and written there
+    atomically (a damaged PNG is remade)."""
+    path = label_path(folder, seq, frame)
+    if path.is_file():
+        try:
+            return read_label_png(path, image_hw)
+        except FileFormatError:
+            if labeller is None:
+                raise
+    if labeller is None:
+        return read_label_png(path, image_hw)
+    labels = labeller.labels(image_path)
+    write_label_png(path, labels)
+    return labels

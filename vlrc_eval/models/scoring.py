@@ -18,23 +18,11 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import FileFormatError, ModelError
+from ..errors import ModelError
+from ..io.images import read_rgb
 from .cache import OutputCache, cache_key, image_digest
 from .onnx_model import DenseModel
 from .text import class_scores
-
-
-def read_rgb(path: str | Path) -> np.ndarray:
-    """(H, W, 3) uint8 RGB of an image file."""
-    import cv2
-
-    path = Path(path)
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise FileFormatError(where=path, expected="a readable image (PNG/JPEG)",
-                              found="no such file" if not path.is_file() else "unreadable data",
-                              fix="check the KITTI image_2 folder")
-    return np.ascontiguousarray(image[:, :, ::-1])
 
 
 def class_order(model_classes: Sequence[str], classes: Sequence[str], where) -> np.ndarray:

@@ -645,7 +645,7 @@ def run(job: CheckJob, feature_fn=None) -> Result:
     job.config.validate()
     model_sha = None
     if job.model is not None and feature_fn is None:
-        from .kitti_seg import default_cache_dir
+        from .cache_dir import default_cache_dir
 
         feature_fn, model_sha = model_feature_fn(job.model, job.cache or default_cache_dir(),
                                                  job.device)

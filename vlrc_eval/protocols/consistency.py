@@ -70,7 +70,7 @@ class ConsistencyConfig:
         if self.frame_stride < 1:
             raise ConfigError(where="--frame-stride", expected="a stride of at least 1 frame",
                               found=str(self.frame_stride), fix="pass --frame-stride 1")
-        from .kitti_seg import parse_frames
+        from .frame_range import parse_frames
 
         parse_frames(self.frames)
         if not 0.0 <= self.alpha <= 1.0:
@@ -292,7 +292,7 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
     cache = job.cache
     if config.features and feature_fn is None:
         if cache is None:
-            from .kitti_seg import default_cache_dir
+            from .cache_dir import default_cache_dir
 
             cache = default_cache_dir()
         if job.model is None:
@@ -352,7 +352,7 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
 
 
 def _frame_range(frames: str | None) -> tuple[int, int | None]:
-    from .kitti_seg import parse_frames
+    from .frame_range import parse_frames
 
     start, stop = parse_frames(frames)
     return start or 0, stop

@@ -13,7 +13,6 @@ frame and sequence.
 """
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,49 +20,23 @@ from typing import Sequence
 
 import numpy as np
 
-from ..cityscapes import CLASSES, DEFAULT_PROMPT, IGNORE, NUM_CLASSES
-from ..errors import ConfigError, ConventionError, FileFormatError, IncompatibleStateError
+from ..cityscapes import CLASSES, DEFAULT_PROMPT, NUM_CLASSES
+from ..errors import ConfigError, FileFormatError, IncompatibleStateError
 from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
                                 window_range)
 from ..geometry.pinhole import GridMap
-from ..geometry.transforms import rotation_defect
+from ..io.kitti_frames import SequenceInputs, reference_points
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
+from .cache_dir import default_cache_dir, labels_folder
+from .frame_range import parse_frames
 from .kernels import parallel_lift, tune_allocator
 from .merging import check_mergeable
 from .progress import progress
 
 REGION_MODES = ("none", "slic")
 SLIC_PARAMS = {"n_segments": 1000, "compactness": 10.0, "start_label": 0}
-
-
-def default_cache_dir() -> Path:
-    """``$VLRC_EVAL_CACHE``, else ``$XDG_CACHE_HOME/vlrc-eval`` (``~/.cache/vlrc-eval``)."""
-    if os.environ.get("VLRC_EVAL_CACHE"):
-        return Path(os.environ["VLRC_EVAL_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "vlrc-eval"
-
-
-def parse_frames(value: str | None) -> tuple[int | None, int | None]:
-    """'START:STOP' (either may be empty; STOP exclusive) -> (start, stop)."""
-    if value is None or value in ("", ":"):
-        return None, None
-    parts = value.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        start = int(parts[0]) if parts[0].strip() else None
-        stop = int(parts[1]) if parts[1].strip() else None
-    except ValueError:
-        raise ConfigError(where="--frames", expected="START:STOP (e.g. 0:100, 50:, :200)",
-                          found=repr(value), fix="give two integers separated by ':'") from None
-    if (start is not None and start < 0) or (stop is not None and stop < 0) or (
-            start is not None and stop is not None and stop <= start):
-        raise ConfigError(where="--frames", expected="0 <= START < STOP", found=repr(value),
-                          fix="give a non-empty range of frame indices")
-    return start, stop
 
 
 @dataclass(frozen=True)
@@ -185,40 +158,13 @@ def _open_models(job: KittiSegJob, cache):
     return scorer, labeller, text_info
 
 
-def labels_folder(job_labels: Path | None, labeller, cache_root: Path) -> Path:
-    """Where pseudo labels are read (and, with a labeller, written once)."""
-    if job_labels is not None:
-        return Path(job_labels)
-    return cache_root / "labels" / labeller.model.sha256[:16]
-
-
-def ensure_label(labeller, folder: Path, seq: str, frame: int, image_path: Path,
-                 image_hw) -> np.ndarray:
-    """(H, W) uint8 trainIds of a frame: read from ``folder``, or made by ``labeller`` once and
-    written there atomically (a damaged PNG is remade)."""
-    from ..io.labels import label_path, read_label_png, write_label_png
-
-    path = label_path(folder, seq, frame)
-    if path.is_file():
-        try:
-            return read_label_png(path, image_hw)
-        except FileFormatError:
-            if labeller is None:
-                raise
-    if labeller is None:
-        return read_label_png(path, image_hw)
-    labels = labeller.labels(image_path)
-    write_label_png(path, labels)
-    return labels
-
-
 def _region_ids(regions: str, seq: str, frame: int, image_path: Path, rgb_hw, cache):
     """(H, W) int64 region id of each image pixel (SLIC superpixels or mask PNGs)."""
     import cv2
 
     if regions == "slic":
+        from ..io.images import read_rgb
         from ..models.cache import cache_key, image_digest
-        from ..models.scoring import read_rgb
 
         def compute():
             from skimage.segmentation import slic
@@ -259,102 +205,6 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
                       for c in range(per_pixel.shape[1])], axis=1) / counts[:, None]
     return FeatureMap(table=table.astype(np.float32), grid_hw=(H, W),
                       to_grid=GridMap.between(image_hw, image_hw), rows=rows.astype(np.intp))
-
-
-class SequenceInputs:
-    """One sequence's inputs, read per frame."""
-
-    def __init__(self, job: KittiSegJob, seq: str, dump, n_frames: int):
-        from ..io.kitti import image_paths, read_calib, sequence_dir
-
-        self.job, self.seq, self.dump, self.n = job, seq, dump, n_frames
-        self.dir = sequence_dir(job.kitti, seq)
-        self.images = image_paths(job.kitti, seq)
-        self.calib = read_calib(self.dir / "calib.txt") if job.evalset is None else None
-        self.P2 = self.calib.projection("P2") if self.calib else None
-        self.Tr = self.calib.velo_to_cam0() if self.calib else None
-        if not self.images:
-            raise FileFormatError(where=self.dir / "image_2", expected="%06d.png images",
-                                  found="none", fix="download the KITTI colour images")
-        self.image_hw = None
-        self.image_hw = image_hw(self.image(0 if 0 in self.images else min(self.images)))
-        dump.check_counts()
-        self.depth_hw = dump.depth_shape
-        meta = dump.meta
-        crop = meta.get("crop")
-        if "resize" in meta and tuple(meta["resize"]) != (self.depth_hw[1], self.depth_hw[0]):
-            raise FileFormatError(where=dump.path, expected=f"meta resize equal to the depth "
-                                  f"grid [{self.depth_hw[1]}, {self.depth_hw[0]}]",
-                                  found=f"{meta['resize']}",
-                                  fix="store depth at the resized grid, or fix meta.json")
-        self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
-        self.poses = dump.poses
-        self.K = dump.intrinsics
-
-    def image(self, frame: int) -> Path:
-        if frame not in self.images:
-            raise FileFormatError(where=self.dir / "image_2", expected=f"{frame:06d}.png",
-                                  found="no such file", fix="download the full sequence")
-        path = self.images[frame]
-        if self.image_hw is not None and image_hw(path) != self.image_hw:
-            H, W = image_hw(path)
-            raise FileFormatError(where=path, expected=f"the sequence's image size "
-                                  f"{self.image_hw[1]}x{self.image_hw[0]}", found=f"{W}x{H}",
-                                  fix="give every image_2 frame of a sequence one size")
-        return path
-
-    def entry(self, frame: int) -> int:
-        return self.dump.index_of(frame)
-
-    def view(self, frame: int, with_depth: bool) -> ViewGeometry:
-        i = self.entry(frame)
-        T = self.poses[i]
-        defect = rotation_defect(T[:3, :3])
-        if not defect <= 1e-3 or not np.allclose(T[3], [0, 0, 0, 1]):
-            raise ConventionError(where=self.dump.path, expected=f"a rigid camera-to-world pose "
-                                  f"for frame {frame}", found="a non-rotation or a non-SE(3) "
-                                  "matrix", fix="write T_world_cam as [R t; 0 0 0 1]")
-        depth = self.dump.checked_depth(i) if with_depth else None
-        return ViewGeometry(T_world_cam=T, K=self.K[i], depth=depth, image_hw=self.image_hw,
-                            to_depth=self.to_depth)
-
-
-def image_hw(path: Path) -> tuple[int, int]:
-    """(H, W) of an image file (PNG header, else decoded)."""
-    with open(path, "rb") as handle:
-        head = handle.read(24)
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
-        return int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")
-    from ..models.scoring import read_rgb
-
-    return read_rgb(path).shape[:2]
-
-
-def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeller,
-                     with_label_map: bool = False):
-    """(uv (M, 2) int64, labels (M,) int64) of a target frame (docs/design.md section 5 step 2), and
-    with ``with_label_map`` also the (H, W) uint8 pseudo-label image (None from an evalset)."""
-    from ..io.evalset import read_frame
-    from ..io.kitti import project_lidar, read_velodyne
-
-    labels = None
-    if seq.job.evalset is not None:
-        pts = read_frame(seq.job.evalset, seq.seq, frame)
-        uv, lab = pts.uv, pts.labels.astype(np.int64)
-    else:
-        scan = read_velodyne(seq.dir / "velodyne" / f"{frame:06d}.bin")
-        uv, _, _ = project_lidar(scan, seq.P2, seq.Tr, seq.image_hw)
-        labels = ensure_label(labeller, labels_dir, seq.seq, frame, seq.image(frame),
-                              seq.image_hw)
-        lab = labels[uv[:, 1], uv[:, 0]].astype(np.int64)
-        keep = lab != IGNORE
-        uv, lab = uv[keep], lab[keep]
-    # row-major pixel order keeps the lifting's gathers in cache (the score does not depend
-    # on the order of the points)
-    order = np.argsort(uv[:, 1] * seq.image_hw[1] + uv[:, 0], kind="stable")
-    if with_label_map:
-        return uv[order], lab[order], labels
-    return uv[order], lab[order]
 
 
 def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
@@ -442,7 +292,8 @@ def run(job: KittiSegJob) -> Result:
             state["per_sequence"][seq] = cm
             continue
         t0 = time.perf_counter()
-        sq = SequenceInputs(job, seq, dumps[seq], lengths[seq])
+        sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
+                            calib=job.evalset is None)
         timer.io += time.perf_counter() - t0
         stack = FeatureStack(min(config.window, sq.n))
         views: dict[int, ViewGeometry] = {}
@@ -450,7 +301,7 @@ def run(job: KittiSegJob) -> Result:
             next(bar, None)
             lo, hi = window_range(t, sq.n, config.window)
             t0 = time.perf_counter()
-            uv, gt, label_map = reference_points(sq, t, labels_dir, labeller, True)
+            uv, gt, label_map = reference_points(sq, t, labels_dir, labeller, job.evalset, True)
             need_depth = config.visibility == "depth"
             for f in list(views):
                 if not lo <= f < hi:
@@ -478,7 +329,7 @@ def run(job: KittiSegJob) -> Result:
                             stack.window(range(lo, hi)), config)
             if job.save_vis is not None:
                 from ..io.figures import save_seg_vis
-                from ..models.scoring import read_rgb
+                from ..io.images import read_rgb
 
                 save_seg_vis(job.save_vis, seq, t, read_rgb(sq.image(t)), label_map, uv, gt,
                              pred, views[t].depth, config.classes)

@@ -11,11 +11,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cityscapes import CLASSES, IGNORE
+from ..cityscapes import CLASSES
 from ..io.evalset import FramePoints, write_frame, write_manifest
-from ..io.kitti import (image_paths, list_kitti_sequences, project_lidar, read_calib,
-                        read_velodyne, sequence_dir, sequence_length)
-from .kitti_seg import ensure_label, image_hw, labels_folder, parse_frames
+from ..io.images import image_hw
+from ..io.kitti import image_paths, list_kitti_sequences, read_calib, sequence_dir, sequence_length
+from ..io.kitti_frames import lidar_label_points
+from ..io.labels import ensure_label
+from .cache_dir import default_cache_dir, labels_folder
+from .frame_range import parse_frames
 from .progress import progress
 
 
@@ -34,7 +37,6 @@ class MakeEvalsetJob:
 def run(job: MakeEvalsetJob) -> dict:
     """Write ``OUT/SS/%06d.npz`` and ``OUT/manifest.json``; returns a summary dict."""
     from ..errors import ConfigError
-    from .kitti_seg import default_cache_dir
 
     if job.labels is None and job.labeler is None:
         raise ConfigError(where="make-evalset", expected="--labels LABELS or --labeler "
@@ -67,13 +69,11 @@ def run(job: MakeEvalsetJob) -> dict:
                 raise FileFormatError(where=sdir / "image_2", expected=f"{f:06d}.png",
                                       found="no such file", fix="download the full sequence")
             hw = hw or image_hw(images[f])
-            scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
-            uv, z, _ = project_lidar(scan, P2, Tr, hw)
-            labels = ensure_label(labeller, folder, seq, f, images[f], hw)
-            lab = labels[uv[:, 1], uv[:, 0]]
-            keep = lab != IGNORE
-            write_frame(job.out, seq, f, FramePoints(uv[keep], lab[keep], z[keep]))
-            n_points += int(keep.sum())
+            uv, lab, z, _ = lidar_label_points(
+                sdir / "velodyne" / f"{f:06d}.bin", P2, Tr, hw,
+                lambda: ensure_label(labeller, folder, seq, f, images[f], hw))
+            write_frame(job.out, seq, f, FramePoints(uv, lab, z))
+            n_points += len(lab)
         manifest[seq] = {"image_hw": list(hw) if hw else None, "frames": frames}
     source = {"kitti": str(job.kitti), "labels": str(folder),
               "labeler_sha256": labeller.model.sha256 if labeller else None,

@@ -13,7 +13,9 @@ from pathlib import Path
 
 from ..cityscapes import CLASSES
 from ..io.kitti import image_paths, list_kitti_sequences
-from .kitti_seg import ensure_label, image_hw, parse_frames
+from ..io.images import image_hw
+from ..io.labels import ensure_label
+from .frame_range import parse_frames
 from .progress import progress
 
 

@@ -171,7 +171,7 @@ class QueryConfig:
     temperature: float = LERF_TEMPERATURE
 
     def validate(self) -> None:
-        from .kitti_seg import parse_frames
+        from .frame_range import parse_frames
 
         if self.score not in SCORES:
             raise ConfigError(where="--score", expected=f"one of {', '.join(SCORES)}",
@@ -323,8 +323,10 @@ def run(job: QueryJob) -> Result:
     from ..models.onnx_model import DenseModel
     from ..models.scoring import ClassScorer, read_rgb
     from ..models.text import check_text_dimension
-    from .kitti_seg import (KittiSegJob, SequenceInputs, default_cache_dir, ensure_label,
-                            parse_frames)
+    from ..io.kitti_frames import SequenceInputs
+    from ..io.labels import ensure_label
+    from .cache_dir import default_cache_dir
+    from .frame_range import parse_frames
 
     t_start = time.perf_counter()
     config = job.config
@@ -351,8 +353,7 @@ def run(job: QueryJob) -> Result:
                               fix="pass --pred the folder holding the sequence's dump")
     dump = PredictionDump.open(available[job.sequence], job.sequence)
     n = sequence_length(job.kitti, job.sequence)
-    sq = SequenceInputs(KittiSegJob(kitti=Path(job.kitti), pred=Path(job.pred),
-                               model=Path(job.model)), job.sequence, dump, n)
+    sq = SequenceInputs(Path(job.kitti), job.sequence, dump, n)
     start, stop = parse_frames(config.frames)
     targets = list(range(start or 0, min(stop if stop is not None else n, n)))
     if not targets:

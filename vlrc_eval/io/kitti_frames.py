@@ -1,0 +1,127 @@
+"""One KITTI sequence's frames as the commands read them (docs/design.md section 5 step 2).
+
+``SequenceInputs``: image_2 paths and size, calibration, and one prediction dump's depth grid,
+poses and K, checked once per sequence and read per frame as ``ViewGeometry``.
+``lidar_label_points``: the LiDAR points of a frame in image_2 with the pseudo label at their
+pixel (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded pixel inside the image, label 255 dropped),
+the one rule kitti-seg and make-evalset share. ``reference_points``: a target frame's scored
+points, from an evalset or from LiDAR and labels.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..cityscapes import IGNORE
+from ..errors import ConventionError, FileFormatError
+from ..geometry.lifting import ViewGeometry
+from ..geometry.pinhole import GridMap
+from ..geometry.transforms import rotation_defect
+from .images import image_hw
+from .kitti import image_paths, project_lidar, read_calib, read_velodyne, sequence_dir
+from .labels import ensure_label
+
+
+class SequenceInputs:
+    """One sequence's inputs, read per frame.
+
+    kitti: the KITTI root; seq: the sequence name; dump: its ``PredictionDump``; n_frames: the
+    sequence's length; calib: read ``calib.txt`` (P2, Tr) for LiDAR projection.
+    """
+
+    def __init__(self, kitti: Path, seq: str, dump, n_frames: int, calib: bool = True):
+        self.kitti, self.seq, self.dump, self.n = Path(kitti), seq, dump, n_frames
+        self.dir = sequence_dir(self.kitti, seq)
+        self.images = image_paths(self.kitti, seq)
+        self.calib = read_calib(self.dir / "calib.txt") if calib else None
+        self.P2 = self.calib.projection("P2") if self.calib else None
+        self.Tr = self.calib.velo_to_cam0() if self.calib else None
+        if not self.images:
+            raise FileFormatError(where=self.dir / "image_2", expected="%06d.png images",
+                                  found="none", fix="download the KITTI colour images")
+        self.image_hw = None
+        self.image_hw = image_hw(self.image(0 if 0 in self.images else min(self.images)))
+        dump.check_counts()
+        self.depth_hw = dump.depth_shape
+        meta = dump.meta
+        crop = meta.get("crop")
+        if "resize" in meta and tuple(meta["resize"]) != (self.depth_hw[1], self.depth_hw[0]):
+            raise FileFormatError(where=dump.path, expected=f"meta resize equal to the depth "
+                                  f"grid [{self.depth_hw[1]}, {self.depth_hw[0]}]",
+                                  found=f"{meta['resize']}",
+                                  fix="store depth at the resized grid, or fix meta.json")
+        self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
+        self.poses = dump.poses
+        self.K = dump.intrinsics
+
+    def image(self, frame: int) -> Path:
+        if frame not in self.images:
+            raise FileFormatError(where=self.dir / "image_2", expected=f"{frame:06d}.png",
+                                  found="no such file", fix="download the full sequence")
+        path = self.images[frame]
+        if self.image_hw is not None and image_hw(path) != self.image_hw:
+            H, W = image_hw(path)
+            raise FileFormatError(where=path, expected=f"the sequence's image size "
+                                  f"{self.image_hw[1]}x{self.image_hw[0]}", found=f"{W}x{H}",
+                                  fix="give every image_2 frame of a sequence one size")
+        return path
+
+    def entry(self, frame: int) -> int:
+        return self.dump.index_of(frame)
+
+    def view(self, frame: int, with_depth: bool) -> ViewGeometry:
+        i = self.entry(frame)
+        T = self.poses[i]
+        defect = rotation_defect(T[:3, :3])
+        if not defect <= 1e-3 or not np.allclose(T[3], [0, 0, 0, 1]):
+            raise ConventionError(where=self.dump.path, expected=f"a rigid camera-to-world pose "
+                                  f"for frame {frame}", found="a non-rotation or a non-SE(3) "
+                                  "matrix", fix="write T_world_cam as [R t; 0 0 0 1]")
+        depth = self.dump.checked_depth(i) if with_depth else None
+        return ViewGeometry(T_world_cam=T, K=self.K[i], depth=depth, image_hw=self.image_hw,
+                            to_depth=self.to_depth)
+
+
+def lidar_label_points(scan_path: Path, P2: np.ndarray, Tr: np.ndarray, hw: tuple[int, int],
+                       read_labels: Callable[[], np.ndarray]):
+    """The LiDAR points of one frame that carry a pseudo label.
+
+    scan_path: the frame's ``velodyne/%06d.bin``; P2: (3, 4) camera-2 projection; Tr: (4, 4)
+    velodyne -> camera 0; hw: (H, W) of image_2; read_labels: returns the frame's (H, W) uint8
+    trainIds (called after the scan is read).
+    Returns uv (M, 2) int64 image pixels (col, row), their labels (M,) uint8 (255 dropped),
+    z (M,) camera depth in metres, in the scan's point order, and the (H, W) label image.
+    """
+    uv, z, _ = project_lidar(read_velodyne(scan_path), P2, Tr, hw)
+    labels = read_labels()
+    lab = labels[uv[:, 1], uv[:, 0]]
+    keep = lab != IGNORE
+    return uv[keep], lab[keep], z[keep], labels
+
+
+def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeller,
+                     evalset: Path | None = None, with_label_map: bool = False):
+    """(uv (M, 2) int64, labels (M,) int64) of a target frame (docs/design.md section 5
+    step 2): the evalset's points, else the LiDAR points with their pseudo labels; with
+    ``with_label_map`` also the (H, W) uint8 pseudo-label image (None from an evalset).
+    Points are in row-major pixel order."""
+    labels = None
+    if evalset is not None:
+        from .evalset import read_frame
+
+        pts = read_frame(evalset, seq.seq, frame)
+        uv, lab = pts.uv, pts.labels.astype(np.int64)
+    else:
+        uv, lab, _, labels = lidar_label_points(
+            seq.dir / "velodyne" / f"{frame:06d}.bin", seq.P2, seq.Tr, seq.image_hw,
+            lambda: ensure_label(labeller, labels_dir, seq.seq, frame, seq.image(frame),
+                                 seq.image_hw))
+        lab = lab.astype(np.int64)
+    # row-major pixel order keeps the lifting's gathers in cache (the score does not depend
+    # on the order of the points)
+    order = np.argsort(uv[:, 1] * seq.image_hw[1] + uv[:, 0], kind="stable")
+    if with_label_map:
+        return uv[order], lab[order], labels
+    return uv[order], lab[order]
