@@ -229,32 +229,6 @@ def backproject(uv: np.ndarray, view: ViewGeometry) -> tuple[np.ndarray, np.ndar
     return points_world, valid
 
 
-def project_views(points_world: np.ndarray, views: Sequence[ViewGeometry]) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Project world points into several views at once.
-
-    points_world: (N, 3) float64. Returns, each (V, N) float64: image-pixel u, v (NaN where the
-    point is not finite), depth-grid pixel x, y, and the z-depth z in each camera.
-    """
-    P = []
-    for view in views:
-        T_cam_world = invert_se3(view.T_world_cam)
-        P.append(np.asarray(view.K, np.float64) @ T_cam_world[:3])
-    P = np.stack(P)  # (V, 3, 4)
-    n = points_world.shape[0]
-    hom_pts = np.concatenate([points_world, np.ones((n, 1))], axis=1)  # (N, 4)
-    hom = (hom_pts @ P.reshape(-1, 4).T).reshape(n, len(views), 3).transpose(1, 2, 0)
-    z = hom[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xd = hom[:, 0] / z
-        yd = hom[:, 1] / z
-    u = np.empty_like(xd)
-    v = np.empty_like(yd)
-    for i, view in enumerate(views):
-        u[i], v[i] = view.to_depth.to_image(xd[i], yd[i])
-    return u, v, xd, yd, z
-
-
 def visibility(u: np.ndarray, v: np.ndarray, xd: np.ndarray, yd: np.ndarray, z: np.ndarray,
                view: ViewGeometry, mode: str = "bounds", depth_ratio: float = 0.25) -> np.ndarray:
     """m_s of docs/design.md section 5 step 4 for one view.
@@ -293,7 +267,7 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     rows_sum: the gather-and-weight kernel (default :func:`weighted_rows_sum`).
     Returns a :class:`LiftResult`; ``labels`` is the protocol's per-point prediction.
 
-    All views are processed at once as (N, V) arrays; the only per-view loops are the depth
+    All views are processed at once as (V, N) arrays (one row per view); the only per-view loops are the depth
     test (``depth`` visibility) and region-pooled maps.
     """
     if fusion not in FUSIONS:
