@@ -41,6 +41,7 @@ from _seg_scenes import (Box, Plane, PERFECT_SIDECAR, calib_text, make_conv_mode
                          velodyne_from_pixels, write_png)
 from vlrc_eval.models.onnx_model import DenseModel  # noqa: E402
 from vlrc_eval.models.scoring import read_rgb  # noqa: E402
+from vlrc_eval.protocols.kernels import tune_allocator  # noqa: E402
 from vlrc_eval.protocols.kitti_seg import KittiSegConfig, KittiSegJob, run  # noqa: E402
 
 H, W = 376, 1241
@@ -169,6 +170,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--plain-points", type=int, default=3000)
     args = ap.parse_args()
+    tune_allocator()  # what the kitti-seg command does once per process
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         t0 = time.perf_counter()

@@ -185,3 +185,39 @@ def test_sequence_without_images(scene):
         p.unlink()
     with pytest.raises(FileFormatError, match="image_2: expected %06d.png images"):
         run(_job(scene))
+
+
+def test_allocator_is_tuned_by_the_command_not_the_library(scene, capsys, monkeypatch):
+    """glibc's mallopt changes the whole process: kitti_seg.run (the library, the Python API)
+    leaves it alone; the kitti-seg command sets it once before running."""
+    import ctypes
+    import sys
+
+    from vlrc_eval.protocols.kernels import tune_allocator
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the allocator is tuned on glibc only")
+    calls = []
+    real_cdll = ctypes.CDLL
+
+    class FakeLibc:
+        def mallopt(self, param, value):
+            calls.append((param, value))
+            return 1
+
+    monkeypatch.setattr(ctypes, "CDLL", lambda name, *a, **k: FakeLibc()
+                        if name == "libc.so.6" else real_cdll(name, *a, **k))
+    monkeypatch.setenv("VLRC_EVAL_MALLOC_TUNING", "1")
+    tune_allocator.cache_clear()
+    try:
+        library = run(_job(scene))
+        assert calls == []
+        with pytest.raises(SystemExit) as exc:
+            main(["kitti-seg", "--kitti", str(scene.kitti), "--pred", str(scene.pred),
+                  "--model", str(scene.model), "--labels", str(scene.labels), "--cache",
+                  str(scene.root / "cache"), "--window", "4", "-q", "--format", "json"])
+        assert exc.value.code == 0
+        assert calls == [(-3, 32 << 20), (-1, 128 << 20)]
+        assert json.loads(capsys.readouterr().out)["metrics"] == library.metrics
+    finally:
+        tune_allocator.cache_clear()

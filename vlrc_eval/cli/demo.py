@@ -27,9 +27,11 @@ def command(out, frames, width, height, seed, fmt, quiet):
     """
     from ..io.tables import render_table
     from ..protocols.demo import DemoConfig, run, summary_table
+    from ..protocols.kernels import tune_allocator
     from ..protocols.progress import set_enabled
 
     set_enabled(not quiet)
+    tune_allocator()  # the demo runs kitti-seg: the same process setting as that command
     outcome = run(DemoConfig(frames=frames, width=width, height=height, seed=seed), out)
     rows, columns, title = summary_table(outcome.rows)
     if fmt == "json":

@@ -62,6 +62,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
     labels. Model outputs are cached: a second reconstruction model re-runs no network.
     """
     from ..errors import ConfigError
+    from ..protocols.kernels import tune_allocator
     from ..protocols.kitti_seg import (KittiSegConfig, KittiSegJob, classes_option, run,
                                        summary_table)
 
@@ -81,6 +82,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                       text_encoder=text_encoder, tokenizer=tokenizer, cache=cache,
                       device=device, shard=parse_shard(shard), save_clouds=save_clouds,
                       save_vis=save_vis, config=config)
+    tune_allocator()  # a process setting: the command's, never the library's
     result = run(job)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

@@ -95,8 +95,10 @@ def tune_allocator() -> bool:
     blocks that size back to the kernel on free (mmap / heap trimming), so every new temporary
     page-faults in fresh zeroed pages: a third of the lifting time. Raising the mmap threshold
     to 32 MB and the trim threshold to 128 MB keeps them in the heap (freed memory stays
-    mapped, up to 128 MB at the heap's top). Set ``VLRC_EVAL_MALLOC_TUNING=0`` to leave the
-    allocator alone. Returns whether the settings were applied.
+    mapped, up to 128 MB at the heap's top). It changes the whole process, so only the CLI
+    entry points (``kitti-seg``, ``demo``) call it; a program that runs ``kitti_seg.run``
+    itself may call it once. Set ``VLRC_EVAL_MALLOC_TUNING=0`` to leave the allocator alone.
+    Returns whether the settings were applied.
     """
     import ctypes
     import sys

@@ -31,7 +31,7 @@ from ..metrics.confusion import add_confusions, per_class_scores, segmentation_s
 from ..schema import Result
 from .cache_dir import default_cache_dir, labels_folder
 from .frame_range import parse_frames
-from .kernels import parallel_lift, tune_allocator
+from .kernels import parallel_lift
 from .merging import check_mergeable
 from .progress import progress
 
@@ -260,7 +260,6 @@ def run(job: KittiSegJob) -> Result:
     t_start = time.perf_counter()
     config = job.config
     config.validate()
-    tune_allocator()
     if job.evalset is None and job.labels is None and job.labeler is None:
         raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx or "
                           "--evalset DIR", found="none", fix="pass the pseudo labels")
