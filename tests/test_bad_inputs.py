@@ -856,6 +856,53 @@ for _what, _expect in (("out-of-range", "trainIds"), ("size", "160x48"), ("missi
     case("make-evalset", f"labels-{_what}", _expect)(_build)
 
 
+# ---- label-agreement ----------------------------------------------------------------------
+
+def _agreement_args(b: Base, d: Path, kitti=None, labels=None, extra=()):
+    kitti = kitti or b.kitti
+    return ["label-agreement", "--kitti", kitti, "--lidar-labels", kitti, "--labels",
+            labels or b.labels, "--cache", d / "cache", "-q", *extra]
+
+
+def _lidar_labels_broken(b: Base, d: Path, what: str) -> tuple[Path, Path]:
+    root = _kitti_copy(b, d)
+    target = root / "sequences" / "00" / "labels" / "000002.label"
+    if what == "count":
+        truncate(target, 0.5)
+    elif what == "odd-size":
+        target.write_bytes(target.read_bytes() + b"\0")
+    elif what == "missing":
+        target.unlink()
+    elif what == "unknown-id":
+        raw = np.fromfile(target, "<u4")
+        raw[3] = 7 | (2 << 16)
+        raw.tofile(target)
+    else:
+        raise AssertionError(what)
+    return root, target
+
+
+for _what, _expect in (("count", "one uint32 per point of the Velodyne scan"),
+                       ("odd-size", "bytes"), ("missing", "no such file"),
+                       ("unknown-id", "label list")):
+    def _build(b, d, what=_what):
+        root, target = _lidar_labels_broken(b, d, what)
+        return _agreement_args(b, d, kitti=root), target.name
+    case("label-agreement", f"lidar-labels-{_what}", _expect)(_build)
+
+for _what, _expect in (("velodyne-truncated", "multiple of 16"), ("calib-no-P2", "P2")):
+    def _build(b, d, what=_what):
+        root, target = _kitti_broken(b, d, what)
+        return _agreement_args(b, d, kitti=root), target.name
+    case("label-agreement", _what, _expect)(_build)
+
+for _what, _expect in (("out-of-range", "trainIds"), ("missing", "no such file")):
+    def _build(b, d, what=_what):
+        labels, target = _labels_broken(b, d, what)
+        return _agreement_args(b, d, labels=labels), target.name
+    case("label-agreement", f"labels-{_what}", _expect)(_build)
+
+
 # ---- query --------------------------------------------------------------------------------
 
 @case("query", "model-not-onnx", "ONNX")

@@ -74,11 +74,14 @@ def add_confusions(matrices: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
-def per_class_scores(confusion: np.ndarray) -> tuple[list, list, np.ndarray]:
+def per_class_scores(confusion: np.ndarray, scored: Sequence[int] | None = None
+                     ) -> tuple[list, list, np.ndarray]:
     """IoU and accuracy of each class.
 
-    confusion: (C, C) int64. Returns iou (C,) list of float or None, acc (C,) list of float or
-    None, support (C,) int64 ground-truth points per class.
+    confusion: (C, C) int64. scored: the classes the ground truth can carry (None: all);
+    the others are undefined (None), e.g. sky on LiDAR labels: a prediction of such a class
+    still counts against the true class of its point. Returns iou (C,) list of float or None,
+    acc (C,) list of float or None, support (C,) int64 ground-truth points per class.
     """
     cm = as_confusion(confusion)
     tp = np.diag(cm)
@@ -87,6 +90,10 @@ def per_class_scores(confusion: np.ndarray) -> tuple[list, list, np.ndarray]:
     union = support + predicted - tp
     iou = [float(tp[k] / union[k]) if union[k] > 0 else None for k in range(len(tp))]
     acc = [float(tp[k] / support[k]) if support[k] > 0 else None for k in range(len(tp))]
+    if scored is not None:
+        keep = set(int(k) for k in scored)
+        iou = [v if k in keep else None for k, v in enumerate(iou)]
+        acc = [v if k in keep else None for k, v in enumerate(acc)]
     return iou, acc, support
 
 
@@ -95,10 +102,11 @@ def _mean_defined(values: Sequence[float | None]) -> float | None:
     return float(np.mean(defined)) if defined else None
 
 
-def segmentation_scores(confusion: np.ndarray) -> dict:
-    """miou, macc, overall_acc (None when undefined) and n_points of a (C, C) int64 matrix."""
+def segmentation_scores(confusion: np.ndarray, scored: Sequence[int] | None = None) -> dict:
+    """miou, macc, overall_acc (None when undefined) and n_points of a (C, C) int64 matrix
+    (``scored``: as :func:`per_class_scores`)."""
     cm = as_confusion(confusion)
-    iou, acc, _ = per_class_scores(cm)
+    iou, acc, _ = per_class_scores(cm, scored)
     total = int(cm.sum())
     return {"miou": _mean_defined(iou), "macc": _mean_defined(acc),
             "overall_acc": float(np.trace(cm) / total) if total else None, "n_points": total}

@@ -12,6 +12,7 @@ PROTOCOLS = {
     "intrinsics": "vlrc_eval.protocols.intrinsics",
     "kitti-seg": "vlrc_eval.protocols.kitti_seg",
     "consistency": "vlrc_eval.protocols.consistency",
+    "label-agreement": "vlrc_eval.protocols.label_agreement",
 }
 
 

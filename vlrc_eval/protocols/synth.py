@@ -140,7 +140,8 @@ def run(config: SynthConfig, out: str | Path) -> Result:
     for i in progress(range(config.frames), "synth", length=config.frames):
         frame = renderer.render(K2, T_map_cam0[i] @ T_cam0_cam2, config.width, config.height)
         sweep = lidar.scan(renderer, T_map_cam0[i] @ Tr, config.lidar_azimuth)
-        out_writer.frame(i, frame.rgb, frame.labels, frame.depth, sweep.to_kitti_bin())
+        out_writer.frame(i, frame.rgb, frame.labels, frame.depth, sweep.to_kitti_bin(),
+                         sweep.to_semantic_kitti_label())
         pixel_counts += np.bincount(frame.labels.ravel(), minlength=256)
         lidar_counts += np.bincount(sweep.labels, minlength=256)
         n_points.append(len(sweep.points))
@@ -160,6 +161,7 @@ def run(config: SynthConfig, out: str | Path) -> Result:
     seq = config.sequence
     paths = {"kitti_root": ".", "labels": "labels", "gt_dump": "gt",
              "image_2": f"sequences/{seq}/image_2", "velodyne": f"sequences/{seq}/velodyne",
+             "lidar_labels": f"sequences/{seq}/labels",
              "calib": f"sequences/{seq}/calib.txt", "poses": f"poses/{seq}.txt",
              "mesh": "scene/mesh.ply", "mesh_labels": "scene/mesh_labels.npy",
              **{f"model_{k}": str(p.relative_to(out)) for k, p in models.items()}}
@@ -174,7 +176,7 @@ def run(config: SynthConfig, out: str | Path) -> Result:
     return result
 
 
-FRAME_FILE = re.compile(r"^(\d{6})\.(png|bin|npy)$")
+FRAME_FILE = re.compile(r"^(\d{6})\.(png|bin|npy|label)$")
 
 
 def prepare_folder(out: Path, config: SynthConfig) -> None:

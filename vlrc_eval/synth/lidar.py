@@ -50,10 +50,41 @@ class LidarScan:
     intensity: np.ndarray
     labels: np.ndarray
 
+    def to_semantic_kitti_label(self) -> bytes:
+        """SemanticKITTI ``labels/%06d.label`` bytes: uint32 per point, semantic id in the
+        lower 16 bits (see :func:`semantic_kitti_ids`), instance id (trainId + 1) above."""
+        sem = semantic_kitti_ids(self.labels).astype(np.uint32)
+        inst = (self.labels.astype(np.uint32) + 1) & 0xFFFF
+        return np.ascontiguousarray(sem | (inst << 16), dtype="<u4").tobytes()
+
     def to_kitti_bin(self) -> bytes:
         """KITTI ``velodyne/%06d.bin`` bytes: float32 (x, y, z, reflectance) per point."""
         out = np.concatenate([self.points, self.intensity[:, None]], axis=1)
         return np.ascontiguousarray(out, dtype="<f4").tobytes()
+
+
+# SemanticKITTI semantic ids written for each trainId, cycled over the points of a class in
+# scan order, so that the mapping table of ``protocols/semantic_kitti.toml`` is exercised:
+# several ids per Cityscapes class (lane-marking is road, trunk is vegetation), moving ids,
+# and ids that are not scored (wall -> other-structure, traffic light -> other-object, bus,
+# on-rails, sky and ignore -> unlabeled). Every 97th point of a scan is an outlier (id 1).
+SEMANTIC_KITTI_IDS = {
+    0: (40, 40, 40, 60), 1: (48,), 2: (50,), 3: (52,), 4: (51,), 5: (80,), 6: (99,), 7: (81,),
+    8: (70, 70, 71), 9: (72,), 10: (0,), 11: (30, 254), 12: (31, 32, 253, 255), 13: (10, 252),
+    14: (18, 258), 15: (13, 257), 16: (16, 256), 17: (15,), 18: (11,), 255: (0,)}
+OUTLIER_EVERY = 97
+
+
+def semantic_kitti_ids(labels: np.ndarray) -> np.ndarray:
+    """(N,) uint8 trainIds of a scan's points -> (N,) uint16 SemanticKITTI semantic ids
+    (:data:`SEMANTIC_KITTI_IDS`, cycled per class in scan order; every 97th point 1)."""
+    labels = np.asarray(labels)
+    out = np.zeros(labels.shape, dtype=np.uint16)
+    for k, ids in SEMANTIC_KITTI_IDS.items():
+        idx = np.flatnonzero(labels == k)
+        out[idx] = np.asarray(ids, dtype=np.uint16)[np.arange(idx.size) % len(ids)]
+    out[::OUTLIER_EVERY] = 1
+    return out
 
 
 def scan(renderer: Renderer, T_mesh_velo: np.ndarray, n_azimuth: int = 2048,

@@ -5,6 +5,7 @@ Layout under ``OUT``::
 
     sequences/SS/image_2/%06d.png   RGB of camera 2 (8-bit PNG)
     sequences/SS/velodyne/%06d.bin  float32 (x, y, z, reflectance), Velodyne frame
+    sequences/SS/labels/%06d.label  SemanticKITTI labels of the scan (uint32 a point)
     sequences/SS/calib.txt          P0..P3 and Tr, KITTI odometry sequence 00's values
     sequences/SS/times.txt          seconds, one line per frame (10 Hz)
     poses/SS.txt                    T_world_cam0 (KITTI rows; world = camera 0 of frame 0)
@@ -127,16 +128,19 @@ class KittiWriter:
         self.gt_dir = self.root / "gt" / seq
 
     def frame(self, i: int, rgb: np.ndarray, labels: np.ndarray, depth: np.ndarray,
-              velodyne: bytes) -> None:
+              velodyne: bytes, lidar_labels: bytes | None = None) -> None:
         """rgb: (H, W, 3) uint8 RGB of camera 2. labels: (H, W) uint8 trainIds.
         depth: (H, W) float32 z-depth of camera 2, metres (0 = no surface).
-        velodyne: KITTI .bin bytes (float32 x, y, z, reflectance; Velodyne frame)."""
+        velodyne: KITTI .bin bytes (float32 x, y, z, reflectance; Velodyne frame).
+        lidar_labels: SemanticKITTI .label bytes (uint32 per point), or None."""
         from ..io.labels import write_label_png
 
         write_png(self.seq_dir / "image_2" / f"{i:06d}.png", rgb)
         write_label_png(self.label_dir / f"{i:06d}.png", labels)
         write_npy(self.gt_dir / "depth" / f"{i:06d}.npy", depth.astype(np.float32))
         write_bytes(self.seq_dir / "velodyne" / f"{i:06d}.bin", velodyne)
+        if lidar_labels is not None:
+            write_bytes(self.seq_dir / "labels" / f"{i:06d}.label", lidar_labels)
 
     def sequence(self, P: dict[str, np.ndarray], Tr: np.ndarray, T_world_cam0: np.ndarray,
                  T_world_cam2: np.ndarray, times: str) -> None:

@@ -1,0 +1,269 @@
+"""``vlrc-eval label-agreement``: how good kitti-seg's reference is.
+
+Per frame: the Velodyne points projected into image_2 (``p = P2 @ Tr @ [x y z 1]``, z > 0,
+rounded pixel inside the image; the same projection as kitti-seg's reference points), each
+point's real SemanticKITTI label (mapped to Cityscapes trainIds by
+``protocols/semantic_kitti.toml``) against the pseudo label at its pixel (``--labels`` folder or
+``--labeler``). One int64 confusion matrix, rows the real label, columns the pseudo label, over
+the points where both are a class; classes no SemanticKITTI id maps to are undefined. Points
+whose pseudo label is 255 are counted per real class (``state.pseudo_ignore``), points whose
+real label is not scored in ``state.lidar_ignore``. ``merge_results`` adds the counts.
+"""
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..cityscapes import CLASSES, IGNORE, NUM_CLASSES
+from ..errors import ConfigError, FileFormatError, IncompatibleStateError
+from ..io.tables import Column
+from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
+from ..schema import Result
+from .merging import check_mergeable
+from .progress import progress
+
+
+@dataclass(frozen=True)
+class LabelAgreementConfig:
+    """What decides the numbers: the frames, and the mapping table (its sha256)."""
+
+    frames: str | None = None  # START:STOP
+    frame_stride: int = 1
+
+    def validate(self) -> None:
+        from .kitti_seg import parse_frames
+
+        if self.frame_stride < 1:
+            raise ConfigError(where="--frame-stride", expected="a stride >= 1",
+                              found=str(self.frame_stride),
+                              fix="pass --frame-stride 1 to compare every frame")
+        parse_frames(self.frames)
+
+
+@dataclass(frozen=True)
+class LabelAgreementJob:
+    kitti: Path
+    lidar_labels: Path
+    labels: Path | None = None
+    labeler: Path | None = None
+    sequences: tuple[str, ...] | None = None
+    cache: Path | None = None
+    device: str = "cpu"
+    shard: tuple[int, int] = (0, 1)
+    config: LabelAgreementConfig = LabelAgreementConfig()
+
+
+def table_sha256() -> str:
+    """sha256 of the shipped mapping table's text (recorded in ``config``: it decides labels)."""
+    from importlib import resources
+
+    from ..io.semantic_kitti import TABLE
+
+    text = resources.files("vlrc_eval.presets").joinpath(TABLE).read_bytes()
+    return hashlib.sha256(text).hexdigest()
+
+
+def lidar_label_sequences(kitti: Path, lidar_labels: Path) -> list[str]:
+    """KITTI sequences that have a SemanticKITTI ``labels`` folder under ``lidar_labels``."""
+    from ..io.kitti import list_kitti_sequences
+
+    return [s for s in list_kitti_sequences(kitti)
+            if (Path(lidar_labels) / "sequences" / s / "labels").is_dir()]
+
+
+def frame_plan(lengths: dict[str, int], frames: str | None, stride: int,
+               shard: tuple[int, int]) -> dict[str, list[int]]:
+    """Frames per sequence after START:STOP, the stride and the shard (round-robin over
+    (sequence, frame) in order, as kitti-seg deals its targets)."""
+    from .kitti_seg import parse_frames
+
+    start, stop = parse_frames(frames)
+    index, count = shard
+    plan, k = {}, 0
+    for seq, n in lengths.items():
+        mine = []
+        for f in range(start or 0, min(stop if stop is not None else n, n), stride):
+            if k % count == index:
+                mine.append(f)
+            k += 1
+        plan[seq] = mine
+    return plan
+
+
+def lidar_frame_labels(lidar_root: Path, seq: str, frame: int, n_points: int) -> np.ndarray:
+    """(n_points,) int64 Cityscapes trainIds (255 not scored) of one scan's SemanticKITTI
+    labels: what ``kitti-seg --lidar-labels`` and ``label-agreement`` both read."""
+    from ..io.semantic_kitti import label_file, read_label_file, train_ids
+
+    path = label_file(lidar_root, seq, frame)
+    return train_ids(read_label_file(path, n_points), path)
+
+
+def run(job: LabelAgreementJob) -> Result:
+    """Compare the pseudo labels with the real LiDAR labels (see the module docstring)."""
+    from ..io.kitti import (image_paths, project_lidar, read_calib, read_velodyne,
+                            sequence_dir, sequence_length)
+    from ..io.semantic_kitti import learning_map
+    from .kitti_seg import default_cache_dir, ensure_label, image_hw, labels_folder
+
+    t_start = time.perf_counter()
+    job.config.validate()
+    if job.labels is None and job.labeler is None:
+        raise ConfigError(where="label-agreement", expected="--labels LABELS or --labeler "
+                          "SEG.onnx", found="neither", fix="pass the pseudo labels to judge")
+    labeller = None
+    if job.labeler is not None:
+        from ..models.onnx_model import DenseModel
+        from ..models.scoring import Labeller
+
+        labeller = Labeller(DenseModel.open(job.labeler, job.device, role="labeller"), CLASSES)
+    cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
+    folder = labels_folder(job.labels, labeller, cache_root)
+    seqs = list(job.sequences) if job.sequences else lidar_label_sequences(job.kitti,
+                                                                           job.lidar_labels)
+    if not seqs:
+        raise FileFormatError(where=Path(job.lidar_labels) / "sequences",
+                              expected="SemanticKITTI label folders SS/labels/ of the KITTI "
+                              "sequences", found="none",
+                              fix="pass the SemanticKITTI root (it holds sequences/SS/labels)")
+    lengths = {s: sequence_length(job.kitti, s) for s in seqs}
+    plan = frame_plan(lengths, job.config.frames, job.config.frame_stride, job.shard)
+    C = NUM_CLASSES
+    state = {"confusion": np.zeros((C, C), np.int64), "per_sequence": {}, "frames": {},
+             "pseudo_ignore": np.zeros(C, np.int64), "lidar_ignore": 0}
+    total = sum(len(v) for v in plan.values())
+    bar = iter(progress(range(total), "label-agreement", length=total))
+    for seq, frames in plan.items():
+        cm = np.zeros((C, C), np.int64)
+        state["frames"][seq] = frames
+        if frames:
+            sdir = sequence_dir(job.kitti, seq)
+            calib = read_calib(sdir / "calib.txt")
+            P2, Tr = calib.projection("P2"), calib.velo_to_cam0()
+            images = image_paths(job.kitti, seq)
+            hw = None
+        for f in frames:
+            next(bar, None)
+            if f not in images:
+                raise FileFormatError(where=sdir / "image_2", expected=f"{f:06d}.png",
+                                      found="no such file", fix="download the full sequence")
+            hw = hw or image_hw(images[f])
+            scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
+            real_all = lidar_frame_labels(job.lidar_labels, seq, f, len(scan))
+            uv, _, index = project_lidar(scan, P2, Tr, hw)
+            pseudo = ensure_label(labeller, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
+            real = real_all[index]
+            scored = real != IGNORE
+            state["lidar_ignore"] += int((~scored).sum())
+            abstain = scored & (pseudo == IGNORE)
+            state["pseudo_ignore"] += np.bincount(real[abstain], minlength=C)
+            both = scored & (pseudo != IGNORE)
+            cm += np.bincount(real[both] * C + pseudo[both].astype(np.int64),
+                              minlength=C * C).reshape(C, C)
+        state["per_sequence"][seq] = cm
+        state["confusion"] += cm
+    for _ in bar:
+        pass
+    mapping = learning_map()
+    config = {**asdict(job.config), "label_map_sha256": table_sha256(),
+              "shard": f"{job.shard[0]}/{job.shard[1]}"}
+    from .provenance import frames_record
+
+    inputs = {"kitti": str(job.kitti), "lidar_labels": str(job.lidar_labels),
+              "labels": str(folder), "labels_from": "labeler" if job.labeler else "folder",
+              "labeler_sha256": labeller.model.sha256 if labeller else None,
+              "label_map_source": mapping.source, "sequences": list(plan),
+              **frames_record(frame_plan(lengths, job.config.frames, job.config.frame_stride,
+                                         (0, 1)))}
+    stats = {"n_frames": total, "model_runs": labeller.model_runs if labeller else 0,
+             "seconds_total": round(time.perf_counter() - t_start, 4)}
+    return finalize(config, inputs, _jsonable(state), stats)
+
+
+def _jsonable(state: dict) -> dict:
+    return {"confusion": np.asarray(state["confusion"]).tolist(),
+            "per_sequence": {k: np.asarray(v).tolist() for k, v in state["per_sequence"].items()},
+            "frames": {k: [int(f) for f in v] for k, v in state["frames"].items()},
+            "pseudo_ignore": np.asarray(state["pseudo_ignore"]).astype(int).tolist(),
+            "lidar_ignore": int(state["lidar_ignore"])}
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every number from ``state`` (merge == single run)."""
+    from ..io.semantic_kitti import learning_map
+
+    scored = learning_map().scored_classes
+    cm = np.asarray(state["confusion"], dtype=np.int64)
+    iou, acc, support = per_class_scores(cm, scored)
+    abstained = np.asarray(state["pseudo_ignore"], dtype=np.int64)
+    n_both = int(cm.sum())
+    n_frames = sum(len(v) for v in state.get("frames", {}).values())
+    metrics = {**segmentation_scores(cm, scored), "n_frames": n_frames,
+               "n_pseudo_ignore": int(abstained.sum()),
+               "pseudo_ignore_share": (float(abstained.sum() / (abstained.sum() + n_both))
+                                       if abstained.sum() + n_both else None),
+               "n_lidar_ignore": int(state["lidar_ignore"])}
+    per_class = [{"name": n, "iou": i, "acc": a, "support": int(s),
+                  "pseudo_ignore": int(p)}
+                 for n, i, a, s, p in zip(CLASSES, iou, acc, support, abstained)]
+    per_sequence = {}
+    for seq in sorted(state.get("per_sequence", {})):
+        s = segmentation_scores(np.asarray(state["per_sequence"][seq], np.int64), scored)
+        per_sequence[seq] = {**s, "n_frames": len(state.get("frames", {}).get(seq, []))}
+    return Result(command="label-agreement", config=config, inputs=inputs, metrics=metrics,
+                  per_sequence=per_sequence, per_class=per_class, state=state, stats=stats)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    """Shards add (confusion matrices, ignore counts); their frames must be disjoint."""
+    check_mergeable(results, "label-agreement")
+    frames: dict[str, set] = {}
+    per_seq: dict[str, list] = {}
+    for r in results:
+        for seq, fs in r.state.get("frames", {}).items():
+            seen = frames.setdefault(seq, set())
+            if seen & set(fs):
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"frame {min(seen & set(fs))} of {seq} "
+                                             "twice", fix="merge each shard once")
+            seen.update(fs)
+        for seq, m in r.state.get("per_sequence", {}).items():
+            per_seq.setdefault(seq, []).append(m)
+    state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
+             "per_sequence": {s: add_confusions(ms).tolist() for s, ms in per_seq.items()},
+             "frames": {s: sorted(fs) for s, fs in frames.items()},
+             "pseudo_ignore": np.sum([np.asarray(r.state["pseudo_ignore"], np.int64)
+                                      for r in results], axis=0).tolist(),
+             "lidar_ignore": int(sum(int(r.state["lidar_ignore"]) for r in results))}
+    stats = {"merged_from": len(results),
+             **{k: sum(r.stats.get(k, 0) for r in results)
+                for k in ("n_frames", "model_runs", "seconds_total")}}
+    return finalize(dict(results[0].config, shard="merged"), results[0].inputs, state, stats)
+
+
+COLUMNS = [Column("name", "class", "str"), Column("iou", "IoU", "pct", 3),
+           Column("acc", "Acc", "pct", 3), Column("support", "points", "int"),
+           Column("pseudo_ignore", "pseudo 255", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    """Per class: IoU and accuracy of the pseudo labels against the LiDAR labels."""
+    rows = [dict(r) for r in result.per_class]
+    m = result.metrics
+    rows.append({"name": "mean (mIoU / mAcc)", "iou": m.get("miou"), "acc": m.get("macc"),
+                 "support": m.get("n_points"), "pseudo_ignore": m.get("n_pseudo_ignore")})
+    for seq, s in result.per_sequence.items():
+        if len(result.per_sequence) > 1:
+            rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
+                         "support": s.get("n_points")})
+    oa = m.get("overall_acc")
+    title = (f"label-agreement (pseudo labels vs SemanticKITTI LiDAR labels): "
+             f"{m.get('n_frames')} frames, overall acc "
+             f"{'-' if oa is None else f'{100 * oa:.1f}'} %, "
+             f"{m.get('n_lidar_ignore')} LiDAR points not scored")
+    return rows, COLUMNS, title
