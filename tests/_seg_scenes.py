@@ -271,20 +271,25 @@ def _plain_bilinear(grid: np.ndarray, x: float, y: float, image_hw: tuple) -> np
 
 def plain_fused_logits(u: int, v: int, t: int, depths, poses, Ks, logit_maps, image_hw,
                        window: int = 10, visibility: str = "bounds",
-                       ratio: float = 0.25, inv_poses=None) -> tuple[np.ndarray, int]:
+                       ratio: float = 0.25, inv_poses=None, exclude_target: bool = False,
+                       X_cam=None) -> tuple[np.ndarray, int]:
     """Mean-logits of one target pixel by loops (depth grid = image grid). Returns the fused
     (C,) float64 logits and the number of views that counted. ``inv_poses``: the inverses of
-    ``poses`` computed once by the caller (else per call)."""
+    ``poses`` computed once by the caller (else per call). ``exclude_target``: the target
+    view does not count (no view: zeros, 0). ``X_cam``: (3,) the point in the target camera
+    instead of the back-projected depth."""
     n = len(depths)
     lo = 0 if n <= window else min(max(t - window // 2, 0), n - window)
     hi = min(lo + window, n)
-    d = float(depths[t][v, u])
+    d = float(depths[t][v, u]) if X_cam is None else float(X_cam[2])
     total = _plain_bilinear(logit_maps[t], u, v, image_hw)
     count = 1
+    if exclude_target:
+        total, count = np.zeros_like(total), 0
     if not (np.isfinite(d) and d > 0):
         return total, count
     Kinv = np.linalg.inv(Ks[t])
-    X = d * (Kinv @ np.array([u, v, 1.0]))
+    X = d * (Kinv @ np.array([u, v, 1.0])) if X_cam is None else np.asarray(X_cam, float)
     Xw = poses[t] @ np.append(X, 1.0)
     for s in range(lo, hi):
         if s == t:
@@ -305,4 +310,4 @@ def plain_fused_logits(u: int, v: int, t: int, depths, poses, Ks, logit_maps, im
                 continue
         total = total + _plain_bilinear(logit_maps[s], us, vs, image_hw)
         count += 1
-    return total / count, count
+    return (total / count if count else total), count

@@ -66,6 +66,47 @@ def test_mean_logits_matches_plain_loop_low_res_maps():
                 np.testing.assert_allclose(res.scores[i], ref, atol=2e-5, rtol=1e-5)
 
 
+def test_exclude_target_and_given_points_match_plain_loop():
+    """exclude_target: the mean over the other visible views (none: zeros, n_views 0);
+    points_cam: 3D points given instead of the depth, fused like back-projected ones."""
+    rng = np.random.default_rng(1)
+    poses, depths, labels = _scene(6)
+    depths[2][5:9, 10:20] = 0.0
+    maps = [rng.standard_normal((12, 16, 19)).astype(np.float32) for _ in poses]
+    feats = [FeatureMap.from_dense(m, (H, W)) for m in maps]
+    uv = np.stack(np.meshgrid(np.arange(0, W, 3), np.arange(0, H, 3)), -1).reshape(-1, 2)
+    views = _views(depths, poses)
+    for fusion in ("mean-logits", "vote"):
+        res = lift_window(uv, 2, views, feats, fusion=fusion, exclude_target=True)
+        assert (res.n_views == 0).any() and (res.n_views > 0).any()
+        assert np.all(res.scores[res.n_views == 0] == 0)
+        assert np.all(~res.visible[2])
+    res = lift_window(uv, 2, views, feats, exclude_target=True)
+    for i, (u, v) in enumerate(uv):
+        ref, count = plain_fused_logits(int(u), int(v), 2, depths, poses, [K] * 6, maps, (H, W),
+                                        exclude_target=True)
+        assert res.n_views[i] == count
+        np.testing.assert_allclose(res.scores[i], ref, atol=2e-5, rtol=1e-5)
+    # the target's own points, given: the same as back-projecting the target's depth
+    base = lift_window(uv, 2, views, feats)
+    d = depths[2][uv[:, 1], uv[:, 0]].astype(np.float64)
+    d = np.where(d > 0, d, np.nan)
+    X = np.stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * d, (uv[:, 1] - K[1, 2]) / K[1, 1] * d, d], 1)
+    given = lift_window(uv, 2, views, feats, points_cam=X)
+    assert np.array_equal(given.n_views, base.n_views)
+    np.testing.assert_allclose(given.scores, base.scores, atol=1e-5)
+    # shifted points are projected where they are, not where the depth says
+    shifted = X + [0.0, 0.0, 5.0]
+    moved = lift_window(uv, 2, views, feats, points_cam=shifted)
+    i = int(np.flatnonzero(np.isfinite(d))[7])
+    ref, count = plain_fused_logits(int(uv[i, 0]), int(uv[i, 1]), 2, depths, poses, [K] * 6, maps,
+                                    (H, W), X_cam=shifted[i])
+    assert moved.n_views[i] == count
+    np.testing.assert_allclose(moved.scores[i], ref, atol=2e-5, rtol=1e-5)
+    with pytest.raises(ShapeError, match="points_cam"):
+        lift_window(uv, 2, views, feats, points_cam=X[:5])
+
+
 def test_invalid_depth_uses_target_alone():
     poses, depths, labels = _scene(5)
     depths[2][:] = 0.0
@@ -255,6 +296,12 @@ def test_parallel_lift_equals_one_call(monkeypatch):
         np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
         np.testing.assert_array_equal(a.visible, b.visible)
         np.testing.assert_array_equal(a.n_views, b.n_views)
+    X = rng.uniform(-3, 3, (13000, 3)) + [0, 0, 8]
+    a = kernels.parallel_lift(uv, 2, _views(depths, poses), feats, points_cam=X,
+                              exclude_target=True)
+    b = lift_window(uv, 2, _views(depths, poses), feats, points_cam=X, exclude_target=True)
+    np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
+    np.testing.assert_array_equal(a.n_views, b.n_views)
 
 
 def test_a_rigid_change_of_world_frame_changes_nothing():

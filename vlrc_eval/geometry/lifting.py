@@ -198,7 +198,8 @@ class LiftResult:
 
     scores: (N, C) float32 fused scores (mean logits for ``mean-logits`` and ``confidence``,
         mean probabilities for ``mean-probs``, vote counts for ``vote``).
-    n_views: (N,) int32 views that counted (the target included, so >= 1).
+    n_views: (N,) int32 views that counted (the target included, so >= 1, unless it was
+        excluded: then 0 for a point no other view sees, whose scores are all 0).
     depth_valid: (N,) bool, the target depth at p was valid.
     points_world: (N, 3) float64, the lifted points (NaN where the depth was invalid).
     visible: (V, N) bool per window view (the target's row is all True).
@@ -256,7 +257,8 @@ def visibility(u: np.ndarray, v: np.ndarray, xd: np.ndarray, yd: np.ndarray, z: 
 def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
                 features: Sequence[FeatureMap] | WindowFeatures, visibility_mode: str = "bounds",
                 depth_ratio: float = 0.25, fusion: str = "mean-logits",
-                rows_sum: RowsSum | None = None) -> LiftResult:
+                rows_sum: RowsSum | None = None, *, points_cam: np.ndarray | None = None,
+                exclude_target: bool = False) -> LiftResult:
     """Fuse the window's per-pixel scores at the target frame's pixels (docs/design.md section 5).
 
     uv: (N, 2) float, image pixels of the target frame (u = column, v = row); row-major
@@ -265,6 +267,12 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     views: (V,) the window's predicted geometry, in window order.
     features: (V,) the window's score maps (same order), or a :class:`WindowFeatures`.
     rows_sum: the gather-and-weight kernel (default :func:`weighted_rows_sum`).
+    points_cam: (N, 3) float64, metres, target-camera frame (OpenCV axes): the 3D points
+        themselves (e.g. LiDAR points moved into the camera) instead of back-projecting ``uv``
+        with the target's depth; ``uv`` still says where the target view is sampled. A point
+        with a non-finite coordinate or z <= 0 is seen by the target alone.
+    exclude_target: leave the target view out of the fusion (what the other views alone say);
+        a point no other view sees then has ``n_views`` 0 and all-zero scores.
     Returns a :class:`LiftResult`; ``labels`` is the protocol's per-point prediction.
 
     All views are processed at once as (V, N) arrays (one row per view); the only per-view loops are the depth
@@ -284,13 +292,16 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     check_shape(uv, ("N", 2), "uv")
     n, V = uv.shape[0], len(views)
     uv = np.ascontiguousarray(uv.T).T  # column-major: u and v are contiguous
-    points, valid, points_cam = _backproject(uv, views[target])
+    if points_cam is None:
+        points, valid, points_cam = _backproject(uv, views[target])
+    else:
+        points_cam, valid, points = _given_points(points_cam, n, views[target])
     # row 0 is the target, rows 1.. the other views in window order; (V, N) arrays
     order = [target] + [i for i in range(V) if i != target]
     X = np.zeros((V, n), dtype=np.float32)
     Y = np.zeros((V, n), dtype=np.float32)
     visible = np.zeros((V, n), dtype=bool)
-    X[0], Y[0], visible[0] = uv[:, 0], uv[:, 1], True
+    X[0], Y[0], visible[0] = uv[:, 0], uv[:, 1], not exclude_target
     if V > 1 and valid.any():
         u, v, m = _project_into(points_cam, valid, views[target], [views[i] for i in order[1:]],
                                 visibility_mode, depth_ratio)
@@ -300,7 +311,11 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     n_views = visible.sum(axis=0).astype(np.int32)
     mean = fusion == "mean-logits"
     # mean-logits folds 1 / n_views into the tap weights: one weighted sum gives the mean
-    scale = visible * (1.0 / n_views).astype(np.float32) if mean else visible
+    if mean:
+        inverse = np.divide(1.0, n_views, out=np.zeros(n, np.float64), where=n_views > 0)
+        scale = visible * inverse.astype(np.float32)
+    else:
+        scale = visible
     rows, weights = _window_taps(X, Y, scale, wf, order)  # (V, 4, N)
     kernel = rows_sum or weighted_rows_sum
     if mean:
@@ -339,6 +354,16 @@ def _backproject(uv: np.ndarray, view: ViewGeometry):
         d = np.where(valid, d, np.nan)
     pts = unproject(np.stack([xd, yd], axis=1), d, view.K)
     return _rigid(view.T_world_cam, pts), valid, pts
+
+
+def _given_points(points_cam: np.ndarray, n: int, view: ViewGeometry):
+    """(points_cam, valid, points_world) of target-camera points given by the caller."""
+    pts = np.asarray(points_cam, dtype=np.float64)
+    check_shape(pts, (n, 3), "points_cam")
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(pts).all(axis=1) & (pts[:, 2] > 0)
+    pts = np.where(valid[:, None], pts, np.nan)
+    return pts, valid, _rigid(view.T_world_cam, pts)
 
 
 def _rigid(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -476,7 +501,8 @@ def _fuse_per_view(table, rows_list, weights_list, visible, fusion: str,
         else:  # vote
             acc[idx, np.argmax(logits, axis=1)] += 1.0
             norm[idx] = 1.0
-    return (acc / norm[:, None]).astype(np.float32)
+    out = np.divide(acc, norm[:, None], out=np.zeros_like(acc), where=norm[:, None] > 0)
+    return out.astype(np.float32)
 
 
 RowsSum = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]

@@ -64,22 +64,28 @@ def sparse_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) ->
 
 
 def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
-                  depth_ratio: float = 0.25, fusion: str = "mean-logits"):
+                  depth_ratio: float = 0.25, fusion: str = "mean-logits", *,
+                  points_cam: np.ndarray | None = None, exclude_target: bool = False):
     """``geometry.lifting.lift_window`` with the points split into contiguous chunks lifted on
     ``thread_count()`` threads (numpy and scipy release the GIL in their loops). Points are
-    independent, so the result is the one-call result, concatenated."""
+    independent, so the result is the one-call result, concatenated. ``points_cam`` and
+    ``exclude_target`` as in ``lift_window``."""
     from ..geometry.lifting import LiftResult, WindowFeatures, lift_window
 
     n = len(uv)
     parts = max(1, min(thread_count(), n // MIN_ROWS_PER_THREAD))
     if parts == 1:
         return lift_window(uv, target, views, features, visibility_mode, depth_ratio, fusion,
-                           rows_sum=sparse_rows_sum)
+                           rows_sum=sparse_rows_sum, points_cam=points_cam,
+                           exclude_target=exclude_target)
     wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
     bounds = np.linspace(0, n, parts + 1).astype(int)
     results = list(_pool(parts).map(
         lambda ab: lift_window(uv[ab[0]:ab[1]], target, views, wf, visibility_mode, depth_ratio,
-                               fusion, rows_sum=sparse_rows_sum), zip(bounds[:-1], bounds[1:])))
+                               fusion, rows_sum=sparse_rows_sum,
+                               points_cam=None if points_cam is None else
+                               points_cam[ab[0]:ab[1]], exclude_target=exclude_target),
+        zip(bounds[:-1], bounds[1:])))
     return LiftResult(scores=np.concatenate([r.scores for r in results]),
                       n_views=np.concatenate([r.n_views for r in results]),
                       depth_valid=np.concatenate([r.depth_valid for r in results]),
