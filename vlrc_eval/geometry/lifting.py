@@ -100,6 +100,27 @@ class FeatureMap:
         table = np.ascontiguousarray(scores_hwc.reshape(h * w, c), dtype=np.float32)
         return cls(table=table, grid_hw=(h, w), to_grid=GridMap.between(image_hw, (h, w)))
 
+    @classmethod
+    def from_labels(cls, labels: np.ndarray, num_classes: int,
+                    image_hw: Sequence[int]) -> "FeatureMap":
+        """One-hot logits of a label image (the label oracle).
+
+        labels: (h, w) int class ids 0..C-1 per pixel; any other value (255) abstains (a row of
+        zeros). C = ``num_classes``. The table holds C + 1 rows (the identity and a zero row);
+        each cell reads the row of its label, so memory does not grow with the image.
+        """
+        labels = np.asarray(labels)
+        if labels.ndim != 2:
+            raise ShapeError(expected="a label image of shape (h, w)",
+                             found=f"shape {labels.shape}", fix="pass one label map per frame")
+        h, w = labels.shape
+        table = np.concatenate([np.eye(num_classes, dtype=np.float32),
+                                np.zeros((1, num_classes), np.float32)])
+        flat = labels.reshape(-1).astype(np.intp)
+        rows = np.where((flat >= 0) & (flat < num_classes), flat, num_classes).astype(np.intp)
+        return cls(table=table, grid_hw=(h, w), to_grid=GridMap.between(image_hw, (h, w)),
+                   rows=rows)
+
     @property
     def channels(self) -> int:
         return int(self.table.shape[1])

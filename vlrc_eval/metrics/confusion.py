@@ -74,18 +74,23 @@ def add_confusions(matrices: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
-def per_class_scores(confusion: np.ndarray, scored: Sequence[int] | None = None
-                     ) -> tuple[list, list, np.ndarray]:
+def per_class_scores(confusion: np.ndarray, scored: Sequence[int] | None = None,
+                     missed: np.ndarray | None = None) -> tuple[list, list, np.ndarray]:
     """IoU and accuracy of each class.
 
     confusion: (C, C) int64. scored: the classes the ground truth can carry (None: all);
     the others are undefined (None), e.g. sky on LiDAR labels: a prediction of such a class
     still counts against the true class of its point. Returns iou (C,) list of float or None,
     acc (C,) list of float or None, support (C,) int64 ground-truth points per class.
+    missed: (C,) int64 ground-truth points per class that got no prediction at all (counted as
+    wrong: false negatives of their class, false positives of none; OpenScene's rule for
+    points without a feature); included in ``support``.
     """
     cm = as_confusion(confusion)
     tp = np.diag(cm)
     support = cm.sum(axis=1)
+    if missed is not None:
+        support = support + np.asarray(missed, dtype=np.int64)
     predicted = cm.sum(axis=0)
     union = support + predicted - tp
     iou = [float(tp[k] / union[k]) if union[k] > 0 else None for k in range(len(tp))]
@@ -102,11 +107,12 @@ def _mean_defined(values: Sequence[float | None]) -> float | None:
     return float(np.mean(defined)) if defined else None
 
 
-def segmentation_scores(confusion: np.ndarray, scored: Sequence[int] | None = None) -> dict:
+def segmentation_scores(confusion: np.ndarray, scored: Sequence[int] | None = None,
+                        missed: np.ndarray | None = None) -> dict:
     """miou, macc, overall_acc (None when undefined) and n_points of a (C, C) int64 matrix
-    (``scored``: as :func:`per_class_scores`)."""
+    (``scored``, ``missed``: as :func:`per_class_scores`; missed points count in n_points)."""
     cm = as_confusion(confusion)
-    iou, acc, _ = per_class_scores(cm, scored)
-    total = int(cm.sum())
+    iou, acc, _ = per_class_scores(cm, scored, missed)
+    total = int(cm.sum()) + (int(np.sum(missed)) if missed is not None else 0)
     return {"miou": _mean_defined(iou), "macc": _mean_defined(acc),
             "overall_acc": float(np.trace(cm) / total) if total else None, "n_points": total}

@@ -1,0 +1,171 @@
+"""What ``kitti-seg`` counts per target frame: the confusion of each rung of the geometry
+ladder, the points no remaining view saw, and coverage (docs/kitti-seg.md).
+
+Every count lands in ``state`` so that ``merge`` of shards equals one run exactly. The only
+value that is not a count, the ``gt-poses`` depth factor of a sequence, is computed over the
+whole evaluation's target frames of that sequence (every shard computes the same one), and a
+merge refuses shards whose factors differ.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import IncompatibleStateError
+from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
+from ..metrics.coverage import (add_points, coverage_jsonable, coverage_metrics, empty_coverage,
+                                merge_coverage)
+
+UNSEEN = ("wrong", "ignore")
+
+
+def no_label(res, oracle: bool) -> np.ndarray:
+    """(N,) bool: points no remaining view gave a score (n_views 0) and, for the label
+    oracle, points whose every counting view abstained (255: an all-zero fused score)."""
+    out = res.n_views == 0
+    if oracle:
+        out |= ~np.any(res.scores != 0, axis=1)
+    return out
+
+
+@dataclass
+class Tally:
+    """Counts of one rung: (C, C) int64 confusion (all sequences, and per sequence) and the
+    (C,) int64 ground-truth points per class that no view labelled (``unseen``)."""
+
+    C: int
+    confusion: np.ndarray = None
+    unseen: np.ndarray = None
+    per_sequence: dict = field(default_factory=dict)
+    skipped: list = field(default_factory=list)  # sequences this rung could not score
+
+    def __post_init__(self):
+        self.confusion = np.zeros((self.C, self.C), np.int64)
+        self.unseen = np.zeros(self.C, np.int64)
+
+    def add(self, seq: str, gt: np.ndarray, pred: np.ndarray, missing: np.ndarray) -> None:
+        """gt, pred: (N,) int64; missing: (N,) bool points without a label (not confused)."""
+        C = self.C
+        keep = ~missing
+        cm = np.bincount(gt[keep] * C + pred[keep], minlength=C * C).reshape(C, C)
+        self.confusion += cm
+        seq_cm = self.per_sequence.setdefault(seq, np.zeros((C, C), np.int64))
+        seq_cm += cm
+        self.unseen += np.bincount(gt[missing], minlength=C)
+
+    def jsonable(self) -> dict:
+        return {"confusion": self.confusion.tolist(), "unseen": self.unseen.tolist(),
+                "per_sequence": {k: v.tolist() for k, v in self.per_sequence.items()},
+                "skipped": sorted(self.skipped)}
+
+
+class SegTally:
+    """All of a run's counts: the rungs, coverage of the headline rung, depth factors."""
+
+    def __init__(self, rungs: Sequence[str], headline: str, C: int, window: int):
+        self.rungs = {r: Tally(C) for r in rungs}
+        self.headline = headline
+        self.coverage = empty_coverage(window, C)
+        self.depth_scale: dict[str, float | None] = {}
+
+    def add(self, rung: str, seq: str, gt: np.ndarray, res, oracle: bool, target_in: bool,
+            range_m: np.ndarray) -> np.ndarray:
+        """Count one rung's LiftResult ``res`` of N points with ground truth ``gt`` (N,) int64;
+        range_m: (N,) float metres (LiDAR depth in camera 2). Returns the (N,) bool points
+        without a label."""
+        missing = no_label(res, oracle)
+        pred = res.labels
+        self.rungs[rung].add(seq, gt, pred, missing)
+        if rung == self.headline:
+            n_views = np.where(missing, 0, res.n_views)
+            others = res.n_views - (1 if target_in else 0)
+            add_points(self.coverage, gt, pred, n_views, others == 0, range_m)
+        return missing
+
+    def state(self) -> dict:
+        """The JSON state beside kitti-seg's ``confusion`` / ``per_sequence`` / ``frames``."""
+        head = self.rungs[self.headline]
+        out = {"unseen": head.unseen.tolist(), "coverage": coverage_jsonable(self.coverage)}
+        if len(self.rungs) > 1:
+            out["ladder"] = {r: t.jsonable() for r, t in self.rungs.items()}
+        if self.depth_scale:
+            out["depth_scale"] = dict(sorted(self.depth_scale.items()))
+        return out
+
+
+def rung_scores(rung_state: dict, unseen_mode: str, scored) -> dict:
+    """miou, macc, overall_acc, n_points (+ n_unseen) of a rung's counts."""
+    cm = np.asarray(rung_state["confusion"], np.int64)
+    unseen = np.asarray(rung_state["unseen"], np.int64)
+    missed = unseen if unseen_mode == "wrong" else None
+    return {**segmentation_scores(cm, scored, missed), "n_unseen": int(unseen.sum()),
+            "skipped_sequences": list(rung_state.get("skipped", []))}
+
+
+def headline_scores(state: dict, unseen_mode: str, scored) -> tuple[dict, list, list, np.ndarray]:
+    """(scores, iou, acc, support) of the headline confusion, with unseen points counted as
+    ``unseen_mode`` says."""
+    cm = np.asarray(state["confusion"], np.int64)
+    unseen = np.asarray(state.get("unseen", np.zeros(cm.shape[0])), np.int64)
+    missed = unseen if unseen_mode == "wrong" else None
+    iou, acc, support = per_class_scores(cm, scored, missed)
+    return segmentation_scores(cm, scored, missed), iou, acc, support
+
+
+def diagnostics_metrics(state: dict, config: dict, scored) -> dict:
+    """The metrics the diagnostics add: ``coverage``, ``n_unseen``, and with a ladder the
+    ``ladder`` table (rung -> scores) and ``geometry_loss`` = mIoU(lidar) - mIoU(pred)."""
+    unseen_mode = config.get("unseen", "wrong")
+    out = {}
+    if "coverage" in state:
+        out["coverage"] = coverage_metrics(state["coverage"], scored)
+    if "unseen" in state:
+        out["n_unseen"] = int(np.sum(state["unseen"]))
+    if "ladder" in state:
+        ladder = {r: rung_scores(s, unseen_mode, scored) for r, s in state["ladder"].items()}
+        out["ladder"] = ladder
+        lid, pre = ladder.get("lidar", {}), ladder.get("pred", {})
+        comparable = (lid.get("miou") is not None and pre.get("miou") is not None
+                      and not lid.get("skipped_sequences"))
+        out["geometry_loss"] = lid["miou"] - pre["miou"] if comparable else None
+    return out
+
+
+def merge_diagnostics(states: Sequence[dict]) -> dict:
+    """Sum the diagnostics counts of shard states (JSON form); refuse differing factors."""
+    out = {}
+    if all("unseen" in s for s in states):
+        out["unseen"] = np.sum([np.asarray(s["unseen"], np.int64) for s in states],
+                               axis=0).tolist()
+    if all("coverage" in s for s in states):
+        out["coverage"] = merge_coverage([s["coverage"] for s in states])
+    if all("ladder" in s for s in states):
+        ladder = {}
+        for rung in states[0]["ladder"]:
+            parts = [s["ladder"][rung] for s in states]
+            seqs = sorted({k for p in parts for k in p["per_sequence"]})
+            ladder[rung] = {
+                "confusion": add_confusions([p["confusion"] for p in parts]).tolist(),
+                "unseen": np.sum([np.asarray(p["unseen"], np.int64) for p in parts],
+                                 axis=0).tolist(),
+                "per_sequence": {k: add_confusions([p["per_sequence"][k] for p in parts
+                                                    if k in p["per_sequence"]]).tolist()
+                                 for k in seqs},
+                "skipped": sorted({q for p in parts for q in p.get("skipped", [])})}
+        out["ladder"] = ladder
+    scales: dict = {}
+    for s in states:
+        for seq, value in s.get("depth_scale", {}).items():
+            if seq in scales and scales[seq] != value:
+                raise IncompatibleStateError(expected=f"one gt-poses depth factor for "
+                                             f"sequence {seq} in every shard",
+                                             found=f"{scales[seq]} and {value}",
+                                             fix="merge shards of one evaluation (same "
+                                             "--frames, --frame-stride and dumps)")
+            scales[seq] = value
+    if scales:
+        out["depth_scale"] = dict(sorted(scales.items()))
+    return out
+
