@@ -22,3 +22,21 @@ def parse_frames(value: str | None) -> tuple[int | None, int | None]:
         raise ConfigError(where="--frames", expected="0 <= START < STOP", found=repr(value),
                           fix="give a non-empty range of frame indices")
     return start, stop
+
+
+def plan_frames(lengths: dict[str, int], frames: str | None, stride: int,
+                shard: tuple[int, int]) -> dict[str, list[int]]:
+    """Frames per sequence (``lengths``: sequence -> N, in order) after ``--frames
+    START:STOP``, the stride and ``--shard I/N``: frames are dealt round-robin over
+    (sequence, frame) in order, so shards are disjoint and together the whole plan."""
+    start, stop = parse_frames(frames)
+    index, count = shard
+    plan, k = {}, 0
+    for seq, n in lengths.items():
+        mine = []
+        for f in range(start or 0, min(stop if stop is not None else n, n), stride):
+            if k % count == index:
+                mine.append(f)
+            k += 1
+        plan[seq] = mine
+    return plan

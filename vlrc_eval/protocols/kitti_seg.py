@@ -30,7 +30,7 @@ from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
 from .cache_dir import default_cache_dir, labels_folder
-from .frame_range import parse_frames
+from .frame_range import parse_frames, plan_frames
 from .kernels import parallel_lift
 from .merging import check_mergeable
 from .progress import progress
@@ -209,19 +209,7 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
 
 def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
     """Target frames per sequence after --frames, --stride and --shard."""
-    start, stop = parse_frames(job.config.frames)
-    index, count = job.shard
-    plan, k = {}, 0
-    for seq in lengths:
-        frames = list(range(start or 0, min(stop if stop is not None else lengths[seq],
-                                            lengths[seq]), job.config.stride))
-        mine = []
-        for f in frames:
-            if k % count == index:
-                mine.append(f)
-            k += 1
-        plan[seq] = mine
-    return plan
+    return plan_frames(lengths, job.config.frames, job.config.stride, job.shard)
 
 
 def _open_dumps(job: KittiSegJob) -> tuple[dict, dict]:

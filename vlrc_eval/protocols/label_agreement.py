@@ -24,6 +24,8 @@ from ..errors import ConfigError, FileFormatError, IncompatibleStateError
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
+from .cache_dir import default_cache_dir, labels_folder
+from .frame_range import parse_frames, plan_frames
 from .merging import check_mergeable
 from .progress import progress
 
@@ -36,8 +38,6 @@ class LabelAgreementConfig:
     frame_stride: int = 1
 
     def validate(self) -> None:
-        from .kitti_seg import parse_frames
-
         if self.frame_stride < 1:
             raise ConfigError(where="--frame-stride", expected="a stride >= 1",
                               found=str(self.frame_stride),
@@ -76,25 +76,6 @@ def lidar_label_sequences(kitti: Path, lidar_labels: Path) -> list[str]:
             if (Path(lidar_labels) / "sequences" / s / "labels").is_dir()]
 
 
-def frame_plan(lengths: dict[str, int], frames: str | None, stride: int,
-               shard: tuple[int, int]) -> dict[str, list[int]]:
-    """Frames per sequence after START:STOP, the stride and the shard (round-robin over
-    (sequence, frame) in order, as kitti-seg deals its targets)."""
-    from .kitti_seg import parse_frames
-
-    start, stop = parse_frames(frames)
-    index, count = shard
-    plan, k = {}, 0
-    for seq, n in lengths.items():
-        mine = []
-        for f in range(start or 0, min(stop if stop is not None else n, n), stride):
-            if k % count == index:
-                mine.append(f)
-            k += 1
-        plan[seq] = mine
-    return plan
-
-
 def lidar_frame_labels(lidar_root: Path, seq: str, frame: int, n_points: int) -> np.ndarray:
     """(n_points,) int64 Cityscapes trainIds (255 not scored) of one scan's SemanticKITTI
     labels: what ``kitti-seg --lidar-labels`` and ``label-agreement`` both read."""
@@ -108,8 +89,9 @@ def run(job: LabelAgreementJob) -> Result:
     """Compare the pseudo labels with the real LiDAR labels (see the module docstring)."""
     from ..io.kitti import (image_paths, project_lidar, read_calib, read_velodyne,
                             sequence_dir, sequence_length)
+    from ..io.images import image_hw
+    from ..io.labels import ensure_label
     from ..io.semantic_kitti import learning_map
-    from .kitti_seg import default_cache_dir, ensure_label, image_hw, labels_folder
 
     t_start = time.perf_counter()
     job.config.validate()
@@ -132,7 +114,7 @@ def run(job: LabelAgreementJob) -> Result:
                               "sequences", found="none",
                               fix="pass the SemanticKITTI root (it holds sequences/SS/labels)")
     lengths = {s: sequence_length(job.kitti, s) for s in seqs}
-    plan = frame_plan(lengths, job.config.frames, job.config.frame_stride, job.shard)
+    plan = plan_frames(lengths, job.config.frames, job.config.frame_stride, job.shard)
     C = NUM_CLASSES
     state = {"confusion": np.zeros((C, C), np.int64), "per_sequence": {}, "frames": {},
              "pseudo_ignore": np.zeros(C, np.int64), "lidar_ignore": 0}
@@ -178,7 +160,7 @@ def run(job: LabelAgreementJob) -> Result:
               "labels": str(folder), "labels_from": "labeler" if job.labeler else "folder",
               "labeler_sha256": labeller.model.sha256 if labeller else None,
               "label_map_source": mapping.source, "sequences": list(plan),
-              **frames_record(frame_plan(lengths, job.config.frames, job.config.frame_stride,
+              **frames_record(plan_frames(lengths, job.config.frames, job.config.frame_stride,
                                          (0, 1)))}
     stats = {"n_frames": total, "model_runs": labeller.model_runs if labeller else 0,
              "seconds_total": round(time.perf_counter() - t_start, 4)}
