@@ -203,23 +203,51 @@ def test_errors(frames, tmp_path):
 def test_evaluate_errors(tmp_path):
     with pytest.raises(ConfigError, match="one of .*depth"):
         evaluate("no-such-command")
-    with pytest.raises(ConfigError, match="has no -o"):
+    with pytest.raises(ConfigError, match="evaluate\\('demo'\\): expected a command with a result"):
         evaluate("demo")
     with pytest.raises(ConfigError, match="one of .*preset"):
         evaluate("depth", gt="a", pred="b", frobnicate=1)
-    with pytest.raises(ConfigError, match="valid options"):
+    with pytest.raises(ConfigError, match="--align: expected one of median"):
         evaluate("depth", gt="a", pred="b", align="sideways")
+    with pytest.raises(ConfigError, match="the arguments of vlrc-eval depth"):
+        evaluate("depth", "a", "b")
+    with pytest.raises(ConfigError, match="--shard: expected I/N"):
+        evaluate("depth", gt="a", pred="b", shard="2/2")
 
 
 def test_evaluate_command_not_installed(monkeypatch):
     from vlrc_eval.api import protocol_function
-    from vlrc_eval.cli import main as cli_main
+    from vlrc_eval.protocols import registry
 
-    monkeypatch.setitem(cli_main.COMMANDS, "future", ("vlrc_eval.cli.no_such_module", "x"))
+    monkeypatch.setitem(registry.JOB_COMMANDS, "future", "vlrc_eval.protocols.no_such_module")
     evaluate_future = protocol_function("future")
     assert evaluate_future.__name__ == "evaluate_future"
     with pytest.raises(ConfigError, match="no 'future' command"):
         evaluate_future(gt="a", pred="b")
+
+
+def test_evaluate_runs_no_command_line(monkeypatch, tmp_path):
+    """The API calls the protocol: click never parses anything and no temporary result file
+    is written (the CLI's entry points are not even used)."""
+    import click
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the API ran a click command")
+
+    import tempfile
+
+    monkeypatch.setattr(click.Command, "main", refuse)
+    monkeypatch.setattr(tempfile, "TemporaryDirectory", refuse)
+    from vlrc_eval.io.trajectories import write_kitti_poses
+
+    poses = np.tile(np.eye(4), (10, 1, 1))
+    poses[:, 0, 3] = np.arange(10) * 0.5
+    poses[:, 2, 3] = np.sin(np.arange(10) / 3.0)
+    write_kitti_poses(tmp_path / "gt.txt", poses)
+    write_kitti_poses(tmp_path / "pred.txt", poses)
+    ev = vlrc_eval.evaluate_pose(gt=tmp_path / "gt.txt", pred=tmp_path / "pred.txt")
+    assert ev.command == "pose" and ev["ate_rmse"] < 1e-9
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gt.txt", "pred.txt"]
 
 
 def test_protocol_function_passes_options(tmp_path, capsys):

@@ -10,10 +10,10 @@ from vlrc_eval.cli.main import main
 
 @pytest.fixture(scope="module")
 def street(tmp_path_factory) -> Path:
-    from vlrc_eval.protocols.synth import SynthConfig, run
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
 
     root = tmp_path_factory.mktemp("street_vis")
-    run(SynthConfig(frames=4, width=320, height=96, lidar_azimuth=256), root)
+    run(SynthJob(root, SynthConfig(frames=4, width=320, height=96, lidar_azimuth=256)))
     return root
 
 

@@ -27,10 +27,11 @@ def rotation(axis, angle):
 def street(tmp_path_factory) -> Path:
     """640x192, 10 frames: big enough that the 4x4-pooled colour model sees the cars' insides."""
     from vlrc_eval.protocols.synth import SynthConfig
+    from vlrc_eval.protocols.synth import SynthJob
     from vlrc_eval.protocols.synth import run as synth
 
     root = tmp_path_factory.mktemp("street")
-    synth(SynthConfig(frames=FRAMES, width=640, height=192, lidar_azimuth=64), root)
+    synth(SynthJob(root, SynthConfig(frames=FRAMES, width=640, height=192, lidar_azimuth=64)))
     gt = root / "gt" / "00"
     depth = np.stack([np.load(gt / "depth" / f"{i:06d}.npy") for i in range(FRAMES)])
     poses = read_kitti_poses(gt / "poses.txt")

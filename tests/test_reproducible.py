@@ -209,10 +209,11 @@ def test_intrinsics_records_its_inputs(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def synth_street(tmp_path_factory):
     from vlrc_eval.protocols.synth import SynthConfig
+    from vlrc_eval.protocols.synth import SynthJob
     from vlrc_eval.protocols.synth import run as synth
 
     root = tmp_path_factory.mktemp("synth")
-    synth(SynthConfig(frames=4, width=160, height=48, lidar_azimuth=32), root)
+    synth(SynthJob(root, SynthConfig(frames=4, width=160, height=48, lidar_azimuth=32)))
     return root
 
 

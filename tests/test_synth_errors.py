@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
-from vlrc_eval.protocols.synth import SynthConfig, read_manifest, run
+from vlrc_eval.protocols.synth import SynthConfig, SynthJob, read_manifest, run
 from vlrc_eval.synth.scene import load_mesh
 
 
@@ -22,7 +22,7 @@ from vlrc_eval.synth.scene import load_mesh
 ])
 def test_config_errors(changes, match, tmp_path):
     with pytest.raises(ConfigError, match=match):
-        run(SynthConfig(**changes), tmp_path)
+        run(SynthJob(tmp_path, SynthConfig(**changes)))
 
 
 def write_ply(path: Path, colours: bool = True, faces: bool = True) -> Path:
@@ -103,8 +103,8 @@ def test_too_few_poses(tmp_path):
     poses = tmp_path / "poses.txt"
     poses.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
     with pytest.raises(ShapeError, match="at least 5 poses"):
-        run(SynthConfig(frames=5, width=32, height=16, mesh=str(mesh), poses=str(poses)),
-            tmp_path / "out")
+        run(SynthJob(tmp_path / "out", SynthConfig(frames=5, width=32, height=16, mesh=str(mesh),
+                                                poses=str(poses))))
 
 
 def test_poses_that_are_not_rotations(tmp_path):
@@ -112,8 +112,8 @@ def test_poses_that_are_not_rotations(tmp_path):
     poses = tmp_path / "poses.txt"
     poses.write_text("2 0 0 0 0 1 0 0 0 0 1 0\n" * 2)
     with pytest.raises(ShapeError, match="rotations"):
-        run(SynthConfig(frames=2, width=32, height=16, mesh=str(mesh), poses=str(poses)),
-            tmp_path / "out")
+        run(SynthJob(tmp_path / "out", SynthConfig(frames=2, width=32, height=16, mesh=str(mesh),
+                                                poses=str(poses))))
 
 
 def test_a_user_mesh_with_poses_renders(tmp_path):
@@ -122,8 +122,8 @@ def test_a_user_mesh_with_poses_renders(tmp_path):
     poses = tmp_path / "poses.txt"
     # camera at (0.5, 0.5, 1) looking down -z: x right = +x, y down = -y, z forward = -z
     poses.write_text("1 0 0 0.5 0 -1 0 0.5 0 0 -1 1\n" * 2)
-    run(SynthConfig(frames=2, width=32, height=16, lidar_azimuth=64, mesh=str(mesh),
-                    poses=str(poses)), tmp_path / "out")
+    run(SynthJob(tmp_path / "out", SynthConfig(frames=2, width=32, height=16, lidar_azimuth=64,
+                                               mesh=str(mesh), poses=str(poses))))
     depth = np.load(tmp_path / "out" / "gt" / "00" / "depth" / "000000.npy")
     # camera 2 sits 6 cm beside camera 0 and 3.8 mm behind it (P2[2, 3] = 3.78e-3)
     seen = depth[depth > 0]
@@ -144,17 +144,17 @@ def test_never_writes_into_a_folder_of_other_data(tmp_path):
     (kitti / "sequences" / "00").mkdir(parents=True)
     (kitti / "sequences" / "00" / "calib.txt").write_text("P0: ...\n")
     with pytest.raises(ConfigError, match="synth never writes over other data"):
-        run(SynthConfig(frames=2, **TINY), kitti)
+        run(SynthJob(kitti, SynthConfig(frames=2, **TINY)))
     (tmp_path / "file").write_text("x")
     with pytest.raises(ConfigError, match="found a file"):
-        run(SynthConfig(frames=2, **TINY), tmp_path / "file")
+        run(SynthJob(tmp_path / "file", SynthConfig(frames=2, **TINY)))
 
 
 def test_a_shorter_rerun_leaves_one_consistent_sequence(tmp_path):
     from vlrc_eval.io.dumps import PredictionDump
 
-    run(SynthConfig(frames=4, **TINY), tmp_path / "s")
-    run(SynthConfig(frames=2, **TINY), tmp_path / "s")
+    run(SynthJob(tmp_path / "s", SynthConfig(frames=4, **TINY)))
+    run(SynthJob(tmp_path / "s", SynthConfig(frames=2, **TINY)))
     dump = PredictionDump.open(tmp_path / "s" / "gt" / "00")
     assert len(dump) == 2 and dump.poses.shape == (2, 4, 4)
     assert sorted(p.name for p in (tmp_path / "s" / "labels" / "00").iterdir()) == [
@@ -170,10 +170,11 @@ def test_an_unfinished_generation_is_not_reused(tmp_path, monkeypatch):
 
     monkeypatch.setattr(lidar, "scan", broken)
     with pytest.raises(KeyboardInterrupt):
-        run(SynthConfig(frames=2, **TINY), tmp_path / "s")
+        run(SynthJob(tmp_path / "s", SynthConfig(frames=2, **TINY)))
     assert (tmp_path / "s" / "synth.json").is_file() and read_manifest(tmp_path / "s") is None
     monkeypatch.undo()
-    run(SynthConfig(frames=2, **TINY), tmp_path / "s")  # the rerun is allowed and completes
+    # the rerun is allowed and completes
+    run(SynthJob(tmp_path / "s", SynthConfig(frames=2, **TINY)))
     assert read_manifest(tmp_path / "s").stats["complete"] is True
 
 
@@ -196,8 +197,8 @@ def test_a_user_mesh_without_poses_follows_the_street_path(tmp_path):
                  ("0 1 0", "-100 100 0")):
         text = text.replace(f"\n{a} 128", f"\n{b} 128", 1)
     mesh.write_text(text)
-    run(SynthConfig(frames=2, width=64, height=32, lidar_azimuth=64, mesh=str(mesh)),
-        tmp_path / "out")
+    run(SynthJob(tmp_path / "out", SynthConfig(frames=2, width=64, height=32, lidar_azimuth=64,
+                                               mesh=str(mesh))))
     depth = np.load(tmp_path / "out" / "gt" / "00" / "depth" / "000000.npy")
     assert (depth[:12] == 0).all() and (depth[-8:] > 0).all()  # sky above, road below
     # the bottom row looks down at the road 1.65 m below: z = 1.65 fy / (v - cy)

@@ -18,13 +18,13 @@ from vlrc_eval._lazy import open3d
 from vlrc_eval.io.dumps import PredictionDump
 from vlrc_eval.io.kitti import read_calib
 from vlrc_eval.io.trajectories import read_kitti_poses
-from vlrc_eval.protocols.synth import SynthConfig, run
+from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
 
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth_small")
-    run(SynthConfig(frames=8, seed=3, width=320, height=96, lidar_azimuth=1024), out)
+    run(SynthJob(out, SynthConfig(frames=8, seed=3, width=320, height=96, lidar_azimuth=1024)))
     return out
 
 
@@ -32,7 +32,7 @@ def small(tmp_path_factory) -> Path:
 def full(tmp_path_factory) -> Path:
     """KITTI's own image size (the LiDAR check needs KITTI's pixel footprint)."""
     out = tmp_path_factory.mktemp("synth_full")
-    run(SynthConfig(frames=3, seed=0), out)
+    run(SynthJob(out, SynthConfig(frames=3, seed=0)))
     return out
 
 

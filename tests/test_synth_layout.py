@@ -17,7 +17,7 @@ from vlrc_eval.io.kitti import (image_paths, list_kitti_sequences, project_lidar
                                 read_velodyne, sequence_length)
 from vlrc_eval.io.labels import label_path, read_label_png
 from vlrc_eval.io.trajectories import read_kitti_poses, read_numeric_rows
-from vlrc_eval.protocols.synth import SynthConfig, read_manifest, run
+from vlrc_eval.protocols.synth import SynthConfig, SynthJob, read_manifest, run
 from vlrc_eval.synth.writer import KITTI_HEIGHT, KITTI_WIDTH, kitti_calibration
 
 CONFIG = SynthConfig(frames=5, seed=1, width=160, height=48, lidar_azimuth=256)
@@ -26,7 +26,7 @@ CONFIG = SynthConfig(frames=5, seed=1, width=160, height=48, lidar_azimuth=256)
 @pytest.fixture(scope="module")
 def out(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("synth_layout")
-    run(CONFIG, path)
+    run(SynthJob(path, CONFIG))
     return path
 
 
@@ -112,9 +112,9 @@ def test_other_sizes_resample_the_projections():
 
 
 def test_same_seed_gives_byte_identical_files(out, tmp_path):
-    run(CONFIG, tmp_path / "again")
+    run(SynthJob(tmp_path / "again", CONFIG))
     assert digests(tmp_path / "again") == digests(out)
-    run(SynthConfig(**{**CONFIG.__dict__, "seed": 2}), tmp_path / "other")
+    run(SynthJob(tmp_path / "other", SynthConfig(**{**CONFIG.__dict__, "seed": 2})))
     other = digests(tmp_path / "other")
     assert other["poses/00.txt"] != digests(out)["poses/00.txt"]
 
@@ -127,7 +127,7 @@ def test_user_mesh_with_labels_reproduces_the_sequence(out, tmp_path):
                          mesh_labels=str(out / "scene" / "mesh_labels.npy"),
                          poses=str(out / "poses" / "00.txt"))
     again = tmp_path / "again"
-    result = run(config, again)
+    result = run(SynthJob(again, config))
     assert result.inputs["mesh"]["sha256"] == hashlib.sha256(
         (out / "scene" / "mesh.ply").read_bytes()).hexdigest()
     np.testing.assert_allclose(read_kitti_poses(again / "poses" / "00.txt"),

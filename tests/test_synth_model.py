@@ -14,7 +14,7 @@ from vlrc_eval.models.onnx_model import DenseModel
 from vlrc_eval.models.scoring import ClassScorer, Labeller
 from vlrc_eval.models.sidecar import read_sidecar
 from vlrc_eval.models.text import load_text_embeddings
-from vlrc_eval.protocols.synth import SynthConfig, run
+from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
 from vlrc_eval.synth.model import EMBED_DIM, build_model, text_embeddings, write_models
 from vlrc_eval.synth.palette import chromaticities, surface_colours
 
@@ -22,7 +22,7 @@ from vlrc_eval.synth.palette import chromaticities, surface_colours
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth_model")
-    run(SynthConfig(frames=2, seed=4, width=320, height=96, lidar_azimuth=64), out)
+    run(SynthJob(out, SynthConfig(frames=2, seed=4, width=320, height=96, lidar_azimuth=64)))
     return out
 
 

@@ -9,19 +9,17 @@
 For a training loop's validation step, :class:`DepthMetric` accumulates batches (numpy arrays
 or torch tensors) and gives the same numbers as ``vlrc-eval depth`` on the same frames.
 
-Every command that writes a result JSON is also reachable as ``evaluate(command, **options)``,
-with the command's own option names (``vlrc-eval <command> --help``); a protocol gets a named
-function with one line at the end of this module::
+Every command with a result is also reachable as ``evaluate(command, **options)``, with the
+command's own option names (``vlrc-eval <command> --help``): the protocol's
+``job_from_options`` builds the same Job the CLI builds and ``run(Job) -> Result`` evaluates
+it. A protocol gets a named function with one line at the end of this module::
 
     evaluate_pose = protocol_function("pose")
 """
 from __future__ import annotations
 
-import contextlib
 import functools
 import importlib
-import io
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
@@ -345,68 +343,40 @@ def _evaluate_depth_by_sequence(gts: dict, preds: dict, config) -> Evaluation:
     return metric.compute()
 
 
-# --- any command, by its CLI options ---------------------------------------------------
+# --- any command, by its options -------------------------------------------------------
 
 def evaluate(command: str, *arguments, **options) -> Evaluation:
-    """Run ``vlrc-eval <command>`` in this process and return its result.
+    """Run the protocol of ``vlrc-eval <command>`` in this process and return its result.
 
-    arguments: the command's positional arguments. options: its options by their Python
-    names (``--min-depth`` is ``min_depth``); True switches a flag on (False gives the "off"
-    form of an on/off pair such as ``--all-pairs/--consecutive-pairs``), a list repeats an
-    option, None leaves it out. Errors are the same InputError subclasses the CLI reports.
+    arguments: the command's positional arguments (``check PRED``, ``synth OUT``, ``merge
+    RESULTS...``). options: its options by their Python names (``--min-depth`` is
+    ``min_depth``), as plain values: paths, numbers, ``"I/N"`` for ``shard``, a list (or a
+    comma-separated string) for ``sequences``; True / False for an on/off switch; None is the
+    default. The protocol's ``job_from_options`` builds the Job the command would build and its
+    ``run`` evaluates it: no command line, no temporary file. Errors are the InputError
+    subclasses the CLI reports.
     """
-    import click
+    import inspect
 
-    from .cli.main import COMMANDS
-    from .io.results import read_result
+    from .protocols.registry import job_module
 
-    if command not in COMMANDS:
-        raise ConfigError(where=f"evaluate({command!r})", expected=f"one of "
-                          f"{', '.join(sorted(COMMANDS))}", found=repr(command),
-                          fix="pick a listed command")
-    try:
-        module = importlib.import_module(COMMANDS[command][0])
-    except ModuleNotFoundError:
-        raise ConfigError(where=f"evaluate({command!r})", expected="a command this "
-                          "installation has", found=f"no '{command}' command",
-                          fix="upgrade vlrc-eval") from None
-    cmd: click.Command = module.command
-    params = {p.name: p for p in cmd.params if isinstance(p, click.Option)}
-    if "output" not in params:
-        raise ConfigError(where=f"evaluate({command!r})", expected="a command that writes a "
-                          "result JSON (-o)", found=f"'{command}' has no -o",
-                          fix="run it with the CLI")
-    argv = [str(a) for a in arguments]
-    for key, value in options.items():
-        if key not in params or key in ("output", "fmt", "quiet"):
+    module = job_module(command, where=f"evaluate({command!r})")
+    build = module.job_from_options
+    signature = inspect.signature(build)
+    names = [n for n, p in signature.parameters.items() if p.kind is not p.VAR_POSITIONAL]
+    for key in options:
+        if key not in names:
             raise ConfigError(where=f"evaluate({command!r}, {key}=...)",
-                              expected=f"one of {', '.join(sorted(set(params) - {'output', 'fmt', 'quiet'}))}",
-                              found=repr(key), fix=f"see vlrc-eval {command} --help")
-        param = params[key]
-        opt = max(param.opts, key=len)
-        if value is None:
-            continue
-        if param.is_flag:
-            if value:
-                argv.append(opt)
-            elif param.secondary_opts:  # --all-pairs/--consecutive-pairs: False says so
-                argv.append(max(param.secondary_opts, key=len))
-        elif isinstance(value, (list, tuple)):
-            for item in value:
-                argv += [opt, str(item)]
-        else:
-            argv += [opt, str(value)]
-    with tempfile.TemporaryDirectory(prefix="vlrc-eval-api-") as tmp:
-        target = Path(tmp) / "result.json"
-        try:
-            with contextlib.redirect_stdout(io.StringIO()):
-                cmd.main(args=argv + ["-o", str(target), "--quiet", "--format", "json"],
-                         prog_name=f"vlrc-eval {command}", standalone_mode=False)
-        except click.UsageError as exc:
-            raise ConfigError(where=f"evaluate({command!r})", expected="valid options",
-                              found=exc.format_message(),
-                              fix=f"see vlrc-eval {command} --help") from None
-        return _wrap(read_result(target))
+                              expected=f"one of {', '.join(sorted(names))}", found=repr(key),
+                              fix=f"see vlrc-eval {command} --help")
+    try:
+        signature.bind(*arguments, **options)
+    except TypeError as exc:
+        raise ConfigError(where=f"evaluate({command!r})", expected=f"the arguments of "
+                          f"vlrc-eval {command} ({', '.join(names)})", found=str(exc),
+                          fix=f"see vlrc-eval {command} --help") from None
+    given = {k: v for k, v in options.items() if v is not None}
+    return _wrap(module.run(build(*arguments, **given)))
 
 
 PROTOCOL_FUNCTIONS: list[str] = []

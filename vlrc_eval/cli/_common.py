@@ -29,19 +29,6 @@ def output_options(func: Callable) -> Callable:
     return wrapper
 
 
-def parse_shard(value: str | None) -> tuple[int, int]:
-    """'I/N' -> (I, N) with 0 <= I < N; None -> (0, 1)."""
-    if value is None:
-        return 0, 1
-    try:
-        index, count = (int(x) for x in value.split("/"))
-    except ValueError:
-        raise click.BadParameter(f"expected I/N such as 0/4, got {value!r}") from None
-    if count < 1 or not 0 <= index < count:
-        raise click.BadParameter(f"expected 0 <= I < N, got {value!r}")
-    return index, count
-
-
 def emit(result, rows: Sequence[dict], columns, fmt: str, output: Path | None,
          title: str | None = None, quiet: bool = False) -> None:
     """Write the result JSON (if asked) and print the table or JSON on stdout."""

@@ -7,7 +7,6 @@ from pathlib import Path
 import click
 
 from ._common import emit, output_options, model_runtime_options
-from .consistency import parse_sequences
 
 
 @click.command("check")
@@ -39,13 +38,12 @@ def command(pred, kitti, sequences, model, cache, device, test_pairs, gap, margi
     photometric (and, with --model, feature) consistency on the images, without it by the
     depth agreement between views. See docs/check.md.
     """
-    from ..protocols.check import CheckConfig, CheckJob, run, summary_table
+    from ..protocols.check import job_from_options, run, summary_table
 
-    config = CheckConfig(test_pairs=test_pairs, gap=gap, margin=margin, max_frames=max_frames,
-                         conventions=not no_conventions)
-    config.validate()
-    result = run(CheckJob(pred=pred, kitti=kitti, sequences=parse_sequences(sequences),
-                          model=model, cache=cache, device=device, config=config))
+    result = run(job_from_options(pred, kitti=kitti, sequences=sequences, model=model,
+                                  cache=cache, device=device, test_pairs=test_pairs, gap=gap,
+                                  margin=margin, max_frames=max_frames,
+                                  no_conventions=no_conventions))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     if not result.metrics["usable"]:

@@ -5,13 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options, parse_shard, model_runtime_options
-
-
-def parse_sequences(values) -> tuple[str, ...] | None:
-    """``--sequences 00,02`` (or repeated) -> ("00", "02"); nothing -> None (every sequence)."""
-    names = [n for v in values or () for n in v.replace(",", " ").split()]
-    return tuple(names) or None
+from ._common import emit, output_options, model_runtime_options
 
 
 @click.command("consistency")
@@ -50,16 +44,12 @@ def command(kitti, sequences, pred, model, pairs, window, masks, photometric, fr
     warp into s with the predicted depth, pose and intrinsics (metrics.vlrc), and with
     --photometric monodepth2's SSIM + L1 error (metrics.photometric). See docs/consistency.md.
     """
-    from ..protocols.consistency import ConsistencyConfig, ConsistencyJob, run, summary_table
+    from ..protocols.consistency import job_from_options, run, summary_table
 
-    config = ConsistencyConfig(pairs=pairs, window=window, features=model is not None,
-                               photometric=photometric, frames=frames,
-                               frame_stride=frame_stride, pixel_stride=pixel_stride,
-                               alpha=alpha)
-    config.validate()
-    job = ConsistencyJob(kitti=kitti, pred=pred, sequences=parse_sequences(sequences),
-                         model=model, masks=masks, cache=cache, device=device, config=config,
-                         shard=parse_shard(shard))
+    job = job_from_options(kitti=kitti, pred=pred, sequences=sequences, model=model,
+                           pairs=pairs, window=window, masks=masks, photometric=photometric,
+                           frames=frames, frame_stride=frame_stride, pixel_stride=pixel_stride,
+                           alpha=alpha, cache=cache, device=device, shard=shard)
     result = run(job)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

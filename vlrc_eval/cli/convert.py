@@ -44,12 +44,12 @@ def command(source_format, src, out, image_size, preprocess, resolution, quat_or
 
     Conventions of every format, with their sources: docs/convert.md.
     """
-    from ..protocols.convert import ConvertJob, parse_size, run, summary_table
+    from ..protocols.convert import job_from_options, run, summary_table
 
-    job = ConvertJob(fmt=source_format, src=src, out=out, image_size=parse_size(image_size),
-                     preprocess=preprocess, resolution=resolution, quat_order=quat_order,
-                     poses_are=poses_are, frame_start=frame_start, frame_step=frame_step,
-                     overwrite=overwrite)
+    job = job_from_options(src, out, source_format=source_format, image_size=image_size,
+                           preprocess=preprocess, resolution=resolution, quat_order=quat_order,
+                           poses_are=poses_are, frame_start=frame_start,
+                           frame_step=frame_step, overwrite=overwrite)
     result = run(job)
     for line in result.stats.get("notes", []):
         note(line, quiet)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options, parse_shard
+from ._common import emit, output_options
 
 PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
 
@@ -43,14 +43,13 @@ def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pr
     Presets are the published protocols (docs/depth.md): kitti = monodepth2's Eigen-split
     evaluation (Garg crop, 1e-3..80 m, per-image median scaling).
     """
-    from ..protocols.depth import DepthConfig, DepthJob, run, summary_table
+    from ..protocols.depth import job_from_options, run, summary_table
 
-    config = DepthConfig.from_preset(None if preset == "none" else preset, align=align,
-                                     align_scope=align_scope, min_depth=min_depth,
-                                     max_depth=max_depth, crop=crop, pred_is=pred_is,
-                                     average=average, gt_png_scale=gt_png_scale,
-                                     pred_png_scale=pred_png_scale)
-    result = run(DepthJob(gt=gt, pred=pred, config=config, shard=parse_shard(shard),
-                          save_vis=save_vis))
+    result = run(job_from_options(gt=gt, pred=pred, preset=preset, align=align,
+                                  align_scope=align_scope, min_depth=min_depth,
+                                  max_depth=max_depth, crop=crop, pred_is=pred_is,
+                                  average=average, gt_png_scale=gt_png_scale,
+                                  pred_png_scale=pred_png_scale, shard=shard,
+                                  save_vis=save_vis))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

@@ -5,19 +5,9 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options, parse_shard
+from ._common import emit, note, output_options
 
 FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
-
-
-def _size(value: str | None) -> tuple[int, int] | None:
-    if value is None:
-        return None
-    try:
-        w, h = (int(x) for x in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WxH such as 1024x436, got {value!r}") from None
-    return w, h
 
 
 @click.command("intrinsics")
@@ -42,11 +32,11 @@ def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard,
     A prediction at another resolution is compared after scaling its K to the GT image size;
     the output says which (docs/intrinsics.md).
     """
-    from ..protocols.intrinsics import IntrinsicsConfig, IntrinsicsJob, run, summary_table
+    from ..protocols.intrinsics import job_from_options, run, summary_table
 
-    config = IntrinsicsConfig(camera=camera, gt_size=_size(gt_size), pred_size=_size(pred_size))
-    result = run(IntrinsicsJob(gt=gt, pred=pred, config=config, gt_format=gt_format,
-                               pred_format=pred_format, shard=parse_shard(shard)))
+    result = run(job_from_options(gt=gt, pred=pred, gt_format=gt_format,
+                                  pred_format=pred_format, camera=camera, gt_size=gt_size,
+                                  pred_size=pred_size, shard=shard))
     for name, info in result.inputs.get("sequences", {}).items():
         note(f"{name}: {info['scaling']}", quiet)
     rows, columns, title = summary_table(result)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options, parse_shard, model_runtime_options
+from ._common import emit, output_options, model_runtime_options
 
 P = click.Path(path_type=Path)
 
@@ -61,27 +61,17 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
     dense model's class logits over a W-frame window and scores the argmax against the pseudo
     labels. Model outputs are cached: a second reconstruction model re-runs no network.
     """
-    from ..errors import ConfigError
     from ..protocols.kernels import tune_allocator
-    from ..protocols.kitti_seg import (KittiSegConfig, KittiSegJob, classes_option, run,
-                                       summary_table)
+    from ..protocols.kitti_seg import job_from_options, run, summary_table
 
-    if (text_encoder is None) != (tokenizer is None):
-        raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
-                          found="only one", fix="pass the encoder with its tokenizer.json")
-    if regions not in ("none", "slic") and not Path(regions).is_dir():
-        raise ConfigError(where="--regions", expected="none, slic or a folder of mask PNGs",
-                          found=repr(regions), fix="check the folder path")
-    config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
-                            fusion=fusion, regions=regions, classes=classes_option(classes),
-                            prompt=prompt, frames=frames, stride=stride)
-    config.validate()
-    seqs = tuple(s.strip() for s in sequences.split(",") if s.strip()) if sequences else None
-    job = KittiSegJob(kitti=kitti, pred=pred, model=model, sequences=seqs, labels=labels,
-                      labeler=labeler, evalset=evalset, text_embeddings=text_embeddings,
-                      text_encoder=text_encoder, tokenizer=tokenizer, cache=cache,
-                      device=device, shard=parse_shard(shard), save_clouds=save_clouds,
-                      save_vis=save_vis, config=config)
+    job = job_from_options(kitti=kitti, pred=pred, model=model, sequences=sequences,
+                           text_embeddings=text_embeddings, text_encoder=text_encoder,
+                           tokenizer=tokenizer, labels=labels, labeler=labeler, evalset=evalset,
+                           classes=classes, prompt=prompt, window=window,
+                           visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
+                           regions=regions, frames=frames, stride=stride, cache=cache,
+                           shard=shard, device=device, save_clouds=save_clouds,
+                           save_vis=save_vis)
     tune_allocator()  # a process setting: the command's, never the library's
     result = run(job)
     rows, columns, title = summary_table(result)

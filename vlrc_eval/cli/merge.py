@@ -16,14 +16,8 @@ def command(results, fmt, output, quiet):
 
     Refuses results of different commands or configurations.
     """
-    from ..io.results import read_result
-    from ..protocols.registry import protocol_module
+    from ..protocols.merge import job_from_options, run, summary_table
 
-    from ..protocols.merging import check_mergeable
-
-    loaded = [read_result(p) for p in results]
-    check_mergeable(loaded, loaded[0].command, names=results)  # errors name the file
-    module = protocol_module(loaded[0].command)
-    merged = module.merge_results(loaded)
-    rows, columns, title = module.summary_table(merged)
+    merged = run(job_from_options(*results))
+    rows, columns, title = summary_table(merged)
     emit(merged, rows, columns, fmt, output, title, quiet)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options, parse_shard
+from ._common import emit, note, output_options
 
 PRESETS = ("none", "monst3r", "kitti-odometry")
 FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
@@ -50,15 +50,14 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
     all pairs, RMSE, mean over sequences); kitti-odometry = KITTI devkit segments.
     """
-    from ..protocols.pose import PoseConfig, PoseJob, run, summary_table
+    from ..protocols.pose import job_from_options, run, summary_table
 
-    config = PoseConfig.from_preset(preset, align=align, delta=delta, delta_unit=delta_unit,
-                                    all_pairs=all_pairs, max_time_diff=max_time_diff,
-                                    kitti_segments=kitti_segments, match=match,
-                                    dump_camera=dump_camera)
-    result = run(PoseJob(gt=gt, pred=pred, config=config, gt_format=gt_format,
-                         pred_format=pred_format, calib=calib, shard=parse_shard(shard),
-                         plot=plot))
+    result = run(job_from_options(gt=gt, pred=pred, preset=preset, align=align, delta=delta,
+                                  delta_unit=delta_unit, all_pairs=all_pairs,
+                                  max_time_diff=max_time_diff, kitti_segments=kitti_segments,
+                                  match=match, gt_format=gt_format, pred_format=pred_format,
+                                  calib=calib, dump_camera=dump_camera, shard=shard,
+                                  plot=plot))
     for name, info in result.inputs.get("sequences", {}).items():
         if info.get("gt_camera"):
             note(f"{name}: ground truth moved to {info['gt_camera']}", quiet)

@@ -59,15 +59,15 @@ def command(kitti, sequence, pred, model, texts, text_embeddings, text_encoder, 
     (as kitti-seg fuses logits), merges the frames into one voxel cloud and scores each point
     against each query (docs/query.md).
     """
-    from ..protocols.query import QueryConfig, QueryJob, run, summary_table
+    from ..protocols.query import job_from_options, run, summary_table
 
-    config = QueryConfig(queries=tuple(texts), score=score, tau=tau, voxel=voxel,
-                         window=window, visibility=visibility, depth_ratio=depth_ratio,
-                         stride=stride, frames=frames)
-    result = run(QueryJob(kitti=kitti, sequence=sequence, pred=pred, model=model, out=out,
-                          text_embeddings=text_embeddings, text_encoder=text_encoder,
-                          tokenizer=tokenizer, labels=labels, cache=cache, device=device,
-                          pictures=not no_pictures, config=config))
+    result = run(job_from_options(kitti=kitti, sequence=sequence, pred=pred, model=model,
+                                  texts=texts, text_embeddings=text_embeddings,
+                                  text_encoder=text_encoder, tokenizer=tokenizer, frames=frames,
+                                  tau=tau, score=score, voxel=voxel, window=window,
+                                  visibility=visibility, depth_ratio=depth_ratio,
+                                  stride=stride, labels=labels, cache=cache, device=device,
+                                  out=out, no_pictures=no_pictures))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     note(f"wrote {out} (per query: heat.ply, mask.ply"

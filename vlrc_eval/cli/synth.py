@@ -38,14 +38,11 @@ def command(out, frames, seed, width, height, sequence, step, lidar_azimuth, mes
     scene/mesh.ply and models/ (a small ONNX model that recognises the synthetic colours,
     not language). See docs/synth.md.
     """
-    from ..protocols.synth import SynthConfig, run, summary_table
+    from ..protocols.synth import job_from_options, run, summary_table
 
-    config = SynthConfig(frames=frames, seed=seed, width=width, height=height,
-                         sequence=sequence, step=step, lidar_azimuth=lidar_azimuth,
-                         mesh=None if mesh is None else str(mesh),
-                         mesh_labels=None if mesh_labels is None else str(mesh_labels),
-                         poses=None if poses is None else str(poses))
-    result = run(config, out)
+    result = run(job_from_options(out, frames=frames, seed=seed, width=width, height=height,
+                                  sequence=sequence, step=step, lidar_azimuth=lidar_azimuth,
+                                  mesh=mesh, mesh_labels=mesh_labels, poses=poses))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     if not quiet:

@@ -95,6 +95,20 @@ class CheckJob:
     config: CheckConfig = field(default_factory=CheckConfig)
 
 
+def job_from_options(pred, *, kitti=None, sequences=None, model=None, cache=None, device="cpu",
+                     test_pairs=6, gap=1, margin=0.15, max_frames=200,
+                     no_conventions=False) -> CheckJob:
+    """The Job of ``vlrc-eval check`` from its options (plain values)."""
+    from .options import as_path, check_choice, parse_sequences
+
+    config = CheckConfig(test_pairs=test_pairs, gap=gap, margin=margin, max_frames=max_frames,
+                         conventions=not no_conventions)
+    config.validate()
+    return CheckJob(pred=Path(pred), kitti=as_path(kitti), sequences=parse_sequences(sequences),
+                    model=as_path(model), cache=as_path(cache),
+                    device=check_choice("--device", device, ("cpu", "cuda")), config=config)
+
+
 # --- 1. structure ----------------------------------------------------------------------------
 def _read(findings: list, seq: str, what: str, func: Callable):
     """func() or None, an unreadable part becoming an error finding."""

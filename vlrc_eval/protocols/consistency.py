@@ -95,6 +95,25 @@ class ConsistencyJob:
     shard: tuple[int, int] = (0, 1)
 
 
+def job_from_options(*, kitti, pred, sequences=None, model=None, pairs="window", window=10,
+                     masks=None, photometric=False, frames=None, frame_stride=1,
+                     pixel_stride=1, alpha=0.85, cache=None, device="cpu",
+                     shard=None) -> ConsistencyJob:
+    """The Job of ``vlrc-eval consistency`` from its options (plain values)."""
+    from .options import as_path, check_choice, parse_sequences, parse_shard
+
+    config = ConsistencyConfig(pairs=pairs, window=window, features=model is not None,
+                               photometric=bool(photometric), frames=frames,
+                               frame_stride=frame_stride, pixel_stride=pixel_stride,
+                               alpha=alpha)
+    config.validate()
+    return ConsistencyJob(kitti=Path(kitti), pred=Path(pred),
+                          sequences=parse_sequences(sequences), model=as_path(model),
+                          masks=as_path(masks), cache=as_path(cache),
+                          device=check_choice("--device", device, ("cpu", "cuda")),
+                          config=config, shard=parse_shard(shard))
+
+
 def frame_pairs(n: int, pairs: str, window: int) -> list[tuple[int, list[int]]]:
     """(target, sources) entry indices of a sequence of ``n`` frames, targets ascending.
 

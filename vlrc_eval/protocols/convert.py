@@ -9,7 +9,6 @@ crop/resize as ``meta.json`` instead. Without ``--image-size`` the grid is kept 
 """
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,19 +19,14 @@ from ..io.converters.preprocess import RECIPES, depth_to_original, preprocess_fo
 from ..io.converters.writer import write_dump
 from ..io.tables import Column
 from ..schema import Result
+from . import options
 
 RESOLUTIONS = ("original", "model")
 
 
 def parse_size(text: str | None) -> tuple[int, int] | None:
     """'1242x375' -> (1242, 375); None stays None."""
-    if text is None:
-        return None
-    match = re.fullmatch(r"\s*(\d+)\s*[xX,]\s*(\d+)\s*", text)
-    if not match or int(match.group(1)) <= 0 or int(match.group(2)) <= 0:
-        raise ConfigError(where=f"--image-size {text}", expected="WIDTHxHEIGHT in pixels, "
-                          "e.g. 1242x375", found=repr(text), fix="give the original image size")
-    return int(match.group(1)), int(match.group(2))
+    return options.parse_size(text, "--image-size", fix="give the original image size")
 
 
 @dataclass(frozen=True)
@@ -74,6 +68,20 @@ class ConvertJob:
             raise ConfigError(where="--frame-start/--frame-step", expected="start >= 0 and "
                               "step >= 1", found=f"{self.frame_start}/{self.frame_step}",
                               fix="give the dataset index of the first frame and the stride")
+
+
+def job_from_options(src, out, *, source_format, image_size=None, preprocess=None,
+                     resolution=None, quat_order="wxyz", poses_are=None, frame_start=0,
+                     frame_step=1, overwrite=False) -> ConvertJob:
+    """The Job of ``vlrc-eval convert`` from its options (``source_format`` is ``--from``)."""
+    return ConvertJob(fmt=source_format, src=Path(src), out=Path(out),
+                      image_size=parse_size(image_size), preprocess=preprocess,
+                      resolution=resolution,
+                      quat_order=options.check_choice("--quat-order", quat_order,
+                                                      ("wxyz", "xyzw")),
+                      poses_are=options.check_choice("--poses-are", poses_are,
+                                                     ("camera-to-world", "world-to-camera")),
+                      frame_start=frame_start, frame_step=frame_step, overwrite=bool(overwrite))
 
 
 def run(job: ConvertJob) -> Result:

@@ -197,6 +197,7 @@ def _generate(config: DemoConfig, kitti: Path) -> bool:
     """Make the sequence unless ``kitti`` already holds it; True when it was generated."""
     from .._version import __version__
     from ..synth.model import write_models
+    from .synth import SynthJob
     from .synth import run as synth_run
 
     manifest = read_manifest(kitti)
@@ -205,7 +206,7 @@ def _generate(config: DemoConfig, kitti: Path) -> bool:
             and (kitti / "gt" / SEQ / "poses.txt").is_file():
         write_models(kitti / "models")  # cheap, and byte-identical unless the model changed
         return False
-    synth_run(config.synth(), kitti)
+    synth_run(SynthJob(kitti, config.synth()))
     return True
 
 

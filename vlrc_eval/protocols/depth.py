@@ -22,6 +22,7 @@ from ..io.prefetch import ordered_map
 from ..io.tables import Column
 from ..metrics import depth as dm
 from ..schema import Result
+from . import options
 from .merging import check_mergeable, merged_stats
 from .presets import preset_settings
 from .progress import progress
@@ -79,6 +80,19 @@ class DepthJob:
     config: DepthConfig = field(default_factory=DepthConfig)
     shard: tuple[int, int] = (0, 1)
     save_vis: Path | None = None
+
+
+def job_from_options(*, gt, pred, preset="kitti", align=None, align_scope=None, min_depth=None,
+                     max_depth=None, crop=None, pred_is=None, average=None, gt_png_scale=None,
+                     pred_png_scale=None, shard=None, save_vis=None) -> DepthJob:
+    """The Job of ``vlrc-eval depth`` from its options (plain values; None = the preset's)."""
+    config = DepthConfig.from_preset(None if preset == "none" else preset, align=align,
+                                     align_scope=align_scope, min_depth=min_depth,
+                                     max_depth=max_depth, crop=crop, pred_is=pred_is,
+                                     average=average, gt_png_scale=gt_png_scale,
+                                     pred_png_scale=pred_png_scale)
+    return DepthJob(gt=Path(gt), pred=Path(pred), config=config,
+                    shard=options.parse_shard(shard), save_vis=options.as_path(save_vis))
 
 
 def prepare_prediction(pred: np.ndarray, shape: tuple[int, int], pred_is: str,

@@ -19,6 +19,7 @@ from ..io.intrinsics_files import IntrinsicsSeries, list_intrinsics, read_intrin
 from ..io.tables import Column
 from ..metrics import intrinsics as im
 from ..schema import Result
+from . import options
 from .merging import merge_sequence_states, merged_stats
 from .progress import progress
 from .provenance import list_record
@@ -54,6 +55,21 @@ class IntrinsicsJob:
     gt_format: str | None = None
     pred_format: str | None = None
     shard: tuple[int, int] = (0, 1)
+
+
+def job_from_options(*, gt, pred, gt_format=None, pred_format=None, camera="P2", gt_size=None,
+                     pred_size=None, shard=None) -> IntrinsicsJob:
+    """The Job of ``vlrc-eval intrinsics`` from its options (sizes as "WxH")."""
+    from ..io.intrinsics_files import INTRINSICS_FORMATS
+
+    config = IntrinsicsConfig(camera=camera, gt_size=options.parse_size(gt_size, "--gt-size"),
+                              pred_size=options.parse_size(pred_size, "--pred-size"))
+    config.validate()
+    return IntrinsicsJob(
+        gt=Path(gt), pred=Path(pred), config=config,
+        gt_format=options.check_choice("--gt-format", gt_format, INTRINSICS_FORMATS),
+        pred_format=options.check_choice("--pred-format", pred_format, INTRINSICS_FORMATS),
+        shard=options.parse_shard(shard))
 
 
 def pair_sequences(gt: Path, pred: Path) -> list[tuple[str, Path, Path]]:

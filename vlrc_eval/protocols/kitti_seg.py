@@ -120,6 +120,39 @@ class KittiSegJob:
     config: KittiSegConfig = field(default_factory=KittiSegConfig)
 
 
+DEVICES = ("cpu", "cuda")
+
+
+def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None,
+                     text_encoder=None, tokenizer=None, labels=None, labeler=None, evalset=None,
+                     classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
+                     visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
+                     regions="none", frames=None, stride=1, cache=None, shard=None,
+                     device="cpu", save_clouds=None, save_vis=None) -> KittiSegJob:
+    """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
+    "START:STOP", "I/N"); the protocol's settings are validated here."""
+    from .options import as_path, check_choice, parse_sequences, parse_shard
+
+    if (text_encoder is None) != (tokenizer is None):
+        raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
+                          found="only one", fix="pass the encoder with its tokenizer.json")
+    if regions not in REGION_MODES and not Path(regions).is_dir():
+        raise ConfigError(where="--regions", expected="none, slic or a folder of mask PNGs",
+                          found=repr(regions), fix="check the folder path")
+    config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
+                            fusion=fusion, regions=str(regions), classes=classes_option(classes),
+                            prompt=prompt, frames=frames, stride=stride)
+    config.validate()
+    return KittiSegJob(kitti=Path(kitti), pred=Path(pred), model=Path(model),
+                       sequences=parse_sequences(sequences), labels=as_path(labels),
+                       labeler=as_path(labeler), evalset=as_path(evalset),
+                       text_embeddings=as_path(text_embeddings),
+                       text_encoder=as_path(text_encoder), tokenizer=as_path(tokenizer),
+                       cache=as_path(cache), device=check_choice("--device", device, DEVICES),
+                       shard=parse_shard(shard), save_clouds=as_path(save_clouds),
+                       save_vis=as_path(save_vis), config=config)
+
+
 # --- the run ---------------------------------------------------------------------------------
 class _Timer:
     def __init__(self):

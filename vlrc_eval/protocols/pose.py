@@ -27,6 +27,7 @@ from ..io.trajectories import (Trajectory, associate_stamps, find_kitti_calib,
                                list_trajectories, read_trajectory)
 from ..metrics import trajectory as tm
 from ..schema import Result
+from . import options
 from .merging import merge_sequence_states, merged_stats
 from .presets import preset_settings
 from .progress import progress
@@ -92,6 +93,25 @@ class PoseJob:
     calib: Path | None = None
     shard: tuple[int, int] = (0, 1)
     plot: Path | None = None
+
+
+def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
+                     all_pairs=None, max_time_diff=None, kitti_segments=None, match=None,
+                     gt_format=None, pred_format=None, calib=None, dump_camera=None,
+                     shard=None, plot=None) -> PoseJob:
+    """The Job of ``vlrc-eval pose`` from its options (plain values; None = the preset's)."""
+    from ..io.trajectories import TRAJECTORY_FORMATS
+
+    config = PoseConfig.from_preset(preset, align=align, delta=delta, delta_unit=delta_unit,
+                                    all_pairs=all_pairs, max_time_diff=max_time_diff,
+                                    kitti_segments=kitti_segments, match=match,
+                                    dump_camera=dump_camera)
+    return PoseJob(gt=Path(gt), pred=Path(pred), config=config,
+                   gt_format=options.check_choice("--gt-format", gt_format, TRAJECTORY_FORMATS),
+                   pred_format=options.check_choice("--pred-format", pred_format,
+                                                    TRAJECTORY_FORMATS),
+                   calib=options.as_path(calib), shard=options.parse_shard(shard),
+                   plot=options.as_path(plot))
 
 
 # --- pairing -------------------------------------------------------------------------------

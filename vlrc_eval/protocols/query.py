@@ -219,6 +219,26 @@ class QueryJob:
     config: QueryConfig = field(default_factory=QueryConfig)
 
 
+def job_from_options(*, kitti, sequence, pred, model, texts=(), text_embeddings=None,
+                     text_encoder=None, tokenizer=None, frames=None, tau=0.5, score="cosine",
+                     voxel=0.1, window=10, visibility="bounds", depth_ratio=0.25, stride=1,
+                     labels=None, cache=None, device="cpu", out="vlrc-query",
+                     no_pictures=False) -> QueryJob:
+    """The Job of ``vlrc-eval query`` from its options (plain values)."""
+    from .options import as_path, check_choice
+
+    texts = (texts,) if isinstance(texts, str) else tuple(texts)
+    config = QueryConfig(queries=texts, score=score, tau=tau, voxel=voxel, window=window,
+                         visibility=visibility, depth_ratio=depth_ratio, stride=stride,
+                         frames=frames)
+    return QueryJob(kitti=Path(kitti), sequence=str(sequence), pred=Path(pred),
+                    model=Path(model), out=Path(out), text_embeddings=as_path(text_embeddings),
+                    text_encoder=as_path(text_encoder), tokenizer=as_path(tokenizer),
+                    labels=as_path(labels), cache=as_path(cache),
+                    device=check_choice("--device", device, ("cpu", "cuda")),
+                    pictures=not no_pictures, config=config)
+
+
 # --- text -----------------------------------------------------------------------------------
 def _npz_rows(path: Path) -> tuple[list[str], np.ndarray]:
     """All rows of a text-embedding npz: (prompts, (R, D) float32 unit rows)."""

@@ -12,7 +12,7 @@ configurations give byte-identical folders.
 from __future__ import annotations
 
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -91,15 +91,35 @@ def _user_poses(config: SynthConfig) -> np.ndarray:
     return poses
 
 
-def run(config: SynthConfig, out: str | Path) -> Result:
-    """Generate the sequence into ``out``; returns the result also written to
+@dataclass(frozen=True)
+class SynthJob:
+    """Where to generate (``out``, a KITTI root) and what (``config``)."""
+
+    out: Path
+    config: SynthConfig = field(default_factory=SynthConfig)
+
+
+def job_from_options(out, *, frames=40, seed=0, width=1241, height=376, sequence="00", step=1.0,
+                     lidar_azimuth=2048, mesh=None, mesh_labels=None, poses=None) -> SynthJob:
+    """The Job of ``vlrc-eval synth`` from its options (plain values)."""
+    config = SynthConfig(frames=frames, seed=seed, width=width, height=height,
+                         sequence=sequence, step=step, lidar_azimuth=lidar_azimuth,
+                         mesh=None if mesh is None else str(mesh),
+                         mesh_labels=None if mesh_labels is None else str(mesh_labels),
+                         poses=None if poses is None else str(poses))
+    return SynthJob(out=Path(out), config=config)
+
+
+def run(job: SynthJob) -> Result:
+    """Generate the sequence into ``job.out``; returns the result also written to
     ``out/synth.json``."""
     from ..synth import lidar, model, scene, trajectory, writer
     from ..synth.palette import CITYSCAPES_CLASSES, IGNORE, N_CLASSES
     from ..synth.raycast import Renderer
 
+    config = job.config
     config.validate()
-    out = Path(out)
+    out = Path(job.out)
     prepare_folder(out, config)
     rng = np.random.default_rng(config.seed)
     inputs: dict = {}

@@ -1,0 +1,43 @@
+"""``vlrc-eval merge``: shard results -> the result of the whole run, from their state sums.
+
+Each protocol's ``merge_results`` recomputes every number from the summed ``state``, so the
+merge equals the single run exactly; ``check_mergeable`` refuses results of other commands or
+configurations first, naming the file.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..schema import Result
+
+
+@dataclass(frozen=True)
+class MergeJob:
+    """results: the shard result JSON files, in any order."""
+
+    results: tuple[Path, ...]
+
+
+def job_from_options(*results) -> MergeJob:
+    """The Job of ``vlrc-eval merge RESULTS...`` (paths, or one list of paths)."""
+    if len(results) == 1 and isinstance(results[0], (list, tuple)):
+        results = tuple(results[0])
+    return MergeJob(results=tuple(Path(r) for r in results))
+
+
+def run(job: MergeJob) -> Result:
+    from ..io.results import read_result
+    from .merging import check_mergeable
+    from .registry import protocol_module
+
+    loaded = [read_result(p) for p in job.results]
+    check_mergeable(loaded, loaded[0].command if loaded else "", names=job.results)
+    return protocol_module(loaded[0].command).merge_results(loaded)
+
+
+def summary_table(result: Result):
+    """The merged command's own table."""
+    from .registry import protocol_module
+
+    return protocol_module(result.command).summary_table(result)
