@@ -132,11 +132,12 @@ def test_merge_refuses_other_schema_version(tmp_path, capsys):
     assert code == 1 and "schema_version 1" in err and str(tmp_path / "a.json") in err
 
 
-def test_bad_shard_is_usage_error(depth_dirs, capsys):
+def test_bad_shard_is_one_error_line(depth_dirs, capsys):
+    """Read where the Job is built (the same check for the CLI and the API): exit 1."""
     gt, pred = depth_dirs
     code, _, err = run_cli(["depth", "--gt", str(gt), "--pred", str(pred), "--shard", "3/2"],
                            capsys)
-    assert code == 2 and "0 <= I < N" in err
+    assert code == 1 and "--shard: expected I/N with 0 <= I < N" in err and err.count("\n") == 1
 
 
 def test_save_vis_writes_pngs(depth_dirs, tmp_path, capsys):

@@ -176,7 +176,8 @@ def test_one_line_errors(tmp_path, capsys):
         run(IntrinsicsJob(gt=tmp_path / "gts", pred=tmp_path / "preds"))
     code, _, err = cli(capsys, "intrinsics", "--gt", gt, "--pred", tmp_path / "two.txt",
                        "--gt-size", "big")
-    assert code == 2 and "WxH" in err
+    # the size is read where the Job is built (CLI and API alike): one error line, exit 1
+    assert code == 1 and err.count("\n") == 1 and "--gt-size big: expected WIDTHxHEIGHT" in err
 
 
 def test_more_exceptions(tmp_path):

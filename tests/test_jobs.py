@@ -88,11 +88,3 @@ def test_options_are_checked_where_the_job_is_built():
     assert options.parse_sequences(()) is None and options.parse_sequences(None) is None
     with pytest.raises(ConfigError, match="--device: expected one of cpu, cuda"):
         options.check_choice("--device", "tpu", ("cpu", "cuda"))
-
-
-def test_bad_shard_is_one_error_line(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["depth", "--gt", "g", "--pred", "p", "--shard", "3/2"])
-    err = capsys.readouterr().err
-    assert exc.value.code == 1
-    assert err.startswith("error: --shard: expected I/N with 0 <= I < N") and err.count("\n") == 1
