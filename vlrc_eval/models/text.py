@@ -18,6 +18,7 @@ import numpy as np
 from .._lazy import onnxruntime
 from ..cityscapes import DEFAULT_PROMPT
 from ..errors import ConfigError, FileFormatError, ModelError
+from ..metrics.similarity import unit_rows
 
 
 def class_prompts(classes: Sequence[str], template: str = DEFAULT_PROMPT) -> list[str]:
@@ -26,12 +27,6 @@ def class_prompts(classes: Sequence[str], template: str = DEFAULT_PROMPT) -> lis
         raise ConfigError(where="--prompt", expected="a template containing [CLASS]",
                           found=repr(template), fix='use e.g. "a photo of a [CLASS]."')
     return [template.replace("[CLASS]", name) for name in classes]
-
-
-def normalize_rows(x: np.ndarray, eps: float = 1e-12) -> np.ndarray:
-    """(N, D) float -> (N, D) float32 unit rows (zero rows stay zero)."""
-    x = np.asarray(x, dtype=np.float32)
-    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), eps)
 
 
 def load_text_embeddings(path: str | Path, n_classes: int) -> tuple[list[str], np.ndarray]:
@@ -66,7 +61,7 @@ def load_text_embeddings(path: str | Path, n_classes: int) -> tuple[list[str], n
     if prompts and len(prompts) != n_classes:
         raise FileFormatError(where=path, expected=f"{n_classes} prompts",
                               found=f"{len(prompts)}", fix="one prompt per class")
-    return prompts, normalize_rows(emb)
+    return prompts, unit_rows(emb)
 
 
 def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
@@ -131,7 +126,7 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
     if not np.isfinite(emb).all():
         raise ModelError(where=encoder_path, expected="finite embeddings", found="NaN or inf",
                          fix="check the text encoder")
-    return normalize_rows(emb)
+    return unit_rows(emb)
 
 
 def check_text_dimension(dim: int, text: np.ndarray, where=None) -> None:
@@ -154,5 +149,5 @@ def class_scores(embeddings: np.ndarray, text: np.ndarray, logit_scale: float,
     f = np.asarray(embeddings, dtype=np.float32)
     check_text_dimension(f.shape[-1], text, where)
     h, w, d = f.shape
-    flat = normalize_rows(f.reshape(h * w, d))
+    flat = unit_rows(f.reshape(h * w, d))
     return (np.float32(logit_scale) * (flat @ text.T)).reshape(h, w, -1)

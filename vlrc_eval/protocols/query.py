@@ -40,6 +40,7 @@ from ..errors import ConfigError, FileFormatError, ModelError
 from ..geometry.lifting import VISIBILITIES, FeatureMap, FeatureStack, backproject, \
     lift_window, window_range
 from ..io.tables import Column
+from ..metrics.similarity import unit_rows
 from ..schema import Result
 from .kernels import threaded_rows_sum
 from .provenance import frames_record
@@ -51,12 +52,6 @@ LERF_TEMPERATURE = 10.0
 
 
 # --- scores (numpy) ------------------------------------------------------------------------
-def unit_rows(x: np.ndarray, eps: float = 1e-12) -> np.ndarray:
-    """(N, D) float -> (N, D) float32 rows of unit length (zero rows stay zero)."""
-    x = np.asarray(x, dtype=np.float32)
-    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), eps)
-
-
 def cosine_scores(features: np.ndarray, text: np.ndarray) -> np.ndarray:
     """cos(f_j, t_q). features: (M, D) float; text: (Q, D) float. Returns (Q, M) float32."""
     return unit_rows(text) @ unit_rows(features).T
