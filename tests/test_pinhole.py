@@ -61,6 +61,24 @@ def test_gridmap_crop_roundtrip_and_scale_K():
     uv, _ = project(P, K)
     uvm, _ = project(P, gm.scale_K(K))
     np.testing.assert_allclose(uvm[0], gm.to_map(uv[0, 0], uv[0, 1]), atol=1e-9)
+    # unscale_K inverts scale_K (batched too), and a map pixel of a map-K projection is the
+    # image pixel of the image-K projection
+    stack = np.stack([K, 2.0 * K])
+    stack[:, 2, 2] = 1.0
+    np.testing.assert_allclose(gm.unscale_K(gm.scale_K(stack)), stack, atol=1e-9)
+    uv_back, _ = project(P, gm.unscale_K(gm.scale_K(K)))
+    np.testing.assert_allclose(uv_back, uv, atol=1e-9)
+
+
+def test_unscale_K_is_the_pixel_centre_rule():
+    """Plain formulas (docs/design.md section 1): a grid of (w, h) made from the crop
+    (x0, y0, cw, ch): fx = fx' cw / w, cx = (cx' + 0.5) cw / w - 0.5 + x0."""
+    gm = GridMap.between((375, 1242), (192, 640), crop=(10, 20, 1200, 350))
+    Km = np.array([[300.0, 0.0, 310.0], [0.0, 290.0, 95.0], [0.0, 0.0, 1.0]])
+    Ki = gm.unscale_K(Km)
+    assert np.isclose(Ki[0, 0], 300.0 * 1200 / 640) and np.isclose(Ki[1, 1], 290.0 * 350 / 192)
+    assert np.isclose(Ki[0, 2], (310.0 + 0.5) * 1200 / 640 - 0.5 + 10)
+    assert np.isclose(Ki[1, 2], (95.0 + 0.5) * 350 / 192 - 0.5 + 20)
 
 
 def test_bilinear_against_plain_and_border_clamp():

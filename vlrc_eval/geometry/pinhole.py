@@ -101,11 +101,20 @@ class GridMap:
         return (xm + 0.5) / self.sx - 0.5 + self.x0, (ym + 0.5) / self.sy - 0.5 + self.y0
 
     def scale_K(self, K_image: np.ndarray) -> np.ndarray:
-        """(3, 3) float64 intrinsics of the map grid from image intrinsics ``K_image``."""
+        """(..., 3, 3) float64 intrinsics of the map grid from image intrinsics ``K_image``
+        (``K_map = A K_image`` with A the image -> map pixel affine of :meth:`to_map`)."""
         A = np.array([[self.sx, 0.0, (0.5 - self.x0) * self.sx - 0.5],
                       [0.0, self.sy, (0.5 - self.y0) * self.sy - 0.5],
                       [0.0, 0.0, 1.0]])
         return A @ np.asarray(K_image, dtype=np.float64)
+
+    def unscale_K(self, K_map: np.ndarray) -> np.ndarray:
+        """(..., 3, 3) float64 image intrinsics from intrinsics ``K_map`` of the map grid (the
+        inverse of :meth:`scale_K`: ``fx = fx' / sx``, ``cx = (cx' + 0.5) / sx - 0.5 + x0``)."""
+        A_inv = np.array([[1.0 / self.sx, 0.0, 0.5 / self.sx - 0.5 + self.x0],
+                          [0.0, 1.0 / self.sy, 0.5 / self.sy - 0.5 + self.y0],
+                          [0.0, 0.0, 1.0]])
+        return A_inv @ np.asarray(K_map, dtype=np.float64)
 
 
 def resample_coords(x: np.ndarray, y: np.ndarray, image_hw: Sequence[int],

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._checks import check_shape
+from ..geometry.pinhole import GridMap
 
 SUM_KEYS = ("afe_fx_px", "afe_fy_px", "afe_px", "rfe_fx", "rfe_fy", "rfe")
 
@@ -42,14 +43,6 @@ def rescale_intrinsics(K: np.ndarray, grid_size: tuple[int, int], image_size: tu
     ``x = (x' + 0.5) cw / w - 0.5 + x0``, so ``fx = fx' cw / w`` and
     ``cx = (cx' + 0.5) cw / w - 0.5 + x0``.
     """
-    K = np.array(K, dtype=np.float64)
     w, h = grid_size
-    x0, y0, cw, ch = crop if crop is not None else (0.0, 0.0, image_size[0], image_size[1])
-    sx, sy = cw / w, ch / h
-    out = K.copy()
-    out[..., 0, 0] = K[..., 0, 0] * sx
-    out[..., 0, 1] = K[..., 0, 1] * sx
-    out[..., 1, 1] = K[..., 1, 1] * sy
-    out[..., 0, 2] = (K[..., 0, 2] + 0.5) * sx - 0.5 + x0
-    out[..., 1, 2] = (K[..., 1, 2] + 0.5) * sy - 0.5 + y0
-    return out
+    W, H = image_size
+    return GridMap.between((H, W), (h, w), crop).unscale_K(K)
