@@ -7,8 +7,8 @@ import pytest
 
 from vlrc_eval.geometry.alignment import align_poses
 from vlrc_eval.geometry.transforms import (invert_se3, matrix_to_quat_xyzw, nearest_rotation,
-                                           poses_from_tum, quat_xyzw_to_matrix, so3_angle,
-                                           so3_angle_trace)
+                                           poses_from_3x4, poses_from_tum, quat_xyzw_to_matrix,
+                                           so3_angle, so3_angle_trace)
 from vlrc_eval.metrics import trajectory as tm
 from test_alignment import apply_sim3, random_rotation, random_trajectory
 
@@ -159,3 +159,13 @@ def test_ate_plain_and_inverse_convention():
     np.testing.assert_allclose(tm.ate_errors(Q, P),
                                [np.linalg.norm(P[i][:3, 3] - Q[i][:3, 3]) for i in range(10)])
     np.testing.assert_allclose(invert_se3(Q) @ Q, np.tile(np.eye(4), (10, 1, 1)), atol=1e-12)
+
+
+def test_poses_from_3x4_appends_the_bottom_row():
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((5, 3, 4)).astype(np.float32)
+    T = poses_from_3x4(M)
+    assert T.shape == (5, 4, 4) and T.dtype == np.float64
+    np.testing.assert_array_equal(T[:, :3], M.astype(np.float64))
+    np.testing.assert_array_equal(T[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (5, 1)))
+    assert poses_from_3x4(np.zeros((0, 3, 4))).shape == (0, 4, 4)

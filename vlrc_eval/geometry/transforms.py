@@ -145,6 +145,15 @@ def so3_angle_trace(R: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(d, -1.0, 1.0))
 
 
+def poses_from_3x4(M: np.ndarray) -> np.ndarray:
+    """(N, 3, 4) float ``[R | t]`` rows -> (N, 4, 4) float64 with the bottom row [0 0 0 1]
+    (the frame convention of the input is kept)."""
+    M = np.asarray(M)
+    T = np.tile(np.eye(4), (M.shape[0], 1, 1))
+    T[:, :3] = M
+    return T
+
+
 def poses_from_tum(xyz: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
     """T_world_cam poses from TUM columns.
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
+from ..geometry.transforms import poses_from_3x4
 from .depth_files import DEPTH_SUFFIXES, read_depth
 from .intrinsics_files import as_K_stack, read_K_text
 from .npz_members import load_member, load_npy, npz_keys
@@ -290,9 +291,7 @@ class PredictionDump:
             raise FileFormatError(where=self.path, expected="poses.txt or poses.npy",
                                   found="neither", fix="write camera-to-world poses")
         if poses.ndim == 3 and poses.shape[1:] == (3, 4):
-            full = np.tile(np.eye(4), (poses.shape[0], 1, 1))
-            full[:, :3] = poses
-            poses = full
+            poses = poses_from_3x4(poses)
         if poses.ndim != 3 or poses.shape[1:] != (4, 4):
             raise ShapeError(where=where, expected="poses of shape (N, 4, 4)",
                              found=f"shape {tuple(poses.shape)}", fix="write one 4x4 per frame")

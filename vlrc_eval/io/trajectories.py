@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError
+from ..geometry.transforms import poses_from_3x4
 from .npz_members import load_npy
 
 
@@ -19,9 +20,7 @@ def read_numeric_rows(path: str | Path, what: str, widths: tuple[int, ...]) -> n
 
 def rows_to_poses(rows: np.ndarray) -> np.ndarray:
     """(T, 12) KITTI rows -> (T, 4, 4) float64 poses."""
-    poses = np.tile(np.eye(4), (rows.shape[0], 1, 1))
-    poses[:, :3, :4] = rows.reshape(-1, 3, 4)
-    return poses
+    return poses_from_3x4(rows.reshape(-1, 3, 4))
 
 
 def read_kitti_poses(path: str | Path) -> np.ndarray:
@@ -224,9 +223,7 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
     elif fmt == "npy":
         arr = load_npy(path, "an .npy of (N, 4, 4) poses")
         if arr.ndim == 3 and arr.shape[1:] == (3, 4):
-            full = np.tile(np.eye(4), (arr.shape[0], 1, 1))
-            full[:, :3] = arr
-            arr = full
+            arr = poses_from_3x4(arr)
         if arr.ndim != 3 or arr.shape[1:] != (4, 4) or arr.dtype.kind not in "iuf":
             from ..errors import ShapeError
 

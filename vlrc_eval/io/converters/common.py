@@ -10,7 +10,7 @@ import numpy as np
 
 from ..._checks import check_finite
 from ...errors import ConventionError, FileFormatError, ShapeError
-from ...geometry.transforms import rotation_defect
+from ...geometry.transforms import poses_from_3x4, rotation_defect
 from ..npz_members import load_member, load_npy, npz_keys
 
 
@@ -114,9 +114,7 @@ def as_poses(array: np.ndarray, where: str, n: int | None = None) -> np.ndarray:
         raise ShapeError(where=where, expected="poses of shape (N, 4, 4) or (N, 3, 4)",
                          found=f"shape {tuple(poses.shape)}", fix="save one pose per frame")
     if poses.shape[1] == 3:
-        full = np.tile(np.eye(4), (poses.shape[0], 1, 1))
-        full[:, :3] = poses
-        poses = full
+        poses = poses_from_3x4(poses)
     check_finite(poses, "poses", where=where)
     if n is not None and poses.shape[0] != n:
         raise ShapeError(where=where, expected=f"{n} poses (one per depth map)",

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import ConfigError, FileFormatError, ShapeError
-from ...geometry.transforms import quat_xyzw_to_matrix
+from ...geometry.transforms import poses_from_tum
 from ..npz_members import load_member
 from ..intrinsics_files import read_K_text
 from ..trajectories import read_numeric_rows
@@ -44,10 +44,7 @@ def read_traj(path: Path, quat_order: str) -> tuple[np.ndarray, np.ndarray]:
         bad = int(np.argmax(~np.isfinite(rows).all(axis=1) | (norms < 1e-6)))
         raise ShapeError(where=path, line=bad + 1, expected="finite poses with a unit quaternion",
                          found="NaN, inf or a zero quaternion", fix="re-export the trajectory")
-    poses = np.tile(np.eye(4), (len(rows), 1, 1))
-    poses[:, :3, :3] = quat_xyzw_to_matrix(q)
-    poses[:, :3, 3] = rows[:, 1:4]
-    return rows[:, 0], poses
+    return rows[:, 0], poses_from_tum(rows[:, 1:4], q)
 
 
 def read_intrinsics(path: Path, n: int) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..._checks import check_finite
 from ...errors import ConventionError, FileFormatError, ShapeError
-from ...geometry.transforms import invert_se3, quat_xyzw_to_matrix
+from ...geometry.transforms import invert_se3, poses_from_tum
 from .common import (ArrayStore, Converted, as_float, as_intrinsics, as_poses, depth_stack,
                      frame_indices, strip_batch)
 
@@ -81,9 +81,7 @@ def decode_pose_enc(pose_enc: np.ndarray, where: str, n: int,
         raise ConventionError(where=where, expected="unit quaternions and fields of view in "
                               "(0, pi) radians", found="a zero quaternion or a FoV out of range",
                               fix="save the model's pose_enc unchanged")
-    T = np.tile(np.eye(4), (n, 1, 1))
-    T[:, :3, :3] = quat_xyzw_to_matrix(enc[:, 3:7])
-    T[:, :3, 3] = enc[:, :3]
+    T = poses_from_tum(enc[:, :3], enc[:, 3:7])
     H, W = grid_hw
     K = np.zeros((n, 3, 3))
     K[:, 0, 0] = (W / 2.0) / np.tan(fov_w / 2.0)
