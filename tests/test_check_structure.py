@@ -155,6 +155,28 @@ def test_unreadable_and_counts(tmp_path):
     assert "depth-shape" in [f.code for f in findings_of(result)]
 
 
+def test_unreadable_finding_names_its_file_once(tmp_path, capsys):
+    """The reader's error is kept as parts (file, problem, fix), not re-parsed from its text:
+    the table shows "FILE: problem", the verdict line names the dump once."""
+    depth, poses, Kp = _good()
+    path = tmp_path / "pred" / "00.npz"
+    path.parent.mkdir()
+    np.savez(path, depth=np.stack(depth), intrinsics=Kp)
+    result = run(CheckJob(pred=path.parent))
+    finding = next(f for f in findings_of(result) if f.code == "unreadable-poses")
+    assert finding.where is not None and finding.where.endswith("00.npz")
+    assert not finding.message.startswith(finding.where) and ". Fix:" not in finding.message
+    rows, _, _ = summary_table(result)
+    row = next(r for r in rows if r["code"] == "unreadable-poses")
+    assert row["message"] == f"{finding.where}: {finding.message}"
+    with pytest.raises(SystemExit) as exc:
+        main(["check", str(path.parent), "--no-conventions", "-q"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 1 and err.count("\n") == 1
+    assert err.startswith(f"error: {path.parent}: not usable (sequence 00): {finding.where}: ")
+    assert err.count("Fix: ") == 1
+
+
 def test_dataset_findings(tmp_path):
     scene = street(3)
     kitti = write_kitti(tmp_path / "kitti", scene)

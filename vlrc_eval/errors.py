@@ -43,6 +43,9 @@ class InputError(VlrcEvalError, ValueError):
         loc = self.where
         if loc is not None and line is not None:
             loc = f"{loc}:{line}"
+        self.location = loc
+        # the problem alone (no location, no fix), for reports that show those in their place
+        self.detail = _compose(None, expected, found, None, message)
         super().__init__(_compose(loc, expected, found, fix, message))
 
 

@@ -60,8 +60,9 @@ def _echo_verdict(pred, result) -> None:
 
     errors = [f for f in findings_of(result) if f.severity == "error"]
     first = errors[0] if errors else None
-    what = first.message if first else "not usable"
-    what = what[len(f"{pred}: "):] if what.startswith(f"{pred}: ") else what  # named once
+    # the dump is named once, in front; another file a finding is about is named with it
+    what = "not usable" if first is None else (
+        first.message if first.where in (None, str(pred)) else first.text())
     seq = f" (sequence {first.sequence})" if first and first.sequence else ""
     more = f" and {len(errors) - 1} more error(s) in the table" if len(errors) > 1 else ""
     fix = (first.fix if first and first.fix else "see the table").rstrip(".")

@@ -48,13 +48,19 @@ MAX_GRID_PIXELS = 24000  # pixels scored per pair in the convention tests (strid
 
 @dataclass(frozen=True)
 class Finding:
-    """One thing ``check`` found. severity: error | warning | info | ok."""
+    """One thing ``check`` found. severity: error | warning | info | ok. where: the file (and
+    line) the finding is about when it is not the dump as a whole."""
 
     severity: str
     code: str
     message: str
     fix: str | None = None
     sequence: str | None = None
+    where: str | None = None
+
+    def text(self) -> str:
+        """The message with its file in front (as the table shows it)."""
+        return f"{self.where}: {self.message}" if self.where else self.message
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -115,8 +121,9 @@ def _read(findings: list, seq: str, what: str, func: Callable):
     try:
         return func()
     except InputError as exc:
-        findings.append(Finding("error", f"unreadable-{what}", str(exc).split(". Fix:")[0],
-                                exc.fix or "write the dump as in docs/design.md section 2", seq))
+        findings.append(Finding("error", f"unreadable-{what}", exc.detail,
+                                exc.fix or "write the dump as in docs/design.md section 2", seq,
+                                where=exc.location))
         return None
 
 
@@ -703,8 +710,8 @@ COLUMNS = [Column("sequence", "sequence", "str"), Column("severity", "severity",
 
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
-    rows = [{**f.to_dict(), "sequence": f.sequence or "-", "fix": f.fix or ""}
-            for f in findings_of(result)]
+    rows = [{**f.to_dict(), "message": f.text(), "sequence": f.sequence or "-",
+             "fix": f.fix or ""} for f in findings_of(result)]
     m = result.metrics
     verdict = "usable" if m.get("usable") else "NOT usable"
     title = f"check: {verdict} ({m.get('n_errors')} errors, {m.get('n_warnings')} warnings)"
