@@ -13,10 +13,11 @@ convention mistakes by scoring the alternatives with the consistency scores.
    without images the depth agreement between views -- is compared with that of each single
    fix -- poses inverted (world-to-camera given), OpenGL camera axes (y up, z back), depth
    inverted (disparity / inverse depth given), intrinsics scaled by 2 or 1/2 (another
-   resolution), de-normalised, or scaled from the image to the depth grid. Each is scored at its best depth scale (a log search: scale is free in
-   disparity, and a uniform depth/translation scale leaves the warp unchanged). A fix that
-   lowers the score by more than ``margin`` is applied and the search repeats (so two mistakes
-   at once are found); the fixes applied are the findings.
+   resolution), de-normalised, or scaled from the image to the depth grid. Each is scored at
+   its best depth scale (a log search: scale is free in disparity, and a uniform
+   depth/translation scale leaves the warp unchanged). A fix that lowers the score by more
+   than ``margin`` is applied and the search repeats (so two mistakes at once are found); the
+   fixes applied are the findings.
 
 Every finding has a severity (``error`` makes the dump unusable: exit code 1), a code, a
 one-line message and the one-line fix.
