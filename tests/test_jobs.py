@@ -26,6 +26,7 @@ REQUIRED = {
     "convert": ["--from", "npy", "s", "o"],
     "synth": ["o"],
     "merge": ["a.json", "b.json"],
+    "label-agreement": ["--kitti", "k", "--lidar-labels", "l"],
 }
 # options given above that are not required by the signature (a score to compute)
 GIVEN = {"consistency": {"photometric"}}

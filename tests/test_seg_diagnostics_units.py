@@ -92,10 +92,10 @@ def test_dataset_poses_moved_to_camera_2_are_the_synth_gt(tmp_path):
     from vlrc_eval.io.dumps import PredictionDump
     from vlrc_eval.io.kitti import read_calib
     from vlrc_eval.protocols.seg_ladder import dataset_cam2_poses, depth_scale
-    from vlrc_eval.protocols.synth import SynthConfig, run
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
     from vlrc_eval.errors import FileFormatError
 
-    run(SynthConfig(frames=4, width=96, height=32, lidar_azimuth=64), tmp_path / "s")
+    run(SynthJob(tmp_path / "s", SynthConfig(frames=4, width=96, height=32, lidar_azimuth=64)))
     calib = read_calib(tmp_path / "s" / "sequences" / "00" / "calib.txt")
     got = dataset_cam2_poses(tmp_path / "s", "00", calib, 4)
     gt = PredictionDump.open(tmp_path / "s" / "gt" / "00", "00").poses

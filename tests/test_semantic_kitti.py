@@ -124,10 +124,10 @@ def test_synth_writes_semantic_kitti_labels(street, table):
 
 @pytest.fixture(scope="module")
 def street(tmp_path_factory):
-    from vlrc_eval.protocols.synth import SynthConfig, run
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
 
     root = tmp_path_factory.mktemp("street")
-    run(SynthConfig(frames=6, width=160, height=48, lidar_azimuth=256), root)
+    run(SynthJob(root, SynthConfig(frames=6, width=160, height=48, lidar_azimuth=256)))
     return root
 
 

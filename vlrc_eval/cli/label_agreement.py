@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, model_runtime_options, output_options, parse_shard
+from ._common import emit, model_runtime_options, output_options
 
 P = click.Path(path_type=Path)
 
@@ -29,15 +29,11 @@ def command(kitti, lidar_labels, labels, labeler, sequences, frames, frame_strid
             device, fmt, output, quiet):
     """Pseudo labels against SemanticKITTI's real LiDAR labels: per-class IoU and accuracy at
     the projected LiDAR points (how good kitti-seg's reference is; docs/kitti-seg.md)."""
-    from ..protocols.label_agreement import (LabelAgreementConfig, LabelAgreementJob, run,
-                                             summary_table)
+    from ..protocols.label_agreement import job_from_options, run, summary_table
 
-    config = LabelAgreementConfig(frames=frames, frame_stride=frame_stride)
-    config.validate()
-    seqs = tuple(s.strip() for s in sequences.split(",") if s.strip()) if sequences else None
-    job = LabelAgreementJob(kitti=kitti, lidar_labels=lidar_labels, labels=labels,
-                            labeler=labeler, sequences=seqs, cache=cache, device=device,
-                            shard=parse_shard(shard), config=config)
+    job = job_from_options(kitti=kitti, lidar_labels=lidar_labels, labels=labels,
+                           labeler=labeler, sequences=sequences, frames=frames,
+                           frame_stride=frame_stride, shard=shard, cache=cache, device=device)
     result = run(job)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

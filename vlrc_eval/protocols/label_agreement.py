@@ -58,6 +58,21 @@ class LabelAgreementJob:
     config: LabelAgreementConfig = LabelAgreementConfig()
 
 
+def job_from_options(*, kitti, lidar_labels, labels=None, labeler=None, sequences=None,
+                     frames=None, frame_stride=1, shard=None, cache=None,
+                     device="cpu") -> LabelAgreementJob:
+    """The Job of ``vlrc-eval label-agreement`` from its options (plain values)."""
+    from .options import as_path, check_choice, parse_sequences, parse_shard
+
+    config = LabelAgreementConfig(frames=frames, frame_stride=frame_stride)
+    config.validate()
+    return LabelAgreementJob(kitti=Path(kitti), lidar_labels=Path(lidar_labels),
+                             labels=as_path(labels), labeler=as_path(labeler),
+                             sequences=parse_sequences(sequences), cache=as_path(cache),
+                             device=check_choice("--device", device, ("cpu", "cuda")),
+                             shard=parse_shard(shard), config=config)
+
+
 def table_sha256() -> str:
     """sha256 of the shipped mapping table's text (recorded in ``config``: it decides labels)."""
     from importlib import resources
