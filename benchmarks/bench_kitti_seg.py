@@ -40,7 +40,7 @@ from _seg_scenes import (Box, Plane, PERFECT_SIDECAR, calib_text, make_conv_mode
                          palette_image, plain_fused_logits, render, street_poses,
                          velodyne_from_pixels, write_png)
 from vlrc_eval.models.onnx_model import DenseModel  # noqa: E402
-from vlrc_eval.models.scoring import read_rgb  # noqa: E402
+from vlrc_eval.io.images import read_rgb  # noqa: E402
 from vlrc_eval.protocols.kernels import tune_allocator  # noqa: E402
 from vlrc_eval.protocols.kitti_seg import KittiSegConfig, KittiSegJob, run  # noqa: E402
 

@@ -5,8 +5,8 @@ import pytest
 from _seg_scenes import (K, PERFECT_SIDECAR, H, W, make_conv_model, plain_fused_logits,
                          write_kitti_scene)
 from vlrc_eval.cityscapes import PALETTE
+from vlrc_eval.io.images import read_rgb
 from vlrc_eval.models.onnx_model import DenseModel
-from vlrc_eval.models.scoring import read_rgb
 from vlrc_eval.protocols.kitti_seg import (KittiSegConfig, KittiSegJob, merge_results, run,
                                            summary_table)
 

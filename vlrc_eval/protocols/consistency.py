@@ -172,7 +172,7 @@ class FrameSource:
             self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
 
     def _read_rgb(self, frame: int) -> np.ndarray:
-        from ..models.scoring import read_rgb
+        from ..io.images import read_rgb
 
         return read_rgb(self.image_paths[frame])
 
@@ -259,7 +259,7 @@ def model_feature_fn(model_path: Path, cache_dir: Path | None, device: str = "cp
     """
     from ..models.cache import OutputCache, cache_key, image_digest
     from ..models.onnx_model import DenseModel
-    from ..models.scoring import read_rgb
+    from ..io.images import read_rgb
 
     model = DenseModel.open(model_path, device=device)
     cache = OutputCache(cache_dir) if cache_dir is not None else None

@@ -334,12 +334,13 @@ def _grid_pixels(view, stride: int) -> tuple[np.ndarray, np.ndarray]:
 
 def run(job: QueryJob) -> Result:
     """Lift, fuse, merge, score and write the outputs of ``job``."""
-    from ..models.cache import OutputCache
-    from ..models.onnx_model import DenseModel
-    from ..models.scoring import ClassScorer, read_rgb
-    from ..models.text import check_text_dimension
+    from ..io.images import read_rgb
     from ..io.kitti_frames import SequenceInputs
     from ..io.labels import ensure_label
+    from ..models.cache import OutputCache
+    from ..models.onnx_model import DenseModel
+    from ..models.scoring import ClassScorer
+    from ..models.text import check_text_dimension
     from .cache_dir import default_cache_dir
     from .frame_range import parse_frames
 
@@ -500,7 +501,7 @@ def _write_outputs(job: QueryJob, out: Path, queries, scores, centres, colour, v
     from ..io.atomic import atomic_path
     from ..io.pointclouds import write_ply
     from ..io.render_png import scalar_colours, value_range
-    from ..models.scoring import read_rgb
+    from ..io.images import read_rgb
 
     config = job.config
     arrays = {"points": centres.astype(np.float32), "rgb": colour,
