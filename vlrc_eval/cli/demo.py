@@ -26,13 +26,14 @@ def command(out, frames, width, height, seed, fmt, quiet):
     run kitti-seg, depth, pose and intrinsics on each: one table row per dump.
     """
     from ..io.tables import render_table
-    from ..protocols.demo import DemoConfig, run, summary_table
+    from ..protocols.demo import DemoConfig, DemoJob, run, summary_table
     from ..protocols.kernels import tune_allocator
     from ..protocols.progress import set_enabled
 
     set_enabled(not quiet)
     tune_allocator()  # the demo runs kitti-seg: the same process setting as that command
-    outcome = run(DemoConfig(frames=frames, width=width, height=height, seed=seed), out)
+    outcome = run(DemoJob(out, DemoConfig(frames=frames, width=width, height=height,
+                                          seed=seed)))
     rows, columns, title = summary_table(outcome.rows)
     if fmt == "json":
         click.echo(outcome.summary.to_json(), nl=False)

@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -210,8 +210,18 @@ def _generate(config: DemoConfig, kitti: Path) -> bool:
     return True
 
 
-def run(config: DemoConfig, out: str | Path) -> DemoOutcome:
-    """Generate (or reuse), derive the dumps, evaluate each with every protocol, draw."""
+@dataclass(frozen=True)
+class DemoJob:
+    """Where the demo writes (``out``) and what it generates (``config``)."""
+
+    out: Path
+    config: DemoConfig = field(default_factory=DemoConfig)
+
+
+def run(job: DemoJob) -> DemoOutcome:
+    """Generate (or reuse), derive the dumps, evaluate each with every protocol, draw. The demo
+    composes the other protocols through their own Jobs; its outcome holds their Results and
+    the ``demo`` summary Result."""
     from ..io.results import write_result
     from .depth import DepthConfig, DepthJob
     from .depth import run as depth_run
@@ -222,9 +232,10 @@ def run(config: DemoConfig, out: str | Path) -> DemoOutcome:
     from .pose import PoseConfig, PoseJob
     from .pose import run as pose_run
 
+    config = job.config
     config.validate()
     t0 = time.perf_counter()
-    out = Path(out)
+    out = Path(job.out)
     kitti = out / "kitti"
     generated = _generate(config, kitti)
     models = kitti / "models"
