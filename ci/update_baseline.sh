@@ -16,7 +16,7 @@ tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 # The demo runs from the temporary folder with a relative --out, so the recorded input paths
 # are the same on every machine ("demo/gt", not /tmp/...).
-(cd "$tmp" && python -m vlrc_eval demo --out demo --quiet > /dev/null)
+(cd "$tmp" && python -m vlrc_eval demo --out-dir demo --quiet > /dev/null)
 rm -rf "$repo/ci/baseline"
 mkdir -p "$repo/ci/baseline"
 python - "$tmp/demo" "$repo/ci/baseline" <<'PY'

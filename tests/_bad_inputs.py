@@ -114,7 +114,7 @@ def build_base(root: Path) -> Base:
              depthmaps=depth)
     _quiet_cli(["depth", "--gt", base.gt_dump / "00", "--pred", base.npz_dumps / "00.npz",
                 "-o", base.result, "-q"])
-    _quiet_cli(["make-evalset", "--kitti", base.kitti, "--labels", base.labels, "--out",
+    _quiet_cli(["make-evalset", "--kitti", base.kitti, "--labels", base.labels, "--out-dir",
                 base.evalset, "-q"])
     return base
 

@@ -59,10 +59,10 @@ def write_street(root: Path, n_frames: int, hw: tuple = (48, 160), seq: str = "0
                            n=n_frames, hw=hw, K=K, seq=seq, root=root)
 
 
-def kitti_seg_args(street, cache, out=None, labeller: bool = False) -> list[str]:
-    """kitti-seg with the label folder, or with the labeller (which writes its label folder
+def kitti_seg_args(street, cache, out=None, labeler: bool = False) -> list[str]:
+    """kitti-seg with the label folder, or with the labeler (which writes its label folder
     into the cache)."""
-    labels = ["--labeler", str(street.model)] if labeller else ["--labels", str(street.labels)]
+    labels = ["--labeler", str(street.model)] if labeler else ["--labels", str(street.labels)]
     args = [sys.executable, "-m", "vlrc_eval", "kitti-seg", "--kitti", str(street.kitti),
             "--pred", str(street.pred), "--model", str(street.model), *labels,
             "--cache", str(cache), "--format", "json", "-q"]

@@ -227,9 +227,10 @@ def _seg_args(b: Base, d: Path, kitti=None, pred=None, model=None, labels=None, 
 
 
 def _query_args(b: Base, d: Path, kitti=None, pred=None, model=None, extra=()):
-    args = ["query", "--kitti", kitti or b.kitti, "--sequence", "00", "--pred",
+    args = ["query", "--kitti", kitti or b.kitti, "--sequences", "00", "--pred",
             pred or b.npz_dumps, "--model", model or b.clip, "--cache", d / "cache",
-            "--out", d / "query out", "--no-pictures", "--window", "3", "--stride", "4", "-q"]
+            "--out-dir", d / "query out", "--no-pictures", "--window", "3", "--pixel-stride", "4",
+            "-q"]
     if "--text-embeddings" not in extra:
         args += ["--text-embeddings", b.text]
     return args + list(extra)
@@ -243,12 +244,12 @@ def _cons_args(b: Base, d: Path, kitti=None, pred=None, model=None, extra=()):
 
 def _labels_args(b: Base, d: Path, kitti=None, labeler=None, extra=()):
     return ["make-labels", "--kitti", kitti or b.kitti, "--labeler", labeler or b.segformer,
-            "--out", d / "labels out", "-q", *extra]
+            "--out-dir", d / "labels out", "-q", *extra]
 
 
 def _evalset_args(b: Base, d: Path, kitti=None, labels=None, extra=()):
     return ["make-evalset", "--kitti", kitti or b.kitti, "--labels", labels or b.labels,
-            "--out", d / "evalset out", "-q", *extra]
+            "--out-dir", d / "evalset out", "-q", *extra]
 
 
 def _gt_folder(b: Base, d: Path) -> Path:
@@ -925,7 +926,7 @@ def _(b, d):
 @case("query", "missing-sequence", "05")
 def _(b, d):
     args = _query_args(b, d)
-    args[args.index("--sequence") + 1] = "05"
+    args[args.index("--sequences") + 1] = "05"
     return args, "05"
 
 
@@ -1021,7 +1022,7 @@ def _(b, d):
 # ---- synth --------------------------------------------------------------------------------
 
 def _synth_args(d: Path, *extra):
-    return ["synth", d / "out", "--frames", "3", "--width", "64", "--height", "32",
+    return ["synth", d / "out", "--n-frames", "3", "--width", "64", "--height", "32",
             "--lidar-azimuth", "64", "-q", *extra]
 
 
@@ -1069,7 +1070,7 @@ def _(b, d):
 # ---- demo ---------------------------------------------------------------------------------
 
 def _demo_args(out: Path):
-    return ["demo", "--out", out, "--frames", "10", "--width", "160", "--height", "48", "-q"]
+    return ["demo", "--out-dir", out, "--n-frames", "10", "--width", "160", "--height", "48", "-q"]
 
 
 @case("demo", "kitti-folder-holds-other-data", "other files")

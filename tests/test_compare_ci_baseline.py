@@ -18,7 +18,7 @@ from vlrc_eval.protocols.compare import (CompareConfig, compare_paths,
 from vlrc_eval.io.tables import render_table
 
 BASELINE = Path(__file__).resolve().parents[1] / "ci" / "baseline"
-DEMO_ARGS = ["demo", "--out", "demo", "--quiet"]
+DEMO_ARGS = ["demo", "--out-dir", "demo", "--quiet"]
 # relative 1e-6 (float32 round-off across machines), with a 1e-12 floor for metrics that are
 # zero up to round-off (the ATE of an exact dump)
 CI_TOLERANCE = ["*=1e-12,0.0001%"]

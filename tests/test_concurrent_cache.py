@@ -22,13 +22,13 @@ def _files(cache):
 
 
 def test_two_runs_on_one_cache(street, tmp_path):
-    single = subprocess.run(kitti_seg_args(street, tmp_path / "alone", labeller=True),
+    single = subprocess.run(kitti_seg_args(street, tmp_path / "alone", labeler=True),
                             capture_output=True, text=True, timeout=120)
     assert single.returncode == 0, single.stderr
     reference = json.loads(single.stdout)
     shared = tmp_path / "shared"
     procs = [subprocess.Popen(kitti_seg_args(street, shared, tmp_path / f"r{i}.json",
-                                             labeller=True),
+                                             labeler=True),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for i in range(2)]
     outs = [p.communicate(timeout=120) for p in procs]

@@ -15,7 +15,7 @@ from vlrc_eval.io.results import read_result
 from vlrc_eval.protocols.demo import (DUMPS, DemoConfig, _generate, derive, link_or_copy,
                                       rotation_about)
 
-SMALL = ["--frames", "10", "--width", "320", "--height", "96"]
+SMALL = ["--n-frames", "10", "--width", "320", "--height", "96"]
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def demo(tmp_path_factory):
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         with pytest.raises(SystemExit) as exc:
-            main(["demo", "--out", str(out), *SMALL])
+            main(["demo", "--out-dir", str(out), *SMALL])
     assert exc.value.code == 0, stderr.getvalue()
     return out, stdout.getvalue(), stderr.getvalue()
 
@@ -136,7 +136,7 @@ def test_link_or_copy(tmp_path):
 
 
 @pytest.mark.parametrize("config, match", [
-    (DemoConfig(frames=5), "--frames"),
+    (DemoConfig(frames=5), "--n-frames"),
     (DemoConfig(picture_frame=40), "--picture-frame"),
 ])
 def test_config_errors(config, match):

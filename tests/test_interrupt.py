@@ -50,20 +50,20 @@ def street(tmp_path_factory):
     return write_street(tmp_path_factory.mktemp("street"), KITTI_SEG_FRAMES, HW)
 
 
-@pytest.mark.parametrize("sig,labeller", [(signal.SIGINT, False), (signal.SIGTERM, True)],
-                         ids=["SIGINT-labels-folder", "SIGTERM-labeller"])
-def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labeller):
+@pytest.mark.parametrize("sig,labeler", [(signal.SIGINT, False), (signal.SIGTERM, True)],
+                         ids=["SIGINT-labels-folder", "SIGTERM-labeler"])
+def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labeler):
     whole_cache = tmp_path / "cache-whole"
-    done = subprocess.run(kitti_seg_args(street, whole_cache, labeller=labeller),
+    done = subprocess.run(kitti_seg_args(street, whole_cache, labeler=labeler),
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     whole = json.loads(done.stdout)
     whole_entries, whole_labels = check_cache_intact(whole_cache, street.hw)
-    assert whole_labels == (KITTI_SEG_FRAMES if labeller else 0)
+    assert whole_labels == (KITTI_SEG_FRAMES if labeler else 0)
 
     cache, out = tmp_path / "cache", tmp_path / "res" / "seg.json"
     out.parent.mkdir()
-    proc = subprocess.Popen(kitti_seg_args(street, cache, out, labeller), stdout=subprocess.PIPE,
+    proc = subprocess.Popen(kitti_seg_args(street, cache, out, labeler), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline and proc.poll() is None and \
@@ -78,17 +78,17 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
     print(f"killed with {entries} of {whole_entries} entries, {labels} label PNGs")
     assert 10 <= entries < whole_entries  # killed mid-way, and what is there is whole
 
-    rerun = subprocess.run(kitti_seg_args(street, cache, out, labeller), capture_output=True,
+    rerun = subprocess.run(kitti_seg_args(street, cache, out, labeler), capture_output=True,
                            text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
     result = json.loads(out.read_text())
     assert json.loads(rerun.stdout) == result
     assert result["stats"]["cache_hits"] >= entries
     # the rerun runs the dense model only for the frames the killed run did not cache, and the
-    # labeller only for the label PNGs it did not write
+    # labeler only for the label PNGs it did not write
     assert result["stats"]["model_runs"] <= (whole_entries - entries) + (whole_labels - labels)
     assert result["stats"]["model_runs"] < whole["stats"]["model_runs"]
-    if not labeller:  # (with the labeller, model_runs counts both networks)
+    if not labeler:  # (with the labeler, model_runs counts both networks)
         assert result["stats"]["model_runs"] < result["stats"]["n_frames"] == KITTI_SEG_FRAMES
     assert compared_parts(result) == compared_parts(whole)
     assert check_cache_intact(cache, street.hw) == (whole_entries, whole_labels)

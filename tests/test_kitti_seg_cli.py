@@ -62,23 +62,41 @@ def test_shards_merge_on_the_command_line(scene, tmp_path, capsys):
 
 def test_make_labels_and_make_evalset(scene, tmp_path, capsys):
     seg = make_conv_model(tmp_path / "seg.onnx", sidecar=PERFECT_SIDECAR)
-    code, out, err = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg, "--out",
-                           tmp_path / "labels", "-q"], capsys)
+    code, out, err = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg,
+                           "--out-dir", tmp_path / "labels", "-o", tmp_path / "ml.json", "-q"],
+                          capsys)
     assert code == 0, err
-    assert json.loads(out)["written"] == 8
-    code, out, _ = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg, "--out",
-                         tmp_path / "labels", "-q"], capsys)
-    assert json.loads(out)["written"] == 0 and json.loads(out)["kept"] == 8
+    first = json.loads((tmp_path / "ml.json").read_text())
+    assert first["schema"] == "vlrc-eval/make-labels" and first["schema_version"] == 1
+    assert first["metrics"] == {"n_frames": 8, "n_sequences": 1}
+    assert first["per_sequence"] == {"00": {"n_frames": 8}}
+    assert first["stats"]["written"] == 8 and first["stats"]["kept"] == 0
+    assert first["inputs"]["labeler_sha256"] and first["config"] == {"frames": None}
+    table = out.splitlines()  # the default table: one row per sequence and the total
+    assert table[0].startswith("make-labels: ") and table[-1].split() == ["all", "8", "8", "0"]
+    code, out, _ = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg,
+                         "--out-dir", tmp_path / "labels", "--format", "json", "-q"], capsys)
+    again = json.loads(out)
+    assert again["stats"]["written"] == 0 and again["stats"]["kept"] == 8
+    # the same inputs give the same result, apart from stats (written now or kept)
+    assert {k: v for k, v in again.items() if k != "stats"} == \
+        {k: v for k, v in first.items() if k != "stats"}
     code, out, err = _run(["make-evalset", "--kitti", scene.kitti, "--labels",
-                           tmp_path / "labels", "--out", tmp_path / "es", "-q"], capsys)
+                           tmp_path / "labels", "--out-dir", tmp_path / "es", "--format",
+                           "json", "-o", tmp_path / "es.json", "-q"], capsys)
     assert code == 0, err
-    assert json.loads(out)["n_points"] == sum(len(u) for u in scene.uv)
+    made = json.loads(out)
+    assert made == json.loads((tmp_path / "es.json").read_text())
+    assert made["schema"] == "vlrc-eval/make-evalset"
+    assert made["metrics"]["n_points"] == sum(len(u) for u in scene.uv)
+    assert made["metrics"]["n_frames"] == 8
+    assert made["per_sequence"]["00"]["n_points"] == made["metrics"]["n_points"]
     code, out, err = _run(["kitti-seg", "--kitti", scene.kitti, "--pred", scene.pred, "--model",
                            scene.model, "--evalset", tmp_path / "es", "--cache",
                            tmp_path / "cache", "--window", "4", "--format", "json", "-q"],
                           capsys)
     assert code == 0, err
     assert json.loads(out)["metrics"]["miou"] == 1.0
-    code, _, err = _run(["make-evalset", "--kitti", scene.kitti, "--out", tmp_path / "x"],
+    code, _, err = _run(["make-evalset", "--kitti", scene.kitti, "--out-dir", tmp_path / "x"],
                         capsys)
     assert code == 1 and "--labels LABELS or --labeler" in err

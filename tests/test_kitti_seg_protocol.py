@@ -173,8 +173,8 @@ def test_labeler_makes_the_label_folder_once(scene, tmp_path):
 
 def test_evalset_scores_the_same_points(scene, tmp_path):
     from vlrc_eval.protocols.make_evalset import MakeEvalsetJob, run as make
-    summary = make(MakeEvalsetJob(kitti=scene.kitti, out=tmp_path / "es", labels=scene.labels))
-    assert summary["n_points"] == sum(len(u) for u in scene.uv)
+    made = make(MakeEvalsetJob(kitti=scene.kitti, out=tmp_path / "es", labels=scene.labels))
+    assert made.metrics["n_points"] == sum(len(u) for u in scene.uv)
     a = run(_job(scene, tmp_path))
     b = run(_job(scene, tmp_path, labels=None, evalset=tmp_path / "es"))
     assert a.state == b.state

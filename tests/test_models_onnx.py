@@ -9,7 +9,7 @@ from vlrc_eval.cityscapes import CLASSES
 from vlrc_eval.errors import ConfigError, ModelError
 from vlrc_eval.models.cache import OutputCache
 from vlrc_eval.models.onnx_model import DenseModel, providers_for
-from vlrc_eval.models.scoring import ClassScorer, Labeller, class_order
+from vlrc_eval.models.scoring import ClassScorer, Labeler, class_order
 
 
 def _labels(h=16, w=20):
@@ -133,15 +133,15 @@ def test_embedding_model_scores(tmp_path):
             tmp_path / "img.png")
 
 
-def test_labeller_upsamples_then_argmax(tmp_path):
+def test_labeler_upsamples_then_argmax(tmp_path):
     path = make_conv_model(tmp_path / "seg.onnx", pool=4, sidecar=PERFECT_SIDECAR)
     lab = _labels(32, 40)
     _write_image(tmp_path / "img.png", palette_image(lab))
     cache = OutputCache(tmp_path / "cache")
-    labeller = Labeller(DenseModel.open(path, role="labeller"), CLASSES, cache)
-    out = labeller.labels(tmp_path / "img.png")
+    labeler = Labeler(DenseModel.open(path, role="labeler"), CLASSES, cache)
+    out = labeler.labels(tmp_path / "img.png")
     assert out.shape == (32, 40) and out.dtype == np.uint8
-    logits = DenseModel.open(path, role="labeller").run(palette_image(lab)).transpose(1, 2, 0)
+    logits = DenseModel.open(path, role="labeler").run(palette_image(lab)).transpose(1, 2, 0)
     up = np.array([[_plain_bilinear(logits, u, v, (32, 40)) for u in range(40)]
                    for v in range(32)])
     differ = out != up.argmax(2)
@@ -149,6 +149,6 @@ def test_labeller_upsamples_then_argmax(tmp_path):
     # where float32 (cv2) and float64 (plain) disagree, the two classes tie to 1e-4
     margin = up.max(2) - np.take_along_axis(up, out[:, :, None].astype(int), 2)[:, :, 0]
     assert (margin[differ] < 1e-4).all()
-    again = Labeller(DenseModel.open(path, role="labeller"), CLASSES, cache)
+    again = Labeler(DenseModel.open(path, role="labeler"), CLASSES, cache)
     np.testing.assert_array_equal(again.labels(tmp_path / "img.png"), out)
-    assert again.model_runs == 0 and labeller.model_runs == 1
+    assert again.model_runs == 0 and labeler.model_runs == 1

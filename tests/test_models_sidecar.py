@@ -13,7 +13,7 @@ def test_defaults_by_role(tmp_path):
     m = tmp_path / "m.onnx"
     assert read_sidecar(m) == Sidecar()
     assert read_sidecar(m).mean == CLIP_MEAN and read_sidecar(m).classes == CLASSES
-    assert read_sidecar(m, "labeller").mean == IMAGENET_MEAN
+    assert read_sidecar(m, "labeler").mean == IMAGENET_MEAN
 
 
 def test_full_sidecar_roundtrip(tmp_path):

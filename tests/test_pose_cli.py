@@ -74,7 +74,7 @@ def test_presets_and_flags(capsys, pair):
 
 def test_plot_written(tmp_path, capsys, pair):
     gt, est, *_ = pair
-    code, _, _ = cli(capsys, "pose", "--gt", gt, "--pred", est, "--plot", tmp_path / "plots")
+    code, _, _ = cli(capsys, "pose", "--gt", gt, "--pred", est, "--save-vis", tmp_path / "plots")
     png = tmp_path / "plots" / "est.png"
     assert code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.stat().st_size > 10_000

@@ -104,11 +104,11 @@ def test_outputs_agree_with_the_result(street, tmp_path):
 def test_pictures_and_cli(street, tmp_path, capsys):
     out = tmp_path / "pics"
     models = street / "models"
-    args = ["query", "--kitti", str(street), "--sequence", "00", "--pred", str(street / "gt"),
+    args = ["query", "--kitti", str(street), "--sequences", "00", "--pred", str(street / "gt"),
             "--model", str(models / "synth_clip.onnx"), "--text-embeddings",
             str(models / "synth_clip_text.npz"), "--text", "car", "--frames", "4:6",
-            "--stride", "4", "--labels", str(street / "labels"), "--cache",
-            str(street / "cache"), "--out", str(out), "--format", "json", "-o",
+            "--pixel-stride", "4", "--labels", str(street / "labels"), "--cache",
+            str(street / "cache"), "--out-dir", str(out), "--format", "json", "-o",
             str(tmp_path / "r.json")]
     with pytest.raises(SystemExit) as exc:
         main(args)

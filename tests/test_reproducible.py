@@ -220,10 +220,10 @@ def synth_street(tmp_path_factory):
 def test_query_records_its_inputs(synth_street, tmp_path, capsys):
     root = synth_street
     model = root / "models" / "synth_clip.onnx"
-    result = run_here(["query", "--kitti", root, "--sequence", "00", "--pred", root / "gt",
+    result = run_here(["query", "--kitti", root, "--sequences", "00", "--pred", root / "gt",
                        "--model", model, "--text-embeddings",
                        root / "models" / "synth_clip_text.npz", "--text", "car",
-                       "--frames", "1:3", "--cache", tmp_path / "cache", "--out",
+                       "--frames", "1:3", "--cache", tmp_path / "cache", "--out-dir",
                        tmp_path / "q", "--no-pictures", "-q"], capsys)
     check_recorded(result, "no presets", ["00"], ["00/000001", "00/000002"], model)
 

@@ -12,7 +12,7 @@ from vlrc_eval.synth.scene import load_mesh
 
 
 @pytest.mark.parametrize("changes, match", [
-    ({"frames": 1}, "--frames"),
+    ({"frames": 1}, "--n-frames"),
     ({"width": 8}, "--width"),
     ({"height": 9000}, "--height"),
     ({"sequence": "../00"}, "--sequence"),

@@ -158,7 +158,7 @@ def test_user_mesh_labelled_by_palette_colours(out, tmp_path):
 def test_cli_synth(tmp_path, capsys):
     target = tmp_path / "cli"
     with pytest.raises(SystemExit) as exc:
-        main(["synth", str(target), "--frames", "2", "--width", "64", "--height", "32",
+        main(["synth", str(target), "--n-frames", "2", "--width", "64", "--height", "32",
               "--lidar-azimuth", "64", "--format", "json", "-o", str(tmp_path / "r.json")])
     captured = capsys.readouterr()
     assert exc.value.code == 0, captured.err
@@ -170,7 +170,7 @@ def test_cli_synth(tmp_path, capsys):
 
 def test_cli_synth_bad_option_is_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        main(["synth", str(tmp_path / "x"), "--frames", "1"])
+        main(["synth", str(tmp_path / "x"), "--n-frames", "1"])
     err = capsys.readouterr().err
     assert exc.value.code == 1
-    assert err.startswith("error: --frames") and err.count("\n") == 1
+    assert err.startswith("error: --n-frames") and err.count("\n") == 1

@@ -11,7 +11,7 @@ import pytest
 from vlrc_eval.cityscapes import CLASSES
 from vlrc_eval.errors import ConfigError
 from vlrc_eval.models.onnx_model import DenseModel
-from vlrc_eval.models.scoring import ClassScorer, Labeller
+from vlrc_eval.models.scoring import ClassScorer, Labeler
 from vlrc_eval.models.sidecar import read_sidecar
 from vlrc_eval.models.text import load_text_embeddings
 from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
@@ -47,8 +47,8 @@ def test_sidecars_and_text_embeddings_follow_design_section_4(seq):
     dense = read_sidecar(models / "synth_clip.onnx")
     assert dense.output == "embeddings" and dense.classes == CLASSES
     assert dense.input_size is None and dense.logit_scale == 100.0
-    labeller = read_sidecar(models / "synth_segformer.onnx", role="labeller")
-    assert labeller.output == "logits" and labeller.mean == (0.485, 0.456, 0.406)
+    labeler = read_sidecar(models / "synth_segformer.onnx", role="labeler")
+    assert labeler.output == "logits" and labeler.mean == (0.485, 0.456, 0.406)
     prompts, emb = load_text_embeddings(models / "synth_clip_text.npz", len(CLASSES))
     assert prompts[0] == "a photo of a road." and emb.shape == (19, EMBED_DIM)
     np.testing.assert_allclose(emb @ emb.T, np.eye(19), atol=1e-6)  # orthonormal rows
@@ -64,7 +64,7 @@ def test_sidecars_and_text_embeddings_follow_design_section_4(seq):
 def test_model_names_the_synthetic_classes(seq, output):
     stem = "synth_clip" if output == "embeddings" else "synth_segformer"
     model = DenseModel.open(seq / "models" / f"{stem}.onnx",
-                            role="dense" if output == "embeddings" else "labeller")
+                            role="dense" if output == "embeddings" else "labeler")
     _, text = text_embeddings()
     scorer = ClassScorer(model, CLASSES, text=text if output == "embeddings" else None)
     scores = scorer.scores(image(seq))  # (h, w, C) at H/4, W/4
@@ -79,10 +79,10 @@ def test_model_names_the_synthetic_classes(seq, output):
     assert (up.argmax(axis=2) == gt).mean() > 0.85  # at 320 x 96 a cell is large
 
 
-def test_labeller_writes_trainids_close_to_the_truth(seq):
-    labeller = Labeller(DenseModel.open(seq / "models" / "synth_segformer.onnx",
-                                        role="labeller"), CLASSES)
-    labels = labeller.labels(image(seq, 1))
+def test_labeler_writes_trainids_close_to_the_truth(seq):
+    labeler = Labeler(DenseModel.open(seq / "models" / "synth_segformer.onnx",
+                                        role="labeler"), CLASSES)
+    labels = labeler.labels(image(seq, 1))
     assert labels.shape == (96, 320) and labels.dtype == np.uint8
     assert (labels == gt_labels(seq, 1)).mean() > 0.85
 
@@ -91,7 +91,7 @@ def test_wrong_normalisation_breaks_the_model(seq):
     """The model undoes (rgb / 255 - mean) / std itself: feeding raw 0..1 RGB is caught."""
     from vlrc_eval.models.sidecar import Sidecar
 
-    right = DenseModel.open(seq / "models" / "synth_segformer.onnx", role="labeller")
+    right = DenseModel.open(seq / "models" / "synth_segformer.onnx", role="labeler")
     wrong = DenseModel.open(seq / "models" / "synth_segformer.onnx",
                             sidecar=Sidecar(output="logits", mean=(0, 0, 0), std=(1, 1, 1)))
     rgb = cv2.imread(str(image(seq)))[:, :, ::-1]

@@ -52,13 +52,41 @@ def note(message: str, quiet: bool = False) -> None:
         click.echo(f"note: {message}", err=True)
 
 
-def model_runtime_options(func: Callable) -> Callable:
-    """--cache and --device, shared by the commands that run a dense ONNX model."""
-    func = click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
+def device_option(func: Callable) -> Callable:
+    """--device, for the commands that run an ONNX model."""
+    return click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu",
                         show_default=True,
                         help="onnxruntime device (cuda needs onnxruntime-gpu).")(func)
+
+
+def model_runtime_options(func: Callable) -> Callable:
+    """--cache and --device, shared by the commands that run a dense ONNX model."""
+    func = device_option(func)
     func = click.option("--cache", type=click.Path(file_okay=False, path_type=Path),
-                        help="Model output cache folder, shared by kitti-seg, query, "
-                             "consistency and check (default $VLRC_EVAL_CACHE or "
-                             "~/.cache/vlrc-eval).")(func)
+                        help="Cache folder (model outputs, labels), shared by kitti-seg, "
+                             "query, consistency, check and make-evalset (default "
+                             "$VLRC_EVAL_CACHE or ~/.cache/vlrc-eval).")(func)
     return func
+
+
+class RenamedOption(click.UsageError):
+    """An option name that was renamed: one line on stderr naming the new name, exit 2."""
+
+    def show(self, file=None) -> None:  # noqa: ARG002 - click's signature
+        click.echo(f"error: {self.message}", err=True)
+
+
+def renamed_option(old: str, new: str, meaning: str, is_flag: bool = False) -> Callable:
+    """A hidden option ``old`` that only says it is now ``new`` (usage error, exit 2).
+
+    meaning: what ``new`` is, for the message ("the target frame stride"). The option is
+    hidden from --help and never reaches the command (``expose_value=False``).
+    """
+    def refuse(ctx: click.Context, param: click.Parameter, value) -> None:  # noqa: ARG001
+        if value not in (None, False, ()):
+            raise RenamedOption(f"{old} is now {new} ({meaning}); see the option table in "
+                                "docs/index.md")
+
+    return click.option(old, "renamed_" + old.lstrip("-").replace("-", "_"), hidden=True,
+                        is_flag=is_flag, expose_value=False, callback=refuse,
+                        help=f"Renamed: {new}.")

@@ -5,22 +5,25 @@ from pathlib import Path
 
 import click
 
-from ._common import FORMATS
+from ._common import FORMATS, renamed_option
 
 
 @click.command("demo")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+@click.option("--out-dir", "out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("vlrc-eval-demo"), show_default=True,
               help="Folder for the generated data and results (the sequence is reused when "
                    "present).")
-@click.option("--frames", default=40, show_default=True, help="Frames to generate.")
+@renamed_option("--out", "--out-dir", "the folder for the generated data and results")
+@click.option("--n-frames", default=40, show_default=True, help="Frames to generate.")
+@renamed_option("--frames", "--n-frames", "the number of frames to generate; --frames is a "
+                "START:STOP range")
 @click.option("--width", default=620, show_default=True,
               help="image_2 width (half KITTI's 1241, to stay under a minute).")
 @click.option("--height", default=188, show_default=True, help="image_2 height.")
 @click.option("--seed", default=0, show_default=True, help="Street layout and noise.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True)
 @click.option("--quiet", "-q", is_flag=True, help="No notes on stderr.")
-def command(out, frames, width, height, seed, fmt, quiet):
+def command(out, n_frames, width, height, seed, fmt, quiet):
     """Generate a ray-cast street (vlrc-eval synth), derive prediction dumps from its ground
     truth (exact, pose noise, depth noise, scale drift, focal error, world-to-camera poses) and
     run kitti-seg, depth, pose and intrinsics on each: one table row per dump.
@@ -32,7 +35,7 @@ def command(out, frames, width, height, seed, fmt, quiet):
 
     set_enabled(not quiet)
     tune_allocator()  # the demo runs kitti-seg: the same process setting as that command
-    outcome = run(DemoJob(out, DemoConfig(frames=frames, width=width, height=height,
+    outcome = run(DemoJob(out, DemoConfig(frames=n_frames, width=width, height=height,
                                           seed=seed)))
     rows, columns, title = summary_table(outcome.rows)
     if fmt == "json":

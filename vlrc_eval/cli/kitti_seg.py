@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options, model_runtime_options
+from ._common import emit, model_runtime_options, output_options, renamed_option
 
 P = click.Path(path_type=Path)
 
@@ -23,7 +23,7 @@ P = click.Path(path_type=Path)
 @click.option("--text-encoder", type=P, help="ONNX text encoder (with --tokenizer).")
 @click.option("--tokenizer", type=P, help="tokenizer.json of the text encoder.")
 @click.option("--labels", type=P, help="Pseudo-label folder LABELS/SS/%06d.png (trainIds).")
-@click.option("--labeler", type=P, help="Labeller ONNX (SegFormer style); makes the label "
+@click.option("--labeler", type=P, help="Labeler ONNX (SegFormer style); makes the label "
               "folder once.")
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
               "(instead of velodyne + labels).")
@@ -42,8 +42,9 @@ P = click.Path(path_type=Path)
               help="Pool logits inside regions before lifting: none, slic, or a folder "
                    "DIR/SS/%06d.png of integer mask ids.")
 @click.option("--frames", help="Target frames START:STOP (STOP exclusive).")
-@click.option("--stride", default=1, show_default=True, type=int, help="Evaluate every k-th "
-              "target frame.")
+@click.option("--frame-stride", default=1, show_default=True, type=int,
+              help="Evaluate every k-th target frame.")
+@renamed_option("--stride", "--frame-stride", "evaluate every k-th target frame")
 @click.option("--shard", help="Evaluate shard I of N (I/N); combine with 'vlrc-eval merge'.")
 @click.option("--save-clouds", type=click.Path(file_okay=False, path_type=Path),
               help="Write each target frame's lifted, labelled cloud as PLY here.")
@@ -54,7 +55,7 @@ P = click.Path(path_type=Path)
 @model_runtime_options
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
-            frames, stride, cache, shard, device, save_clouds, save_vis, fmt, output, quiet):
+            frames, frame_stride, cache, shard, device, save_clouds, save_vis, fmt, output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
@@ -69,7 +70,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            tokenizer=tokenizer, labels=labels, labeler=labeler, evalset=evalset,
                            classes=classes, prompt=prompt, window=window,
                            visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
-                           regions=regions, frames=frames, stride=stride, cache=cache,
+                           regions=regions, frames=frames, stride=frame_stride, cache=cache,
                            shard=shard, device=device, save_clouds=save_clouds,
                            save_vis=save_vis)
     tune_allocator()  # a process setting: the command's, never the library's

@@ -15,7 +15,7 @@ P = click.Path(path_type=Path)
 @click.option("--lidar-labels", required=True, type=P, help="SemanticKITTI root: "
               "ROOT/sequences/SS/labels/%06d.label (may be the KITTI root).")
 @click.option("--labels", type=P, help="Pseudo-label folder LABELS/SS/%06d.png (trainIds).")
-@click.option("--labeler", type=P, help="Labeller ONNX (SegFormer style); makes the label "
+@click.option("--labeler", type=P, help="Labeler ONNX (SegFormer style); makes the label "
               "folder once.")
 @click.option("--sequences", help="Comma-separated sequences (default: every KITTI sequence "
               "with SemanticKITTI labels).")

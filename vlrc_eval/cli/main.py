@@ -21,7 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "intrinsics": ("vlrc_eval.cli.intrinsics", "Focal-length error: AFE (px) and RFE."),
     "kitti-seg": ("vlrc_eval.cli.kitti_seg", "KITTI zero-shot open-vocabulary 3D segmentation (mIoU, mAcc)."),
     "label-agreement": ("vlrc_eval.cli.label_agreement", "Pseudo labels vs SemanticKITTI LiDAR labels (IoU per class)."),
-    "make-labels": ("vlrc_eval.cli.make_labels", "Write SegFormer-style pseudo-label folders with an ONNX labeller."),
+    "make-labels": ("vlrc_eval.cli.make_labels", "Write SegFormer-style pseudo-label folders with an ONNX labeler."),
     "make-evalset": ("vlrc_eval.cli.make_evalset", "Write the scored LiDAR pixels and labels of each frame."),
     "query": ("vlrc_eval.cli.query", "Free-form text queries in 3D: heat maps and masks over the cloud."),
     "consistency": ("vlrc_eval.cli.consistency", "Label-free VLRC geometry score (feature/photometric)."),

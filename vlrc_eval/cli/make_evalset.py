@@ -1,33 +1,36 @@
 """``vlrc-eval make-evalset``."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
+
+from ..protocols.options import parse_sequences
+from ._common import emit, model_runtime_options, output_options, renamed_option
 
 P = click.Path(path_type=Path)
 
 
 @click.command("make-evalset")
 @click.option("--kitti", required=True, type=P, help="KITTI Odometry root.")
-@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Evaluation-set folder: OUT/SS/%06d.npz + OUT/manifest.json.")
+@click.option("--out-dir", "out", required=True,
+              type=click.Path(file_okay=False, path_type=Path),
+              help="Evaluation-set folder: OUT_DIR/SS/%06d.npz + OUT_DIR/manifest.json.")
+@renamed_option("--out", "--out-dir", "the evaluation-set folder; -o/--output is the result "
+                "JSON")
 @click.option("--labels", type=P, help="Pseudo-label folder LABELS/SS/%06d.png.")
-@click.option("--labeler", type=P, help="ONNX labeller (labels made once, cached).")
+@click.option("--labeler", type=P, help="ONNX labeler (labels made once, cached).")
 @click.option("--sequences", help="Comma-separated sequences (default: all).")
 @click.option("--frames", help="Frames START:STOP (STOP exclusive).")
-@click.option("--cache", type=P, help="Cache folder (labels made by --labeler).")
-@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
-@click.option("--quiet", "-q", is_flag=True, help="No progress bars or notes.")
-def command(kitti, out, labels, labeler, sequences, frames, cache, device, quiet):
+@output_options
+@model_runtime_options
+def command(kitti, out, labels, labeler, sequences, frames, cache, device, fmt, output, quiet):
     """Write, per frame, the LiDAR pixels and pseudo labels that kitti-seg scores (uv, labels,
     z), so the evaluation set can be built once, shared and versioned."""
-    from ..protocols.make_evalset import MakeEvalsetJob, run
-    from ..protocols.progress import set_enabled
+    from ..protocols.make_evalset import MakeEvalsetJob, run, summary_table
 
-    set_enabled(not quiet)
-    seqs = tuple(s.strip() for s in sequences.split(",") if s.strip()) if sequences else None
-    summary = run(MakeEvalsetJob(kitti=kitti, out=out, labels=labels, labeler=labeler,
-                                 sequences=seqs, frames=frames, cache=cache, device=device))
-    click.echo(json.dumps(summary, sort_keys=True, indent=2))
+    result = run(MakeEvalsetJob(kitti=kitti, out=out, labels=labels, labeler=labeler,
+                                sequences=parse_sequences(sequences), frames=frames,
+                                cache=cache, device=device))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)

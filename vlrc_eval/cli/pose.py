@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options
+from ._common import emit, note, output_options, renamed_option
 
 PRESETS = ("none", "monst3r", "kitti-odometry")
 FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
@@ -39,12 +39,14 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
 @click.option("--dump-camera", type=click.Choice(["P2", "P0"]),
               help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
-@click.option("--plot", type=click.Path(file_okay=False, path_type=Path),
+@click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write a top-view PNG per sequence into this folder.")
+@renamed_option("--plot", "--save-vis", "the folder for the pictures, as in depth and "
+                "kitti-seg")
 @output_options
 def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
-            kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, plot, fmt,
-            output, quiet):
+            kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, save_vis,
+            fmt, output, quiet):
     """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
 
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
@@ -57,7 +59,7 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
                                   max_time_diff=max_time_diff, kitti_segments=kitti_segments,
                                   match=match, gt_format=gt_format, pred_format=pred_format,
                                   calib=calib, dump_camera=dump_camera, shard=shard,
-                                  plot=plot))
+                                  plot=save_vis))
     for name, info in result.inputs.get("sequences", {}).items():
         if info.get("gt_camera"):
             note(f"{name}: ground truth moved to {info['gt_camera']}", quiet)

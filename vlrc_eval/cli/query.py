@@ -5,13 +5,17 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options, model_runtime_options
+from ..protocols.options import parse_sequences
+from ._common import emit, model_runtime_options, note, output_options, renamed_option
 
 
 @click.command("query")
 @click.option("--kitti", "kitti", required=True, type=click.Path(path_type=Path),
               help="KITTI odometry root (ROOT/sequences/SS/image_2, calib.txt, times.txt).")
-@click.option("--sequence", required=True, help="The sequence to query, e.g. 00.")
+@click.option("--sequences", required=True,
+              help="The sequence to query, e.g. 00 (one: its frames make one cloud).")
+@renamed_option("--sequence", "--sequences", "the sequence to query, as in every command that "
+                "reads KITTI")
 @click.option("--pred", required=True, type=click.Path(path_type=Path),
               help="Prediction dumps: a folder of <seq>.npz / <seq>/ (or one sequence's dump).")
 @click.option("--model", required=True, type=click.Path(path_type=Path),
@@ -40,19 +44,23 @@ from ._common import emit, note, output_options, model_runtime_options
               show_default=True, help="Which window views see a point.")
 @click.option("--depth-ratio", type=float, default=0.25, show_default=True,
               help="Depth test tolerance for --visibility depth.")
-@click.option("--stride", type=int, default=1, show_default=True,
-              help="Lift every STRIDE-th row and column of the depth grid.")
+@click.option("--pixel-stride", type=int, default=1, show_default=True,
+              help="Lift every k-th row and column of the depth grid.")
+@renamed_option("--stride", "--pixel-stride", "lift every k-th row and column of the depth "
+                "grid")
 @click.option("--labels", type=click.Path(path_type=Path),
               help="LABELS/SS/%06d.png trainIds: report how much of each class a query selects.")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
+@click.option("--out-dir", "out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("vlrc-query"), show_default=True,
-              help="Output folder (PLY, PNG, cloud.npz, query.json).")
+              help="Folder for the clouds and pictures (PLY, PNG, cloud.npz, query.json).")
+@renamed_option("--out", "--out-dir", "the folder of clouds and pictures; -o/--output is the "
+                "result JSON")
 @click.option("--no-pictures", is_flag=True, help="Write the PLY and npz files only.")
 @output_options
 @model_runtime_options
-def command(kitti, sequence, pred, model, texts, text_embeddings, text_encoder, tokenizer,
-            frames, tau, score, voxel, window, visibility, depth_ratio, stride, labels, cache,
-            device, out, no_pictures, fmt, output, quiet):
+def command(kitti, sequences, pred, model, texts, text_embeddings, text_encoder, tokenizer,
+            frames, tau, score, voxel, window, visibility, depth_ratio, pixel_stride, labels,
+            cache, device, out, no_pictures, fmt, output, quiet):
     """Free-form text queries in 3D: a heat map and a mask over the predicted cloud.
 
     Lifts every valid pixel of the chosen frames, fuses its embedding over the frame's window
@@ -61,15 +69,25 @@ def command(kitti, sequence, pred, model, texts, text_embeddings, text_encoder, 
     """
     from ..protocols.query import job_from_options, run, summary_table
 
-    result = run(job_from_options(kitti=kitti, sequence=sequence, pred=pred, model=model,
-                                  texts=texts, text_embeddings=text_embeddings,
+    result = run(job_from_options(kitti=kitti, sequence=_one_sequence(sequences), pred=pred,
+                                  model=model, texts=texts, text_embeddings=text_embeddings,
                                   text_encoder=text_encoder, tokenizer=tokenizer, frames=frames,
                                   tau=tau, score=score, voxel=voxel, window=window,
                                   visibility=visibility, depth_ratio=depth_ratio,
-                                  stride=stride, labels=labels, cache=cache, device=device,
+                                  stride=pixel_stride, labels=labels, cache=cache, device=device,
                                   out=out, no_pictures=no_pictures))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     note(f"wrote {out} (per query: heat.ply, mask.ply"
          f"{'' if no_pictures else ', cloud.png, panel.png, frames/*.png'}; cloud.npz, "
          "query.json)", quiet or fmt != "table")
+
+
+def _one_sequence(value: str) -> str:
+    """--sequences of query: exactly one name (one cloud lives in one sequence's world)."""
+    seqs = parse_sequences(value)
+    if not seqs or len(seqs) != 1:
+        raise click.BadParameter(f"expected one sequence such as 00, got {value!r}; run query "
+                                 "once per sequence (each has its own world frame)",
+                                 param_hint="'--sequences'")
+    return seqs[0]

@@ -5,12 +5,14 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, output_options
+from ._common import emit, output_options, renamed_option
 
 
 @click.command("synth")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--frames", default=40, show_default=True, help="Number of frames.")
+@click.option("--n-frames", default=40, show_default=True, help="Number of frames.")
+@renamed_option("--frames", "--n-frames", "the number of frames to generate; --frames is a "
+                "START:STOP range")
 @click.option("--seed", default=0, show_default=True,
               help="Street layout, turn and texture (equal seeds give byte-identical files).")
 @click.option("--width", default=1241, show_default=True, help="image_2 width (KITTI 00).")
@@ -29,7 +31,7 @@ from ._common import emit, output_options
               help="Camera-0 poses in the --mesh frame (KITTI rows, camera-to-world, OpenCV "
                    "axes); default: the street's path (z up, from the origin along +x).")
 @output_options
-def command(out, frames, seed, width, height, sequence, step, lidar_azimuth, mesh, mesh_labels,
+def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, mesh, mesh_labels,
             poses, fmt, output, quiet):
     """Generate a ray-cast street in the KITTI Odometry layout into OUT.
 
@@ -40,7 +42,7 @@ def command(out, frames, seed, width, height, sequence, step, lidar_azimuth, mes
     """
     from ..protocols.synth import job_from_options, run, summary_table
 
-    result = run(job_from_options(out, frames=frames, seed=seed, width=width, height=height,
+    result = run(job_from_options(out, frames=n_frames, seed=seed, width=width, height=height,
                                   sequence=sequence, step=step, lidar_azimuth=lidar_azimuth,
                                   mesh=mesh, mesh_labels=mesh_labels, poses=poses))
     rows, columns, title = summary_table(result)

@@ -101,7 +101,7 @@ def lidar_label_points(scan_path: Path, P2: np.ndarray, Tr: np.ndarray, hw: tupl
     return uv[keep], lab[keep], z[keep], labels
 
 
-def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeller,
+def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeler,
                      evalset: Path | None = None, with_label_map: bool = False):
     """(uv (M, 2) int64, labels (M,) int64) of a target frame (docs/design.md section 5
     step 2): the evalset's points, else the LiDAR points with their pseudo labels; with
@@ -116,7 +116,7 @@ def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, l
     else:
         uv, lab, _, labels = lidar_label_points(
             seq.dir / "velodyne" / f"{frame:06d}.bin", seq.P2, seq.Tr, seq.image_hw,
-            lambda: ensure_label(labeller, labels_dir, seq.seq, frame, seq.image(frame),
+            lambda: ensure_label(labeler, labels_dir, seq.seq, frame, seq.image(frame),
                                  seq.image_hw))
         lab = lab.astype(np.int64)
     # row-major pixel order keeps the lifting's gathers in cache (the score does not depend

@@ -67,9 +67,9 @@ def write_label_png(path: str | Path, labels: np.ndarray) -> Path:
     return Path(path)
 
 
-def ensure_label(labeller, folder: Path, seq: str, frame: int, image_path: Path,
+def ensure_label(labeler, folder: Path, seq: str, frame: int, image_path: Path,
                  image_hw) -> np.ndarray:
-    """(H, W) uint8 trainIds of a frame: read from ``folder``, or made by ``labeller`` (an
+    """(H, W) uint8 trainIds of a frame: read from ``folder``, or made by ``labeler`` (an
     object with ``labels(image_path) -> (H, W) uint8``, or None) once and written there
     atomically (a damaged PNG is remade)."""
     path = label_path(folder, seq, frame)
@@ -77,10 +77,10 @@ def ensure_label(labeller, folder: Path, seq: str, frame: int, image_path: Path,
         try:
             return read_label_png(path, image_hw)
         except FileFormatError:
-            if labeller is None:
+            if labeler is None:
                 raise
-    if labeller is None:
+    if labeler is None:
         return read_label_png(path, image_hw)
-    labels = labeller.labels(image_path)
+    labels = labeler.labels(image_path)
     write_label_png(path, labels)
     return labels

@@ -81,7 +81,7 @@ class DenseModel:
              sidecar: Sidecar | None = None) -> "DenseModel":
         """Open ``path`` (``NAME.onnx`` with optional ``NAME.json``) on ``device``.
 
-        role: "dense" or "labeller" (sidecar defaults, see ``models.sidecar``).
+        role: "dense" or "labeler" (sidecar defaults, see ``models.sidecar``).
         """
         path = Path(path)
         if not path.is_file():

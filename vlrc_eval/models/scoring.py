@@ -2,7 +2,7 @@
 
 ``ClassScorer``: a dense model (logits or embeddings) + text embeddings -> (h, w, C) float32
 class logits at the model's output grid, classes in the evaluated order.
-``Labeller``: a SegFormer-style logits model -> (H, W) uint8 trainIds at the image's size
+``Labeler``: a SegFormer-style logits model -> (H, W) uint8 trainIds at the image's size
 (logits upsampled bilinearly to the image, half-pixel centres, then argmax; docs/design.md section
 3).
 
@@ -101,14 +101,14 @@ class ClassScorer(_Cached):
         return class_scores(raw, self.text, self.model.sidecar.logit_scale, self.model.path)
 
 
-class Labeller(_Cached):
+class Labeler(_Cached):
     """Pseudo labels (trainIds) of a SegFormer-style logits model."""
 
     def __init__(self, model: DenseModel, classes: Sequence[str],
                  cache: OutputCache | None = None):
         super().__init__(model, cache)
         if model.output != "logits":
-            raise ModelError(where=model.path, expected='a labeller with "output": "logits"',
+            raise ModelError(where=model.path, expected='a labeler with "output": "logits"',
                              found=repr(model.output), fix="use a segmentation model")
         self.order = class_order(model.sidecar.classes, list(classes), model.path)
 

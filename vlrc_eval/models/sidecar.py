@@ -7,7 +7,7 @@ rejected (a typo must not silently change the preprocessing).
 Defaults where the sidecar is absent or silent: ``output`` "logits", ``classes`` the 19
 Cityscapes classes, ``input_size`` null (native size), ``logit_scale`` 100 (CLIP's), and the
 normalisation of the model's family: CLIP's mean/std for dense vision-language models, ImageNet's
-for labellers (SegFormer is trained with ImageNet statistics).
+for labelers (SegFormer is trained with ImageNet statistics).
 """
 from __future__ import annotations
 
@@ -66,7 +66,7 @@ def sidecar_path(model_path: str | Path) -> Path:
 def read_sidecar(model_path: str | Path, role: str = "dense") -> Sidecar:
     """The sidecar beside ``model_path`` (``NAME.json``), or the defaults of ``role``.
 
-    role: "dense" (CLIP normalisation by default) or "labeller" (ImageNet normalisation).
+    role: "dense" (CLIP normalisation by default) or "labeler" (ImageNet normalisation).
     """
     base = Sidecar() if role == "dense" else Sidecar(mean=IMAGENET_MEAN, std=IMAGENET_STD)
     path = sidecar_path(model_path)

@@ -13,8 +13,8 @@ def default_cache_dir() -> Path:
     return Path(base) / "vlrc-eval"
 
 
-def labels_folder(job_labels: Path | None, labeller, cache_root: Path) -> Path:
-    """Where pseudo labels are read (and, with a labeller, written once)."""
+def labels_folder(job_labels: Path | None, labeler, cache_root: Path) -> Path:
+    """Where pseudo labels are read (and, with a labeler, written once)."""
     if job_labels is not None:
         return Path(job_labels)
-    return cache_root / "labels" / labeller.model.sha256[:16]
+    return cache_root / "labels" / labeler.model.sha256[:16]

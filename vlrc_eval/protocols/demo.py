@@ -75,9 +75,9 @@ class DemoConfig:
 
     def validate(self) -> None:
         if self.frames < self.window:
-            raise ConfigError(where="--frames", expected=f"at least the window's "
+            raise ConfigError(where="--n-frames", expected=f"at least the window's "
                               f"{self.window} frames", found=str(self.frames),
-                              fix=f"pass --frames {self.window} or more")
+                              fix=f"pass --n-frames {self.window} or more")
         if self.picture_frame is not None and not 0 <= self.picture_frame < self.frames:
             raise ConfigError(where="--picture-frame", expected=f"0 .. {self.frames - 1}",
                               found=str(self.picture_frame), fix="pick a generated frame")

@@ -67,8 +67,9 @@ class KittiSegConfig:
             raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
                               found=str(self.depth_ratio), fix="use the protocol's 0.25")
         if self.stride < 1:
-            raise ConfigError(where="--stride", expected="a stride >= 1", found=str(self.stride),
-                              fix="pass --stride 1 to evaluate every frame")
+            raise ConfigError(where="--frame-stride", expected="a stride >= 1",
+                              found=str(self.stride),
+                              fix="pass --frame-stride 1 to evaluate every frame")
         if len(self.classes) != NUM_CLASSES:
             raise ConfigError(where="--classes", expected=f"{NUM_CLASSES} class names (the "
                               "trainIds 0..18 of the pseudo labels)",
@@ -163,7 +164,7 @@ class _Timer:
 
 def _open_models(job: KittiSegJob, cache):
     from ..models.onnx_model import DenseModel
-    from ..models.scoring import ClassScorer, Labeller
+    from ..models.scoring import ClassScorer, Labeler
     from ..models.text import class_prompts, encode_prompts, load_text_embeddings
 
     config = job.config
@@ -184,11 +185,11 @@ def _open_models(job: KittiSegJob, cache):
                               "embeddings model", found="neither",
                               fix="pass the text side of the vision-language model")
     scorer = ClassScorer(model, config.classes, cache, text)
-    labeller = None
+    labeler = None
     if job.labeler is not None:
-        labeller = Labeller(DenseModel.open(job.labeler, job.device, role="labeller"),
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
                             CLASSES, None)
-    return scorer, labeller, text_info
+    return scorer, labeler, text_info
 
 
 def _region_ids(regions: str, seq: str, frame: int, image_path: Path, rgb_hw, cache):
@@ -241,7 +242,7 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
 
 
 def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
-    """Target frames per sequence after --frames, --stride and --shard."""
+    """Target frames per sequence after --frames, --frame-stride and --shard."""
     return plan_frames(lengths, job.config.frames, job.config.stride, job.shard)
 
 
@@ -286,14 +287,14 @@ def run(job: KittiSegJob) -> Result:
                           "--evalset DIR", found="none", fix="pass the pseudo labels")
     cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
     cache = OutputCache(cache_root / "outputs")
-    scorer, labeller, text_info = _open_models(job, cache)
+    scorer, labeler, text_info = _open_models(job, cache)
     timer = _Timer()
     t0 = time.perf_counter()
     dumps, lengths = _open_dumps(job)
     plan = plan_targets(job, lengths)
     labels_dir = None
     if job.evalset is None:
-        labels_dir = labels_folder(job.labels, labeller, cache_root)
+        labels_dir = labels_folder(job.labels, labeler, cache_root)
     else:
         from ..io.evalset import read_manifest
 
@@ -321,7 +322,7 @@ def run(job: KittiSegJob) -> Result:
             next(bar, None)
             lo, hi = window_range(t, sq.n, config.window)
             t0 = time.perf_counter()
-            uv, gt, label_map = reference_points(sq, t, labels_dir, labeller, job.evalset, True)
+            uv, gt, label_map = reference_points(sq, t, labels_dir, labeler, job.evalset, True)
             need_depth = config.visibility == "depth"
             for f in list(views):
                 if not lo <= f < hi:
@@ -363,8 +364,8 @@ def run(job: KittiSegJob) -> Result:
         save_seg_confusion(job.save_vis, state["confusion"], config.classes,
                            f"kitti-seg confusion ({sum(len(v) for v in plan.values())} frames, "
                            f"{n_points} points)")
-    model_runs = scorer.model_runs + (labeller.model_runs if labeller else 0)
-    seconds_network = scorer.seconds_network + (labeller.seconds_network if labeller else 0.0)
+    model_runs = scorer.model_runs + (labeler.model_runs if labeler else 0)
+    seconds_network = scorer.seconds_network + (labeler.seconds_network if labeler else 0.0)
     stats = {"n_points": n_points, "n_frames": total, "model_runs": model_runs,
              "seconds_network": round(seconds_network, 4),
              "seconds_lifting": round(timer.lifting, 4),
@@ -381,7 +382,7 @@ def run(job: KittiSegJob) -> Result:
               "labels": (str(job.evalset) if job.evalset else str(labels_dir)),
               "labels_from": ("evalset" if job.evalset else
                               "labeler" if job.labeler else "folder"),
-              "labeler_sha256": labeller.model.sha256 if labeller else None,
+              "labeler_sha256": labeler.model.sha256 if labeler else None,
               "sequences": list(plan), "device": job.device,
               **frames_record(plan_targets(replace(job, shard=(0, 1)), lengths)),
               **text_info}

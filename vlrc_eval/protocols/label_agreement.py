@@ -113,14 +113,14 @@ def run(job: LabelAgreementJob) -> Result:
     if job.labels is None and job.labeler is None:
         raise ConfigError(where="label-agreement", expected="--labels LABELS or --labeler "
                           "SEG.onnx", found="neither", fix="pass the pseudo labels to judge")
-    labeller = None
+    labeler = None
     if job.labeler is not None:
         from ..models.onnx_model import DenseModel
-        from ..models.scoring import Labeller
+        from ..models.scoring import Labeler
 
-        labeller = Labeller(DenseModel.open(job.labeler, job.device, role="labeller"), CLASSES)
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES)
     cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
-    folder = labels_folder(job.labels, labeller, cache_root)
+    folder = labels_folder(job.labels, labeler, cache_root)
     seqs = list(job.sequences) if job.sequences else lidar_label_sequences(job.kitti,
                                                                            job.lidar_labels)
     if not seqs:
@@ -153,7 +153,7 @@ def run(job: LabelAgreementJob) -> Result:
             scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
             real_all = lidar_frame_labels(job.lidar_labels, seq, f, len(scan))
             uv, _, index = project_lidar(scan, P2, Tr, hw)
-            pseudo = ensure_label(labeller, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
+            pseudo = ensure_label(labeler, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
             real = real_all[index]
             scored = real != IGNORE
             state["lidar_ignore"] += int((~scored).sum())
@@ -173,11 +173,11 @@ def run(job: LabelAgreementJob) -> Result:
 
     inputs = {"kitti": str(job.kitti), "lidar_labels": str(job.lidar_labels),
               "labels": str(folder), "labels_from": "labeler" if job.labeler else "folder",
-              "labeler_sha256": labeller.model.sha256 if labeller else None,
+              "labeler_sha256": labeler.model.sha256 if labeler else None,
               "label_map_source": mapping.source, "sequences": list(plan),
               **frames_record(plan_frames(lengths, job.config.frames, job.config.frame_stride,
                                          (0, 1)))}
-    stats = {"n_frames": total, "model_runs": labeller.model_runs if labeller else 0,
+    stats = {"n_frames": total, "model_runs": labeler.model_runs if labeler else 0,
              "seconds_total": round(time.perf_counter() - t_start, 4)}
     return finalize(config, inputs, _jsonable(state), stats)
 

@@ -17,6 +17,8 @@ from ..io.images import image_hw
 from ..io.kitti import image_paths, list_kitti_sequences, read_calib, sequence_dir, sequence_length
 from ..io.kitti_frames import lidar_label_points
 from ..io.labels import ensure_label
+from ..io.tables import Column
+from ..schema import Result
 from .cache_dir import default_cache_dir, labels_folder
 from .frame_range import parse_frames
 from .progress import progress
@@ -34,25 +36,29 @@ class MakeEvalsetJob:
     device: str = "cpu"
 
 
-def run(job: MakeEvalsetJob) -> dict:
-    """Write ``OUT/SS/%06d.npz`` and ``OUT/manifest.json``; returns a summary dict."""
+def run(job: MakeEvalsetJob) -> Result:
+    """Write ``OUT/SS/%06d.npz`` and ``OUT/manifest.json``.
+
+    Returns the result envelope (docs/design.md section 7): ``metrics`` ``n_points``,
+    ``n_frames``, ``n_sequences``; ``per_sequence`` ``{n_points, n_frames}``.
+    """
     from ..errors import ConfigError
 
     if job.labels is None and job.labeler is None:
         raise ConfigError(where="make-evalset", expected="--labels LABELS or --labeler "
                           "SEG.onnx", found="neither", fix="pass the pseudo labels")
     t0 = time.perf_counter()
-    labeller = None
+    labeler = None
     if job.labeler is not None:
         from ..models.onnx_model import DenseModel
-        from ..models.scoring import Labeller
+        from ..models.scoring import Labeler
 
-        labeller = Labeller(DenseModel.open(job.labeler, job.device, role="labeller"), CLASSES)
-    folder = labels_folder(job.labels, labeller,
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES)
+    folder = labels_folder(job.labels, labeler,
                            Path(job.cache) if job.cache else default_cache_dir())
     seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
     start, stop = parse_frames(job.frames)
-    manifest, n_points = {}, 0
+    manifest, n_points, seq_points = {}, 0, {}
     for seq in seqs:
         sdir = sequence_dir(job.kitti, seq)
         calib = read_calib(sdir / "calib.txt")
@@ -71,15 +77,39 @@ def run(job: MakeEvalsetJob) -> dict:
             hw = hw or image_hw(images[f])
             uv, lab, z, _ = lidar_label_points(
                 sdir / "velodyne" / f"{f:06d}.bin", P2, Tr, hw,
-                lambda: ensure_label(labeller, folder, seq, f, images[f], hw))
+                lambda: ensure_label(labeler, folder, seq, f, images[f], hw))
             write_frame(job.out, seq, f, FramePoints(uv, lab, z))
             n_points += len(lab)
+            seq_points[seq] = seq_points.get(seq, 0) + len(lab)
         manifest[seq] = {"image_hw": list(hw) if hw else None, "frames": frames}
     source = {"kitti": str(job.kitti), "labels": str(folder),
-              "labeler_sha256": labeller.model.sha256 if labeller else None,
+              "labeler_sha256": labeler.model.sha256 if labeler else None,
               "projection": "p = P2 @ Tr @ [x y z 1], z > 0, round, inside image_2",
               "n_points": n_points}
     write_manifest(job.out, manifest, source)
-    return {"sequences": {s: len(m["frames"]) for s, m in manifest.items()},
-            "n_points": n_points, "model_runs": labeller.model_runs if labeller else 0,
-            "seconds": round(time.perf_counter() - t0, 3), "out": str(job.out)}
+    per_sequence = {s: {"n_frames": len(m["frames"]), "n_points": seq_points.get(s, 0)}
+                    for s, m in manifest.items()}
+    return Result(
+        command="make-evalset",
+        config={"frames": job.frames},
+        inputs={"kitti": str(job.kitti), "labels": str(folder),
+                "labeler_sha256": source["labeler_sha256"], "out_dir": str(job.out),
+                "sequences": list(manifest)},
+        metrics={"n_points": n_points,
+                 "n_frames": sum(p["n_frames"] for p in per_sequence.values()),
+                 "n_sequences": len(per_sequence)},
+        per_sequence=per_sequence,
+        stats={"model_runs": labeler.model_runs if labeler else 0,
+               "seconds": round(time.perf_counter() - t0, 3)})
+
+
+COLUMNS = [Column("sequence", "sequence", "str"), Column("n_frames", "frames", "int"),
+           Column("n_points", "points", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    """One row per sequence and a total row."""
+    rows = [{"sequence": s, **m} for s, m in result.per_sequence.items()]
+    rows.append({"sequence": "all", "n_frames": result.metrics["n_frames"],
+                 "n_points": result.metrics["n_points"]})
+    return rows, COLUMNS, f"make-evalset: {result.inputs['out_dir']}"

@@ -184,8 +184,8 @@ class QueryConfig:
             raise ConfigError(where="--window", expected="at least 1 frame",
                               found=str(self.window), fix="use the protocol's 10")
         if self.stride < 1:
-            raise ConfigError(where="--stride", expected="a pixel stride >= 1",
-                              found=str(self.stride), fix="pass --stride 1 (every pixel)")
+            raise ConfigError(where="--pixel-stride", expected="a pixel stride >= 1",
+                              found=str(self.stride), fix="pass --pixel-stride 1 (every pixel)")
         if not (self.depth_ratio > 0 and np.isfinite(self.depth_ratio)):
             raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
                               found=str(self.depth_ratio), fix="use the protocol's 0.25")

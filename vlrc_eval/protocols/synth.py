@@ -54,8 +54,8 @@ class SynthConfig:
 
     def validate(self) -> None:
         if self.frames < 2:
-            raise ConfigError(where="--frames", expected="at least 2 frames",
-                              found=str(self.frames), fix="pass --frames 2 or more")
+            raise ConfigError(where="--n-frames", expected="at least 2 frames",
+                              found=str(self.frames), fix="pass --n-frames 2 or more")
         for name, value in (("--width", self.width), ("--height", self.height)):
             if not 16 <= value <= 8192:
                 raise ConfigError(where=name, expected="16 .. 8192 pixels", found=str(value),
@@ -80,8 +80,8 @@ def _user_poses(config: SynthConfig) -> np.ndarray:
     poses = read_kitti_poses(config.poses)
     if len(poses) < config.frames:
         raise ShapeError(where=config.poses, expected=f"at least {config.frames} poses "
-                         "(--frames)", found=f"{len(poses)}",
-                         fix=f"pass --frames {len(poses)} or more poses")
+                         "(--n-frames)", found=f"{len(poses)}",
+                         fix=f"pass --n-frames {len(poses)} or fewer, or more poses")
     poses = poses[: config.frames]
     check_finite(poses, "poses", where=str(config.poses),
                  fix="write finite camera-to-world poses")

@@ -6,7 +6,7 @@ centre, docs/design.md section 1), takes the chromaticity ``rgb / (r + g + b)`` 
 shading and texture scale brightness only, :mod:`vlrc_eval.synth.palette`), and the squared
 distance ``d_k`` to the chromaticity of each class's surface colour gives
 
-- ``logits``: ``-d_k / sigma^2`` (1, 19, H/4, W/4), a SegFormer-style labeller;
+- ``logits``: ``-d_k / sigma^2`` (1, 19, H/4, W/4), a SegFormer-style labeler;
 - ``embeddings``: ``Q softmax(-d / sigma^2)`` (1, 32, H/4, W/4) with Q a fixed (32, 19) matrix
   of orthonormal columns, and text embeddings ``t_k = Q e_k`` for the 19 Cityscapes prompts
   ``"a photo of a [CLASS]."``; ``cos(f, t_k)`` is largest for the nearest colour. The prompt
@@ -121,7 +121,8 @@ def write_models(folder: str | Path) -> dict[str, Path]:
     """Write the two models, their sidecars, the text embeddings and a README into ``folder``.
 
     Returns name -> path: "embeddings" (synth_clip.onnx), "text_embeddings"
-    (synth_clip_text.npz), "labeller" (synth_segformer.onnx), "readme".
+    (synth_clip_text.npz), "labeller" (synth_segformer.onnx), "readme". The keys become
+    synth's ``inputs`` keys (``model_labeller``); they keep the spelling of stored results.
     """
     folder = Path(folder)
     out = {}
@@ -148,7 +149,7 @@ synth_clip.onnx (+ .json sidecar): output "embeddings" (1, {EMBED_DIM}, H/4, W/4
   "{PROMPT}" are in synth_clip_text.npz (prompts, embeddings ({N_CLASSES}, {EMBED_DIM})).
   Class scores are 100 * cos(feature, text embedding).
 synth_segformer.onnx (+ .json sidecar): output "logits" (1, {N_CLASSES}, H/4, W/4), ImageNet
-  mean/std: usable as the pseudo labeller (--labeler).
+  mean/std: usable as the pseudo labeler (--labeler).
 
 Each output cell's class comes from the chromaticity of the central 2 x 2 pixels of its
 4 x 4 block, matched to the colours the generator paints each class with. On real images the
