@@ -37,7 +37,7 @@ def check_shape(array: np.ndarray, shape: Sequence[int | str | None], name: str,
 
 def check_finite(array: np.ndarray, name: str, where: str | None = None,
                  fix: str | None = None) -> None:
-    """Raise ShapeError when ``array`` holds NaN or inf."""
+    """Raise ShapeError (an input array not as expected) when ``array`` holds NaN or inf."""
     array = np.asarray(array)
     if array.dtype.kind in "fc" and not np.isfinite(array).all():
         bad = int(array.size - np.count_nonzero(np.isfinite(array)))

@@ -50,7 +50,8 @@ class InputError(VlrcEvalError, ValueError):
 
 
 class ShapeError(InputError):
-    """An array has the wrong shape, dtype or size."""
+    """An input array has the wrong shape, dtype or size, or holds NaN / inf where it must
+    be finite (``_checks.check_finite``): either way the array is not what was expected."""
 
 
 class FileFormatError(InputError):

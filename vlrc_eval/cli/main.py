@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         exc.show()
         code = exc.exit_code
     except (click.Abort, KeyboardInterrupt):  # SIGINT, or SIGTERM turned into one
-        click.echo("error: interrupted; partial outputs were not written, rerun to resume",
-                   err=True)
+        click.echo("error: interrupted; no result was written (model outputs and labels made "
+                   "so far are kept: a rerun with the same --cache skips them)", err=True)
         code = 130
     except (VlrcEvalError, OSError) as exc:
         if debug:
