@@ -22,7 +22,7 @@ REQUIRED = {
     "kitti-seg": ["--kitti", "k", "--pred", "p", "--model", "m.onnx"],
     "consistency": ["--kitti", "k", "--pred", "p", "--photometric"],
     "check": ["p"],
-    "query": ["--kitti", "k", "--sequence", "00", "--pred", "p", "--model", "m.onnx"],
+    "query": ["--kitti", "k", "--sequences", "00", "--pred", "p", "--model", "m.onnx"],
     "convert": ["--from", "npy", "s", "o"],
     "synth": ["o"],
     "merge": ["a.json", "b.json"],
