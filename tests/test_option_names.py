@@ -48,10 +48,30 @@ def renamed_table() -> list[tuple[str, str, set[str]]]:
     return [(r[0].strip("`"), r[1].strip("`"), _commands(r[2])) for r in rows]
 
 
-def commands() -> dict[str, click.Command]:
-    ctx = click.Context(cli)
-    found = {name: cli.get_command(ctx, name) for name in cli.list_commands(ctx)}
-    return {GROUP: cli, **found}
+def commands(root: click.Group = cli) -> dict[str, click.Command]:
+    """Every command by the name a user types (a group's subcommands as "group sub")."""
+    found: dict[str, click.Command] = {}
+
+    def walk(prefix: str, group: click.Group) -> None:
+        ctx = click.Context(group)
+        for name in group.list_commands(ctx):
+            cmd = group.get_command(ctx, name)
+            full = f"{prefix} {name}".strip()
+            found[full] = cmd
+            if isinstance(cmd, click.Group):
+                walk(full, cmd)
+
+    walk("", root)
+    return {GROUP: root, **found}
+
+
+def test_subcommands_are_read_too():
+    """A command group's subcommands are commands of the table ("export clipseg")."""
+    sub = click.Command("sub", params=[click.Option(["--x"])])
+    root = click.Group("root", commands=[click.Group("grp", commands=[sub])])
+    found = commands(root)
+    assert set(found) == {GROUP, "grp", "grp sub"}
+    assert [o.name for o in options(found["grp sub"])] == ["x"]
 
 
 def options(cmd: click.Command, hidden: bool = False) -> list[click.Option]:
@@ -123,7 +143,7 @@ def test_hidden_options_are_the_renamed_names():
                           for c in sorted(cmds)])
 def test_old_name_is_a_one_line_usage_error(old, new, command, capsys):
     with pytest.raises(SystemExit) as exc:
-        main([command, old, "1"])
+        main([*command.split(), old, "1"])
     captured = capsys.readouterr()
     assert exc.value.code == 2
     assert captured.out == ""
