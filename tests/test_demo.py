@@ -150,3 +150,16 @@ def test_summary_json_is_the_table(demo):
     assert data["schema"] == "vlrc-eval/demo"
     exact = data["per_sequence"]["exact"]
     assert f"{100 * exact['miou']:.1f}" in stdout
+
+
+def test_demo_shows_the_ladder(demo):
+    """The geometry ladder of every dump: the geometry loss is widest for world-to-camera
+    poses and small for the exact dump; the picture is written."""
+    out, _, _ = demo
+    loss = {name: row["geometry_loss"] for name, row in rows(out).items()}
+    assert max(loss, key=loss.get) == "world-to-camera"
+    assert abs(loss["exact"]) < 0.05 < loss["world-to-camera"]
+    seg = read_result(out / "results" / "exact" / "kitti-seg.json")
+    assert set(seg.metrics["ladder"]) == {"pred", "gt-poses", "lidar"}
+    assert seg.metrics["ladder"]["pred"]["miou"] == seg.metrics["miou"]
+    assert (out / "pictures" / "ladder.png").stat().st_size > 5000

@@ -33,7 +33,7 @@ def test_save_vis_writes_a_panel_per_frame_and_the_confusion(street, tmp_path, c
     captured = capsys.readouterr()
     assert exc.value.code == 0, captured.err
     written = sorted(p.relative_to(vis).as_posix() for p in vis.rglob("*.png"))
-    assert written == ["00/000001.png", "00/000002.png", "confusion.png"]
+    assert written == ["00/000001.png", "00/000002.png", "confusion.png", "coverage.png"]
     for name in written:
         image = cv2.imread(str(vis / name))
         assert image is not None and min(image.shape[:2]) > 300, name

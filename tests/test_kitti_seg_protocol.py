@@ -46,7 +46,9 @@ def test_perfect_geometry_and_logits_give_miou_1(scene, tmp_path):
     names = [c["name"] for c in r.per_class]
     assert names[0] == "road" and len(names) == 19
     assert r.per_class[1] == {"name": "sidewalk", "iou": None, "acc": None, "support": 0}
-    assert set(r.state) == {"confusion", "per_sequence", "frames"}
+    assert set(r.state) == {"confusion", "per_sequence", "frames", "unseen",
+                            "unseen_per_sequence", "coverage"}
+    assert sum(r.state["unseen"]) == 0  # the target always counts: every point is seen
     assert np.asarray(r.state["confusion"]).sum() == r.stats["n_points"]
     for key in ("model_runs", "seconds_network", "seconds_lifting", "seconds_io"):
         assert key in r.stats

@@ -17,7 +17,8 @@ P = click.Path(path_type=Path)
 @click.option("--pred", required=True, type=P, help="Prediction dumps: PRED/<seq>.npz or "
               "PRED/<seq>/ (docs/design.md section 2).")
 @click.option("--model", required=True, type=P, help="Dense vision-language model NAME.onnx "
-              "(+ NAME.json sidecar).")
+              "(+ NAME.json sidecar), or 'labels': the label oracle (each other view's "
+              "pseudo labels as one-hot logits; no network).")
 @click.option("--text-embeddings", type=P, help="Class text embeddings .npz (prompts, "
               "embeddings) for an embeddings model.")
 @click.option("--text-encoder", type=P, help="ONNX text encoder (with --tokenizer).")
@@ -50,12 +51,28 @@ P = click.Path(path_type=Path)
               help="Write each target frame's lifted, labelled cloud as PLY here.")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write a picture per target frame (image, pseudo labels, fused prediction "
-                   "at the LiDAR points, depth) and confusion.png here.")
+                   "at the LiDAR points, depth), confusion.png, coverage.png and (with "
+                   "--ladder) ladder.png here.")
+@click.option("--lidar-labels", type=P, help="SemanticKITTI root (ROOT/sequences/SS/labels/"
+              "%06d.label): score each LiDAR point on its own real label instead of the "
+              "pseudo labels.")
+@click.option("--geometry", type=click.Choice(["pred", "gt-poses", "lidar"]), default="pred",
+              show_default=True, help="pred: the dump (the protocol); gt-poses: dump depth "
+              "and K with the dataset's poses; lidar: the LiDAR points with the dataset's "
+              "poses and P2.")
+@click.option("--ladder", is_flag=True, help="Score every --geometry rung from the same model "
+              "outputs and report the geometry loss mIoU(lidar) - mIoU(pred).")
+@click.option("--exclude-target", is_flag=True, help="Leave the target view out of the fusion "
+              "(what the other views alone say).")
+@click.option("--unseen", type=click.Choice(["wrong", "ignore"]), default=None,
+              help="A point no remaining view sees counts as wrong (default; OpenScene's rule) "
+                   "or is left out (the label oracle's rule).")
 @output_options
 @model_runtime_options
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
-            frames, frame_stride, cache, shard, device, save_clouds, save_vis, fmt, output, quiet):
+            frames, frame_stride, cache, shard, device, save_clouds, save_vis, lidar_labels,
+            geometry, ladder, exclude_target, unseen, fmt, output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
@@ -72,7 +89,8 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
                            regions=regions, frames=frames, stride=frame_stride, cache=cache,
                            shard=shard, device=device, save_clouds=save_clouds,
-                           save_vis=save_vis)
+                           save_vis=save_vis, lidar_labels=lidar_labels, geometry=geometry,
+                           ladder=ladder, exclude_target=exclude_target, unseen=unseen)
     tune_allocator()  # a process setting: the command's, never the library's
     result = run(job)
     rows, columns, title = summary_table(result)

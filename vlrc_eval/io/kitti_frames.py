@@ -9,6 +9,7 @@ points, from an evalset or from LiDAR and labels.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -84,6 +85,17 @@ class SequenceInputs:
                             to_depth=self.to_depth)
 
 
+def _lidar_points(scan: np.ndarray, P2: np.ndarray, Tr: np.ndarray, hw: tuple[int, int],
+                  point_labels: Callable[[np.ndarray, np.ndarray], np.ndarray]):
+    """The one rule: project (z > 0, rounded pixel inside the image), label, drop 255.
+    point_labels(uv (M, 2), index (M,)) -> (M,) labels of the projected points.
+    Returns uv (K, 2) int64, labels (K,), z (K,) float64 metres, index (K,) int64 into scan."""
+    uv, z, index = project_lidar(scan, P2, Tr, hw)
+    lab = point_labels(uv, index)
+    keep = lab != IGNORE
+    return uv[keep], lab[keep], z[keep], index[keep]
+
+
 def lidar_label_points(scan_path: Path, P2: np.ndarray, Tr: np.ndarray, hw: tuple[int, int],
                        read_labels: Callable[[], np.ndarray]):
     """The LiDAR points of one frame that carry a pseudo label.
@@ -94,34 +106,76 @@ def lidar_label_points(scan_path: Path, P2: np.ndarray, Tr: np.ndarray, hw: tupl
     Returns uv (M, 2) int64 image pixels (col, row), their labels (M,) uint8 (255 dropped),
     z (M,) camera depth in metres, in the scan's point order, and the (H, W) label image.
     """
-    uv, z, _ = project_lidar(read_velodyne(scan_path), P2, Tr, hw)
-    labels = read_labels()
-    lab = labels[uv[:, 1], uv[:, 0]]
-    keep = lab != IGNORE
-    return uv[keep], lab[keep], z[keep], labels
+    scan = read_velodyne(scan_path)
+    held = {}
+
+    def at_pixels(uv, index):
+        held["labels"] = read_labels()
+        return held["labels"][uv[:, 1], uv[:, 0]]
+
+    uv, lab, z, _ = _lidar_points(scan, P2, Tr, hw, at_pixels)
+    return uv, lab, z, held["labels"]
 
 
-def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeler,
-                     evalset: Path | None = None, with_label_map: bool = False):
-    """(uv (M, 2) int64, labels (M,) int64) of a target frame (docs/design.md section 5
-    step 2): the evalset's points, else the LiDAR points with their pseudo labels; with
-    ``with_label_map`` also the (H, W) uint8 pseudo-label image (None from an evalset).
-    Points are in row-major pixel order."""
-    labels = None
+@dataclass(frozen=True)
+class ScoredPoints:
+    """A target frame's scored points, in row-major pixel order.
+
+    uv: (M, 2) int64 image_2 pixels (u = column, v = row). labels: (M,) int64 trainIds 0..18.
+    z: (M,) float64 metres, the LiDAR point's depth in camera 2.
+    points_velo: (M, 3) float64 metres, Velodyne frame: the LiDAR points themselves (None
+        from an evalset, which keeps pixels only).
+    label_map: (H, W) uint8 pseudo labels of the frame, or None (evalset; LiDAR labels
+        without ``with_label_map``).
+    """
+
+    uv: np.ndarray
+    labels: np.ndarray
+    z: np.ndarray
+    points_velo: np.ndarray | None
+    label_map: np.ndarray | None
+
+
+def scored_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeler,
+                  evalset: Path | None = None, lidar_labels: Path | None = None,
+                  with_label_map: bool = False) -> ScoredPoints:
+    """The points of a target frame (docs/design.md section 5 step 2): the evalset's, else the
+    LiDAR points with their pseudo label (the label at their pixel) or, with ``lidar_labels``
+    (a SemanticKITTI root), each point's own label mapped to trainIds; 255 dropped."""
+    label_map = None
     if evalset is not None:
         from .evalset import read_frame
 
         pts = read_frame(evalset, seq.seq, frame)
-        uv, lab = pts.uv, pts.labels.astype(np.int64)
+        uv, lab, z, velo = pts.uv, pts.labels.astype(np.int64), pts.z.astype(np.float64), None
     else:
-        uv, lab, _, labels = lidar_label_points(
-            seq.dir / "velodyne" / f"{frame:06d}.bin", seq.P2, seq.Tr, seq.image_hw,
-            lambda: ensure_label(labeler, labels_dir, seq.seq, frame, seq.image(frame),
-                                 seq.image_hw))
-        lab = lab.astype(np.int64)
+        scan = read_velodyne(seq.dir / "velodyne" / f"{frame:06d}.bin")
+        if lidar_labels is None or with_label_map:
+            label_map = ensure_label(labeler, labels_dir, seq.seq, frame, seq.image(frame),
+                                     seq.image_hw)
+        if lidar_labels is None:
+            def point_labels(uv, index):
+                return label_map[uv[:, 1], uv[:, 0]].astype(np.int64)
+        else:
+            from .semantic_kitti import lidar_train_ids
+
+            def point_labels(uv, index):
+                return lidar_train_ids(lidar_labels, seq.seq, frame, len(scan))[index]
+        uv, lab, z, index = _lidar_points(scan, seq.P2, seq.Tr, seq.image_hw, point_labels)
+        velo = scan[index, :3].astype(np.float64)
     # row-major pixel order keeps the lifting's gathers in cache (the score does not depend
     # on the order of the points)
     order = np.argsort(uv[:, 1] * seq.image_hw[1] + uv[:, 0], kind="stable")
+    return ScoredPoints(uv=uv[order], labels=lab[order], z=np.asarray(z, np.float64)[order],
+                        points_velo=None if velo is None else velo[order], label_map=label_map)
+
+
+def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeler,
+                     evalset: Path | None = None, with_label_map: bool = False):
+    """(uv (M, 2) int64, labels (M,) int64) of a target frame (:func:`scored_points` with
+    pseudo labels); with ``with_label_map`` also the (H, W) uint8 pseudo-label image (None
+    from an evalset). Points are in row-major pixel order."""
+    pts = scored_points(seq, frame, labels_dir, labeler, evalset, None, with_label_map)
     if with_label_map:
-        return uv[order], lab[order], labels
-    return uv[order], lab[order]
+        return pts.uv, pts.labels, pts.label_map
+    return pts.uv, pts.labels

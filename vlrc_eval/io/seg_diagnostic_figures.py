@@ -30,7 +30,7 @@ def save_ladder_png(path: str | Path, ladder: Mapping[str, dict],
     rungs = [r for r in ("pred", "gt-poses", "lidar") if any(r in g for g in groups.values())]
     n_groups = len(groups)
     width = 0.8 / max(len(rungs), 1)
-    fig, ax = plt.subplots(figsize=(max(4.5, 1.4 * n_groups * len(rungs) + 1.5), 3.6), dpi=110)
+    fig, ax = plt.subplots(figsize=(max(5.5, 0.55 * n_groups * len(rungs) + 2.5), 3.8), dpi=110)
     for j, rung in enumerate(rungs):
         xs = np.arange(n_groups) + (j - (len(rungs) - 1) / 2) * width
         values = [_pct(g.get(rung, {}).get("miou")) for g in groups.values()]

@@ -134,3 +134,10 @@ def unscored_class_names(mapping: LearningMap | None = None) -> list[str]:
     """Cityscapes classes that no SemanticKITTI id maps to (undefined on LiDAR labels)."""
     scored = set((mapping or learning_map()).scored_classes)
     return [name for k, name in enumerate(CLASSES) if k not in scored]
+
+
+def lidar_train_ids(root: str | Path, seq: str, frame: int, n_points: int) -> np.ndarray:
+    """(n_points,) int64 Cityscapes trainIds (255 not scored) of one scan's SemanticKITTI
+    labels under ``root``: what ``kitti-seg --lidar-labels`` and ``label-agreement`` read."""
+    path = label_file(root, seq, frame)
+    return train_ids(read_label_file(path, n_points), path)

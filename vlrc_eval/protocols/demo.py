@@ -240,7 +240,7 @@ def run(job: DemoJob) -> DemoOutcome:
     generated = _generate(config, kitti)
     models = kitti / "models"
     dumps = write_dumps(kitti / "gt" / SEQ, out / "dumps", config.seed)
-    seg_config = KittiSegConfig(window=config.window)
+    seg_config = KittiSegConfig(window=config.window, ladder=True)
     depth_config = DepthConfig.from_preset("kitti")
     pose_config = PoseConfig.from_preset("none")
     results: dict = {}
@@ -274,6 +274,7 @@ def run(job: DemoJob) -> DemoOutcome:
             write_result(result, out / "results" / dump.name / f"{command}.json")
         rows.append(_row(dump, seg, depth, pose, intr))
     paths = _pictures(config, out, kitti, dumps)
+    paths["ladder"] = _ladder_picture(out, results)
     paths.update(_exact_pictures(config, out, kitti, dumps["exact"], results["exact"]))
     summary = Result(command="demo", config=asdict(config),
                      inputs={"kitti": str(kitti), "dumps": {k: str(v) for k, v in dumps.items()}},
@@ -292,14 +293,17 @@ def run(job: DemoJob) -> DemoOutcome:
 def _row(dump: DerivedDump, seg: Result, depth: Result, pose: Result, intr: Result) -> dict:
     d, p, k = depth.metrics, pose.metrics, intr.metrics
     return {"dump": dump.name, "what": dump.what, "miou": seg.metrics.get("miou"),
-            "macc": seg.metrics.get("macc"), "abs_rel": d.get("abs_rel"),
+            "macc": seg.metrics.get("macc"), "geometry_loss": seg.metrics.get("geometry_loss"),
+            "abs_rel": d.get("abs_rel"),
             "delta1": d.get("delta1"), "ate_rmse": p.get("ate_rmse"),
             "rpe_rot_rmse_deg": p.get("rpe_rot_rmse_deg"), "afe_px": k.get("afe_px")}
 
 
 def summary_table(rows: list) -> tuple[list, list, str]:
     columns = [Column("dump", "dump", "str"), Column("miou", "mIoU", "pct", 3),
-               Column("macc", "mAcc", "pct", 3), Column("abs_rel", "AbsRel", "float", 4),
+               Column("macc", "mAcc", "pct", 3),
+               Column("geometry_loss", "geom. loss", "pct", 3),
+               Column("abs_rel", "AbsRel", "float", 4),
                Column("delta1", "d1", "pct", 3), Column("ate_rmse", "ATE m", "float", 3),
                Column("rpe_rot_rmse_deg", "RPE rot deg", "float", 3),
                Column("afe_px", "AFE px", "float", 2)]
@@ -307,6 +311,16 @@ def summary_table(rows: list) -> tuple[list, list, str]:
 
 
 # --- pictures ------------------------------------------------------------------------------
+def _ladder_picture(out: Path, results: dict) -> Path:
+    """mIoU of every geometry rung for every dump: ``pictures/ladder.png``."""
+    from ..io.seg_diagnostic_figures import save_ladder_png
+
+    groups = {name: r["kitti-seg"].metrics["ladder"] for name, r in results.items()}
+    return save_ladder_png(out / "pictures" / "ladder.png", {}, None,
+                           "kitti-seg geometry ladder per dump (same model outputs; geometry "
+                           "loss = lidar - pred)", groups=groups)
+
+
 def _exact_pictures(config: DemoConfig, out: Path, kitti: Path, pred: Path,
                     results: dict) -> dict:
     """The exact dump's figures: the whole run's confusion matrix (the one-frame --save-vis run

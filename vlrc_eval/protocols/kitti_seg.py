@@ -52,8 +52,22 @@ class KittiSegConfig:
     prompt: str = DEFAULT_PROMPT
     frames: str | None = None  # START:STOP
     stride: int = 1
+    geometry: str = "pred"  # pred | gt-poses | lidar (docs/kitti-seg.md, the geometry ladder)
+    ladder: bool = False  # every rung in one run
+    exclude_target: bool = False  # the other views alone
+    unseen: str | None = None  # wrong | ignore; None: wrong (ignore for the label oracle)
 
     def validate(self) -> None:
+        from .seg_ladder import RUNGS
+        from .seg_scoring import UNSEEN
+
+        if self.geometry not in RUNGS:
+            raise ConfigError(where="--geometry", expected=f"one of {', '.join(RUNGS)}",
+                              found=repr(self.geometry), fix="pick a listed value (pred is "
+                              "the protocol)")
+        if self.unseen is not None and self.unseen not in UNSEEN:
+            raise ConfigError(where="--unseen", expected=f"one of {', '.join(UNSEEN)}",
+                              found=repr(self.unseen), fix="pick a listed value")
         if self.window < 1:
             raise ConfigError(where="--window", expected="at least 1 frame",
                               found=str(self.window), fix="use the protocol's 10")
@@ -118,7 +132,15 @@ class KittiSegJob:
     shard: tuple[int, int] = (0, 1)
     save_clouds: Path | None = None
     save_vis: Path | None = None
+    lidar_labels: Path | None = None  # a SemanticKITTI root: score on its per-point labels
     config: KittiSegConfig = field(default_factory=KittiSegConfig)
+
+
+LABEL_ORACLE = "labels"  # --model labels: each view's pseudo labels as one-hot logits
+
+
+def is_label_oracle(model) -> bool:
+    return str(model) == LABEL_ORACLE
 
 
 DEVICES = ("cpu", "cuda")
@@ -129,7 +151,9 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                      classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
                      visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
                      regions="none", frames=None, stride=1, cache=None, shard=None,
-                     device="cpu", save_clouds=None, save_vis=None) -> KittiSegJob:
+                     device="cpu", save_clouds=None, save_vis=None, lidar_labels=None,
+                     geometry="pred", ladder=False, exclude_target=False,
+                     unseen=None) -> KittiSegJob:
     """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
     "START:STOP", "I/N"); the protocol's settings are validated here."""
     from .options import as_path, check_choice, parse_sequences, parse_shard
@@ -142,7 +166,9 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                           found=repr(regions), fix="check the folder path")
     config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
                             fusion=fusion, regions=str(regions), classes=classes_option(classes),
-                            prompt=prompt, frames=frames, stride=stride)
+                            prompt=prompt, frames=frames, stride=stride, geometry=geometry,
+                            ladder=bool(ladder), exclude_target=bool(exclude_target),
+                            unseen=unseen)
     config.validate()
     return KittiSegJob(kitti=Path(kitti), pred=Path(pred), model=Path(model),
                        sequences=parse_sequences(sequences), labels=as_path(labels),
@@ -151,7 +177,8 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                        text_encoder=as_path(text_encoder), tokenizer=as_path(tokenizer),
                        cache=as_path(cache), device=check_choice("--device", device, DEVICES),
                        shard=parse_shard(shard), save_clouds=as_path(save_clouds),
-                       save_vis=as_path(save_vis), config=config)
+                       save_vis=as_path(save_vis), lidar_labels=as_path(lidar_labels),
+                       config=config)
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -168,6 +195,12 @@ def _open_models(job: KittiSegJob, cache):
     from ..models.text import class_prompts, encode_prompts, load_text_embeddings
 
     config = job.config
+    labeler = None
+    if job.labeler is not None:
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
+                            CLASSES, None)
+    if is_label_oracle(job.model):
+        return None, labeler, {}
     model = DenseModel.open(job.model, job.device)
     text, text_info = None, {}
     if model.output == "embeddings":
@@ -185,10 +218,6 @@ def _open_models(job: KittiSegJob, cache):
                               "embeddings model", found="neither",
                               fix="pass the text side of the vision-language model")
     scorer = ClassScorer(model, config.classes, cache, text)
-    labeler = None
-    if job.labeler is not None:
-        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
-                            CLASSES, None)
     return scorer, labeler, text_info
 
 
@@ -275,16 +304,48 @@ def _open_dumps(job: KittiSegJob) -> tuple[dict, dict]:
     return dumps, lengths
 
 
-def run(job: KittiSegJob) -> Result:
-    """Evaluate ``job`` (docs/design.md section 5); raises InputError subclasses on bad input."""
-    from ..models.cache import OutputCache
+def _resolve(job: KittiSegJob) -> KittiSegConfig:
+    """The configuration as run: the label oracle always leaves the target out and leaves
+    points no other view labels out of the confusion; ``unseen`` defaults to wrong."""
+    from dataclasses import replace
 
-    t_start = time.perf_counter()
     config = job.config
     config.validate()
-    if job.evalset is None and job.labels is None and job.labeler is None:
-        raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx or "
-                          "--evalset DIR", found="none", fix="pass the pseudo labels")
+    if is_label_oracle(job.model):
+        if config.unseen == "wrong":
+            raise ConfigError(where="--unseen", expected="ignore with --model labels (the "
+                              "oracle leaves points no other view labels out of the "
+                              "confusion)", found="wrong", fix="drop --unseen")
+        if job.labels is None and job.labeler is None:
+            raise ConfigError(where="--model labels", expected="--labels LABELS or --labeler "
+                              "SEG.onnx (each view's pseudo labels are the oracle's logits)",
+                              found="neither", fix="pass the pseudo labels")
+        return replace(config, exclude_target=True, unseen="ignore")
+    return replace(config, unseen=config.unseen or "wrong")
+
+
+def run(job: KittiSegJob) -> Result:
+    """Evaluate ``job`` (docs/design.md section 5); raises InputError subclasses on bad input."""
+    from dataclasses import replace
+
+    from ..io.kitti_frames import scored_points
+    from ..models.cache import OutputCache
+    from .seg_ladder import (RUNGS, dataset_cam2_poses, gt_pose_view, lidar_points_cam2,
+                             lidar_view)
+    from .seg_scoring import SegTally
+
+    t_start = time.perf_counter()
+    config = _resolve(job)
+    oracle = is_label_oracle(job.model)
+    if job.lidar_labels is not None and job.evalset is not None:
+        raise ConfigError(where="--lidar-labels", expected="the KITTI Velodyne scans (the "
+                          "labels are per scan point)", found="--evalset (pixels only)",
+                          fix="drop --evalset")
+    if job.evalset is None and job.labels is None and job.labeler is None \
+            and job.lidar_labels is None:
+        raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx, "
+                          "--evalset DIR or --lidar-labels ROOT", found="none",
+                          fix="pass the labels to score against")
     cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
     cache = OutputCache(cache_root / "outputs")
     scorer, labeler, text_info = _open_models(job, cache)
@@ -292,29 +353,36 @@ def run(job: KittiSegJob) -> Result:
     t0 = time.perf_counter()
     dumps, lengths = _open_dumps(job)
     plan = plan_targets(job, lengths)
+    whole_plan = plan_targets(replace(job, shard=(0, 1)), lengths)
     labels_dir = None
-    if job.evalset is None:
+    if job.labels is not None or job.labeler is not None:
         labels_dir = labels_folder(job.labels, labeler, cache_root)
-    else:
+    if job.evalset is not None:
         from ..io.evalset import read_manifest
 
         read_manifest(job.evalset)
     timer.io += time.perf_counter() - t0
 
     C = len(config.classes)
-    state = {"confusion": np.zeros((C, C), np.int64), "per_sequence": {}, "frames": {}}
+    rungs = RUNGS if config.ladder else (config.geometry,)
+    tally = SegTally(rungs, config.geometry, C, config.window)
+    notes: list[str] = []
+    frames_state: dict = {}
     total = sum(len(v) for v in plan.values())
     bar = iter(progress(range(total), "kitti-seg", length=total))
     n_points = 0
+    with_label_map = job.save_vis is not None and labels_dir is not None
     for seq, targets in plan.items():
-        cm = np.zeros((C, C), np.int64)
-        state["frames"][seq] = targets
+        frames_state[seq] = targets
         if not targets:
-            state["per_sequence"][seq] = cm
             continue
         t0 = time.perf_counter()
         sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
-                            calib=job.evalset is None)
+                            calib=job.evalset is None or len(rungs) > 1
+                            or config.geometry != "pred")
+        T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
+                               labels_dir, labeler)
+        K2 = sq.calib.K("P2") if T_gt is not None else None
         timer.io += time.perf_counter() - t0
         stack = FeatureStack(min(config.window, sq.n))
         views: dict[int, ViewGeometry] = {}
@@ -322,7 +390,9 @@ def run(job: KittiSegJob) -> Result:
             next(bar, None)
             lo, hi = window_range(t, sq.n, config.window)
             t0 = time.perf_counter()
-            uv, gt, label_map = reference_points(sq, t, labels_dir, labeler, job.evalset, True)
+            pts = scored_points(sq, t, labels_dir, labeler, job.evalset, job.lidar_labels,
+                                with_label_map)
+            uv, gt = pts.uv, pts.labels
             need_depth = config.visibility == "depth"
             for f in list(views):
                 if not lo <= f < hi:
@@ -331,62 +401,159 @@ def run(job: KittiSegJob) -> Result:
                 has_depth = f in views and views[f].depth is not None
                 if f not in views or ((need_depth or f == t) and not has_depth):
                     views[f] = sq.view(f, with_depth=need_depth or f == t)
-            net0 = scorer.seconds_network
+            net0 = scorer.seconds_network if scorer else 0.0
             for f in range(lo, hi):
                 if f not in stack:
-                    stack.put(f, _feature_map(scorer, config, sq, f, cache))
-            timer.io += time.perf_counter() - t0 - (scorer.seconds_network - net0)
+                    stack.put(f, _oracle_map(labeler, labels_dir, sq, f, C) if oracle
+                              else _feature_map(scorer, config, sq, f, cache))
+            timer.io += time.perf_counter() - t0 - (
+                (scorer.seconds_network if scorer else 0.0) - net0)
             t0, c0 = time.perf_counter(), time.process_time()
             window_views = [views[f] for f in range(lo, hi)]
-            res = parallel_lift(uv, t - lo, window_views, stack.window(range(lo, hi)),
-                                config.visibility, config.depth_ratio, config.fusion)
-            pred = res.labels
-            cm += np.bincount(gt * C + pred, minlength=C * C).reshape(C, C)
+            features = stack.window(range(lo, hi))
+            pred = None
+            for rung in rungs:  # every rung from the same feature maps (one network pass)
+                if seq in tally.rungs[rung].skipped:
+                    continue
+                points_cam = None
+                if rung == "pred":
+                    rung_views = window_views
+                elif rung == "gt-poses":
+                    rung_views = [gt_pose_view(views[f], T_gt[f], tally.depth_scale[seq])
+                                  for f in range(lo, hi)]
+                else:
+                    rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
+                    points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
+                res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
+                                    config.depth_ratio, config.fusion, points_cam=points_cam,
+                                    exclude_target=config.exclude_target)
+                tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
+                if rung == config.geometry:
+                    pred = res.labels
             timer.lifting += time.perf_counter() - t0
             timer.lifting_cpu += time.process_time() - c0
             n_points += len(gt)
             if job.save_clouds is not None:
-                _save_cloud(job.save_clouds, sq, t, window_views, t - lo,
-                            stack.window(range(lo, hi)), config)
+                _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
             if job.save_vis is not None:
                 from ..io.figures import save_seg_vis
                 from ..io.images import read_rgb
 
-                save_seg_vis(job.save_vis, seq, t, read_rgb(sq.image(t)), label_map, uv, gt,
-                             pred, views[t].depth, config.classes)
-        state["per_sequence"][seq] = cm
-        state["confusion"] += cm
+                save_seg_vis(job.save_vis, seq, t, read_rgb(sq.image(t)), pts.label_map, uv,
+                             gt, pred, views[t].depth, config.classes)
     for _ in bar:
         pass
-    if job.save_vis is not None:
-        from ..io.figures import save_seg_confusion
-
-        save_seg_confusion(job.save_vis, state["confusion"], config.classes,
-                           f"kitti-seg confusion ({sum(len(v) for v in plan.values())} frames, "
-                           f"{n_points} points)")
-    model_runs = scorer.model_runs + (labeler.model_runs if labeler else 0)
-    seconds_network = scorer.seconds_network + (labeler.seconds_network if labeler else 0.0)
+    state = {**tally.state(list(plan)), "frames": frames_state}
+    model_runs = (scorer.model_runs if scorer else 0) + (labeler.model_runs if labeler else 0)
+    seconds_network = ((scorer.seconds_network if scorer else 0.0)
+                       + (labeler.seconds_network if labeler else 0.0))
     stats = {"n_points": n_points, "n_frames": total, "model_runs": model_runs,
              "seconds_network": round(seconds_network, 4),
              "seconds_lifting": round(timer.lifting, 4),
              "cpu_seconds_lifting": round(timer.lifting_cpu, 4), "seconds_io": round(timer.io, 4),
              "seconds_total": round(time.perf_counter() - t_start, 4),
              "cache_hits": cache.hits, "cache_misses": cache.misses,
-             "cache_corrupt": cache.corrupt}
-    from dataclasses import replace
-
+             "cache_corrupt": cache.corrupt, "notes": notes}
     from .provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "model": str(job.model),
-              "model_sha256": scorer.model.sha256, "model_output": scorer.model.output,
-              "labels": (str(job.evalset) if job.evalset else str(labels_dir)),
-              "labels_from": ("evalset" if job.evalset else
-                              "labeler" if job.labeler else "folder"),
+              "model_sha256": scorer.model.sha256 if scorer else None,
+              "model_output": scorer.model.output if scorer else "label-oracle",
+              "labels": (str(job.evalset) if job.evalset else
+                         str(labels_dir) if labels_dir else None),
+              "labels_from": ("evalset" if job.evalset else "labeler" if job.labeler else
+                              "folder" if job.labels else None),
               "labeler_sha256": labeler.model.sha256 if labeler else None,
+              "lidar_labels": str(job.lidar_labels) if job.lidar_labels else None,
               "sequences": list(plan), "device": job.device,
-              **frames_record(plan_targets(replace(job, shard=(0, 1)), lengths)),
-              **text_info}
-    return finalize(config_dict(config, job.shard), inputs, _jsonable_state(state), stats)
+              **frames_record(whole_plan), **text_info}
+    if job.lidar_labels is not None:
+        from ..io.semantic_kitti import learning_map
+
+        inputs["label_map_source"] = learning_map().source
+    result = finalize(config_dict(config, job.shard, job.lidar_labels is not None), inputs,
+                      state, stats)
+    if job.save_vis is not None:
+        _save_run_pictures(job.save_vis, result)
+    return result
+
+
+def _sequence_rungs(job: KittiSegJob, config: KittiSegConfig, rungs, sq: SequenceInputs,
+                    tally, notes: list, all_targets: list[int], labels_dir, labeler):
+    """Per sequence: the dataset's camera-2 poses (None when no rung needs them or the
+    sequence has none), the gt-poses depth factor, and which rungs are skipped (noted)."""
+    from .seg_ladder import dataset_cam2_poses
+
+    if all(r == "pred" for r in rungs):
+        return None
+    seq = sq.seq
+    T_gt = dataset_cam2_poses(job.kitti, seq, sq.calib, sq.n)
+    skipped = {}
+    if T_gt is None:
+        reason = f"no ground-truth poses (ROOT/poses/{seq}.txt)"
+        skipped = {r: reason for r in rungs if r != "pred"}
+    if "lidar" in rungs and "lidar" not in skipped:
+        if job.evalset is not None:
+            skipped["lidar"] = "an evalset keeps pixels, not the LiDAR points"
+        elif config.visibility == "depth":
+            skipped["lidar"] = ("--visibility depth needs depth maps, and the lidar rung has "
+                                "none of its own")
+    if "gt-poses" in rungs and "gt-poses" not in skipped:
+        scale = _sequence_depth_scale(job, sq, all_targets, labels_dir, labeler)
+        tally.depth_scale[seq] = scale
+        if scale is None:
+            skipped["gt-poses"] = "no scored point has a valid predicted depth"
+    if config.geometry in skipped:
+        raise ConfigError(where=f"--geometry {config.geometry}", expected=f"a sequence the "
+                          f"rung can score", found=f"sequence {seq}: {skipped[config.geometry]}",
+                          fix="pass --geometry pred (with --ladder for the other rungs)")
+    for rung, reason in skipped.items():
+        tally.rungs[rung].skipped.append(seq)
+        notes.append(f"sequence {seq}: rung {rung} skipped ({reason})")
+    return T_gt
+
+
+def _sequence_depth_scale(job: KittiSegJob, sq: SequenceInputs, targets: list[int],
+                          labels_dir, labeler) -> float | None:
+    """median(LiDAR depth / predicted depth) over the scored points of every target frame of
+    the sequence in the whole evaluation (not only this shard's, so every shard agrees)."""
+    from ..io.kitti_frames import scored_points
+    from .seg_ladder import depth_scale, predicted_depth_at
+
+    lidar_z, pred_z = [], []
+    for f in targets:
+        pts = scored_points(sq, f, labels_dir, labeler, job.evalset, job.lidar_labels)
+        lidar_z.append(pts.z)
+        pred_z.append(predicted_depth_at(pts.uv, sq.view(f, with_depth=True)))
+    if not lidar_z:
+        return None
+    return depth_scale(np.concatenate(lidar_z), np.concatenate(pred_z))
+
+
+def _oracle_map(labeler, labels_dir, sq: SequenceInputs, frame: int, C: int) -> FeatureMap:
+    """The label oracle's "logits" of a view: its pseudo labels one-hot (255 abstains)."""
+    from ..io.labels import ensure_label
+
+    labels = ensure_label(labeler, labels_dir, sq.seq, frame, sq.image(frame), sq.image_hw)
+    return FeatureMap.from_labels(labels, C, sq.image_hw)
+
+
+def _save_run_pictures(folder: Path, result: Result) -> None:
+    """``--save-vis``: the whole run's confusion, coverage and (with a ladder) the ladder."""
+    from ..io.figures import save_seg_confusion
+    from ..io.seg_diagnostic_figures import save_coverage_png, save_ladder_png
+
+    m, c = result.metrics, result.config
+    save_seg_confusion(folder, result.state["confusion"], c.get("classes") or CLASSES,
+                       f"kitti-seg confusion ({m.get('n_frames')} frames, "
+                       f"{result.stats.get('n_points')} points)")
+    what = (f"geometry {c.get('geometry')}, {'LiDAR' if c.get('lidar_labels') else 'pseudo'} "
+            f"labels{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}")
+    save_coverage_png(Path(folder) / "coverage.png", m["coverage"],
+                      f"kitti-seg coverage ({what}, {m.get('n_frames')} frames)")
+    if "ladder" in m:
+        save_ladder_png(Path(folder) / "ladder.png", m["ladder"], m.get("geometry_loss"),
+                        f"kitti-seg geometry ladder ({m.get('n_frames')} frames)")
 
 
 def _feature_map(scorer, config: KittiSegConfig, sq: SequenceInputs, frame: int, cache) -> FeatureMap:
@@ -418,39 +585,51 @@ def _save_cloud(folder: Path, sq: SequenceInputs, t: int, views, target: int, fe
     write_ply(Path(folder) / sq.seq / f"{t:06d}.ply", res.points_world, labels=res.labels)
 
 
-def _jsonable_state(state: dict) -> dict:
-    return {"confusion": np.asarray(state["confusion"]).tolist(),
-            "per_sequence": {k: np.asarray(v).tolist() for k, v in state["per_sequence"].items()},
-            "frames": {k: [int(f) for f in v] for k, v in state["frames"].items()}}
-
-
-def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1)) -> dict:
+def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1),
+                lidar_labels: bool = False) -> dict:
     out = asdict(config)
     out["classes"] = list(config.classes)
     out["shard"] = f"{shard[0]}/{shard[1]}"
+    out["lidar_labels"] = bool(lidar_labels)
+    if lidar_labels:
+        from .label_agreement import table_sha256
+
+        out["label_map_sha256"] = table_sha256()
     return out
 
 
 def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
     """Every metric from ``state`` alone (merge == single run)."""
+    from .seg_scoring import diagnostics_metrics, headline_scores
+
     names = list(config.get("classes") or CLASSES)
-    cm = np.asarray(state["confusion"], dtype=np.int64)
-    iou, acc, support = per_class_scores(cm)
-    scores = segmentation_scores(cm)
+    scored = None
+    if config.get("lidar_labels"):
+        from ..io.semantic_kitti import learning_map
+
+        scored = learning_map().scored_classes
+    unseen_mode = config.get("unseen") or "wrong"
+    scores, iou, acc, support = headline_scores(state, unseen_mode, scored)
     n_frames = sum(len(v) for v in state.get("frames", {}).values())
-    metrics = {**scores, "n_frames": n_frames}
+    metrics = {**scores, "n_frames": n_frames, **diagnostics_metrics(state, config, scored)}
     per_class = [{"name": n, "iou": i, "acc": a, "support": int(s)}
                  for n, i, a, s in zip(names, iou, acc, support)]
     per_sequence = {}
+    unseen_seq = state.get("unseen_per_sequence", {})
     for seq in sorted(state.get("per_sequence", {})):
-        s = segmentation_scores(np.asarray(state["per_sequence"][seq], dtype=np.int64))
+        missed = (np.asarray(unseen_seq[seq], np.int64)
+                  if unseen_mode == "wrong" and seq in unseen_seq else None)
+        s = segmentation_scores(np.asarray(state["per_sequence"][seq], dtype=np.int64), scored,
+                                missed)
         per_sequence[seq] = {**s, "n_frames": len(state.get("frames", {}).get(seq, []))}
     return Result(command="kitti-seg", config=config, inputs=inputs, metrics=metrics,
                   per_sequence=per_sequence, per_class=per_class, state=state, stats=stats)
 
 
 def merge_results(results: Sequence[Result]) -> Result:
-    """Combine shard results: confusion matrices add (exact); shards must be disjoint."""
+    """Combine shard results: every count adds (exact); shards must be disjoint."""
+    from .seg_scoring import merge_diagnostics
+
     check_mergeable(results, "kitti-seg")
     frames: dict[str, set] = {}
     per_seq: dict[str, list] = {}
@@ -467,11 +646,13 @@ def merge_results(results: Sequence[Result]) -> Result:
             per_seq.setdefault(seq, []).append(m)
     state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
              "per_sequence": {s: add_confusions(ms).tolist() for s, ms in per_seq.items()},
-             "frames": {s: sorted(fs) for s, fs in frames.items()}}
+             "frames": {s: sorted(fs) for s, fs in frames.items()},
+             **merge_diagnostics([r.state for r in results])}
     stats = {"merged_from": len(results)}
     for key in ("n_points", "n_frames", "model_runs", "seconds_network", "seconds_lifting",
                 "seconds_io", "seconds_total"):
         stats[key] = sum(r.stats.get(key, 0) for r in results)
+    stats["notes"] = sorted({n for r in results for n in r.stats.get("notes", [])})
     config = dict(results[0].config, shard="merged")
     return finalize(config, results[0].inputs, state, stats)
 
@@ -491,10 +672,28 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
         for seq, s in result.per_sequence.items():
             rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
                          "support": s.get("n_points")})
+    for rung, s in m.get("ladder", {}).items():
+        rows.append({"name": f"geometry {rung}" + (" (skipped: " + ", ".join(
+            s["skipped_sequences"]) + ")" if s.get("skipped_sequences") else ""),
+            "iou": s.get("miou"), "acc": s.get("macc"), "support": s.get("n_points")})
     c = result.config
     oa = m.get("overall_acc")
     title = (f"kitti-seg (window {c.get('window')}, visibility {c.get('visibility')}, "
-             f"fusion {c.get('fusion')}, regions {c.get('regions')}): "
+             f"fusion {c.get('fusion')}, regions {c.get('regions')}, geometry "
+             f"{c.get('geometry', 'pred')}"
+             f"{', LiDAR labels' if c.get('lidar_labels') else ''}"
+             f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}"
+             f"{', target excluded' if c.get('exclude_target') else ''}): "
              f"{m.get('n_frames')} frames, overall acc "
              f"{'-' if oa is None else f'{100 * oa:.1f}'} %")
+    cov = m.get("coverage")
+    if cov and cov.get("target_only_share") is not None:
+        title += f", {100 * cov['target_only_share']:.1f} % of points seen by the target alone"
+    if m.get("n_unseen"):
+        title += (f", {m['n_unseen']} points no view labelled "
+                  f"({'counted wrong' if c.get('unseen') == 'wrong' else 'left out'})")
+    if "ladder" in m:
+        loss = m.get("geometry_loss")
+        title += ("\ngeometry loss = mIoU(lidar) - mIoU(pred) = "
+                  + ("n/a" if loss is None else f"{100 * loss:+.1f} points"))
     return rows, COLUMNS, title

@@ -91,22 +91,13 @@ def lidar_label_sequences(kitti: Path, lidar_labels: Path) -> list[str]:
             if (Path(lidar_labels) / "sequences" / s / "labels").is_dir()]
 
 
-def lidar_frame_labels(lidar_root: Path, seq: str, frame: int, n_points: int) -> np.ndarray:
-    """(n_points,) int64 Cityscapes trainIds (255 not scored) of one scan's SemanticKITTI
-    labels: what ``kitti-seg --lidar-labels`` and ``label-agreement`` both read."""
-    from ..io.semantic_kitti import label_file, read_label_file, train_ids
-
-    path = label_file(lidar_root, seq, frame)
-    return train_ids(read_label_file(path, n_points), path)
-
-
 def run(job: LabelAgreementJob) -> Result:
     """Compare the pseudo labels with the real LiDAR labels (see the module docstring)."""
     from ..io.kitti import (image_paths, project_lidar, read_calib, read_velodyne,
                             sequence_dir, sequence_length)
     from ..io.images import image_hw
     from ..io.labels import ensure_label
-    from ..io.semantic_kitti import learning_map
+    from ..io.semantic_kitti import learning_map, lidar_train_ids
 
     t_start = time.perf_counter()
     job.config.validate()
@@ -151,7 +142,7 @@ def run(job: LabelAgreementJob) -> Result:
                                       found="no such file", fix="download the full sequence")
             hw = hw or image_hw(images[f])
             scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
-            real_all = lidar_frame_labels(job.lidar_labels, seq, f, len(scan))
+            real_all = lidar_train_ids(job.lidar_labels, seq, f, len(scan))
             uv, _, index = project_lidar(scan, P2, Tr, hw)
             pseudo = ensure_label(labeler, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
             real = real_all[index]

@@ -41,10 +41,10 @@ def dataset_cam2_poses(kitti: Path, seq: str, calib, n_frames: int) -> np.ndarra
     return T_world_cam0 @ T_cam0_cam2
 
 
-def lidar_points_cam2(scan: np.ndarray, index: np.ndarray, calib) -> np.ndarray:
-    """(M, 3) float64 metres, camera-2 frame (OpenCV axes): the Velodyne points ``scan[index]``
-    moved by ``T_cam2_cam0 @ Tr``. scan: (N, 3+) float32 Velodyne frame; index: (M,) int."""
-    pts = np.asarray(scan)[index, :3].astype(np.float64)
+def lidar_points_cam2(points_velo: np.ndarray, calib) -> np.ndarray:
+    """(M, 3) float64 metres, camera-2 frame (OpenCV axes): Velodyne points ``points_velo``
+    (M, 3) float, metres, Velodyne frame, moved by ``T_cam2_cam0 @ Tr`` (calib: KittiCalib)."""
+    pts = np.asarray(points_velo, np.float64)[:, :3]
     T = calib.T_cam_cam0("P2") @ calib.velo_to_cam0()
     return pts @ T[:3, :3].T + T[:3, 3]
 

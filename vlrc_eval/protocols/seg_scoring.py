@@ -39,6 +39,7 @@ class Tally:
     confusion: np.ndarray = None
     unseen: np.ndarray = None
     per_sequence: dict = field(default_factory=dict)
+    unseen_per_sequence: dict = field(default_factory=dict)
     skipped: list = field(default_factory=list)  # sequences this rung could not score
 
     def __post_init__(self):
@@ -53,11 +54,16 @@ class Tally:
         self.confusion += cm
         seq_cm = self.per_sequence.setdefault(seq, np.zeros((C, C), np.int64))
         seq_cm += cm
-        self.unseen += np.bincount(gt[missing], minlength=C)
+        lost = np.bincount(gt[missing], minlength=C)
+        self.unseen += lost
+        seq_lost = self.unseen_per_sequence.setdefault(seq, np.zeros(C, np.int64))
+        seq_lost += lost
 
     def jsonable(self) -> dict:
         return {"confusion": self.confusion.tolist(), "unseen": self.unseen.tolist(),
                 "per_sequence": {k: v.tolist() for k, v in self.per_sequence.items()},
+                "unseen_per_sequence": {k: v.tolist()
+                                        for k, v in self.unseen_per_sequence.items()},
                 "skipped": sorted(self.skipped)}
 
 
@@ -84,10 +90,18 @@ class SegTally:
             add_points(self.coverage, gt, pred, n_views, others == 0, range_m)
         return missing
 
-    def state(self) -> dict:
-        """The JSON state beside kitti-seg's ``confusion`` / ``per_sequence`` / ``frames``."""
+    def state(self, sequences: Sequence[str]) -> dict:
+        """The JSON state of a run over ``sequences`` (all but ``frames``): the headline rung's
+        ``confusion``, ``per_sequence`` and ``unseen`` counts, coverage, the ladder."""
         head = self.rungs[self.headline]
-        out = {"unseen": head.unseen.tolist(), "coverage": coverage_jsonable(self.coverage)}
+        C = head.C
+        out = {"confusion": head.confusion.tolist(),
+               "per_sequence": {s: head.per_sequence.get(s, np.zeros((C, C), np.int64)).tolist()
+                                for s in sequences},
+               "unseen": head.unseen.tolist(),
+               "unseen_per_sequence": {s: head.unseen_per_sequence.get(
+                   s, np.zeros(C, np.int64)).tolist() for s in sequences},
+               "coverage": coverage_jsonable(self.coverage)}
         if len(self.rungs) > 1:
             out["ladder"] = {r: t.jsonable() for r, t in self.rungs.items()}
         if self.depth_scale:
@@ -133,12 +147,23 @@ def diagnostics_metrics(state: dict, config: dict, scored) -> dict:
     return out
 
 
+def _add_vectors(parts: Sequence) -> list:
+    return np.sum([np.asarray(p, np.int64) for p in parts], axis=0).tolist()
+
+
+def _add_keyed_vectors(parts: Sequence[dict]) -> dict:
+    keys = sorted({k for p in parts for k in p})
+    return {k: _add_vectors([p[k] for p in parts if k in p]) for k in keys}
+
+
 def merge_diagnostics(states: Sequence[dict]) -> dict:
     """Sum the diagnostics counts of shard states (JSON form); refuse differing factors."""
     out = {}
     if all("unseen" in s for s in states):
-        out["unseen"] = np.sum([np.asarray(s["unseen"], np.int64) for s in states],
-                               axis=0).tolist()
+        out["unseen"] = _add_vectors([s["unseen"] for s in states])
+    if all("unseen_per_sequence" in s for s in states):
+        out["unseen_per_sequence"] = _add_keyed_vectors([s["unseen_per_sequence"]
+                                                         for s in states])
     if all("coverage" in s for s in states):
         out["coverage"] = merge_coverage([s["coverage"] for s in states])
     if all("ladder" in s for s in states):
@@ -148,8 +173,9 @@ def merge_diagnostics(states: Sequence[dict]) -> dict:
             seqs = sorted({k for p in parts for k in p["per_sequence"]})
             ladder[rung] = {
                 "confusion": add_confusions([p["confusion"] for p in parts]).tolist(),
-                "unseen": np.sum([np.asarray(p["unseen"], np.int64) for p in parts],
-                                 axis=0).tolist(),
+                "unseen": _add_vectors([p["unseen"] for p in parts]),
+                "unseen_per_sequence": _add_keyed_vectors([p["unseen_per_sequence"]
+                                                           for p in parts]),
                 "per_sequence": {k: add_confusions([p["per_sequence"][k] for p in parts
                                                     if k in p["per_sequence"]]).tolist()
                                  for k in seqs},
