@@ -904,6 +904,36 @@ for _what, _expect in (("out-of-range", "trainIds"), ("missing", "no such file")
     case("label-agreement", f"labels-{_what}", _expect)(_build)
 
 
+# ---- kitti-seg diagnostics (defined here: they use the label-agreement breakages) ----------
+
+for _what, _expect in (("count", "one uint32 per point of the Velodyne scan"),
+                       ("unknown-id", "label list")):
+    def _build(b, d, what=_what):
+        root, target = _lidar_labels_broken(b, d, what)
+        return _seg_args(b, d, kitti=root, extra=["--lidar-labels", root]), target.name
+    case("kitti-seg", f"lidar-labels-{_what}", _expect)(_build)
+
+
+@case("kitti-seg", "ladder-poses-count", "6 poses")
+def _(b, d):
+    root = _kitti_copy(b, d)
+    target = root / "poses" / "00.txt"
+    target.write_text("".join(target.read_text().splitlines(True)[:4]))
+    return _seg_args(b, d, kitti=root, extra=["--ladder"]), "00.txt"
+
+
+@case("kitti-seg", "geometry-without-poses", "no ground-truth poses")
+def _(b, d):
+    root = _kitti_copy(b, d)
+    (root / "poses" / "00.txt").unlink()
+    return _seg_args(b, d, kitti=root, extra=["--geometry", "lidar"]), "--geometry lidar"
+
+
+@case("kitti-seg", "oracle-unseen-wrong", "ignore with --model labels")
+def _(b, d):
+    return _seg_args(b, d, model="labels", extra=["--unseen", "wrong"]), "--unseen"
+
+
 # ---- query --------------------------------------------------------------------------------
 
 @case("query", "model-not-onnx", "ONNX")

@@ -226,3 +226,39 @@ def test_cli_ladder_and_pictures(street, tmp_path, capsys):
     assert data["config"]["ladder"] is True and "ladder" in data["metrics"]
     for name in ("ladder.png", "coverage.png"):
         assert (vis / name).stat().st_size > 5000
+
+
+def test_refusals(street, tmp_path):
+    import shutil
+
+    root, dumps = street
+    with pytest.raises(ConfigError, match="--unseen.*one of wrong, ignore"):
+        KittiSegConfig(unseen="never").validate()
+    job = _job(street, tmp_path, model=Path("labels"))
+    with pytest.raises(ConfigError, match="--model labels.*--labels LABELS or --labeler"):
+        run(replace(job, labels=None))
+    with pytest.raises(ConfigError, match="--lidar-labels.*--evalset"):
+        run(replace(_job(street, tmp_path), evalset=tmp_path / "evalset", lidar_labels=root))
+    with pytest.raises(ConfigError, match="--labels LABELS, --labeler SEG.onnx, --evalset DIR "
+                       "or --lidar-labels ROOT"):
+        run(replace(_job(street, tmp_path), labels=None))
+    copy = tmp_path / "nogt"
+    for part in ("sequences", "models", "labels"):
+        shutil.copytree(root / part, copy / part)
+    with pytest.raises(ConfigError, match=r"--geometry gt-poses.*sequence 00: no ground-truth "
+                       r"poses.*--geometry pred"):
+        run(KittiSegJob(kitti=copy, pred=dumps["exact"], model=Path("labels"),
+                        labels=copy / "labels", cache=tmp_path / "c",
+                        config=KittiSegConfig(geometry="gt-poses", window=3, frames="3:4")))
+
+
+def test_lidar_labels_without_pseudo_labels_and_lidar_depth_visibility(street, tmp_path):
+    """--lidar-labels alone needs no pseudo labels; with --visibility depth the lidar rung
+    (which has no depth maps) is skipped with a note, the others are scored."""
+    root, _ = street
+    r = run(replace(_job(street, tmp_path, lidar_labels=root, ladder=True, window=4,
+                         frames="5:6", visibility="depth"), labels=None))
+    assert r.inputs["labels"] is None and r.metrics["n_points"] > 500
+    assert r.metrics["ladder"]["lidar"]["skipped_sequences"] == ["00"]
+    assert r.metrics["ladder"]["gt-poses"]["miou"] is not None
+    assert any("depth maps" in n for n in r.stats["notes"])

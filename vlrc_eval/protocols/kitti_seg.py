@@ -21,18 +21,18 @@ from typing import Sequence
 import numpy as np
 
 from ..cityscapes import CLASSES, DEFAULT_PROMPT, NUM_CLASSES
-from ..errors import ConfigError, FileFormatError, IncompatibleStateError
+from ..errors import ConfigError, FileFormatError
 from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
                                 window_range)
 from ..geometry.pinhole import GridMap
-from ..io.kitti_frames import SequenceInputs, reference_points
+from ..io.kitti_frames import SequenceInputs
 from ..io.tables import Column
-from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
+from ..metrics.confusion import add_confusions, segmentation_scores
 from ..schema import Result
 from .cache_dir import default_cache_dir, labels_folder
 from .frame_range import parse_frames, plan_frames
 from .kernels import parallel_lift
-from .merging import check_mergeable
+from .merging import check_mergeable, merge_frame_shards
 from .progress import progress
 
 REGION_MODES = ("none", "slic")
@@ -330,8 +330,7 @@ def run(job: KittiSegJob) -> Result:
 
     from ..io.kitti_frames import scored_points
     from ..models.cache import OutputCache
-    from .seg_ladder import (RUNGS, dataset_cam2_poses, gt_pose_view, lidar_points_cam2,
-                             lidar_view)
+    from .seg_ladder import RUNGS, gt_pose_view, lidar_points_cam2, lidar_view
     from .seg_scoring import SegTally
 
     t_start = time.perf_counter()
@@ -631,22 +630,9 @@ def merge_results(results: Sequence[Result]) -> Result:
     from .seg_scoring import merge_diagnostics
 
     check_mergeable(results, "kitti-seg")
-    frames: dict[str, set] = {}
-    per_seq: dict[str, list] = {}
-    for r in results:
-        for seq, fs in r.state.get("frames", {}).items():
-            seen = frames.setdefault(seq, set())
-            overlap = seen & set(fs)
-            if overlap:
-                raise IncompatibleStateError(expected="disjoint shards",
-                                             found=f"frame {min(overlap)} of {seq} twice",
-                                             fix="merge each shard once")
-            seen.update(fs)
-        for seq, m in r.state.get("per_sequence", {}).items():
-            per_seq.setdefault(seq, []).append(m)
+    frames, per_sequence = merge_frame_shards(results)
     state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
-             "per_sequence": {s: add_confusions(ms).tolist() for s, ms in per_seq.items()},
-             "frames": {s: sorted(fs) for s, fs in frames.items()},
+             "per_sequence": per_sequence, "frames": frames,
              **merge_diagnostics([r.state for r in results])}
     stats = {"merged_from": len(results)}
     for key in ("n_points", "n_frames", "model_runs", "seconds_network", "seconds_lifting",

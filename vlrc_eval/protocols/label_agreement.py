@@ -20,13 +20,13 @@ from typing import Sequence
 import numpy as np
 
 from ..cityscapes import CLASSES, IGNORE, NUM_CLASSES
-from ..errors import ConfigError, FileFormatError, IncompatibleStateError
+from ..errors import ConfigError, FileFormatError
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
 from .cache_dir import default_cache_dir, labels_folder
 from .frame_range import parse_frames, plan_frames
-from .merging import check_mergeable
+from .merging import check_mergeable, merge_frame_shards
 from .progress import progress
 
 
@@ -210,21 +210,9 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 def merge_results(results: Sequence[Result]) -> Result:
     """Shards add (confusion matrices, ignore counts); their frames must be disjoint."""
     check_mergeable(results, "label-agreement")
-    frames: dict[str, set] = {}
-    per_seq: dict[str, list] = {}
-    for r in results:
-        for seq, fs in r.state.get("frames", {}).items():
-            seen = frames.setdefault(seq, set())
-            if seen & set(fs):
-                raise IncompatibleStateError(expected="disjoint shards",
-                                             found=f"frame {min(seen & set(fs))} of {seq} "
-                                             "twice", fix="merge each shard once")
-            seen.update(fs)
-        for seq, m in r.state.get("per_sequence", {}).items():
-            per_seq.setdefault(seq, []).append(m)
+    frames, per_sequence = merge_frame_shards(results)
     state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
-             "per_sequence": {s: add_confusions(ms).tolist() for s, ms in per_seq.items()},
-             "frames": {s: sorted(fs) for s, fs in frames.items()},
+             "per_sequence": per_sequence, "frames": frames,
              "pseudo_ignore": np.sum([np.asarray(r.state["pseudo_ignore"], np.int64)
                                       for r in results], axis=0).tolist(),
              "lidar_ignore": int(sum(int(r.state["lidar_ignore"]) for r in results))}

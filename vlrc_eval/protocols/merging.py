@@ -65,3 +65,26 @@ def merge_sequence_states(results: Sequence[Result], command: str) -> tuple[dict
             merged["sequences"][name] = entry
             inputs["sequences"][name] = r.inputs.get("sequences", {}).get(name)
     return dict(results[0].config, shard="merged"), inputs, merged
+
+
+def merge_frame_shards(results: Sequence[Result]) -> tuple[dict, dict]:
+    """Shards split by frame (kitti-seg, label-agreement): their ``state.frames`` must be
+    disjoint. Returns (frames: sequence -> sorted frames, per_sequence: sequence -> the sum of
+    the shards' ``state.per_sequence`` confusion matrices as lists)."""
+    from ..metrics.confusion import add_confusions
+
+    frames: dict[str, set] = {}
+    per_seq: dict[str, list] = {}
+    for r in results:
+        for seq, fs in r.state.get("frames", {}).items():
+            seen = frames.setdefault(seq, set())
+            overlap = seen & set(fs)
+            if overlap:
+                raise IncompatibleStateError(expected="disjoint shards",
+                                             found=f"frame {min(overlap)} of {seq} twice",
+                                             fix="merge each shard once")
+            seen.update(fs)
+        for seq, m in r.state.get("per_sequence", {}).items():
+            per_seq.setdefault(seq, []).append(m)
+    return ({s: sorted(fs) for s, fs in frames.items()},
+            {s: add_confusions(ms).tolist() for s, ms in per_seq.items()})
