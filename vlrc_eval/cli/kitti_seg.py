@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, model_runtime_options, output_options, renamed_option
+from ._common import emit, model_runtime_options, note, output_options, renamed_option
 
 P = click.Path(path_type=Path)
 
@@ -93,5 +93,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            ladder=ladder, exclude_target=exclude_target, unseen=unseen)
     tune_allocator()  # a process setting: the command's, never the library's
     result = run(job)
+    for line in result.stats.get("notes", []):  # rungs a sequence could not score
+        note(line, quiet)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
