@@ -24,14 +24,15 @@ ring only. Numpy only, no files.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 from .._checks import check_shape
 from ..errors import ShapeError
-from ..geometry.lifting import FeatureMap, ViewGeometry
+from ..geometry.lifting import FeatureMap, RowsSum, ViewGeometry, weighted_rows_sum
 from ..geometry.pinhole import bilinear_sample, sample_valid_depth
-from ..geometry.warping import TargetGrid, in_image, relative_pose, warp_pixels
+from ..geometry.warping import TargetGrid, in_image, relative_pose, warp_pixels  # noqa: F401
 
 ALPHA = 0.85  # monodepth2's SSIM weight
 SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n",
@@ -48,8 +49,12 @@ def box3(x: np.ndarray) -> np.ndarray:
     pad = [(1, 1), (1, 1)] + [(0, 0)] * (x.ndim - 2)
     p = np.pad(x, pad, mode="symmetric")
     H, W = x.shape[:2]
-    rows = p[0:H] + p[1:H + 1] + p[2:H + 2]
-    return (rows[:, 0:W] + rows[:, 1:W + 1] + rows[:, 2:W + 2]) / 9.0
+    rows = p[0:H] + p[1:H + 1]
+    rows += p[2:H + 2]
+    out = rows[:, 0:W] + rows[:, 1:W + 1]
+    out += rows[:, 2:W + 2]
+    out /= 9.0
+    return out
 
 
 def ssim_map(a: np.ndarray, b: np.ndarray, data_range: float = 1.0) -> np.ndarray:
@@ -64,15 +69,40 @@ def ssim_map(a: np.ndarray, b: np.ndarray, data_range: float = 1.0) -> np.ndarra
         raise ShapeError(expected="two images of one shape (H, W[, C]), H, W >= 3",
                          found=f"shapes {a.shape} and {b.shape}",
                          fix="pass the target image and the warped source on one grid")
+    return _ssim_with(a, b, box3(a), box3(a * a), data_range)
+
+
+def _ssim_with(a: np.ndarray, b: np.ndarray, mu_a: np.ndarray, box_aa: np.ndarray,
+               data_range: float = 1.0) -> np.ndarray:
+    """:func:`ssim_map` given a's box means ``mu_a = box3(a)`` and ``box_aa = box3(a * a)``
+    (a target's half, shared by the sources of its window). a, b: float64, one shape."""
     c1 = (0.01 * data_range) ** 2
     c2 = (0.03 * data_range) ** 2
-    mu_a, mu_b = box3(a), box3(b)
-    var_a = box3(a * a) - mu_a * mu_a
-    var_b = box3(b * b) - mu_b * mu_b
-    cov = box3(a * b) - mu_a * mu_b
-    num = (2 * mu_a * mu_b + c1) * (2 * cov + c2)
-    den = (mu_a * mu_a + mu_b * mu_b + c1) * (var_a + var_b + c2)
-    return num / den
+    mu_b = box3(b)
+    ab = a * b
+    cov = box3(ab)
+    mu_ab = mu_a * mu_b
+    cov -= mu_ab  # cov = box3(a b) - mu_a mu_b
+    np.multiply(b, b, out=ab)
+    var_b = box3(ab)
+    mu_bb = mu_b * mu_b
+    var_b -= mu_bb
+    mu_aa = mu_a * mu_a
+    var_a = box_aa - mu_aa
+    # num = (2 mu_a mu_b + c1) (2 cov + c2); den = (mu_a^2 + mu_b^2 + c1) (var_a + var_b + c2)
+    num = 2 * mu_ab
+    num += c1
+    cov *= 2
+    cov += c2
+    num *= cov
+    den = mu_aa
+    den += mu_bb
+    den += c1
+    var_a += var_b
+    var_a += c2
+    den *= var_a
+    num /= den
+    return num
 
 
 def photometric_map(target: np.ndarray, warped: np.ndarray, alpha: float = ALPHA) -> np.ndarray:
@@ -118,11 +148,65 @@ def sample_image(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear samples (border clamp) of an image at image pixels.
 
     image: (H, W, C) or (H, W) float. x, y: (...) float64, pixels (NaN gives 0).
-    Returns (..., C) or (...) float64.
+    Returns (..., C) or (...) float64. The taps and weights of
+    :func:`vlrc_eval.geometry.pinhole.bilinear_taps` (float64), without its (N, 4) copies.
     """
+    image = np.asarray(image)
     shape = np.shape(x)
-    out = bilinear_sample(image, np.ravel(x), np.ravel(y))
-    return out.reshape(shape + out.shape[1:])
+    h, w = image.shape[:2]
+    flat = image.reshape(h * w, -1).astype(np.float64, copy=False)
+    (r00, r01, r10, r11), (w00, w01, w10, w11) = _taps(np.ravel(x), np.ravel(y), h, w,
+                                                       np.float64)
+    out = flat[r00] * w00[:, None]
+    out += flat[r01] * w01[:, None]
+    out += flat[r10] * w10[:, None]
+    out += flat[r11] * w11[:, None]
+    out = out.reshape(shape + (flat.shape[1],))
+    return out[..., 0] if image.ndim == 2 else out
+
+
+def _taps(xm: np.ndarray, ym: np.ndarray, h: int, w: int, dtype):
+    """The four bilinear taps of :func:`vlrc_eval.geometry.pinhole.bilinear_taps` as separate
+    arrays: flat cells (x0y0, x1y0, x0y1, x1y1), each (N,) intp, and their weights, each (N,)
+    ``dtype`` (the same values: fractions in float64, then cast). NaN coordinates give cell 0,
+    weight 0."""
+    xm = np.asarray(xm, dtype=np.float64)
+    ym = np.asarray(ym, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(xm + ym)
+    any_bad = bool(bad.any())
+    if any_bad:
+        xm = np.where(bad, 0.0, xm)
+        ym = np.where(bad, 0.0, ym)
+    xc = np.clip(xm, 0.0, w - 1.0)
+    yc = np.clip(ym, 0.0, h - 1.0)
+    x0 = xc.astype(np.intp)  # >= 0: truncation is floor
+    y0 = yc.astype(np.intp)
+    fx = (xc - x0).astype(dtype, copy=False)
+    fy = (yc - y0).astype(dtype, copy=False)
+    r00 = y0 * w
+    r00 += x0
+    r01 = r00 + (x0 < w - 1)
+    dy = (y0 < h - 1) * w
+    r10 = r00 + dy
+    r11 = r01 + dy
+    gx = 1 - fx
+    gy = 1 - fy
+    weights = [gx * gy, fx * gy, gx * fy, fx * fy]
+    if any_bad:
+        for k in weights:
+            k[bad] = 0
+    return (r00, r01, r10, r11), weights
+
+
+def feature_taps(fmap: FeatureMap, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+    """``fmap.taps(x, y)``: table rows (N, 4) intp and weights (N, 4) float32 at image pixels
+    x, y (N,) float64, the same values with fewer passes over the arrays."""
+    xm, ym = fmap.to_grid.to_map(np.asarray(x, np.float64), np.asarray(y, np.float64))
+    cells, weights = _taps(xm, ym, fmap.grid_hw[0], fmap.grid_hw[1], np.float32)
+    rows = np.stack(cells, axis=1)
+    return (rows if fmap.rows is None else fmap.rows[rows]), np.stack(weights, axis=1)
 
 
 def mask_at(mask: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -140,22 +224,33 @@ class TargetSamples:
     """What a pair reads of its target frame, independent of the geometry under test (so the
     hypotheses of ``check`` and the sources of a window share it).
 
-    grid: the scored pixels. image: (Hg, Wg, C) float64 target image on the grid, or None.
-    features: (Hg * Wg, D) float32 target features at the grid's pixels, or None; norms:
-    (Hg * Wg,) their norms. mask: (Hg * Wg,) bool target validity mask at the grid's pixels.
+    grid: the scored pixels. image: (Hg, Wg, C) float64 target image on the grid, or None;
+    image_mean, image_sq: (Hg, Wg, C) float64 3x3 box means of the image and of its square
+    (the target's half of SSIM), or None. features: the target's feature map, or None (read
+    at the grid's pixels chunk by chunk, never as one (Hg * Wg, D) array); taps: its bilinear
+    taps at the grid's pixels, rows (Hg * Wg, 4) intp and weights (Hg * Wg, 4) float32.
+    mask: (Hg * Wg,) bool target validity mask at the grid's pixels.
     """
 
     grid: TargetGrid
     image: np.ndarray | None
-    features: np.ndarray | None
-    norms: np.ndarray | None
+    features: FeatureMap | None
     mask: np.ndarray
+    taps: tuple[np.ndarray, np.ndarray] | None = None
+    image_mean: np.ndarray | None = None
+    image_sq: np.ndarray | None = None
+
+
+def _chunk_rows(channels: int) -> int:
+    """Pixels per chunk of the feature score: about 8 MiB of float32 features a chunk."""
+    return max(1024, (1 << 21) // max(1, int(channels)))
 
 
 def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | None = None,
                    features_t: FeatureMap | None = None,
                    mask_t: np.ndarray | None = None) -> TargetSamples:
-    """Sample the target's image, features and mask on its scored grid once.
+    """Sample the target's image and mask on its scored grid once, and the taps of its
+    features there (the features themselves are read chunk by chunk when scoring).
 
     target: only ``depth.shape`` (the grid) and ``to_depth`` are read. Other arguments as in
     :func:`score_pair`.
@@ -165,14 +260,31 @@ def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | 
                          fix="load the depth of every target frame")
     grid = TargetGrid.of(target.depth.shape, target.to_depth, stride)
     x, y = grid.x.ravel(), grid.y.ravel()
-    image = None if image_t is None else sample_image(image_t, grid.x, grid.y)
-    feats = norms = None
-    if features_t is not None:
-        feats = np.asarray(features_t.sample(x, y), dtype=np.float32)
-        norms = np.sqrt(np.einsum("nd,nd->n", feats, feats))
+    image = mean = sq = None
+    if image_t is not None:
+        image = _grid_image(np.asarray(image_t), grid)
+        mean = box3(image)
+        sq = box3(image * image)
+    taps = None if features_t is None else feature_taps(features_t, x, y)
     mask = (np.ones(x.shape, bool) if mask_t is None
             else mask_at(np.asarray(mask_t, dtype=bool), x, y))
-    return TargetSamples(grid=grid, image=image, features=feats, norms=norms, mask=mask)
+    return TargetSamples(grid=grid, image=image, features=features_t, mask=mask,
+                         taps=taps, image_mean=mean, image_sq=sq)
+
+
+def _grid_image(image: np.ndarray, grid: TargetGrid) -> np.ndarray:
+    """The image at the grid's pixels, float64: a plain read when they are integer pixels of
+    the image (bilinear sampling there returns the pixel's value exactly), else bilinear."""
+    H, W = image.shape[:2]
+    xs, ys = grid.x[0], grid.y[:, 0]
+    if (np.array_equal(xs, np.round(xs)) and np.array_equal(ys, np.round(ys))
+            and xs.size and ys.size and xs.min() >= 0 and xs.max() <= W - 1
+            and ys.min() >= 0 and ys.max() <= H - 1
+            and np.array_equal(grid.x, np.broadcast_to(xs, grid.x.shape))
+            and np.array_equal(grid.y, np.broadcast_to(ys[:, None], grid.y.shape))):
+        rows, cols = ys.astype(np.intp), xs.astype(np.intp)
+        return np.asarray(image, dtype=np.float64)[rows[:, None], cols[None, :]]
+    return sample_image(image, grid.x, grid.y)
 
 
 def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
@@ -180,7 +292,7 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
                features_t: FeatureMap | None = None, features_s: FeatureMap | None = None,
                mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
                alpha: float = ALPHA, prepared: TargetSamples | None = None,
-               geometric: bool = False) -> dict[str, float]:
+               geometric: bool = False, rows_sum: RowsSum | None = None) -> dict[str, float]:
     """The sums of one pair (t, s): warp t's pixels into s and compare.
 
     target, source: the predicted geometry (``depth`` of the target is required; K of each
@@ -195,6 +307,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     geometric: also score the depth agreement ``min(|z_s - D_s(p_s)| / D_s(p_s), 1)`` with the
         source's own predicted depth (bilinear, only where every tap is valid; needs
         ``source.depth``), a label-free score that needs no image.
+    rows_sum: the gather-and-weight kernel of the feature samples (default
+        ``geometry.lifting.weighted_rows_sum``; the protocols pass a sparse product).
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
@@ -204,38 +318,141 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     """
     if prepared is None:
         prepared = prepare_target(target, stride, image_t, features_t, mask_t)
-    elif target.depth is None:
+    return score_sources(target, [source], prepared=prepared, images_s=[image_s],
+                         features_s=[features_s], masks_s=[mask_s], alpha=alpha,
+                         geometric=geometric, rows_sum=rows_sum)[0]
+
+
+def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
+                  prepared: TargetSamples, images_s: Sequence[np.ndarray | None] | None = None,
+                  features_s: Sequence[FeatureMap | None] | None = None,
+                  masks_s: Sequence[np.ndarray | None] | None = None, alpha: float = ALPHA,
+                  geometric: bool = False,
+                  rows_sum: RowsSum | None = None) -> list[dict[str, float]]:
+    """:func:`score_pair` of one target against several sources (a window): the same sums, one
+    dict per source in the order given. The target's features are sampled once per chunk of
+    pixels for all sources; memory holds a chunk of features, never the whole grid's.
+
+    images_s, features_s, masks_s: one entry per source (None entries, or None for all).
+    """
+    if target.depth is None:
         raise ShapeError(expected="the target frame's depth", found="None",
                          fix="load the depth of every target frame")
+    S = len(sources)
+    images_s = list(images_s) if images_s is not None else [None] * S
+    features_s = list(features_s) if features_s is not None else [None] * S
+    masks_s = list(masks_s) if masks_s is not None else [None] * S
     grid = prepared.grid
     d = grid.take(target.depth)
     with np.errstate(invalid="ignore"):
         ok_depth = np.isfinite(d) & (d > 0)
-    xy = np.stack([grid.xd.ravel(), grid.yd.ravel()], axis=1)
-    xy_s, z_s = warp_pixels(xy, np.where(ok_depth, d, 1.0).ravel(), target.K, source.K,
-                            relative_pose(target.T_world_cam, source.T_world_cam))
-    u_s, v_s = source.to_depth.to_image(xy_s[:, 0], xy_s[:, 1])
-    valid = ok_depth.ravel() & in_image(u_s, v_s, z_s, source.image_hw) & prepared.mask
-    if mask_s is not None:
-        valid &= mask_at(np.asarray(mask_s, dtype=bool), u_s, v_s)
-    out = dict.fromkeys(SUM_KEYS, 0.0)
-    out.update(n_grid=float(d.size), n_depth=float(ok_depth.sum()), n_valid=float(valid.sum()))
-    idx = np.flatnonzero(valid)
-    if prepared.features is not None and features_s is not None and idx.size:
-        err, ok = cosine_error(prepared.features[idx], features_s.sample(u_s[idx], v_s[idx]),
-                               prepared.norms[idx])
-        out.update(vlrc_sum=float(err[ok].sum()), vlrc_n=float(ok.sum()))
-    if prepared.image is not None and image_s is not None and idx.size:
-        it = prepared.image
-        warped = sample_image(image_s, u_s.reshape(grid.shape), v_s.reshape(grid.shape))
+    rays = _rays(grid, target.K)  # (3, N) K_t^-1 [x y 1]
+    depth_flat = np.where(ok_depth, d, 1.0).ravel()
+    ok_flat = ok_depth.ravel()
+    outs, warps = [], []
+    for source, image_s, mask_s in zip(sources, images_s, masks_s):
+        xs, ys, z_s = _warp(rays, depth_flat, target.T_world_cam, source)
+        u_s, v_s = source.to_depth.to_image(xs, ys)
+        valid = ok_flat & in_image(u_s, v_s, z_s, source.image_hw) & prepared.mask
+        if mask_s is not None:
+            valid &= mask_at(np.asarray(mask_s, dtype=bool), u_s, v_s)
+        out = dict.fromkeys(SUM_KEYS, 0.0)
+        out.update(n_grid=float(d.size), n_depth=float(ok_depth.sum()),
+                   n_valid=float(valid.sum()))
+        idx = np.flatnonzero(valid)
+        if prepared.image is not None and image_s is not None and idx.size:
+            photo = _photometric(prepared, image_s, u_s, v_s, ok_depth, alpha).ravel()
+            out.update(photo_sum=float(photo[idx].sum()), photo_n=float(idx.size))
+        if geometric and source.depth is not None and idx.size:
+            d_s, ok = sample_valid_depth(source.depth, xs[idx], ys[idx])
+            rel = np.minimum(np.abs(z_s[idx] - d_s) / np.where(ok, d_s, 1.0), 1.0)
+            out.update(geo_sum=float(rel[ok].sum()), geo_n=float(ok.sum()))
+        outs.append(out)
+        warps.append((u_s, v_s, valid) if idx.size else None)
+    if prepared.features is not None:
+        _feature_sums(prepared, features_s, warps, outs, rows_sum or weighted_rows_sum)
+    return outs
+
+
+def _rays(grid: TargetGrid, K: np.ndarray) -> np.ndarray:
+    """(3, N) float64 rays ``K^-1 [x y 1]`` of the grid's depth-grid pixels (z = 1), as
+    :func:`vlrc_eval.geometry.pinhole.unproject` computes them."""
+    K = np.asarray(K, dtype=np.float64)
+    check_shape(K, (3, 3), "K")
+    fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    y = (grid.yd.ravel() - cy) / fy
+    x = (grid.xd.ravel() - cx - skew * y) / fx
+    return np.stack([x, y, np.ones_like(x)])
+
+
+def _warp(rays: np.ndarray, depth: np.ndarray, T_world_cam_t: np.ndarray,
+          source: ViewGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Depth-grid pixels x, y (N,) float64 in the source and z-depth z_s (N,) of the target's
+    rays at ``depth`` (N,): :func:`warp_pixels` as broadcast products (no (N, 3) copies)."""
+    T = relative_pose(T_world_cam_t, source.T_world_cam)
+    K_s = np.asarray(source.K, dtype=np.float64)
+    check_shape(K_s, (3, 3), "K_s")
+    P = K_s @ T[:3]  # (3, 4): camera-t points -> homogeneous source pixels
+    X = rays[0] * depth
+    Y = rays[1] * depth
+    hom = [P[r, 0] * X + P[r, 1] * Y + P[r, 2] * depth + P[r, 3] for r in range(3)]
+    z_t = T[2, 0] * X + T[2, 1] * Y + T[2, 2] * depth + T[2, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = hom[0] / z_t
+        ys = hom[1] / z_t
+    return xs, ys, z_t
+
+
+def _photometric(prepared: TargetSamples, image_s: np.ndarray, u_s: np.ndarray,
+                 v_s: np.ndarray, ok_depth: np.ndarray, alpha: float) -> np.ndarray:
+    """(Hg, Wg) float64 photometric error map of the warped source (see :func:`score_pair`)."""
+    it = prepared.image
+    shape = prepared.grid.shape
+    warped = sample_image(image_s, u_s.reshape(shape), v_s.reshape(shape))
+    if not ok_depth.all():
         warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
-        photo = photometric_map(it, warped, alpha).ravel()
-        out.update(photo_sum=float(photo[idx].sum()), photo_n=float(idx.size))
-    if geometric and source.depth is not None and idx.size:
-        d_s, ok = sample_valid_depth(source.depth, xy_s[idx, 0], xy_s[idx, 1])
-        rel = np.minimum(np.abs(z_s[idx] - d_s) / np.where(ok, d_s, 1.0), 1.0)
-        out.update(geo_sum=float(rel[ok].sum()), geo_n=float(ok.sum()))
-    return out
+    dssim = np.clip((1.0 - _ssim_with(it, warped, prepared.image_mean,
+                                      prepared.image_sq)) / 2.0, 0.0, 1.0)
+    err = alpha * dssim + (1.0 - alpha) * np.abs(it - warped)
+    return err.mean(axis=2) if err.ndim == 3 else err
+
+
+def _feature_sums(prepared: TargetSamples, features_s, warps, outs, kernel) -> None:
+    """Add ``vlrc_sum`` / ``vlrc_n`` of every source to ``outs``, chunk by chunk of the grid."""
+    fmap = prepared.features
+    rows_t, weights_t = prepared.taps
+    n = rows_t.shape[0]
+    step = _chunk_rows(fmap.channels)
+    live = [j for j, (w, f) in enumerate(zip(warps, features_s))
+            if w is not None and f is not None]
+    if not live:
+        return
+    total = {j: [0.0, 0] for j in live}
+    for a in range(0, n, step):
+        b = min(a + step, n)
+        sel = {j: np.flatnonzero(warps[j][2][a:b]) for j in live}
+        union = np.zeros(b - a, dtype=bool)
+        for j in live:
+            union[sel[j]] = True
+        if not union.any():
+            continue
+        at = np.flatnonzero(union)
+        f_t = kernel(fmap.table, rows_t[a:b][at], weights_t[a:b][at])
+        norm_t = np.sqrt(np.einsum("nd,nd->n", f_t, f_t))
+        where = np.full(b - a, -1, dtype=np.intp)
+        where[at] = np.arange(at.size)
+        for j in live:
+            k = sel[j]
+            if not k.size:
+                continue
+            u_s, v_s, _ = warps[j]
+            rows_s, weights_s = feature_taps(features_s[j], u_s[a:b][k], v_s[a:b][k])
+            f_s = kernel(features_s[j].table, rows_s, weights_s)
+            err, ok = cosine_error(f_t[where[k]], f_s, norm_t[where[k]])
+            total[j][0] += float(err[ok].sum())
+            total[j][1] += int(ok.sum())
+    for j in live:
+        outs[j].update(vlrc_sum=total[j][0], vlrc_n=float(total[j][1]))
 
 
 def add_sums(entries) -> dict[str, float]:

@@ -280,22 +280,27 @@ def model_feature_fn(model_path: Path, cache_dir: Path | None, device: str = "cp
 
 def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
                    config: ConsistencyConfig, tick: Callable[[], None] = lambda: None) -> dict:
-    """{target frame: {source frame: sums}} of the planned pairs (keys are str frame ids)."""
+    """{target frame: {source frame: sums}} of the planned pairs (keys are str frame ids).
+
+    All sources of a target are scored in one :func:`metrics.consistency.score_sources` call
+    (the target's features are sampled once per chunk of pixels for all of them), with the
+    sparse gather-and-weight kernel of :mod:`vlrc_eval.protocols.kernels`.
+    """
+    from .kernels import sparse_rows_sum
+
     out: dict = {}
     for t, sources in plan:
         target = source.geometry(t)
         prepared = cm.prepare_target(
             target, config.pixel_stride, image_t=source.image(t) if config.photometric else None,
             features_t=source.features(t) if config.features else None, mask_t=source.mask(t))
-        row = {}
-        for s in sources:
-            sums = cm.score_pair(
-                target, source.geometry(s), prepared=prepared,
-                image_s=source.image(s) if config.photometric else None,
-                features_s=source.features(s) if config.features else None,
-                mask_s=source.mask(s), alpha=config.alpha)
-            row[str(source.frames[s])] = sums
-        out[str(source.frames[t])] = row
+        sums = cm.score_sources(
+            target, [source.geometry(s) for s in sources], prepared=prepared,
+            images_s=[source.image(s) if config.photometric else None for s in sources],
+            features_s=[source.features(s) if config.features else None for s in sources],
+            masks_s=[source.mask(s) for s in sources], alpha=config.alpha,
+            rows_sum=sparse_rows_sum)
+        out[str(source.frames[t])] = {str(source.frames[s]): e for s, e in zip(sources, sums)}
         tick()
     return out
 
