@@ -229,23 +229,41 @@ def _load_pair(gt_seq, pred_seq, g_key, p_key, config: DepthConfig):
 
 def sequence_alignment(gt_seq, pred_seq, frames, config: DepthConfig) -> tuple[float, float]:
     """One (scale, shift) for a whole sequence, fitted over the evaluated pixels of ``frames``
-    ([(gt_key, pred_key)]): median ratio or least squares, as ``config.align`` says."""
-    gts, preds = [], []
+    ([(gt_key, pred_key)]): median ratio or least squares, as ``config.align`` says.
+
+    Memory does not grow with the sequence: least squares adds per-frame sums; the medians
+    are :class:`vlrc_eval.metrics.median.StreamMedian` (exactly ``np.median`` of every valid
+    pixel), which reads the frames once more per pass it needs (one pass up to 4M valid
+    pixels, usually two beyond; docs/performance.md).
+    """
+    if config.align == "median":
+        from ..metrics.median import StreamMedian
+
+        med_gt, med_pred = StreamMedian(), StreamMedian()
+        while not (med_gt.done and med_pred.done):
+            todo = [m for m in (med_gt, med_pred) if not m.done]
+            for m in todo:
+                m.start_pass()
+            for g_key, p_key in frames:
+                gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
+                mask = _valid_mask(gt, config)
+                if med_gt in todo:
+                    med_gt.add(gt[mask])
+                if med_pred in todo:
+                    med_pred.add(pred[mask])
+            for m in todo:
+                m.finish_pass()
+        if med_gt.median is None:
+            return 1.0, 0.0
+        # the per-image rule on the two medians (np.median of one value is that value)
+        return dm.median_scale(np.array([med_gt.median]), np.array([med_pred.median])), 0.0
     stats = {k: 0.0 for k in ("n", "p", "g", "pp", "pg")}
     for g_key, p_key in frames:
         gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
         mask = _valid_mask(gt, config)
         g, p = gt[mask].astype(np.float64), pred[mask]
-        if config.align == "median":
-            gts.append(g)
-            preds.append(p)
-        else:
-            for k, v in dm.lsq_scale_stats(g, _finite(p)).items():
-                stats[k] += v
-    if config.align == "median":
-        if not gts or sum(len(g) for g in gts) == 0:
-            return 1.0, 0.0
-        return dm.median_scale(np.concatenate(gts), np.concatenate(preds)), 0.0
+        for k, v in dm.lsq_scale_stats(g, _finite(p)).items():
+            stats[k] += v
     return dm.lsq_solve(stats, shift=config.align == "scale-shift")
 
 
