@@ -71,7 +71,8 @@ class TargetGrid:
     """The pixels a pair is scored on: every ``stride``-th pixel of the target's depth grid.
 
     xd, yd: (Hg, Wg) float64, pixels of the depth grid (integers, rows/columns 0, stride, ...).
-    x, y: (Hg, Wg) float64, the same points in pixels of the target's image (DESIGN section 1,
+    x, y: (Hg, Wg) float64, the same points in pixels of the target's image
+    (docs/design.md section 1,
     or the dump's crop and resize). stride: the step between scored depth-grid pixels.
     """
 
@@ -102,7 +103,7 @@ class TargetGrid:
 
 def in_image(u: np.ndarray, v: np.ndarray, z: np.ndarray, image_hw: tuple[int, int],
              tol: float = 1e-6) -> np.ndarray:
-    """(...) bool: z > 0 and ``0 <= u <= W - 1``, ``0 <= v <= H - 1`` (DESIGN section 5 step 4),
+    """(...) bool: z > 0 and ``0 <= u <= W - 1``, ``0 <= v <= H - 1`` (docs/design.md section 5),
     the bounds widened by ``tol`` pixels so that rounding (an identity warp lands on the border
     pixels up to ~1e-13) does not drop border pixels.
 

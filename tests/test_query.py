@@ -128,7 +128,8 @@ def test_frame_heat_shows_each_pixels_voxel(stride):
     from types import SimpleNamespace
 
     from vlrc_eval.geometry.pinhole import GridMap
-    from vlrc_eval.protocols.query import _frame_heat, _Frame
+    from vlrc_eval.protocols.query import _Frame
+    from vlrc_eval.protocols.query_outputs import frame_heat
 
     # image 8x12, depth grid 4x6 (half size): image pixel (u, v) reads cell (u/2-0.25, v/2-0.25)
     sq = SimpleNamespace(image_hw=(8, 12), depth_hw=(4, 6),
@@ -142,7 +143,7 @@ def test_frame_heat_shows_each_pixels_voxel(stride):
     scores = np.linspace(0.0, 1.0, len(cells))
     f = _Frame(frame=0, uv=np.zeros((len(cells), 2)), cells=cells, points=np.zeros((0, 3)),
                rgb=np.zeros((0, 3), np.uint8), labels=None, voxel=voxel)
-    heat = _frame_heat(f, scores, sq, stride)
+    heat = frame_heat(f, scores, sq, stride)
     assert heat.shape == (8, 12)
     for (c, r), vox in zip(cells, voxel):
         u, v = sq.to_depth.to_image(np.float64(c), np.float64(r))  # the cell's centre pixel

@@ -62,17 +62,31 @@ def job(street: Path, out: Path, pred: Path | None = None, **config) -> QueryJob
 
 
 def test_car_finds_the_cars_and_noise_loses_them(street, tmp_path):
-    exact = run(job(street, tmp_path / "exact")).metrics["queries"]["car"]
+    """With ``bounds`` visibility every misplaced view averages other surfaces' embeddings
+    into the cars', so the recall falls with each noise level. The default ``depth``
+    visibility drops views whose depth disagrees: as high a recall with exact geometry, a
+    much higher precision (no view sees the road through a car), and it keeps the recall
+    under noise better."""
+    exact = run(job(street, tmp_path / "exact", visibility="bounds")).metrics["queries"]["car"]
     assert exact["target_class"] == "car"
     assert exact["recall"] >= 0.90, exact
     recalls = [exact["recall"]]
     for deg, _ in NOISE:
-        noisy = run(job(street, tmp_path / f"n{deg}", street / "dumps" / f"noise-{deg}"))
+        noisy = run(job(street, tmp_path / f"n{deg}", street / "dumps" / f"noise-{deg}",
+                        visibility="bounds"))
         recalls.append(noisy.metrics["queries"]["car"]["recall"])
-    print("car recall, exact then noisier poses:", recalls)
+    print("car recall (bounds), exact then noisier poses:", recalls)
     assert all(a > b for a, b in zip(recalls, recalls[1:])), recalls
     # the road is not a car: few road points are selected with exact geometry
     assert exact["selected_share_by_class"]["road"] < exact["recall"] / 2
+    default = run(job(street, tmp_path / "default"))
+    assert default.config["visibility"] == "depth"
+    depth = default.metrics["queries"]["car"]
+    print("car with depth visibility:", depth["recall"], depth["precision"], "bounds:",
+          exact["recall"], exact["precision"])
+    assert depth["recall"] >= 0.95 and depth["precision"] > exact["precision"] + 0.2
+    worst = run(job(street, tmp_path / "worst", street / "dumps" / f"noise-{NOISE[-1][0]}"))
+    assert worst.metrics["queries"]["car"]["recall"] > recalls[-1]
 
 
 def test_outputs_agree_with_the_result(street, tmp_path):

@@ -40,8 +40,9 @@ from ._common import emit, model_runtime_options, note, output_options, renamed_
               help="Voxel size of the merged cloud (metres, the dump's unit).")
 @click.option("--window", type=int, default=10, show_default=True,
               help="Frames fused per lifted frame (docs/design.md section 5).")
-@click.option("--visibility", type=click.Choice(["bounds", "depth"]), default="bounds",
-              show_default=True, help="Which window views see a point.")
+@click.option("--visibility", type=click.Choice(["bounds", "depth"]), default="depth",
+              show_default=True, help="Which window views see a point: depth (the view's own "
+              "depth agrees, so no view sees through a car) or bounds (inside its image).")
 @click.option("--depth-ratio", type=float, default=0.25, show_default=True,
               help="Depth test tolerance for --visibility depth.")
 @click.option("--pixel-stride", type=int, default=1, show_default=True,

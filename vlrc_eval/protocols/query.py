@@ -27,7 +27,6 @@ depth). ``OUT/cloud.npz`` holds the cloud, its colours, labels and every query's
 """
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -35,52 +34,29 @@ from typing import Sequence
 
 import numpy as np
 
-from ..cityscapes import CLASSES, DEFAULT_PROMPT, IGNORE, NUM_CLASSES
+from ..cityscapes import CLASSES, DEFAULT_PROMPT, NUM_CLASSES
 from ..errors import ConfigError, FileFormatError, ModelError
 from ..geometry.lifting import VISIBILITIES, FeatureMap, FeatureStack, backproject, \
     lift_window, window_range
 from ..io.tables import Column
 from ..metrics.similarity import unit_rows
+from ..metrics.text_scores import LERF_TEMPERATURE, cosine_scores, relevancy_scores
 from ..schema import Result
 from .kernels import threaded_rows_sum
-from .provenance import frames_record
 from .progress import progress
+from .provenance import frames_record
+from .query_outputs import slug, write_outputs
+from .query_text import query_texts
+from .voxels import majority_labels, scatter_sum, voxelize
+
+__all__ = ["CANONICAL_NEGATIVES", "LERF_TEMPERATURE", "QueryConfig", "QueryJob", "SCORES",
+           "cosine_scores", "job_from_options", "majority_labels", "query_texts",
+           "relevancy_scores", "run",
+           "scatter_sum", "slug", "summary_table", "target_class", "unit_rows", "voxelize"]
 
 SCORES = ("cosine", "relevancy")
 CANONICAL_NEGATIVES = ("object", "things", "stuff", "texture")
-LERF_TEMPERATURE = 10.0
-
-
-# --- scores (numpy) ------------------------------------------------------------------------
-def cosine_scores(features: np.ndarray, text: np.ndarray) -> np.ndarray:
-    """cos(f_j, t_q). features: (M, D) float; text: (Q, D) float. Returns (Q, M) float32."""
-    return unit_rows(text) @ unit_rows(features).T
-
-
-def relevancy_scores(features: np.ndarray, positives: np.ndarray, negatives: np.ndarray,
-                     temperature: float = LERF_TEMPERATURE) -> np.ndarray:
-    """LERF's relevancy of each point to each positive query.
-
-    features: (M, D) float. positives: (Q, D) float query embeddings. negatives: (K, D) float
-    embeddings of the canonical phrases. Returns (Q, M) float32 in (0, 1):
-    ``min_k exp(T c_q) / (exp(T c_q) + exp(T c_k))`` with c = cosine similarities, i.e. the
-    pairwise softmax of the query against its hardest negative.
-    """
-    f = unit_rows(features)
-    pos = unit_rows(positives) @ f.T  # (Q, M)
-    neg = unit_rows(negatives) @ f.T  # (K, M)
-    if neg.shape[0] == 0:
-        raise ConfigError(where="--score relevancy", expected="at least one negative phrase",
-                          found="none", fix="keep the canonical negatives")
-    hardest = neg.max(axis=0)  # the softmax against c_k is smallest for the largest c_k
-    z = np.float32(temperature) * (hardest[None, :] - pos)
-    return (1.0 / (1.0 + np.exp(z))).astype(np.float32)
-
-
-def slug(text: str) -> str:
-    """A file-name-safe form of a query: lower case, runs of other characters as '-'."""
-    s = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
-    return (s or "query")[:60]
+FUSE_CHUNK_BYTES = 64 << 20  # fused features of one chunk of pixels (float32)
 
 
 def target_class(query: str, classes: Sequence[str] = CLASSES,
@@ -94,60 +70,6 @@ def target_class(query: str, classes: Sequence[str] = CLASSES,
     return None
 
 
-# --- voxels (Open3D) ------------------------------------------------------------------------
-def voxelize(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
-    """Voxel-downsample with Open3D and trace each input point to its voxel.
-
-    points: (N, 3) float, world frame, metres. voxel: edge length in metres.
-    Returns centres (M, 3) float64 (mean of each voxel's points, Open3D's
-    ``voxel_down_sample_and_trace``) and index (N,) int64 voxel of each point.
-    """
-    from .._lazy import open3d
-
-    o3d = open3d()
-    pts = np.asarray(points, dtype=np.float64)
-    n = pts.shape[0]
-    if n == 0:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    lo = pts.min(axis=0) - voxel
-    hi = pts.max(axis=0) + voxel
-    down, _, trace = cloud.voxel_down_sample_and_trace(float(voxel), lo, hi, False)
-    index = np.empty(n, dtype=np.int64)
-    for j, members in enumerate(trace):
-        index[np.asarray(members)] = j
-    return np.asarray(down.points, dtype=np.float64), index
-
-
-def scatter_sum(index: np.ndarray, values: np.ndarray, m: int) -> np.ndarray:
-    """``out[j] = sum of values[i] over i with index[i] == j``.
-
-    index: (N,) int in 0..m-1. values: (N, C) float. Returns (m, C) float64. A sparse
-    (m, N) product through scipy (it ships with scikit-image), else one bincount per channel.
-    """
-    values = np.asarray(values)
-    n = index.shape[0]
-    try:
-        from scipy import sparse
-    except ImportError:  # pragma: no cover - scipy ships with scikit-image
-        return np.stack([np.bincount(index, weights=values[:, c], minlength=m)
-                         for c in range(values.shape[1])], axis=1)
-    matrix = sparse.csr_matrix((np.ones(n), (index, np.arange(n))), shape=(m, n))
-    return np.asarray(matrix @ values.astype(np.float64))
-
-
-def majority_labels(index: np.ndarray, labels: np.ndarray, m: int) -> np.ndarray:
-    """(M,) uint8 most frequent label of each voxel's points (255 only when all are 255;
-    ties go to the lower trainId). index: (N,) int voxel of each point; labels: (N,) int."""
-    labels = np.asarray(labels).astype(np.int64)
-    slot = np.where(labels == IGNORE, NUM_CLASSES, np.clip(labels, 0, NUM_CLASSES))
-    counts = np.bincount(index * (NUM_CLASSES + 1) + slot,
-                         minlength=m * (NUM_CLASSES + 1)).reshape(m, NUM_CLASSES + 1)
-    best = np.argmax(counts[:, :NUM_CLASSES], axis=1)
-    none = counts[:, :NUM_CLASSES].sum(axis=1) == 0
-    return np.where(none, IGNORE, best).astype(np.uint8)
-
-
 # --- configuration --------------------------------------------------------------------------
 @dataclass(frozen=True)
 class QueryConfig:
@@ -158,7 +80,7 @@ class QueryConfig:
     tau: float = 0.5
     voxel: float = 0.1
     window: int = 10
-    visibility: str = "bounds"
+    visibility: str = "depth"
     depth_ratio: float = 0.25
     stride: int = 1
     frames: str | None = None  # START:STOP, dataset frame indices
@@ -216,7 +138,7 @@ class QueryJob:
 
 def job_from_options(*, kitti, sequence, pred, model, texts=(), text_embeddings=None,
                      text_encoder=None, tokenizer=None, frames=None, tau=0.5, score="cosine",
-                     voxel=0.1, window=10, visibility="bounds", depth_ratio=0.25, stride=1,
+                     voxel=0.1, window=10, visibility="depth", depth_ratio=0.25, stride=1,
                      labels=None, cache=None, device="cpu", out="vlrc-query",
                      no_pictures=False) -> QueryJob:
     """The Job of ``vlrc-eval query`` from its options (plain values)."""
@@ -232,71 +154,6 @@ def job_from_options(*, kitti, sequence, pred, model, texts=(), text_embeddings=
                     labels=as_path(labels), cache=as_path(cache),
                     device=check_choice("--device", device, ("cpu", "cuda")),
                     pictures=not no_pictures, config=config)
-
-
-# --- text -----------------------------------------------------------------------------------
-def _npz_rows(path: Path) -> tuple[list[str], np.ndarray]:
-    """All rows of a text-embedding npz: (prompts, (R, D) float32 unit rows)."""
-    from ..models.text import load_text_embeddings
-
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            rows = int(np.asarray(data["embeddings"]).shape[0]) if "embeddings" in data.files \
-                and np.asarray(data["embeddings"]).ndim >= 1 else 0
-    except Exception:  # unreadable: let the shared reader say why, in its words
-        rows = 0
-    prompts, emb = load_text_embeddings(path, rows)
-    if not prompts:
-        raise FileFormatError(where=path, expected="a 'prompts' array naming each row",
-                              found="no prompts", fix="save prompts= with the embeddings")
-    return prompts, emb
-
-
-def _pick_rows(prompts: Sequence[str], emb: np.ndarray, wanted: Sequence[str], where: Path,
-               what: str) -> np.ndarray:
-    """Rows whose prompt is ``w`` or ``"a photo of a w."`` for each ``w`` in ``wanted``."""
-    lookup = {p.strip().lower(): i for i, p in enumerate(prompts)}
-    out = []
-    for w in wanted:
-        keys = (w.strip().lower(), DEFAULT_PROMPT.replace("[CLASS]", w.strip()).lower())
-        hit = next((lookup[k] for k in keys if k in lookup), None)
-        if hit is None:
-            shown = ", ".join(repr(p) for p in list(prompts)[:4])
-            raise ConfigError(where=where, expected=f"a row for the {what} {w!r} (its prompt "
-                              f"{w!r} or {keys[1]!r})", found=f"prompts {shown}"
-                              f"{', ...' if len(prompts) > 4 else ''}",
-                              fix="add the phrase to the npz, or use --text-encoder and "
-                              "--tokenizer to embed any text")
-        out.append(emb[hit])
-    return np.stack(out) if out else np.zeros((0, emb.shape[1]), np.float32)
-
-
-def query_texts(job: QueryJob) -> tuple[list[str], np.ndarray, np.ndarray | None, dict]:
-    """(queries, (Q, D) unit embeddings, (K, D) negatives or None, inputs info)."""
-    from ..models.text import encode_prompts
-
-    config = job.config
-    want_neg = config.score == "relevancy"
-    if job.text_embeddings is not None:
-        prompts, emb = _npz_rows(Path(job.text_embeddings))
-        queries = list(config.queries) or list(prompts)
-        text = _pick_rows(prompts, emb, queries, Path(job.text_embeddings), "query")
-        neg = _pick_rows(prompts, emb, config.negatives, Path(job.text_embeddings),
-                         "negative phrase") if want_neg else None
-        return queries, text, neg, {"text_embeddings": str(job.text_embeddings)}
-    if job.text_encoder is not None and job.tokenizer is not None:
-        if not config.queries:
-            raise ConfigError(where="query", expected="at least one --text", found="none",
-                              fix='pass --text "car" (repeatable)')
-        queries = list(config.queries)
-        text = encode_prompts(job.text_encoder, job.tokenizer, queries, job.device)
-        neg = encode_prompts(job.text_encoder, job.tokenizer, list(config.negatives),
-                             job.device) if want_neg else None
-        return queries, text, neg, {"text_encoder": str(job.text_encoder),
-                                    "tokenizer": str(job.tokenizer)}
-    raise ConfigError(where="query", expected="--text-embeddings Q.npz, or --text-encoder "
-                      "T.onnx with --tokenizer tokenizer.json", found="neither",
-                      fix="pass the text side of the vision-language model")
 
 
 # --- the run --------------------------------------------------------------------------------
@@ -330,6 +187,22 @@ def _grid_pixels(view, stride: int) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(invalid="ignore"):
         keep = (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1) & np.isfinite(d) & (d > 0)
     return np.stack([u[keep], v[keep]], axis=1), np.stack([xv[keep], yv[keep]], axis=1)
+
+
+def fuse_frame(f: _Frame, target: int, views, features, config: QueryConfig,
+               sums: np.ndarray) -> None:
+    """Add the fused embeddings of frame ``f``'s lifted pixels to their voxels' ``sums``
+    ((M, D) float64, in place). target: the frame's index in its window ``views``; features:
+    the window's ``WindowFeatures``.
+
+    Points are independent, so chunks of them fuse exactly as all of them at once; only one
+    chunk's (points, D) float32 fused features (``FUSE_CHUNK_BYTES``) is held at a time.
+    """
+    step = max(1024, FUSE_CHUNK_BYTES // (4 * features.channels))
+    for a in range(0, len(f.uv), step):
+        res = lift_window(f.uv[a:a + step], target, views, features, config.visibility,
+                          config.depth_ratio, "mean-logits", rows_sum=threaded_rows_sum)
+        scatter_sum(f.voxel[a:a + step], res.scores, sums.shape[0], out=sums)
 
 
 def run(job: QueryJob) -> Result:
@@ -431,17 +304,16 @@ def run(job: QueryJob) -> Result:
                 stack.put(k, FeatureMap.from_dense(unit, sq.image_hw))
         if len(f.uv) == 0:
             continue
-        res = lift_window(f.uv, f.frame - lo, [views[k] for k in range(lo, hi)],
-                          stack.window(range(lo, hi)), config.visibility, config.depth_ratio,
-                          "mean-logits", rows_sum=threaded_rows_sum)
+        features = stack.window(range(lo, hi))
         if sums is None:
-            sums = np.zeros((m, res.scores.shape[1]), dtype=np.float64)
-        sums += scatter_sum(f.voxel, res.scores, m)
+            sums = np.zeros((m, features.channels), dtype=np.float64)
+        fuse_frame(f, f.frame - lo, [views[k] for k in range(lo, hi)], features, config, sums)
     seconds_lift = time.perf_counter() - t_lift
     if sums is None:
         raise FileFormatError(where=dump.path, expected="valid depth in the chosen frames",
                               found="no valid pixel", fix="check the dump's depth maps")
-    features = sums / np.maximum(counts, 1)[:, None]
+    sums /= np.maximum(counts, 1)[:, None]  # in place: the voxels' mean features
+    features = sums
     if config.score == "cosine":
         scores = cosine_scores(features, text)
     else:
@@ -472,7 +344,7 @@ def run(job: QueryJob) -> Result:
                 row["recall"] = float(sel[of_k].mean()) if of_k.any() else None
                 row["precision"] = float(of_k[sel].mean()) if sel.any() else None
         rows.append(row)
-    _write_outputs(job, out, queries, scores, centres, colour, voxel_labels, frames, sq)
+    write_outputs(job, out, queries, scores, centres, colour, voxel_labels, frames, sq)
     metrics = {"n_frames": len(frames), "n_pixels": int(len(all_points)), "n_points": int(m),
                "queries": {r["query"]: {k: v for k, v in r.items() if k != "query"}
                            for r in rows}}
@@ -494,95 +366,6 @@ def run(job: QueryJob) -> Result:
 
     write_result(result, out / "query.json")
     return result
-
-
-def _write_outputs(job: QueryJob, out: Path, queries, scores, centres, colour, voxel_labels,
-                   frames: list[_Frame], sq) -> None:
-    from ..io.atomic import atomic_path
-    from ..io.pointclouds import write_ply
-    from ..io.render_png import scalar_colours, value_range
-    from ..io.images import read_rgb
-
-    config = job.config
-    arrays = {"points": centres.astype(np.float32), "rgb": colour,
-              "scores": scores.astype(np.float32), "queries": np.array(queries)}
-    if voxel_labels is not None:
-        arrays["labels"] = voxel_labels
-    with atomic_path(out / "cloud.npz") as tmp:
-        np.savez(tmp, **arrays)
-    pictures = job.pictures
-    camera = None
-    if pictures:
-        from ..io.figures import save_heat_overlay_png, save_query_panel
-        from ..io.render_png import render_cloud, save_cloud_png
-
-        poses = np.stack([sq.poses[sq.entry(f.frame)] for f in frames])
-        Ks = np.stack([sq.view(f.frame, with_depth=False).K for f in frames])
-        depth_hw = sq.depth_hw
-        camera = save_cloud_png(out / "cloud_rgb.png", centres, colours=colour,
-                                title=f"sequence {job.sequence}: predicted cloud "
-                                f"({len(centres)} points, voxel {config.voxel:g} m), "
-                                f"frames {frames[0].frame}..{frames[-1].frame}",
-                                poses=poses, K=Ks, frame_hw=depth_hw)
-        if voxel_labels is not None:
-            save_cloud_png(out / "cloud_labels.png", centres, labels=voxel_labels,
-                           title=f"sequence {job.sequence}: labels of the cloud (majority of "
-                           "each voxel's pixels)", camera=camera, poses=poses, K=Ks,
-                           frame_hw=depth_hw)
-    score_name = "cos(f3D, t_q)" if config.score == "cosine" else "LERF relevancy"
-    for qi, q in enumerate(queries):
-        folder = out / slug(q)
-        s = scores[qi]
-        if config.score == "relevancy":
-            vmin, vmax = 0.0, 1.0  # LERF's range; 0.5 = no better than a negative
-        else:
-            vmin, vmax = value_range(s)  # 2nd..98th percentile, widened to show tau
-        vmin, vmax = min(vmin, config.tau - 0.05), max(vmax, config.tau + 0.05)
-        write_ply(folder / "heat.ply", centres, colors=scalar_colours(s, vmin, vmax))
-        sel = s > config.tau
-        write_ply(folder / "mask.ply", centres[sel], colors=colour[sel],
-                  labels=voxel_labels[sel] if voxel_labels is not None else None)
-        if not pictures:
-            continue
-        save_cloud_png(folder / "cloud.png", centres, values=s, value_label=score_name,
-                       vmin=vmin, vmax=vmax, tau=config.tau, camera=camera, poses=poses,
-                       K=Ks, frame_hw=depth_hw,
-                       title=f'"{q}": {score_name} over the cloud, {int(sel.sum())} of '
-                       f"{len(s)} points above tau = {config.tau:g}")
-        for f in frames:
-            heat = _frame_heat(f, s, sq, config.stride)
-            rgb = read_rgb(sq.image(f.frame))
-            save_heat_overlay_png(folder / "frames" / f"{f.frame:06d}.png", rgb, heat,
-                                  f'"{q}" in frame {f.frame:06d} (each pixel: its voxel\'s '
-                                  f"{config.score}; white outline: above tau)",
-                                  vmin=vmin, vmax=vmax, value_label=score_name, tau=config.tau)
-        mid = frames[len(frames) // 2]
-        rgb = read_rgb(sq.image(mid.frame))
-        picture, _, _ = render_cloud(centres, scalar_colours(s, vmin, vmax), camera=camera,
-                                     poses=poses, K=Ks, frame_hw=depth_hw)
-        save_query_panel(folder / "panel.png", rgb, picture,
-                         _frame_heat(mid, s, sq, config.stride),
-                         sq.dump.depth(sq.entry(mid.frame)), q, vmin=vmin, vmax=vmax,
-                         value_label=score_name, tau=config.tau,
-                         frame_label=f"{job.sequence}/{mid.frame:06d}")
-
-
-def _frame_heat(f: _Frame, scores: np.ndarray, sq, stride: int) -> np.ndarray:
-    """(H, W) float64: each image pixel shows the score of the voxel of its nearest lifted
-    depth-grid cell (NaN where that cell was not lifted)."""
-    H, W = sq.image_hw
-    hd, wd = sq.depth_hw
-    gh, gw = -(-hd // stride), -(-wd // stride)
-    grid = np.full((gh, gw), np.nan)
-    grid[f.cells[:, 1] // stride, f.cells[:, 0] // stride] = scores[f.voxel]
-    v, u = np.mgrid[0:H, 0:W]
-    xm, ym = sq.to_depth.to_map(u.astype(np.float64), v.astype(np.float64))
-    col = np.round(xm / stride).astype(np.int64)
-    row = np.round(ym / stride).astype(np.int64)
-    inside = (col >= 0) & (col < gw) & (row >= 0) & (row < gh)
-    heat = np.full((H, W), np.nan)
-    heat[inside] = grid[row[inside], col[inside]]
-    return heat
 
 
 COLUMNS = [Column("query", "query", "str"), Column("n_selected", "points > tau", "int"),
