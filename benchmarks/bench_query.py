@@ -54,15 +54,20 @@ def make_street(root: Path) -> dict:
     return {"kitti": root, "model": model, "text": root / "text512.npz"}
 
 
-def fuse_frame_before(f, target, views, features, config, sums) -> None:
-    """The fusion before chunking (the loop body of query.run as of commit 36caf7f)."""
+def before(query) -> None:
+    """The fusion before chunking (query.run's pass 2 as of commit 36caf7f): every pixel of
+    a frame lifted at once, all voxels' sums in one array."""
     from vlrc_eval.geometry.lifting import lift_window
     from vlrc_eval.protocols.kernels import threaded_rows_sum
     from vlrc_eval.protocols.voxels import scatter_sum
 
-    res = lift_window(f.uv, target, views, features, config.visibility, config.depth_ratio,
-                      "mean-logits", rows_sum=threaded_rows_sum)
-    sums += scatter_sum(f.voxel, res.scores, sums.shape[0])
+    def fuse_frame(uv, voxel, target, views, features, config, sums):
+        res = lift_window(uv, target, views, features, config.visibility, config.depth_ratio,
+                          "mean-logits", rows_sum=threaded_rows_sum)
+        sums += scatter_sum(voxel, res.scores, sums.shape[0])
+
+    query.fuse_frame = fuse_frame
+    query.VOXEL_SUMS_BYTES = 1 << 62
 
 
 def one_run(root: Path, which: str, frames: str, out: Path) -> dict:
@@ -72,7 +77,7 @@ def one_run(root: Path, which: str, frames: str, out: Path) -> dict:
     from vlrc_eval.protocols.query import QueryConfig, QueryJob, run
 
     if which == "before":
-        query.fuse_frame = fuse_frame_before
+        before(query)
     job = QueryJob(kitti=root, sequence="00", pred=root / "gt", model=root / "clip512.onnx",
                    out=out, text_embeddings=root / "text512.npz", cache=root / "cache",
                    pictures=False, config=QueryConfig(queries=("car", "road"), frames=frames,

@@ -233,3 +233,20 @@ def test_free_text_through_an_onnx_text_encoder(street, tmp_path):
     assert (tmp_path / "free" / "where-are-the-cars" / "heat.ply").is_file()
     with pytest.raises(ConfigError, match="at least one --text"):
         run(QueryJob(**{**j.__dict__, "config": QueryConfig()}))
+
+
+def test_chunks_and_voxel_ranges_change_no_score(street, tmp_path, monkeypatch):
+    """Fusing a frame's pixels in chunks and the voxels range by range (bounded memory)
+    gives the scores of one pass over everything."""
+    from vlrc_eval.protocols import query
+
+    whole = run(job(street, tmp_path / "whole", frames="3:6", queries=("car", "road")))
+    monkeypatch.setattr(query, "FUSE_CHUNK_BYTES", 1)  # chunks of 1024 pixels
+    monkeypatch.setattr(query, "VOXEL_SUMS_BYTES", 8 * 32 * 700)  # 700 voxels a range
+    assert len(query.voxel_groups(whole.metrics["n_points"], 32)) > 10
+    parts = run(job(street, tmp_path / "parts", frames="3:6", queries=("car", "road")))
+    a = np.load(tmp_path / "whole" / "cloud.npz")
+    b = np.load(tmp_path / "parts" / "cloud.npz")
+    np.testing.assert_array_equal(a["points"], b["points"])
+    np.testing.assert_allclose(b["scores"], a["scores"], rtol=0, atol=1e-6)
+    assert parts.metrics["queries"] == whole.metrics["queries"]

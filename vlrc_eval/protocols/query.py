@@ -56,7 +56,8 @@ __all__ = ["CANONICAL_NEGATIVES", "LERF_TEMPERATURE", "QueryConfig", "QueryJob",
 
 SCORES = ("cosine", "relevancy")
 CANONICAL_NEGATIVES = ("object", "things", "stuff", "texture")
-FUSE_CHUNK_BYTES = 64 << 20  # fused features of one chunk of pixels (float32)
+FUSE_CHUNK_BYTES = 32 << 20  # fused features of one chunk of pixels (float32)
+VOXEL_SUMS_BYTES = 64 << 20  # feature sums of one range of voxels (float64)
 
 
 def target_class(query: str, classes: Sequence[str] = CLASSES,
@@ -189,20 +190,58 @@ def _grid_pixels(view, stride: int) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([u[keep], v[keep]], axis=1), np.stack([xv[keep], yv[keep]], axis=1)
 
 
-def fuse_frame(f: _Frame, target: int, views, features, config: QueryConfig,
-               sums: np.ndarray) -> None:
-    """Add the fused embeddings of frame ``f``'s lifted pixels to their voxels' ``sums``
-    ((M, D) float64, in place). target: the frame's index in its window ``views``; features:
-    the window's ``WindowFeatures``.
+def voxel_groups(m: int, dim: int) -> list[tuple[int, int]]:
+    """Ranges [j0, j1) of voxel ids whose (voxels, dim) float64 feature sums fit in
+    ``VOXEL_SUMS_BYTES``: fused and scored one range at a time (one range for most runs)."""
+    size = max(1, VOXEL_SUMS_BYTES // (8 * max(1, int(dim))))
+    return [(j0, min(m, j0 + size)) for j0 in range(0, m, size)]
+
+
+def fuse_frames(frames, j0: int, j1: int, sq, n: int, config: QueryConfig, window_features,
+                sums: np.ndarray, tick=lambda: None) -> None:
+    """Add the fused embeddings of every lifted pixel whose voxel is in [j0, j1) to ``sums``
+    ((j1 - j0, D) float64, in place), frame by frame in order.
+
+    frames: the lifted frames (``_Frame``, with ``voxel``); sq: the sequence's inputs, n its
+    length; window_features(k): frame k's unit-length ``FeatureMap``. Each frame's window is
+    loaded as it slides (views and feature maps kept for the frames it shares with the next).
+    """
+    stack = FeatureStack(min(config.window, n))
+    views: dict = {}
+    need_depth = config.visibility == "depth"
+    for f in frames:
+        tick()
+        sel = np.flatnonzero((f.voxel >= j0) & (f.voxel < j1))
+        if not sel.size:
+            continue
+        lo, hi = window_range(f.frame, n, config.window)
+        for k in list(views):
+            if not lo <= k < hi:
+                del views[k]
+        for k in range(lo, hi):
+            has_depth = k in views and views[k].depth is not None
+            if k not in views or ((need_depth or k == f.frame) and not has_depth):
+                views[k] = sq.view(k, with_depth=need_depth or k == f.frame)
+            if k not in stack:
+                stack.put(k, window_features(k))
+        fuse_frame(f.uv[sel], f.voxel[sel] - j0, f.frame - lo, [views[k] for k in range(lo, hi)],
+                   stack.window(range(lo, hi)), config, sums)
+
+
+def fuse_frame(uv: np.ndarray, voxel: np.ndarray, target: int, views, features,
+               config: QueryConfig, sums: np.ndarray) -> None:
+    """Add the fused embeddings of one frame's pixels ``uv`` ((n, 2) image pixels) to their
+    voxels' ``sums`` (rows ``voxel`` (n,) of (M', D) float64, in place). target: the frame's
+    index in its window ``views``; features: the window's ``WindowFeatures``.
 
     Points are independent, so chunks of them fuse exactly as all of them at once; only one
     chunk's (points, D) float32 fused features (``FUSE_CHUNK_BYTES``) is held at a time.
     """
     step = max(1024, FUSE_CHUNK_BYTES // (4 * features.channels))
-    for a in range(0, len(f.uv), step):
-        res = lift_window(f.uv[a:a + step], target, views, features, config.visibility,
+    for a in range(0, len(uv), step):
+        res = lift_window(uv[a:a + step], target, views, features, config.visibility,
                           config.depth_ratio, "mean-logits", rows_sum=threaded_rows_sum)
-        scatter_sum(f.voxel[a:a + step], res.scores, sums.shape[0], out=sums)
+        scatter_sum(voxel[a:a + step], res.scores, sums.shape[0], out=sums)
 
 
 def run(job: QueryJob) -> Result:
@@ -281,43 +320,36 @@ def run(job: QueryJob) -> Result:
     if job.labels is not None:
         voxel_labels = majority_labels(index, np.concatenate([f.labels for f in frames]), m)
 
-    # pass 2: fuse each frame's embeddings over its window; average per voxel
+    # pass 2: fuse each frame's embeddings over its window; average and score per voxel
     t_lift = time.perf_counter()
-    stack = FeatureStack(min(config.window, n))
-    views: dict = {}
-    sums = None
-    need_depth = config.visibility == "depth"
-    for f in progress(frames, "query: fusing", length=len(frames)):
-        lo, hi = window_range(f.frame, n, config.window)
-        for k in list(views):
-            if not lo <= k < hi:
-                del views[k]
-        for k in range(lo, hi):
-            has_depth = k in views and views[k].depth is not None
-            if k not in views or ((need_depth or k == f.frame) and not has_depth):
-                views[k] = sq.view(k, with_depth=need_depth or k == f.frame)
-            if k not in stack:
-                raw = scorer.raw(sq.image(k))
-                h, w, d = raw.shape
-                check_text_dimension(d, text, job.model)
-                unit = unit_rows(raw.reshape(h * w, d)).reshape(h, w, d)
-                stack.put(k, FeatureMap.from_dense(unit, sq.image_hw))
-        if len(f.uv) == 0:
-            continue
-        features = stack.window(range(lo, hi))
-        if sums is None:
-            sums = np.zeros((m, features.channels), dtype=np.float64)
-        fuse_frame(f, f.frame - lo, [views[k] for k in range(lo, hi)], features, config, sums)
-    seconds_lift = time.perf_counter() - t_lift
-    if sums is None:
+    if not any(len(f.uv) for f in frames):
         raise FileFormatError(where=dump.path, expected="valid depth in the chosen frames",
                               found="no valid pixel", fix="check the dump's depth maps")
-    sums /= np.maximum(counts, 1)[:, None]  # in place: the voxels' mean features
-    features = sums
-    if config.score == "cosine":
-        scores = cosine_scores(features, text)
-    else:
-        scores = relevancy_scores(features, text, negatives, config.temperature)
+
+    def window_features(k: int):
+        raw = scorer.raw(sq.image(k))
+        h, w, d = raw.shape
+        check_text_dimension(d, text, job.model)
+        unit = unit_rows(raw.reshape(h * w, d)).reshape(h, w, d)
+        return FeatureMap.from_dense(unit, sq.image_hw)
+
+    scores = np.zeros((len(queries), m), dtype=np.float32)
+    groups = voxel_groups(m, text.shape[1])
+    bar = iter(progress(range(len(groups) * len(frames)), "query: fusing",
+                        length=len(groups) * len(frames)))
+    for j0, j1 in groups:
+        sums = np.zeros((j1 - j0, text.shape[1]), dtype=np.float64)
+        fuse_frames(frames, j0, j1, sq, n, config, window_features, sums,
+                    lambda: next(bar, None))
+        sums /= np.maximum(counts[j0:j1], 1)[:, None]  # in place: the voxels' mean features
+        if config.score == "cosine":
+            scores[:, j0:j1] = cosine_scores(sums, text)
+        else:
+            scores[:, j0:j1] = relevancy_scores(sums, text, negatives, config.temperature)
+        del sums
+    for _ in bar:
+        pass
+    seconds_lift = time.perf_counter() - t_lift
 
     # outputs
     out = Path(job.out)
