@@ -145,8 +145,13 @@ class StreamMedian:
             if self._held_n + v.size <= self.budget:
                 self._held.append(v.copy())
                 self._held_n += v.size
-            else:
-                self._held = None
+                return
+            held, self._held = self._held, None  # over budget: histogram from here on
+            for part in held:
+                self._histogram(part)
+        self._histogram(v)
+
+    def _histogram(self, v: np.ndarray) -> None:
         if self._hist is None:
             self._hist = np.zeros(1 << _LEVELS[0], np.int64)
         if v.size:

@@ -56,7 +56,7 @@ __all__ = ["CANONICAL_NEGATIVES", "LERF_TEMPERATURE", "QueryConfig", "QueryJob",
 
 SCORES = ("cosine", "relevancy")
 CANONICAL_NEGATIVES = ("object", "things", "stuff", "texture")
-FUSE_CHUNK_BYTES = 32 << 20  # fused features of one chunk of pixels (float32)
+FUSE_CHUNK_BYTES = 8 << 20  # fused features of one chunk of pixels (float32)
 VOXEL_SUMS_BYTES = 64 << 20  # feature sums of one range of voxels (float64)
 
 
