@@ -13,6 +13,11 @@ Prints, in one run (medians over repeats, same process):
   end to end (I/O of LiDAR, labels, depth and cached logits included), warm cache;
 - the same for a plain loop over views and points (``tests/_seg_scenes.plain_fused_logits``)
   timed on ``--plain-points`` points of a few frames and scaled to a whole frame; and the ratio;
+- side by side on the same in-memory window inputs (depth, poses, K, cached logit maps): the
+  library's lifting (``kernels.parallel_lift``, as ``kitti-seg`` calls it, and the label
+  argmax) against a plain vectorised numpy version of the protocol (``plain_vectorised``: a
+  loop over the window's views, all points of the frame at once, float64), target frames per
+  second of each (median over frames and repeats) and their ratio;
 - that both give the same labels on the points the plain loop scored;
 - peak traced memory (tracemalloc) of the warm run on a sequence of N frames and one of 3 N
   frames: it must not grow with the sequence length.
@@ -141,6 +146,82 @@ def plain_time(data: dict, cache_result, frames: list[int], n_points: int) -> tu
     return seconds / total, agree / total
 
 
+def plain_vectorised(uv: np.ndarray, t: int, depths: list, poses: np.ndarray, Ks: np.ndarray,
+                     maps: list, image_hw: tuple[int, int]) -> np.ndarray:
+    """The protocol written plainly with numpy (mean-logits, bounds visibility): back-project
+    the target's pixels, then for each window view project all points at once, test the
+    bounds, sample the view's logit map bilinearly (half-pixel rule, border clamp) and add.
+    uv: (N, 2) int pixels of frame t; depths, maps: per window frame (t's index is ``t``).
+    Returns (N,) labels."""
+    H, W = image_hw
+    u, v = uv[:, 0].astype(np.float64), uv[:, 1].astype(np.float64)
+    d = depths[t][uv[:, 1], uv[:, 0]].astype(np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    K = Ks[t]
+    cam = np.stack([(u - K[0, 2]) / K[0, 0] * d, (v - K[1, 2]) / K[1, 1] * d, d], axis=1)
+    world = cam @ poses[t][:3, :3].T + poses[t][:3, 3]
+    total = np.zeros((len(uv), maps[0].shape[2]))
+    count = np.zeros(len(uv))
+    for s, (T, Ks_, fmap) in enumerate(zip(poses, Ks, maps)):
+        if s == t:
+            x, y, m = u, v, np.ones(len(uv), bool)
+        else:
+            Tinv = np.linalg.inv(T)
+            pc = world @ Tinv[:3, :3].T + Tinv[:3, 3]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = Ks_[0, 0] * pc[:, 0] / pc[:, 2] + Ks_[0, 2]
+                y = Ks_[1, 1] * pc[:, 1] / pc[:, 2] + Ks_[1, 2]
+                m = valid & (pc[:, 2] > 0) & (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
+        h, w = fmap.shape[:2]
+        xm = np.clip((np.where(m, x, 0) + 0.5) * w / W - 0.5, 0, w - 1)
+        ym = np.clip((np.where(m, y, 0) + 0.5) * h / H - 0.5, 0, h - 1)
+        x0, y0 = np.floor(xm).astype(int), np.floor(ym).astype(int)
+        x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+        ax, ay = (xm - x0)[:, None], (ym - y0)[:, None]
+        sample = ((1 - ax) * (1 - ay) * fmap[y0, x0] + ax * (1 - ay) * fmap[y0, x1]
+                  + (1 - ax) * ay * fmap[y1, x0] + ax * ay * fmap[y1, x1])
+        total += np.where(m[:, None], sample, 0.0)
+        count += m
+    return np.argmax(total / count[:, None], axis=1)
+
+
+def side_by_side(data: dict, cache: Path, frames: list[int], repeats: int) -> dict:
+    """Frames per second of the library's lifting and of ``plain_vectorised`` on the same
+    in-memory inputs of ``frames``, and their label agreement."""
+    from vlrc_eval.cityscapes import CLASSES
+    from vlrc_eval.geometry.lifting import FeatureMap, ViewGeometry, window_range
+    from vlrc_eval.io.dumps import PredictionDump
+    from vlrc_eval.models.cache import OutputCache
+    from vlrc_eval.models.scoring import ClassScorer
+    from vlrc_eval.protocols.kernels import parallel_lift
+
+    dump = PredictionDump.open(data["pred"] / "00.npz")
+    scorer = ClassScorer(DenseModel.open(data["model"]), CLASSES, OutputCache(cache / "outputs"))
+    image = data["kitti"] / "sequences" / "00" / "image_2"
+    lib, plain, agree, total = [], [], 0, 0
+    for t in frames:
+        lo, hi = window_range(t, len(dump), 10)
+        depths = [np.asarray(dump.depth(s)) for s in range(lo, hi)]
+        maps = [np.asarray(scorer.scores(image / f"{s:06d}.png"), np.float32)
+                for s in range(lo, hi)]
+        views = [ViewGeometry(dump.poses[s], dump.intrinsics[s], depths[s - lo], (H, W))
+                 for s in range(lo, hi)]
+        feats = [FeatureMap.from_dense(m, (H, W)) for m in maps]
+        uv = data["uv"][t]
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fast = parallel_lift(uv, t - lo, views, feats).labels
+            lib.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            ref = plain_vectorised(uv, t - lo, depths, dump.poses[lo:hi], dump.intrinsics[lo:hi],
+                                   maps, (H, W))
+            plain.append(time.perf_counter() - t0)
+        agree += int(np.sum(fast == ref))
+        total += len(uv)
+    return {"library_fps": 1.0 / statistics.median(lib),
+            "plain_fps": 1.0 / statistics.median(plain), "agree": agree / total}
+
+
 def fast_labels(data: dict, cache: Path, frames: list[int]) -> dict:
     """Per-point labels of the fast path for some targets (via the library's own lifting)."""
     from vlrc_eval.geometry.lifting import FeatureMap, ViewGeometry, lift_window, window_range
@@ -206,6 +287,11 @@ def main() -> None:
               f"({per_point * 1e6:.0f} us a point)")
         print(f"ratio lifting+scoring / plain:  {fast_fps / plain_fps:8.0f} x; labels agree on "
               f"{100 * agree:.2f} % of {args.plain_points} checked points")
+        sbs = side_by_side(data, cache, check, args.repeats)
+        print(f"same inputs in memory, lifting + argmax: library {sbs['library_fps']:8.1f} "
+              f"target frames/s; plain vectorised numpy (per-view loop, all points) "
+              f"{sbs['plain_fps']:8.1f}; ratio {sbs['library_fps'] / sbs['plain_fps']:.2f} x; "
+              f"labels agree on {100 * sbs['agree']:.3f} % of the points")
         short, _ = traced_peak(lambda: run(job(data, cache, f"0:{args.frames}")))
         whole_data = dict(data)
         long_, _ = traced_peak(lambda: run(job(whole_data, cache)))

@@ -13,10 +13,10 @@ the caller feeds the same parts, in any order, once per pass, until :attr:`done`
   bin's values when they fit in ``budget`` (the median is then selected among them) or takes
   a histogram of the key's next 16 bits inside the bin. After 64 bits a bin is one value.
 
-Memory: at most ``budget`` values (two middle ranks in different bins: twice that) and
-the histogram (8 MiB). So a sequence of up to ``budget`` values takes one pass; a larger one usually two (three
-when one bin of 1/256 octave holds more than ``budget`` values), at most five. Even counts
-give the mean of the two middle values as ``np.median`` does (``(a + b) / 2``); any NaN gives
+Memory: at most ``budget`` values (twice that when the two middle ranks of an even count
+fall in different bins) and the histogram (8 MiB). So a sequence of up to ``budget`` values
+takes one pass; a larger one usually two (three when one bin of 1/256 octave holds more than
+``budget`` values), at most five. Even counts give the mean of the two middle values as ``np.median`` does (``(a + b) / 2``); any NaN gives
 NaN, as ``np.median`` does.
 """
 from __future__ import annotations
