@@ -8,9 +8,9 @@ child process.
 - depth: dense 96 x 320 GT and predictions (``.npy`` per frame), ``--preset kitti
   --align-scope sequence`` (median scaling over the whole sequence); also ``before``, the
   alignment as it was (every valid pixel of the sequence concatenated, then ``np.median``).
-- kitti-seg and consistency: the synthetic street (``vlrc_eval.synth``) at 320 x 96 with its
+- kitti-seg and consistency: the synthetic street (``vlrc_eval.synth``) at 208 x 64 with its
   GT dump and its CLIP-like model (warm cache: a first run fills it); consistency with
-  ``--photometric`` and the default window.
+  ``--photometric`` and ``--pairs adjacent`` (the window holds 10 frames either way).
 Prints one line per (command, frames): MiB traced at the peak, MiB peak RSS, seconds. What a
 result keeps per frame (its per-frame rows) grows with the frames by design; everything else
 must not. The ``query`` figure (one KITTI-sized frame at D = 512) is benchmarks/bench_query.py.
@@ -42,11 +42,15 @@ def make_depth(root: Path, n: int) -> None:
     write_npy(root / "pred" / "seq", preds)
 
 
+STREET_HW = (64, 208)  # small frames: 1,000 of them generate in minutes
+
+
 def make_street(root: Path, n: int) -> None:
     from vlrc_eval.protocols.synth import SynthConfig
     from vlrc_eval.protocols.synth import run as synth
 
-    synth(SynthConfig(frames=n, width=320, height=96, lidar_azimuth=256), root)
+    synth(SynthConfig(frames=n, width=STREET_HW[1], height=STREET_HW[0], lidar_azimuth=256),
+          root)
 
 
 def old_sequence_alignment(gt_seq, pred_seq, frames, config):
@@ -102,7 +106,8 @@ def child(command: str, root: Path, variant: str) -> dict:
         result = run(ConsistencyJob(kitti=root, pred=root / "gt",
                                     model=root / "models" / "synth_clip.onnx",
                                     cache=root / "cache",
-                                    config=ConsistencyConfig(photometric=True)))
+                                    config=ConsistencyConfig(photometric=True,
+                                                             pairs="adjacent")))
         summary = {"vlrc": result.metrics["vlrc"], "photometric": result.metrics["photometric"]}
     seconds = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
@@ -145,7 +150,7 @@ def main() -> None:
             if {"kitti-seg", "consistency"} & set(commands):
                 t0 = time.perf_counter()
                 make_street(street, n)
-                print(f"(generated a {n}-frame 320x96 street in {time.perf_counter() - t0:.0f}"
+                print(f"(generated a {n}-frame {STREET_HW[1]}x{STREET_HW[0]} street in {time.perf_counter() - t0:.0f}"
                       " s)", flush=True)
             for command in ("kitti-seg", "consistency"):
                 if command not in commands:
@@ -154,7 +159,7 @@ def main() -> None:
                 r = measure(command, street)
                 extra = {k: v for k, v in r.items()
                          if k not in ("traced_mib", "rss_mib", "seconds")}
-                print(f"{command}, {n:5d} frames of 320x96 (warm cache): traced "
+                print(f"{command}, {n:5d} frames of {STREET_HW[1]}x{STREET_HW[0]} (warm cache): traced "
                       f"{r['traced_mib']:7.1f} MiB, RSS {r['rss_mib']:6.0f} MiB, "
                       f"{r['seconds']:6.1f} s, {extra}", flush=True)
 
