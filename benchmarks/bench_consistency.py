@@ -3,8 +3,8 @@
 
 - ``reference``: today's implementation before it was made faster, frozen in
   ``benchmarks/_consistency_reference.py`` (the scores must equal it to 1e-6);
-- ``library``: ``metrics.consistency`` as ``vlrc-eval consistency`` calls it (sparse
-  gather-and-weight kernel of ``protocols.kernels``);
+- ``library``: ``metrics.consistency`` as ``vlrc-eval consistency`` calls it (the sparse
+  gather-and-weight kernel and OpenCV's box filter of ``protocols.kernels``);
 - ``plain``: a straightforward OpenCV + scikit-image version (``cv2.remap`` for the warped image
   and features, ``cv2.resize`` for the target's features, skimage's SSIM; its bilinear weights
   are quantised to 1/32 pixel, so it agrees to ~1e-4 only).
@@ -40,7 +40,7 @@ from vlrc_eval.geometry.pinhole import GridMap  # noqa: E402
 import _consistency_reference as reference  # noqa: E402
 from vlrc_eval.metrics.consistency import (prepare_target, score_pair, score_sources,  # noqa: E402
                                            scores_from_sums)
-from vlrc_eval.protocols.kernels import sparse_rows_sum  # noqa: E402
+from vlrc_eval.protocols.kernels import box_filter3, sparse_rows_sum  # noqa: E402
 
 H, W = 376, 1241
 
@@ -113,7 +113,8 @@ def pair_scores(fn, K, target, source, photometric: bool, **kw):
 
 
 def library_pair(K, target, source, photometric):
-    return pair_scores(score_pair, K, target, source, photometric, rows_sum=sparse_rows_sum)
+    return pair_scores(score_pair, K, target, source, photometric, rows_sum=sparse_rows_sum,
+                       box=box_filter3)
 
 
 def reference_pair(K, target, source, photometric):
@@ -126,10 +127,12 @@ def window_library(K, frames, photometric):
     fms = [FeatureMap.from_dense(f[3], (H, W)) for f in frames]
     t = len(frames) // 2
     others = [i for i in range(len(frames)) if i != t]
-    prepared = prepare_target(views[t], 1, frames[t][2] if photometric else None, fms[t])
+    prepared = prepare_target(views[t], 1, frames[t][2] if photometric else None, fms[t],
+                              box=box_filter3)
     outs = score_sources(views[t], [views[i] for i in others], prepared=prepared,
                          images_s=[frames[i][2] if photometric else None for i in others],
-                         features_s=[fms[i] for i in others], rows_sum=sparse_rows_sum)
+                         features_s=[fms[i] for i in others], rows_sum=sparse_rows_sum,
+                         box=box_filter3)
     return [(scores_from_sums(o)["vlrc"], scores_from_sums(o)["photometric"]) for o in outs]
 
 
@@ -175,7 +178,7 @@ def clip_memory() -> tuple[float, float]:
     fms = [FeatureMap.from_dense(f[3], (H, W)) for f in frames]
     tracemalloc.start()
     score_pair(views[0], views[1], image_t=frames[0][2], image_s=frames[1][2],
-               features_t=fms[0], features_s=fms[1], rows_sum=sparse_rows_sum)
+               features_t=fms[0], features_s=fms[1], rows_sum=sparse_rows_sum, box=box_filter3)
     peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
     tracemalloc.stop()
     return peak, H * W * 512 * 4 / 2 ** 20

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -29,6 +28,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident memory (VmHWM of /proc/self/status: the high-water mark
+    of its own address space; getrusage's ru_maxrss would include the parent's peak from
+    before the exec)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -88,7 +97,7 @@ def one_run(root: Path, which: str, frames: str, out: Path) -> dict:
     seconds = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
     tracemalloc.stop()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss = peak_rss_mib()
     return {"which": which, "traced_mib": peak, "rss_mib": rss, "seconds": seconds,
             "n_pixels": result.metrics["n_pixels"], "n_points": result.metrics["n_points"],
             "model_runs": result.stats["model_runs"]}

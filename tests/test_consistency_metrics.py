@@ -269,3 +269,23 @@ def test_scaling_depth_and_translations_together_changes_nothing(scene):
     for key in ("vlrc", "photometric"):
         assert scores_from_sums(out)[key] == pytest.approx(scores_from_sums(base)[key],
                                                            rel=1e-6)
+
+
+def test_opencv_box_filter_and_sparse_kernel_give_the_same_sums(scene):
+    """The protocol's kernels (OpenCV's box filter for SSIM, the sparse gather-and-weight
+    product) against the numpy defaults: the same sums to float rounding (float64 for the
+    photometric and geometric sums, float32 feature samples for the feature sum)."""
+    from vlrc_eval.metrics.consistency import box3
+    from vlrc_eval.protocols.kernels import box_filter3, sparse_rows_sum
+
+    x = np.random.default_rng(0).uniform(0, 1, (9, 13, 3))
+    np.testing.assert_allclose(box_filter3(x), box3(x), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(box_filter3(x[..., 0]), box3(x[..., 0]), rtol=0, atol=1e-15)
+    views, feats = scene.views(), scene.feats()
+    kw = dict(image_t=scene.rgb01(1), image_s=scene.rgb01(3), features_t=feats[1],
+              features_s=feats[3], geometric=True)
+    plain = score_pair(views[1], views[3], **kw)
+    fast = score_pair(views[1], views[3], rows_sum=sparse_rows_sum, box=box_filter3, **kw)
+    for key, value in plain.items():  # features are float32: sums in another order
+        rel = 1e-6 if key == "vlrc_sum" else 1e-9
+        assert fast[key] == pytest.approx(value, rel=rel, abs=1e-12), key

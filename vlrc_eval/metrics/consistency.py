@@ -24,7 +24,7 @@ ring only. Numpy only, no files.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from ..geometry.pinhole import bilinear_sample, sample_valid_depth
 from ..geometry.warping import TargetGrid, in_image, relative_pose, warp_pixels  # noqa: F401
 
 ALPHA = 0.85  # monodepth2's SSIM weight
+BoxFilter = Callable[[np.ndarray], np.ndarray]  # box3's contract
 SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n",
             "geo_sum", "geo_n")
 
@@ -73,18 +74,19 @@ def ssim_map(a: np.ndarray, b: np.ndarray, data_range: float = 1.0) -> np.ndarra
 
 
 def _ssim_with(a: np.ndarray, b: np.ndarray, mu_a: np.ndarray, box_aa: np.ndarray,
-               data_range: float = 1.0) -> np.ndarray:
+               data_range: float = 1.0, box=None) -> np.ndarray:
     """:func:`ssim_map` given a's box means ``mu_a = box3(a)`` and ``box_aa = box3(a * a)``
     (a target's half, shared by the sources of its window). a, b: float64, one shape."""
+    box = box or box3
     c1 = (0.01 * data_range) ** 2
     c2 = (0.03 * data_range) ** 2
-    mu_b = box3(b)
+    mu_b = box(b)
     ab = a * b
-    cov = box3(ab)
+    cov = box(ab)
     mu_ab = mu_a * mu_b
     cov -= mu_ab  # cov = box3(a b) - mu_a mu_b
     np.multiply(b, b, out=ab)
-    var_b = box3(ab)
+    var_b = box(ab)
     mu_bb = mu_b * mu_b
     var_b -= mu_bb
     mu_aa = mu_a * mu_a
@@ -248,12 +250,12 @@ def _chunk_rows(channels: int) -> int:
 
 def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | None = None,
                    features_t: FeatureMap | None = None,
-                   mask_t: np.ndarray | None = None) -> TargetSamples:
+                   mask_t: np.ndarray | None = None, box: BoxFilter | None = None) -> TargetSamples:
     """Sample the target's image and mask on its scored grid once, and the taps of its
     features there (the features themselves are read chunk by chunk when scoring).
 
-    target: only ``depth.shape`` (the grid) and ``to_depth`` are read. Other arguments as in
-    :func:`score_pair`.
+    target: only ``depth.shape`` (the grid) and ``to_depth`` are read. box: the 3x3 box mean
+    (contract of :func:`box3`; default box3). Other arguments as in :func:`score_pair`.
     """
     if target.depth is None:
         raise ShapeError(expected="the target frame's depth", found="None",
@@ -263,8 +265,9 @@ def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | 
     image = mean = sq = None
     if image_t is not None:
         image = _grid_image(np.asarray(image_t), grid)
-        mean = box3(image)
-        sq = box3(image * image)
+        box = box or box3
+        mean = box(image)
+        sq = box(image * image)
     taps = None if features_t is None else feature_taps(features_t, x, y)
     mask = (np.ones(x.shape, bool) if mask_t is None
             else mask_at(np.asarray(mask_t, dtype=bool), x, y))
@@ -292,7 +295,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
                features_t: FeatureMap | None = None, features_s: FeatureMap | None = None,
                mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
                alpha: float = ALPHA, prepared: TargetSamples | None = None,
-               geometric: bool = False, rows_sum: RowsSum | None = None) -> dict[str, float]:
+               geometric: bool = False, rows_sum: RowsSum | None = None,
+               box: BoxFilter | None = None) -> dict[str, float]:
     """The sums of one pair (t, s): warp t's pixels into s and compare.
 
     target, source: the predicted geometry (``depth`` of the target is required; K of each
@@ -309,6 +313,7 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
         ``source.depth``), a label-free score that needs no image.
     rows_sum: the gather-and-weight kernel of the feature samples (default
         ``geometry.lifting.weighted_rows_sum``; the protocols pass a sparse product).
+    box: the 3x3 box mean of SSIM (default :func:`box3`; the protocols pass OpenCV's).
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
@@ -317,18 +322,18 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     score over its pixels (the feature score also drops zero-norm feature vectors).
     """
     if prepared is None:
-        prepared = prepare_target(target, stride, image_t, features_t, mask_t)
+        prepared = prepare_target(target, stride, image_t, features_t, mask_t, box)
     return score_sources(target, [source], prepared=prepared, images_s=[image_s],
                          features_s=[features_s], masks_s=[mask_s], alpha=alpha,
-                         geometric=geometric, rows_sum=rows_sum)[0]
+                         geometric=geometric, rows_sum=rows_sum, box=box)[0]
 
 
 def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
                   prepared: TargetSamples, images_s: Sequence[np.ndarray | None] | None = None,
                   features_s: Sequence[FeatureMap | None] | None = None,
                   masks_s: Sequence[np.ndarray | None] | None = None, alpha: float = ALPHA,
-                  geometric: bool = False,
-                  rows_sum: RowsSum | None = None) -> list[dict[str, float]]:
+                  geometric: bool = False, rows_sum: RowsSum | None = None,
+                  box: BoxFilter | None = None) -> list[dict[str, float]]:
     """:func:`score_pair` of one target against several sources (a window): the same sums, one
     dict per source in the order given. The target's features are sampled once per chunk of
     pixels for all sources; memory holds a chunk of features, never the whole grid's.
@@ -361,7 +366,7 @@ def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
                    n_valid=float(valid.sum()))
         idx = np.flatnonzero(valid)
         if prepared.image is not None and image_s is not None and idx.size:
-            photo = _photometric(prepared, image_s, u_s, v_s, ok_depth, alpha).ravel()
+            photo = _photometric(prepared, image_s, u_s, v_s, ok_depth, alpha, box).ravel()
             out.update(photo_sum=float(photo[idx].sum()), photo_n=float(idx.size))
         if geometric and source.depth is not None and idx.size:
             d_s, ok = sample_valid_depth(source.depth, xs[idx], ys[idx])
@@ -404,15 +409,15 @@ def _warp(rays: np.ndarray, depth: np.ndarray, T_world_cam_t: np.ndarray,
 
 
 def _photometric(prepared: TargetSamples, image_s: np.ndarray, u_s: np.ndarray,
-                 v_s: np.ndarray, ok_depth: np.ndarray, alpha: float) -> np.ndarray:
+                 v_s: np.ndarray, ok_depth: np.ndarray, alpha: float, box=None) -> np.ndarray:
     """(Hg, Wg) float64 photometric error map of the warped source (see :func:`score_pair`)."""
     it = prepared.image
     shape = prepared.grid.shape
     warped = sample_image(image_s, u_s.reshape(shape), v_s.reshape(shape))
     if not ok_depth.all():
         warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
-    dssim = np.clip((1.0 - _ssim_with(it, warped, prepared.image_mean,
-                                      prepared.image_sq)) / 2.0, 0.0, 1.0)
+    dssim = np.clip((1.0 - _ssim_with(it, warped, prepared.image_mean, prepared.image_sq,
+                                      box=box)) / 2.0, 0.0, 1.0)
     err = alpha * dssim + (1.0 - alpha) * np.abs(it - warped)
     return err.mean(axis=2) if err.ndim == 3 else err
 

@@ -284,22 +284,23 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
 
     All sources of a target are scored in one :func:`metrics.consistency.score_sources` call
     (the target's features are sampled once per chunk of pixels for all of them), with the
-    sparse gather-and-weight kernel of :mod:`vlrc_eval.protocols.kernels`.
+    sparse gather-and-weight kernel and OpenCV's box filter of :mod:`vlrc_eval.protocols.kernels`.
     """
-    from .kernels import sparse_rows_sum
+    from .kernels import box_filter3, sparse_rows_sum
 
     out: dict = {}
     for t, sources in plan:
         target = source.geometry(t)
         prepared = cm.prepare_target(
             target, config.pixel_stride, image_t=source.image(t) if config.photometric else None,
-            features_t=source.features(t) if config.features else None, mask_t=source.mask(t))
+            features_t=source.features(t) if config.features else None, mask_t=source.mask(t),
+            box=box_filter3)
         sums = cm.score_sources(
             target, [source.geometry(s) for s in sources], prepared=prepared,
             images_s=[source.image(s) if config.photometric else None for s in sources],
             features_s=[source.features(s) if config.features else None for s in sources],
             masks_s=[source.mask(s) for s in sources], alpha=config.alpha,
-            rows_sum=sparse_rows_sum)
+            rows_sum=sparse_rows_sum, box=box_filter3)
         out[str(source.frames[t])] = {str(source.frames[s]): e for s, e in zip(sources, sums)}
         tick()
     return out

@@ -63,6 +63,21 @@ def sparse_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray) ->
     return _sparse_rows_sum(table, rows, weights)
 
 
+def box_filter3(x: np.ndarray) -> np.ndarray:
+    """``metrics.consistency.box3`` with OpenCV: the mean over 3x3 windows of the first two
+    axes with symmetric padding (``BORDER_REFLECT``: ``fedcba|abcdef``), float64. One pass
+    instead of numpy's five; equal to box3 up to the last bit (OpenCV multiplies the window
+    sum by 1/9 where box3 divides by 9). x: (H, W) or (H, W, C), C <= 4."""
+    import cv2
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if x.ndim == 3 and x.shape[2] > 4:
+        from ..metrics.consistency import box3
+
+        return box3(x)
+    return cv2.blur(x, (3, 3), borderType=cv2.BORDER_REFLECT)
+
+
 def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
                   depth_ratio: float = 0.25, fusion: str = "mean-logits", *,
                   points_cam: np.ndarray | None = None, exclude_target: bool = False):
