@@ -55,11 +55,11 @@ STREET_HW = (64, 208)  # small frames: 1,000 of them generate in minutes
 
 
 def make_street(root: Path, n: int) -> None:
-    from vlrc_eval.protocols.synth import SynthConfig
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob
     from vlrc_eval.protocols.synth import run as synth
 
-    synth(SynthConfig(frames=n, width=STREET_HW[1], height=STREET_HW[0], lidar_azimuth=256),
-          root)
+    synth(SynthJob(root, SynthConfig(frames=n, width=STREET_HW[1], height=STREET_HW[0],
+                                     lidar_azimuth=256)))
 
 
 def old_sequence_alignment(gt_seq, pred_seq, frames, config):

@@ -47,10 +47,10 @@ POOL = 16
 
 def make_street(root: Path) -> dict:
     from _seg_scenes import make_conv_model
-    from vlrc_eval.protocols.synth import SynthConfig
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob
     from vlrc_eval.protocols.synth import run as synth
 
-    synth(SynthConfig(frames=10, width=1241, height=376, lidar_azimuth=64), root)
+    synth(SynthJob(root, SynthConfig(frames=10, width=1241, height=376, lidar_azimuth=64)))
     rng = np.random.default_rng(0)
     weights = rng.standard_normal((DIM, 3)).astype(np.float32)
     bias = rng.standard_normal(DIM).astype(np.float32)
