@@ -55,7 +55,7 @@ def street(tmp_path_factory) -> dict:
     shim.chmod(shim.stat().st_mode | stat.S_IEXEC)
     env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
     kitti = root / "street"
-    subprocess.run(["vlrc-eval", "synth", str(kitti), "--frames", "8", "--width", "320",
+    subprocess.run(["vlrc-eval", "synth", str(kitti), "--n-frames", "8", "--width", "320",
                     "--height", "96", "--lidar-azimuth", "256", "-q"], env=env, check=True,
                    capture_output=True)
     env.update(KITTI=str(kitti), PRED=str(kitti / "gt"),
