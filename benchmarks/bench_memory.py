@@ -30,17 +30,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-
-def peak_rss_mib() -> float:
-    """This process's peak resident memory (VmHWM of /proc/self/status: the high-water mark
-    of its own address space; getrusage's ru_maxrss would include the parent's peak from
-    before the exec)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _memory import peak_rss_mib  # noqa: E402
 
 
 def make_depth(root: Path, n: int) -> None:

@@ -31,8 +31,8 @@ import numpy as np
 from .._checks import check_shape
 from ..errors import ShapeError
 from ..geometry.lifting import FeatureMap, RowsSum, ViewGeometry, weighted_rows_sum
-from ..geometry.pinhole import bilinear_sample, sample_valid_depth
-from ..geometry.warping import TargetGrid, in_image, relative_pose, warp_pixels  # noqa: F401
+from ..geometry.pinhole import sample_valid_depth
+from ..geometry.warping import TargetGrid, in_image, relative_pose
 
 ALPHA = 0.85  # monodepth2's SSIM weight
 BoxFilter = Callable[[np.ndarray], np.ndarray]  # box3's contract
