@@ -599,6 +599,19 @@ def _(b, d):
     return _seg_args(b, d, model=model), side.name
 
 
+@case("kitti-seg", "sidecar-keep-ratio-no-scale", '"scale": [long, short]')
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, resize="keep-ratio")
+    return _seg_args(b, d, model=model), side.name
+
+
+@case("kitti-seg", "sidecar-slide-crop-not-input-size", "equal to the slide crop")
+def _(b, d):
+    model, side = _sidecar(b, d, b.segformer, input_size=[48, 48],
+                           slide={"crop": [32, 32], "stride": [16, 16]})
+    return _seg_args(b, d, model=model), side.name
+
+
 @case("kitti-seg", "sidecar-bad-json", "JSON")
 def _(b, d):
     model, side = _sidecar_text(b, d, b.segformer, '{"output": "logits",')
@@ -792,6 +805,18 @@ def _(b, d):
     f = d / "classes.txt"
     f.parent.mkdir(parents=True)
     f.write_text("road\ncar\nsky\ntree\nperson\n")
+    return _seg_args(b, d, extra=["--classes", f]), "classes.txt"
+
+
+@case("kitti-seg", "classes-synonym-in-two-classes", "each name in one class")
+def _(b, d):
+    from vlrc_eval.cityscapes import CLASSES
+
+    f = d / "classes.txt"
+    f.parent.mkdir(parents=True)
+    lines = list(CLASSES)
+    lines[11], lines[12] = "person,pedestrian", "rider,pedestrian"
+    f.write_text("\n".join(lines) + "\n")
     return _seg_args(b, d, extra=["--classes", f]), "classes.txt"
 
 
@@ -1444,6 +1469,22 @@ def _(b, d):
     tok = _tokenizer(d)
     encoder.write_bytes(b"\x00garbage" * 8)
     return _text_encoder_args(b, d, encoder, tok), "text.onnx"
+
+
+# ---- export ------------------------------------------------------------------------------
+
+@case("export", "weights-folder-missing", "checkpoint folder or a hub id")
+def _(b, d):
+    return ["export", "segformer", "--weights", str(d / "no checkpoint"), "-o",
+            d / "seg.onnx"], "no checkpoint"
+
+
+@case("export", "weights-without-config", "config.json")
+def _(b, d):
+    folder = d / "checkpoint"
+    folder.mkdir(parents=True)
+    (folder / "model.safetensors").write_bytes(b"")
+    return ["export", "clipseg", "--weights", str(folder), "-o", d / "c.onnx"], "config.json"
 
 
 # ---- the tests ----------------------------------------------------------------------------

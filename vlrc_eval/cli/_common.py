@@ -90,3 +90,11 @@ def renamed_option(old: str, new: str, meaning: str, is_flag: bool = False) -> C
     return click.option(old, "renamed_" + old.lstrip("-").replace("-", "_"), hidden=True,
                         is_flag=is_flag, expose_value=False, callback=refuse,
                         help=f"Renamed: {new}.")
+
+
+def batch_option(func: Callable) -> Callable:
+    """--batch: images per network call (where the model's batch axis is dynamic)."""
+    return click.option("--batch", default=1, show_default=True, type=click.IntRange(min=1),
+                        help="Images per network call on cache misses (models with a dynamic "
+                             "batch axis; others run one image at a time). The next images "
+                             "are decoded while the network runs.")(func)

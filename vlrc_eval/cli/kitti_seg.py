@@ -5,7 +5,8 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, model_runtime_options, note, output_options, renamed_option
+from ._common import (batch_option, emit, model_runtime_options, note, output_options,
+                      renamed_option)
 
 P = click.Path(path_type=Path)
 
@@ -29,7 +30,8 @@ P = click.Path(path_type=Path)
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
               "(instead of velodyne + labels).")
 @click.option("--classes", default="cityscapes", show_default=True,
-              help="'cityscapes' or a file of 19 class names (trainId order) for the prompts.")
+              help="'cityscapes' or a file of 19 lines (trainId order) for the prompts; a "
+                   "line may list comma-separated synonyms (class logit = their maximum).")
 @click.option("--prompt", default="a photo of a [CLASS].", show_default=True,
               help="Prompt template for text embeddings.")
 @click.option("--window", default=10, show_default=True, type=int, help="Window size W.")
@@ -69,9 +71,10 @@ P = click.Path(path_type=Path)
                    "or is left out (the label oracle's rule).")
 @output_options
 @model_runtime_options
+@batch_option
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
-            frames, frame_stride, cache, shard, device, save_clouds, save_vis, lidar_labels,
+            frames, frame_stride, cache, shard, device, batch, save_clouds, save_vis, lidar_labels,
             geometry, ladder, exclude_target, unseen, fmt, output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
@@ -88,7 +91,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            classes=classes, prompt=prompt, window=window,
                            visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
                            regions=regions, frames=frames, stride=frame_stride, cache=cache,
-                           shard=shard, device=device, save_clouds=save_clouds,
+                           shard=shard, device=device, batch=batch, save_clouds=save_clouds,
                            save_vis=save_vis, lidar_labels=lidar_labels, geometry=geometry,
                            ladder=ladder, exclude_target=exclude_target, unseen=unseen)
     tune_allocator()  # a process setting: the command's, never the library's

@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("vlrc_eval.cli.compare", "Compare two results; exit 1 on a metric regression."),
     "convert": ("vlrc_eval.cli.convert", "Convert VGGT / MonST3R / CUT3R / DUSt3R outputs to a dump."),
     "merge": ("vlrc_eval.cli.merge", "Merge shard results exactly from their state sums."),
+    "export": ("vlrc_eval.cli.export", "Export CLIPSeg / SegFormer / CLIP checkpoints to ONNX + sidecar."),
 }
 
 

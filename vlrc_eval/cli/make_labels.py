@@ -6,7 +6,7 @@ from pathlib import Path
 import click
 
 from ..protocols.options import parse_sequences
-from ._common import device_option, emit, output_options, renamed_option
+from ._common import batch_option, device_option, emit, output_options, renamed_option
 
 P = click.Path(path_type=Path)
 
@@ -23,13 +23,14 @@ P = click.Path(path_type=Path)
 @click.option("--frames", help="Frames START:STOP (STOP exclusive).")
 @output_options
 @device_option
-def command(kitti, labeler, out, sequences, frames, device, fmt, output, quiet):
+@batch_option
+def command(kitti, labeler, out, sequences, frames, device, batch, fmt, output, quiet):
     """Write pseudo-label PNGs (Cityscapes trainIds) with an ONNX labeler; existing files
     are kept. Prints how many frames each sequence has, written now or kept."""
     from ..protocols.make_labels import MakeLabelsJob, run, summary_table
 
     result = run(MakeLabelsJob(kitti=kitti, labeler=labeler, out=out,
                                sequences=parse_sequences(sequences), frames=frames,
-                               device=device))
+                               device=device, batch=batch))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

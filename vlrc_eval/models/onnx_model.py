@@ -4,8 +4,12 @@
 session (CPU, or CUDA where onnxruntime-gpu is installed) and checks what can be checked
 before running: one image input of rank 4 with 3 channels, a fixed input size that agrees
 with the sidecar, an output of rank 4 whose channel count agrees with the sidecar's classes.
-``run(rgb)`` preprocesses ``(rgb / 255 - mean) / std`` (resized to ``input_size`` when fixed)
-and returns the (C, h, w) output, checked again on the real tensor.
+``run(rgb)`` preprocesses ``(rgb / 255 - mean) / std`` of the image resized by the sidecar's
+inference mode (stretch to ``input_size``, or keep-ratio by mmseg's factor), runs the network on
+it or on its slide windows (stitched as mmseg's ``slide_inference``, ``models.tiling``) and
+returns the (C, h, w) map, checked again on the real tensor. ``prepare`` + ``run_prepared``
+split the same work so that images are decoded and prepared while the network runs, and
+several images go through the network as one batch where its batch axis is dynamic.
 """
 from __future__ import annotations
 
@@ -75,6 +79,8 @@ class DenseModel:
     session: object = field(repr=False)
     input_name: str = ""
     output_name: str = ""
+    fixed_batch: int | None = 1  # the input's fixed batch size, None when dynamic
+    fixed_hw: tuple[int, int] | None = None  # the input's fixed (h, w), None when dynamic
 
     @classmethod
     def open(cls, path: str | Path, device: str = "cpu", role: str = "dense",
@@ -124,7 +130,9 @@ class DenseModel:
                                  found=f"a fixed input {fixed[0]}x{fixed[1]}",
                                  fix="make the sidecar's input_size match the model")
         model = cls(path=path, sha256=file_sha256(path), sidecar=sidecar, providers=providers,
-                    session=session, input_name=inputs[0].name, output_name=outputs[0].name)
+                    session=session, input_name=inputs[0].name, output_name=outputs[0].name,
+                    fixed_batch=_static(shape[0]),
+                    fixed_hw=(fixed[0], fixed[1]) if all(fixed) else None)
         out_shape = list(outputs[0].shape) if outputs[0].shape is not None else None
         if out_shape is not None:
             model._check_output_shape(out_shape, static=True)
@@ -139,7 +147,7 @@ class DenseModel:
         return {"model_sha256": self.sha256, "output": self.sidecar.output,
                 "preprocessing": self.sidecar.preprocessing()}
 
-    def _check_output_shape(self, shape, static: bool = False) -> None:
+    def _check_output_shape(self, shape, static: bool = False, batch: int = 1) -> None:
         if len(shape) != 4:
             raise ModelError(where=self.path, expected=f"an output of rank 4 (1, "
                              f"{'C' if self.output == 'logits' else 'D'}, h, w)",
@@ -151,32 +159,96 @@ class DenseModel:
             raise ModelError(where=self.path, expected=f"{len(self.sidecar.classes)} logit "
                              "channels (the sidecar's classes)", found=f"{channels} channels",
                              fix="list the model's classes in the sidecar, in output order")
-        if not static and int(shape[0]) != 1:
-            raise ModelError(where=self.path, expected="batch size 1 in the output",
-                             found=f"batch {shape[0]}", fix="export with batch 1")
+        if not static and int(shape[0]) != batch:
+            raise ModelError(where=self.path, expected=f"batch size {batch} in the output",
+                             found=f"batch {shape[0]}",
+                             fix="export one output map per input image")
+
+    @property
+    def batchable(self) -> bool:
+        """Whether the model takes several images at once (a dynamic batch axis)."""
+        return self.fixed_batch is None
 
     def preprocess(self, rgb: np.ndarray) -> np.ndarray:
-        """rgb: (H, W, 3) uint8 RGB. Returns (1, 3, h, w) float32 ``(rgb/255 - mean) / std``."""
+        """rgb: (H, W, 3) uint8 RGB. Returns the network inputs, (n, 3, h, w) float32
+        ``(rgb'/255 - mean) / std`` of the image resized by the sidecar's mode (rgb'): n = 1,
+        or the n slide windows (all of one size)."""
+        return self.prepare(rgb)[0]
+
+    def prepare(self, rgb: np.ndarray) -> tuple[np.ndarray, list | None, tuple[int, int]]:
+        """(inputs (n, 3, h, w) float32, slide windows or None, resized (H', W'))."""
         import cv2
 
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3:
             raise ModelError(where=self.path, expected="an (H, W, 3) RGB image",
                              found=f"shape {rgb.shape}", fix="pass colour images")
-        if self.sidecar.input_size is not None:
-            h, w = self.sidecar.input_size
-            if rgb.shape[:2] != (h, w):
-                rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_LINEAR)
+        h, w = self.sidecar.resized_hw(rgb.shape[:2])
+        if rgb.shape[:2] != (h, w):
+            rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_LINEAR)
         x = rgb.astype(np.float32) / np.float32(255.0)
         x = (x - np.asarray(self.sidecar.mean, np.float32)) / np.asarray(self.sidecar.std,
                                                                            np.float32)
-        return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+        x = x.transpose(2, 0, 1)
+        if self.sidecar.slide is None:
+            return np.ascontiguousarray(x[None]), None, (h, w)
+        from .tiling import slide_windows
+
+        boxes = slide_windows((h, w), *self.sidecar.slide)
+        y1, y2, x1, x2 = boxes[0]
+        if self.fixed_hw is not None and (y2 - y1, x2 - x1) != self.fixed_hw:
+            raise ModelError(where=self.path, expected=f"slide windows of the model's fixed "
+                             f"input {self.fixed_hw[0]}x{self.fixed_hw[1]}",
+                             found=f"a resized image of {h}x{w}, smaller than the crop",
+                             fix="export the model with a dynamic input size, or a scale "
+                             "that makes the image at least the crop")
+        windows = np.stack([x[:, a:b, c:d] for a, b, c, d in boxes])
+        return np.ascontiguousarray(windows), boxes, (h, w)
 
     def run(self, rgb: np.ndarray) -> np.ndarray:
         """rgb: (H, W, 3) uint8 RGB. Returns (C, h, w) float32 logits (sidecar class order) or
-        (D, h, w) float32 embeddings; the map covers the whole image (docs/design.md section 1)."""
+        (D, h, w) float32 embeddings; the map covers the whole image (docs/design.md section
+        1): the network's output, or the stitched windows at the resized image's size."""
+        return self.run_prepared([self.prepare(rgb)])[0]
+
+    def run_prepared(self, prepared: list) -> list[np.ndarray]:
+        """The maps of several ``prepare``d images, run as one batch where the model allows it
+        (a dynamic batch axis and inputs of one size), else one network call each."""
+        if not prepared:
+            return []
+        groups: dict = {}
+        for i, (x, _, _) in enumerate(prepared):
+            key = x.shape[1:] if self.batchable else i
+            groups.setdefault(key, []).append(i)
+        outs: list = [None] * len(prepared)
+        for members in groups.values():
+            if self.batchable:
+                x = np.concatenate([prepared[i][0] for i in members])
+                y = self._forward(x)
+                start = 0
+                for i in members:
+                    n = prepared[i][0].shape[0]
+                    outs[i] = y[start:start + n]
+                    start += n
+            else:
+                for i in members:
+                    x = prepared[i][0]
+                    outs[i] = np.concatenate([self._forward(x[k:k + 1])
+                                              for k in range(x.shape[0])])
+        result = []
+        for (_, boxes, hw), y in zip(prepared, outs):
+            if boxes is None:
+                result.append(y[0].astype(np.float32, copy=False))
+            else:
+                from .tiling import stitch
+
+                result.append(stitch(list(y), boxes, hw))
+        return result
+
+    def _forward(self, x: np.ndarray) -> np.ndarray:
+        """x: (n, 3, h, w) float32 -> (n, C, h', w') float32, checked."""
         try:
-            out = self.session.run([self.output_name], {self.input_name: self.preprocess(rgb)})[0]
+            out = self.session.run([self.output_name], {self.input_name: x})[0]
         except ModelError:
             raise
         except Exception as exc:
@@ -184,9 +256,9 @@ class DenseModel:
                              "float32 image", found=" ".join(str(exc).split())[:120],
                              fix="check the sidecar's input_size and the model's input") from None
         out = np.asarray(out)
-        self._check_output_shape(out.shape)
+        self._check_output_shape(out.shape, batch=x.shape[0])
         if not np.isfinite(out).all():
             raise ModelError(where=self.path, expected="finite outputs",
                              found="NaN or inf values", fix="check the model and its input "
                              "normalisation")
-        return out[0].astype(np.float32, copy=False)
+        return out.astype(np.float32, copy=False)

@@ -92,7 +92,9 @@ class KittiSegConfig:
 
 
 def classes_option(value: str | None) -> tuple[str, ...]:
-    """``cityscapes`` or a text file with one class name per line (19 lines, trainId order)."""
+    """``cityscapes`` or a text file with one class a line (19 lines, trainId order); a line
+    may give several comma-separated names (synonyms, ``person,pedestrian``: the class logit is
+    the maximum over its names). Returns one entry per class, names joined by ","."""
     if value in (None, "cityscapes"):
         return CLASSES
     path = Path(value)
@@ -105,7 +107,14 @@ def classes_option(value: str | None) -> tuple[str, ...]:
         raise FileFormatError(where=path, expected="UTF-8 text, one class name per line",
                               found="other bytes",
                               fix="save the class list as UTF-8 text") from None
-    names = tuple(line.strip() for line in text.splitlines() if line.strip())
+    from ..models.scoring import class_synonyms
+
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    try:
+        names = tuple(",".join(g) for g in class_synonyms(lines))
+    except ConfigError as exc:
+        raise ConfigError(where=path, expected=exc.expected, found=exc.found,
+                          fix=exc.fix) from None
     if len(names) != NUM_CLASSES:
         raise ConfigError(where=path, expected=f"{NUM_CLASSES} class names (the trainIds "
                               f"0..{NUM_CLASSES - 1} of the pseudo labels)",
@@ -129,6 +138,7 @@ class KittiSegJob:
     tokenizer: Path | None = None
     cache: Path | None = None
     device: str = "cpu"
+    batch: int = 1
     shard: tuple[int, int] = (0, 1)
     save_clouds: Path | None = None
     save_vis: Path | None = None
@@ -151,7 +161,7 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                      classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
                      visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
                      regions="none", frames=None, stride=1, cache=None, shard=None,
-                     device="cpu", save_clouds=None, save_vis=None, lidar_labels=None,
+                     device="cpu", batch=1, save_clouds=None, save_vis=None, lidar_labels=None,
                      geometry="pred", ladder=False, exclude_target=False,
                      unseen=None) -> KittiSegJob:
     """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
@@ -176,9 +186,18 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                        text_embeddings=as_path(text_embeddings),
                        text_encoder=as_path(text_encoder), tokenizer=as_path(tokenizer),
                        cache=as_path(cache), device=check_choice("--device", device, DEVICES),
-                       shard=parse_shard(shard), save_clouds=as_path(save_clouds),
+                       batch=check_batch(batch), shard=parse_shard(shard),
+                       save_clouds=as_path(save_clouds),
                        save_vis=as_path(save_vis), lidar_labels=as_path(lidar_labels),
                        config=config)
+
+
+def check_batch(batch) -> int:
+    """--batch as an int >= 1 (ConfigError otherwise)."""
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ConfigError(where="--batch", expected="a batch of at least 1 image",
+                          found=repr(batch), fix="pass --batch 1 (one image at a time)")
+    return batch
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -191,33 +210,37 @@ class _Timer:
 
 def _open_models(job: KittiSegJob, cache):
     from ..models.onnx_model import DenseModel
-    from ..models.scoring import ClassScorer, Labeler
+    from ..models.scoring import ClassScorer, Labeler, flat_names
     from ..models.text import class_prompts, encode_prompts, load_text_embeddings
 
     config = job.config
     labeler = None
     if job.labeler is not None:
         labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
-                            CLASSES, None)
+                          CLASSES, None, batch=job.batch)
     if is_label_oracle(job.model):
         return None, labeler, {}
     model = DenseModel.open(job.model, job.device)
     text, text_info = None, {}
+    names = flat_names(config.classes)
+    if len(names) > len(config.classes):
+        text_info["class_synonyms"] = "class logit = max over the class's names (SCLIP)"
     if model.output == "embeddings":
-        prompts = class_prompts(config.classes, config.prompt)
+        prompts = class_prompts(names, config.prompt)
         if job.text_embeddings is not None:
-            stored, text = load_text_embeddings(job.text_embeddings, len(config.classes))
-            text_info = {"text_embeddings": str(job.text_embeddings), "prompts": stored or prompts}
+            stored, text = load_text_embeddings(job.text_embeddings, len(names))
+            text_info.update({"text_embeddings": str(job.text_embeddings),
+                              "prompts": stored or prompts})
         elif job.text_encoder is not None and job.tokenizer is not None:
             text = encode_prompts(job.text_encoder, job.tokenizer, prompts, job.device)
-            text_info = {"text_encoder": str(job.text_encoder), "tokenizer": str(job.tokenizer),
-                         "prompts": prompts}
+            text_info.update({"text_encoder": str(job.text_encoder),
+                              "tokenizer": str(job.tokenizer), "prompts": prompts})
         else:
             raise ConfigError(where="--model", expected="--text-embeddings E.npz, or "
                               "--text-encoder T.onnx with --tokenizer tokenizer.json, for an "
                               "embeddings model", found="neither",
                               fix="pass the text side of the vision-language model")
-    scorer = ClassScorer(model, config.classes, cache, text)
+    scorer = ClassScorer(model, config.classes, cache, text, batch=job.batch)
     return scorer, labeler, text_info
 
 
@@ -385,6 +408,7 @@ def run(job: KittiSegJob) -> Result:
         timer.io += time.perf_counter() - t0
         stack = FeatureStack(min(config.window, sq.n))
         views: dict[int, ViewGeometry] = {}
+        _announce(scorer, labeler, sq, targets, config.window, labels_dir)
         for t in targets:
             next(bar, None)
             lo, hi = window_range(t, sq.n, config.window)
@@ -553,6 +577,21 @@ def _save_run_pictures(folder: Path, result: Result) -> None:
     if "ladder" in m:
         save_ladder_png(Path(folder) / "ladder.png", m["ladder"], m.get("geometry_loss"),
                         f"kitti-seg geometry ladder ({m.get('n_frames')} frames)")
+
+
+def _announce(scorer, labeler, sq: SequenceInputs, targets: Sequence[int], window: int,
+              labels_dir: Path | None) -> None:
+    """Tell the scorer (and the labeler, of the labels not yet written) which images come
+    next, in order, so that misses run the network over batches and the next images are
+    decoded while it runs."""
+    from ..io.labels import label_path
+
+    frames = sorted({f for t in targets for f in range(*window_range(t, sq.n, window))})
+    if scorer is not None:  # None: the label oracle (--model labels) runs no dense model
+        scorer.expect([sq.images[f] for f in frames if f in sq.images])
+    if labeler is not None and labels_dir is not None:
+        labeler.expect([sq.images[t] for t in targets if t in sq.images
+                         and not label_path(labels_dir, sq.seq, t).is_file()])
 
 
 def _feature_map(scorer, config: KittiSegConfig, sq: SequenceInputs, frame: int, cache) -> FeatureMap:

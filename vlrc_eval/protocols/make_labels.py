@@ -29,6 +29,7 @@ class MakeLabelsJob:
     sequences: tuple[str, ...] | None = None
     frames: str | None = None
     device: str = "cpu"
+    batch: int = 1
 
 
 def run(job: MakeLabelsJob) -> Result:
@@ -40,10 +41,12 @@ def run(job: MakeLabelsJob) -> Result:
     earlier run depends on the folder, not on the inputs, so it lives in ``stats``.
     """
     from ..models.onnx_model import DenseModel
+    from ..io.labels import label_path
     from ..models.scoring import Labeler
 
     t0 = time.perf_counter()
-    labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES)
+    labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES,
+                      batch=job.batch)
     seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
     start, stop = parse_frames(job.frames)
     counts = {}
@@ -52,6 +55,8 @@ def run(job: MakeLabelsJob) -> Result:
         frames = [f for f in sorted(images) if (start is None or f >= start)
                   and (stop is None or f < stop)]
         before = labeler.model_runs
+        labeler.expect([images[f] for f in frames
+                        if not label_path(Path(job.out), seq, f).is_file()])
         for f in progress(frames, f"labels {seq}", length=len(frames)):
             ensure_label(labeler, Path(job.out), seq, f, images[f], image_hw(images[f]))
         counts[seq] = {"n_frames": len(frames), "written": labeler.model_runs - before}
