@@ -26,6 +26,7 @@ import numpy as np
 DEFAULT_BUDGET = 1 << 22  # values held at most (32 MiB of float64)
 _LEVELS = (20, 16, 16, 12)  # key bits resolved by each histogram pass (sum 64)
 _SIGN = np.uint64(1 << 63)
+_BATCH = 1 << 20  # bin numbers counted per np.bincount
 
 
 def order_key(values: np.ndarray) -> np.ndarray:
@@ -44,6 +45,33 @@ def key_value(key: int) -> float:
     return float(np.array([bits], dtype=np.uint64).view(np.float64)[0])
 
 
+class _Histogram:
+    """Counts of bin numbers, added in batches (one ``np.bincount`` per ``batch`` values, not
+    one per part: a bincount over a million bins costs as much as a few million values)."""
+
+    def __init__(self, bins: int, batch: int):
+        self.bins, self.batch = int(bins), int(batch)
+        self._counts = np.zeros(self.bins, np.int64)
+        self._pending: list[np.ndarray] = []
+        self._n = 0
+
+    def add(self, bins: np.ndarray) -> None:
+        self._pending.append(bins)
+        self._n += bins.size
+        if self._n >= self.batch:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            self._counts += np.bincount(np.concatenate(self._pending).astype(np.intp),
+                                        minlength=self.bins)
+        self._pending, self._n = [], 0
+
+    def counts(self) -> np.ndarray:
+        self._flush()
+        return self._counts
+
+
 class _Rank:
     """The search for the value of one 0-based rank: the key prefix found so far."""
 
@@ -55,7 +83,7 @@ class _Rank:
         self.value: float | None = None
         self.collect = False  # this pass collects the bin's values
         self.parts: list[np.ndarray] = []
-        self.hist: np.ndarray | None = None
+        self.hist: _Histogram | None = None
 
     def in_bin(self, keys: np.ndarray) -> np.ndarray:
         return (keys >> np.uint64(64 - self.bits)) == np.uint64(self.prefix)
@@ -99,7 +127,7 @@ class StreamMedian:
         self._nan = False
         self._held: list[np.ndarray] | None = []
         self._held_n = 0
-        self._hist: np.ndarray | None = None
+        self._hist: _Histogram | None = None
         self._ranks: list[_Rank] = []
 
     def start_pass(self) -> None:
@@ -109,7 +137,7 @@ class StreamMedian:
             if r.value is None:
                 r.collect = r.bin_count <= self.budget
                 r.parts = []
-                r.hist = None if r.collect else np.zeros(1 << self._width(r), np.int64)
+                r.hist = None if r.collect else _Histogram(1 << self._width(r), _BATCH)
 
     def _width(self, r: _Rank) -> int:
         return _LEVELS[_LEVELS_INDEX[r.bits]]
@@ -133,7 +161,7 @@ class StreamMedian:
                 width = self._width(r)
                 sub = (keys[inside] >> np.uint64(64 - r.bits - width)) & np.uint64(
                     (1 << width) - 1)
-                r.hist += np.bincount(sub.astype(np.intp), minlength=1 << width)
+                r.hist.add(sub.astype(np.uint32))
 
     def _first_pass(self, v: np.ndarray) -> None:
         self._n += v.size
@@ -153,10 +181,9 @@ class StreamMedian:
 
     def _histogram(self, v: np.ndarray) -> None:
         if self._hist is None:
-            self._hist = np.zeros(1 << _LEVELS[0], np.int64)
+            self._hist = _Histogram(1 << _LEVELS[0], _BATCH)
         if v.size:
-            self._hist += np.bincount((order_key(v) >> np.uint64(64 - _LEVELS[0])).astype(
-                np.intp), minlength=1 << _LEVELS[0])
+            self._hist.add((order_key(v) >> np.uint64(64 - _LEVELS[0])).astype(np.uint32))
 
     def finish_pass(self) -> None:
         first = self.passes == 0
@@ -175,7 +202,7 @@ class StreamMedian:
             n = self._n
             self._ranks = [_Rank((n - 1) // 2)] + ([_Rank(n // 2)] if n % 2 == 0 else [])
             for r in self._ranks:
-                r.narrow(self._hist, _LEVELS[0])
+                r.narrow(self._hist.counts(), _LEVELS[0])
             self._hist = None
         else:
             for r in self._ranks:
@@ -186,7 +213,7 @@ class StreamMedian:
                     r.value = float(np.partition(part, r.rank)[r.rank])
                     r.parts = []
                 else:
-                    r.narrow(r.hist, self._width(r))
+                    r.narrow(r.hist.counts(), self._width(r))
                     r.hist = None
         if all(r.value is not None for r in self._ranks):
             values = [r.value for r in self._ranks]
