@@ -159,10 +159,13 @@ def sample_image(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     flat = image.reshape(h * w, -1).astype(np.float64, copy=False)
     (r00, r01, r10, r11), (w00, w01, w10, w11) = _taps(np.ravel(x), np.ravel(y), h, w,
                                                        np.float64)
-    out = flat[r00] * w00[:, None]
-    out += flat[r01] * w01[:, None]
-    out += flat[r10] * w10[:, None]
-    out += flat[r11] * w11[:, None]
+    # np.take of whole rows (a memcpy each), several times faster than flat[r] indexing
+    out = np.take(flat, r00, axis=0)
+    out *= w00[:, None]
+    for r, w in ((r01, w01), (r10, w10), (r11, w11)):
+        tap = np.take(flat, r, axis=0)
+        tap *= w[:, None]
+        out += tap
     out = out.reshape(shape + (flat.shape[1],))
     return out[..., 0] if image.ndim == 2 else out
 
@@ -416,10 +419,23 @@ def _photometric(prepared: TargetSamples, image_s: np.ndarray, u_s: np.ndarray,
     warped = sample_image(image_s, u_s.reshape(shape), v_s.reshape(shape))
     if not ok_depth.all():
         warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
-    dssim = np.clip((1.0 - _ssim_with(it, warped, prepared.image_mean, prepared.image_sq,
-                                      box=box)) / 2.0, 0.0, 1.0)
-    err = alpha * dssim + (1.0 - alpha) * np.abs(it - warped)
-    return err.mean(axis=2) if err.ndim == 3 else err
+    # alpha clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) |it - warped|, the same operations in place
+    err = _ssim_with(it, warped, prepared.image_mean, prepared.image_sq, box=box)
+    np.subtract(1.0, err, out=err)
+    err /= 2.0
+    np.clip(err, 0.0, 1.0, out=err)
+    err *= alpha
+    diff = np.subtract(it, warped, out=warped)
+    np.abs(diff, out=diff)
+    diff *= 1.0 - alpha
+    err += diff
+    if err.ndim == 2:
+        return err
+    total = err[..., 0].copy()  # the channel mean as np.mean sums it: ((e0 + e1) + e2) / C
+    for c in range(1, err.shape[2]):
+        total += err[..., c]
+    total /= err.shape[2]
+    return total
 
 
 def _feature_sums(prepared: TargetSamples, features_s, warps, outs, kernel) -> None:
