@@ -149,3 +149,34 @@ def test_frame_heat_shows_each_pixels_voxel(stride):
         u, v = sq.to_depth.to_image(np.float64(c), np.float64(r))  # the cell's centre pixel
         assert heat[int(round(v)), int(round(u))] == scores[vox]
     assert np.isnan(heat[0, 0])  # the pixels of the cell that was not lifted
+
+
+def test_voxelize_matches_the_trace_loop_and_refuses_a_mismatch(monkeypatch):
+    """The vectorised trace equals the per-voxel loop over Open3D's trace (points on voxel
+    faces included), and a voxel whose member is not in its cell is an error, not a guess."""
+    from types import SimpleNamespace
+
+    from vlrc_eval import _lazy
+
+    o3d = _lazy.open3d()
+    rng = np.random.default_rng(2)
+    pts = np.round(rng.normal(0, 3, (3000, 3)) * 10) / 10  # many points on voxel faces
+    centres, index = voxelize(pts, 0.1)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    down, _, trace = cloud.voxel_down_sample_and_trace(0.1, pts.min(0) - 0.1,
+                                                       pts.max(0) + 0.1, False)
+    loop = np.empty(len(pts), np.int64)
+    for j, members in enumerate(trace):
+        loop[np.asarray(members)] = j
+    np.testing.assert_array_equal(index, loop)
+    np.testing.assert_array_equal(centres, np.asarray(down.points))
+
+    def broken(voxel, lo, hi, approximate):  # every voxel names point 0 as its member
+        d, cubic, tr = cloud.voxel_down_sample_and_trace(voxel, lo, hi, approximate)
+        return d, np.zeros_like(np.asarray(cubic)), tr
+
+    fake = SimpleNamespace(geometry=SimpleNamespace(PointCloud=lambda v: SimpleNamespace(
+        voxel_down_sample_and_trace=broken)), utility=o3d.utility)
+    monkeypatch.setattr(_lazy, "open3d", lambda: fake)
+    with pytest.raises(RuntimeError, match="Open3D's voxels do not match"):
+        voxelize(pts, 0.1)
