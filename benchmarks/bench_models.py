@@ -12,8 +12,9 @@ Frames: ``--frames`` PNGs of 1241 x 376 (KITTI's size), seeded smooth noise. Eac
 ``ClassScorer.scores`` on every frame with an empty cache folder (decode, resize to 352 x 352,
 normalise, network, float16 cache write):
 - serial: ``batch=1`` without look-ahead (one frame at a time, as before);
-- batched: ``--batch`` frames per network call, the next frames decoded and prepared in a
-  thread while the network runs (``ClassScorer.expect``).
+- look-ahead: ``batch=1``, the next frame decoded and prepared in a thread while the network
+  runs (``ClassScorer.expect``, what kitti-seg does by default);
+- batched: ``--batch`` frames per network call, with look-ahead.
 Both give the same scores (checked). Prints frames/s (median over ``--repeats``, the two paths
 alternated in one process), the ratio, the machine load before and after
 (``/proc/loadavg``), the cores and ``VLRC_EVAL_THREADS``.
@@ -88,7 +89,8 @@ def frames(folder: Path, n: int) -> list[Path]:
     return paths
 
 
-def run_path(model_path: Path, paths, cache_dir: Path, batch: int, device: str):
+def run_path(model_path: Path, paths, cache_dir: Path, batch: int, device: str,
+             lookahead: bool):
     from vlrc_eval.cityscapes import CLASSES
     from vlrc_eval.models.cache import OutputCache
     from vlrc_eval.models.onnx_model import DenseModel
@@ -96,7 +98,7 @@ def run_path(model_path: Path, paths, cache_dir: Path, batch: int, device: str):
 
     scorer = ClassScorer(DenseModel.open(model_path, device), CLASSES, OutputCache(cache_dir),
                          batch=batch)
-    if batch > 1:
+    if lookahead:
         scorer.expect(paths)
     t0 = time.perf_counter()
     out = [scorer.scores(p) for p in paths]
@@ -124,13 +126,15 @@ def main() -> None:
         export_s = time.perf_counter() - t0
         (tmp / "frames").mkdir()
         paths = frames(tmp / "frames", args.frames)
-        rates = {"serial": [], "batched": []}
-        net = {"serial": [], "batched": []}
+        paths_ = (("serial", 1, False), ("look-ahead", 1, True), ("batched", args.batch, True))
+        rates = {name: [] for name, _, _ in paths_}
+        net = {name: [] for name, _, _ in paths_}
         ref = None
         for r in range(args.repeats):
-            for name, batch in (("serial", 1), ("batched", args.batch)):
+            for name, batch, ahead in paths_:
                 fps, out, seconds_net = run_path(tmp / "clipseg.onnx", paths,
-                                                 tmp / f"cache-{name}-{r}", batch, args.device)
+                                                 tmp / f"cache-{name}-{r}", batch, args.device,
+                                                 ahead)
                 rates[name].append(fps)
                 net[name].append(seconds_net)
                 if ref is None:
@@ -139,6 +143,7 @@ def main() -> None:
                     f"{name} scores differ from the serial path's"
         size_mb = Path(tmp / "clipseg.onnx").stat().st_size / 1e6
     s, b = statistics.median(rates["serial"]), statistics.median(rates["batched"])
+    a = statistics.median(rates["look-ahead"])
     print(f"CLIPSeg-architecture model ({args.config}, random weights, the exporter's graph): "
           f"{size_mb:.0f} MB, parity max |diff| {summary['parity']['max_abs_diff']:.2g}, "
           f"checkpoint + export {export_s:.0f} s")
@@ -147,9 +152,12 @@ def main() -> None:
     print(f"{'path':<34}{'frames/s':>10}{'network s/frame':>17}")
     print(f"{'serial (batch 1, no look-ahead)':<34}{s:>10.3f}"
           f"{statistics.median(net['serial']) / args.frames:>17.3f}")
+    print(f"{'look-ahead (batch 1)':<34}{a:>10.3f}"
+          f"{statistics.median(net['look-ahead']) / args.frames:>17.3f}")
     print(f"{f'batched (batch {args.batch}, look-ahead)':<34}{b:>10.3f}"
           f"{statistics.median(net['batched']) / args.frames:>17.3f}")
-    print(f"ratio batched / serial: {b / s:.2f} (medians of {args.repeats} repeats)")
+    print(f"ratios to serial: look-ahead {a / s:.2f}, batched {b / s:.2f} (medians of "
+          f"{args.repeats} repeats)")
     print(f"load before: {load_before}; after: {loadavg()}")
 
 

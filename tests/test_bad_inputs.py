@@ -599,6 +599,18 @@ def _(b, d):
     return _seg_args(b, d, model=model), side.name
 
 
+@case("kitti-seg", "model-external-data-missing", "external data file")
+def _(b, d):
+    import onnx
+
+    model = _wrong_output_model(d, 19)
+    onnx.save_model(onnx.load(str(model)), str(model), save_as_external_data=True,
+                    all_tensors_to_one_file=True, location="weights.onnx.data",
+                    size_threshold=0)
+    (model.parent / "weights.onnx.data").unlink()
+    return _seg_args(b, d, model=model), "weights.onnx.data"
+
+
 @case("kitti-seg", "sidecar-keep-ratio-no-scale", '"scale": [long, short]')
 def _(b, d):
     model, side = _sidecar(b, d, b.segformer, resize="keep-ratio")

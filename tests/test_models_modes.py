@@ -243,3 +243,26 @@ def test_batched_labeler_equals_serial(tmp_path):
     assert batched.model_runs == 5
     with pytest.raises(ConfigError, match="--batch: expected a batch of at least 1"):
         Labeler(DenseModel.open(model_path, role="labeler"), CLASSES, batch=0)
+
+
+def test_external_weight_files_enter_the_cache_key(tmp_path):
+    import onnx
+
+    path = _random_conv(tmp_path / "m.onnx", sidecar={"input_size": None,
+                                                      "classes": [f"c{i}" for i in range(5)]})
+    inline = DenseModel.open(path).cache_key_parts()
+    assert "external_data_sha256" not in inline
+    proto = onnx.load(str(path))
+    onnx.save_model(proto, str(path), save_as_external_data=True, all_tensors_to_one_file=True,
+                    location="m.onnx.data", size_threshold=0)
+    first = DenseModel.open(path).cache_key_parts()
+    assert set(first["external_data_sha256"]) == {"m.onnx.data"}
+    data = bytearray((tmp_path / "m.onnx.data").read_bytes())
+    data[0] ^= 1  # other weights, same .onnx file
+    (tmp_path / "m.onnx.data").write_bytes(bytes(data))
+    second = DenseModel.open(path).cache_key_parts()
+    assert second["model_sha256"] == first["model_sha256"]
+    assert second["external_data_sha256"] != first["external_data_sha256"]
+    (tmp_path / "m.onnx.data").unlink()
+    with pytest.raises(ModelError, match="m.onnx.data: expected the model's external data file"):
+        DenseModel.open(path)

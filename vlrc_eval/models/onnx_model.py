@@ -43,6 +43,34 @@ def file_sha256(path: str | Path) -> str:
     return _sha256_cached(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
 
 
+def external_data_digests(path: str | Path) -> dict[str, str]:
+    """{relative location: sha256} of the external-data files an ONNX model's tensors live in
+    (onnxruntime loads them from beside the model); {} for a self-contained file. The model's
+    own digest does not cover them, so they enter the cache key."""
+    import onnx
+    from onnx.external_data_helper import uses_external_data
+
+    try:
+        proto = onnx.load_model(str(path), load_external_data=False)
+    except Exception:  # the session reports unreadable models with its own message
+        return {}
+    locations = set()
+    for init in proto.graph.initializer:
+        if uses_external_data(init):
+            for entry in init.external_data:
+                if entry.key == "location":
+                    locations.add(entry.value)
+    base = Path(path).parent
+    out = {}
+    for loc in sorted(locations):
+        target = base / loc
+        if not target.is_file():
+            raise ModelError(where=target, expected="the model's external data file",
+                             found="no such file", fix="keep NAME.onnx.data beside NAME.onnx")
+        out[loc] = file_sha256(target)
+    return out
+
+
 def providers_for(device: str) -> list[str]:
     """onnxruntime execution providers for ``device`` ("cpu" | "cuda")."""
     if device not in DEVICES:
@@ -81,6 +109,7 @@ class DenseModel:
     output_name: str = ""
     fixed_batch: int | None = 1  # the input's fixed batch size, None when dynamic
     fixed_hw: tuple[int, int] | None = None  # the input's fixed (h, w), None when dynamic
+    external_data: dict = field(default_factory=dict)  # location -> sha256 of its file
 
     @classmethod
     def open(cls, path: str | Path, device: str = "cpu", role: str = "dense",
@@ -94,6 +123,7 @@ class DenseModel:
             raise ModelError(where=path, expected="an ONNX model file", found="no such file",
                              fix="check the model path")
         sidecar = sidecar or read_sidecar(path, role)
+        external = external_data_digests(path)
         providers = providers_for(device)
         ort = onnxruntime()
         options = ort.SessionOptions()
@@ -130,6 +160,7 @@ class DenseModel:
                                  found=f"a fixed input {fixed[0]}x{fixed[1]}",
                                  fix="make the sidecar's input_size match the model")
         model = cls(path=path, sha256=file_sha256(path), sidecar=sidecar, providers=providers,
+                    external_data=external,
                     session=session, input_name=inputs[0].name, output_name=outputs[0].name,
                     fixed_batch=_static(shape[0]),
                     fixed_hw=(fixed[0], fixed[1]) if all(fixed) else None)
@@ -144,8 +175,11 @@ class DenseModel:
 
     def cache_key_parts(self) -> dict:
         """What decides the output besides the image: model digest and preprocessing."""
-        return {"model_sha256": self.sha256, "output": self.sidecar.output,
-                "preprocessing": self.sidecar.preprocessing()}
+        parts = {"model_sha256": self.sha256, "output": self.sidecar.output,
+                 "preprocessing": self.sidecar.preprocessing()}
+        if self.external_data:  # weights outside the .onnx decide the output too
+            parts["external_data_sha256"] = dict(self.external_data)
+        return parts
 
     def _check_output_shape(self, shape, static: bool = False, batch: int = 1) -> None:
         if len(shape) != 4:
