@@ -5,7 +5,8 @@ The model: ``CLIPSegForImageSegmentation`` with random weights, exported by
 ``vlrc_eval.export.clipseg`` (vision tower once per image, decoder over the 19 Cityscapes
 prompts as one batch). ``--config rd64`` is CIDAS/clipseg-rd64-refined's architecture
 (ViT-B/16 at 352 px, 12 layers of which 10 run, width 768, reduce_dim 64); ``small`` (the
-default) keeps its token grid (352 px, patch 16: 22 x 22 tokens), decoder (19 prompts,
+default) keeps its token grid (processor 352 px, patch 16: 22 x 22 tokens, the vision config's
+224 px positional embeddings resized), decoder (19 prompts,
 reduce_dim 64, extract layers 3, 6, 9) and depth, at width 384 and 6 heads.
 
 Frames: ``--frames`` PNGs of 1241 x 376 (KITTI's size), seeded smooth noise. Each path runs
@@ -54,7 +55,7 @@ def checkpoint(folder: Path, config: str) -> Path:
     import transformers
     from transformers import CLIPSegConfig, CLIPSegForImageSegmentation
 
-    from _export_models import vocab_size, write_tokenizer
+    from _export_models import IMAGENET, vocab_size, write_preprocessor, write_tokenizer
 
     transformers.utils.logging.disable_progress_bar()
     torch.manual_seed(0)
@@ -65,12 +66,13 @@ def checkpoint(folder: Path, config: str) -> Path:
                          num_hidden_layers=2, num_attention_heads=8, max_position_embeddings=77,
                          bos_token_id=1, eos_token_id=2, pad_token_id=2),
         vision_config=dict(hidden_size=width, intermediate_size=inter, num_hidden_layers=12,
-                           num_attention_heads=heads, image_size=352, patch_size=16),
+                           num_attention_heads=heads, image_size=224, patch_size=16),
         projection_dim=512, extract_layers=[3, 6, 9], reduce_dim=64,
         decoder_num_attention_heads=4, decoder_intermediate_size=2048, conditional_layer=0,
         use_complex_transposed_convolution=True)
     model = CLIPSegForImageSegmentation(cfg).eval()  # transformers' random init
     model.save_pretrained(folder)
+    write_preprocessor(folder, IMAGENET, {"height": 352, "width": 352})  # rd64's processor
     return folder
 
 

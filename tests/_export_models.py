@@ -11,6 +11,21 @@ from pathlib import Path
 from vlrc_eval.cityscapes import CLASSES
 
 BOS, EOS, UNK = "<|startoftext|>", "<|endoftext|>", "[UNK]"
+IMAGENET = {"image_mean": [0.485, 0.456, 0.406], "image_std": [0.229, 0.224, 0.225]}
+CLIP = {"image_mean": [0.48145466, 0.4578275, 0.40821073],
+        "image_std": [0.26862954, 0.26130258, 0.27577711]}
+
+
+def write_preprocessor(folder: Path, stats: dict, size=None) -> Path:
+    """preprocessor_config.json as transformers' image processors save it (the keys the
+    exporters read: image_mean, image_std, size)."""
+    data = {"do_normalize": True, "do_resize": True, "resample": 2,
+            "rescale_factor": 1 / 255, **stats}
+    if size is not None:
+        data["size"] = size
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "preprocessor_config.json").write_text(json.dumps(data))
+    return folder / "preprocessor_config.json"
 
 
 def write_tokenizer(folder: Path, extra_words=()) -> Path:
@@ -50,8 +65,10 @@ def _text_config(vocab: int) -> dict:
 
 
 def clipseg_checkpoint(folder: Path, image_size: int = 64, patch: int = 16) -> Path:
-    """CLIPSeg with a 4-layer vision tower read at layers 1, 2, 3 (rd64 reads 3, 6, 9 of 12:
-    the exporter must drop the unread layer), reduce_dim 16."""
+    """CLIPSeg with a 5-layer vision tower read at layers 1, 2, 3 (rd64 reads 3, 6, 9 of 12:
+    the exporter must drop the unread layer), reduce_dim 16; like rd64 (vision config 224,
+    processor 352) the processor's size (``image_size``) is larger than the vision config's
+    (48), so the positional embeddings are resized; ImageNet mean/std, as rd64's processor."""
     import torch
     from transformers import CLIPSegConfig, CLIPSegForImageSegmentation
 
@@ -60,13 +77,14 @@ def clipseg_checkpoint(folder: Path, image_size: int = 64, patch: int = 16) -> P
     config = CLIPSegConfig(
         text_config=_text_config(vocab_size(folder)),
         vision_config=dict(hidden_size=32, intermediate_size=64, num_hidden_layers=5,
-                           num_attention_heads=2, image_size=image_size, patch_size=patch),
+                           num_attention_heads=2, image_size=48, patch_size=patch),
         projection_dim=24, extract_layers=[1, 2, 3], reduce_dim=16,
         decoder_num_attention_heads=2, decoder_intermediate_size=32, conditional_layer=0,
         use_complex_transposed_convolution=True)
     model = CLIPSegForImageSegmentation(config).eval()
     _randomise(model)
     model.save_pretrained(folder)
+    write_preprocessor(folder, IMAGENET, {"height": image_size, "width": image_size})
     return folder
 
 
@@ -84,6 +102,7 @@ def segformer_checkpoint(folder: Path) -> Path:
     model = SegformerForSemanticSegmentation(config).eval()
     _randomise(model)
     model.save_pretrained(folder)
+    write_preprocessor(folder, IMAGENET, {"height": 1024, "width": 1024})
     return folder
 
 
@@ -104,6 +123,7 @@ def clip_checkpoint(folder: Path, act: str = "quick_gelu") -> Path:
     model = CLIPModel(config).eval()
     _randomise(model)
     model.save_pretrained(folder)
+    write_preprocessor(folder, CLIP, {"shortest_edge": 64})
     return folder
 
 

@@ -76,6 +76,7 @@ def test_clipseg_equals_the_stock_forward(exported, ckpts):
     path = exported["root"] / "clipseg.onnx"
     side = read_sidecar(path)
     assert side.classes == CLASSES and side.input_size == (64, 64) and side.slide is None
+    assert side.mean == (0.485, 0.456, 0.406)  # the checkpoint's preprocessor_config.json
     model = DenseModel.open(path)
     assert model.batchable
     rgb = _rgb(50, 170)
@@ -239,6 +240,23 @@ def test_checkpoint_errors(ckpts, tmp_path, monkeypatch):
     (bad / "config.json").unlink()
     with pytest.raises(ConfigError, match="config.json: expected the checkpoint's config.json"):
         segformer.export(str(bad), tmp_path / "s.onnx")
+    notok = shutil.copytree(ckpts["clip"], tmp_path / "no tokenizer")
+    (notok / "tokenizer.json").unlink()
+    noproc = shutil.copytree(ckpts["segformer"], tmp_path / "no processor")
+    (noproc / "preprocessor_config.json").unlink()
+    with pytest.raises(ConfigError, match="preprocessor_config.json: expected the checkpoint's "
+                       "image preprocessing"):
+        segformer.export(str(noproc), tmp_path / "s.onnx")
+    from vlrc_eval.export import maskclip
+    with pytest.raises(ConfigError, match=r"tokenizer.json: expected the checkpoint's tokenizer "
+                       r"\(tokenizer.json, or vocab.json \+ merges.txt\)"):
+        maskclip.export(str(notok), tmp_path / "m.onnx")
+    vocab = json.loads((ckpts["clip"] / "tokenizer.json").read_text())
+    vocab["model"]["vocab"] = {k: v for k, v in vocab["model"]["vocab"].items() if v < 3}
+    (notok / "tokenizer.json").write_text(json.dumps(vocab))
+    with pytest.raises(ConfigError, match="expected a tokenizer that knows plain English words, "
+                       "found only special or unknown ids"):
+        maskclip.export(str(notok), tmp_path / "m.onnx")
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
     with pytest.raises(ConfigError, match="could not be loaded.*HF_HUB_OFFLINE is set"):

@@ -9,10 +9,12 @@ decoder for every prompt as one batch; the FiLM conditionings ``film_mul(t_k)``,
 are computed here, once, and stored in the graph as constants. Same arithmetic as the stock
 forward, in the same order: the parity check compares it with the stock forward.
 
-Input (N, 3, S, S) float32, S = the vision config's image_size (352), CLIP normalisation;
-output (N, P, S, S) float32 logits, one channel per prompt. Sidecar: stretch to S x S (the
-transformers processor's resize), or ``--tiling slide``: keep-ratio to height S, S x S
-windows, stride round(2 S / 3).
+Input (N, 3, S, S) float32 with the checkpoint's image processor settings
+(``preprocessor_config.json``: rd64 resizes to S = 352 and normalises with ImageNet's mean/std;
+its vision config says 224, and the 14 x 14 positional embeddings are resized bicubically to
+22 x 22 in the graph, as the stock forward does); output (N, P, S, S) float32 logits, one
+channel per prompt. Sidecar: stretch to S x S (the processor's resize), or ``--tiling slide``:
+keep-ratio to a short side of S, S x S windows, stride round(2 S / 3).
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from ..cityscapes import CLASSES, DEFAULT_PROMPT
+from ..errors import ConfigError
 from . import common
 
 TILINGS = ("stretch", "slide")
@@ -100,8 +103,6 @@ def export(weights: str, out: Path, classes: Sequence[str] = CLASSES,
 
     torch, transformers = common.require_torch(weights)
     if tiling not in TILINGS:
-        from ..errors import ConfigError
-
         raise ConfigError(where="--tiling", expected="stretch or slide", found=repr(tiling),
                           fix="pick one of the two")
     model = common.from_pretrained(transformers.CLIPSegForImageSegmentation, weights,
@@ -109,7 +110,19 @@ def export(weights: str, out: Path, classes: Sequence[str] = CLASSES,
     tokenizer = common.load_tokenizer(weights)
     names = flat_names(classes)
     prompts = class_prompts(names, prompt)
+    proc = common.image_processor(weights)
     size = int(model.config.vision_config.image_size)
+    if proc["size"] is not None:
+        if proc["size"][0] != proc["size"][1]:
+            raise ConfigError(where=proc["file"], expected="a square processor size (CLIPSeg's "
+                              "decoder is trained on square images)",
+                              found=f"{proc['size']}", fix="use the checkpoint's own file")
+        size = proc["size"][0]
+    patch = int(model.config.vision_config.patch_size)
+    if size % patch:
+        raise ConfigError(where=proc["file"], expected=f"a size that is a multiple of the "
+                          f"patch size {patch}", found=str(size), fix="use the checkpoint's own "
+                          "file")
     with torch.no_grad():
         cond = conditionings(model, tokenizer, prompts)
         film_mul = model.decoder.film_mul(cond)
@@ -120,10 +133,8 @@ def export(weights: str, out: Path, classes: Sequence[str] = CLASSES,
     common.export_onnx(module, (dummy,), out, ["image"], ["logits"],
                        {"image": {0: "batch"}, "logits": {0: "batch"}},
                        common.metadata(weights, "clipseg"))
-    from ..models.sidecar import CLIP_MEAN, CLIP_STD
-
-    sidecar = {"output": "logits", "classes": names, "mean": list(CLIP_MEAN),
-               "std": list(CLIP_STD), "input_size": [size, size]}
+    sidecar = {"output": "logits", "classes": names, "mean": proc["mean"],
+               "std": proc["std"], "input_size": [size, size]}
     if tiling == "slide":
         stride = int(round(2 * size / 3))
         sidecar.update({"resize": "keep-ratio", "scale": [100000, size],

@@ -89,18 +89,80 @@ def from_pretrained(cls, weights: str, **kwargs):
                           "pass a local checkpoint folder or a hub id that exists") from None
 
 
+PREPROCESSOR = "preprocessor_config.json"
+
+
+def image_processor(weights: str) -> dict:
+    """The checkpoint's image preprocessing, read from its ``preprocessor_config.json`` (the
+    file transformers' image processors read): {"mean": (3,), "std": (3,), "size": (H, W) or
+    None}. Missing file -> ConfigError: the normalisation decides the outputs and is never
+    guessed."""
+    source = resolve_weights(weights)
+    if Path(source).is_dir():
+        path = Path(source) / PREPROCESSOR
+        if not path.is_file():
+            raise ConfigError(where=path, expected="the checkpoint's image preprocessing "
+                              "(image_mean, image_std, size)", found="no such file",
+                              fix="download preprocessor_config.json with the checkpoint "
+                                  "(huggingface-cli download ID --local-dir DIR)")
+    else:
+        try:
+            from huggingface_hub import hf_hub_download
+
+            path = Path(hf_hub_download(source, PREPROCESSOR))
+        except Exception as exc:  # huggingface_hub raises many types (offline, missing)
+            raise ConfigError(where="--weights", expected=f"{source}'s {PREPROCESSOR}",
+                              found=" ".join(str(exc).split()).split(". ")[0][:160],
+                              fix="download the checkpoint first, or pass a local folder") \
+                from None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        mean = [float(v) for v in data["image_mean"]]
+        std = [float(v) for v in data["image_std"]]
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+        raise ConfigError(where=path, expected="image_mean and image_std (three numbers each)",
+                          found="other content", fix="use the checkpoint's own file") from None
+    size = data.get("size")
+    hw = None
+    if isinstance(size, dict) and "height" in size and "width" in size:
+        hw = (int(size["height"]), int(size["width"]))
+    elif isinstance(size, int):
+        hw = (size, size)
+    return {"mean": mean, "std": std, "size": hw, "file": str(path)}
+
+
+TOKENIZER_FILES = (("tokenizer.json",), ("vocab.json", "merges.txt"))
+
+
 def load_tokenizer(weights: str):
-    """The checkpoint's fast tokenizer (transformers AutoTokenizer)."""
+    """The checkpoint's fast tokenizer (transformers AutoTokenizer). A local folder must hold
+    its files (transformers would otherwise build an empty CLIP tokenizer that maps every word
+    to one id, and the prompts' embeddings would be silently wrong); any tokenizer that maps
+    a plain prompt to unknown ids only is refused."""
     from transformers import AutoTokenizer
 
     source = resolve_weights(weights)
+    folder = Path(source) if Path(source).is_dir() else None
+    if folder is not None and not any(all((folder / f).is_file() for f in group)
+                                      for group in TOKENIZER_FILES):
+        raise ConfigError(where=folder / "tokenizer.json", expected="the checkpoint's tokenizer "
+                          "(tokenizer.json, or vocab.json + merges.txt)", found="no such file",
+                          fix="download the tokenizer files with the checkpoint "
+                              "(huggingface-cli download ID --local-dir DIR)")
     try:
         tok = AutoTokenizer.from_pretrained(source)
     except (OSError, ValueError, TypeError) as exc:
-        raise ConfigError(where=Path(source) / "tokenizer.json" if Path(source).is_dir()
-                          else "--weights", expected="the checkpoint's tokenizer",
+        raise ConfigError(where=folder / "tokenizer.json" if folder else "--weights",
+                          expected="the checkpoint's tokenizer",
                           found=" ".join(str(exc).split())[:120],
                           fix="download the tokenizer files with the checkpoint") from None
+    ids = token_ids(tok, "a photo of a car.")
+    special = set(getattr(tok, "all_special_ids", []) or [])
+    if not [i for i in ids if i not in special]:
+        raise ConfigError(where=folder / "tokenizer.json" if folder else "--weights",
+                          expected="a tokenizer that knows plain English words",
+                          found=f"only special or unknown ids for 'a photo of a car.' ({ids})",
+                          fix="use the checkpoint's own tokenizer files")
     return tok
 
 

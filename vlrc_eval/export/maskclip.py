@@ -75,13 +75,13 @@ def export(weights: str, out: Path, classes: Sequence[str] = CLASSES,
            prompt: str = DEFAULT_PROMPT, short_side: int = 448) -> dict:
     from ..io.atomic import atomic_path
     from ..models.scoring import flat_names
-    from ..models.sidecar import CLIP_MEAN, CLIP_STD
     from ..models.text import class_prompts
 
     torch, transformers = common.require_torch(weights)
     model = common.from_pretrained(transformers.CLIPModel, weights,
                                    attn_implementation="eager").eval()
     tokenizer = common.load_tokenizer(weights)
+    proc = common.image_processor(weights)
     out = Path(out)
     module = _module(model).eval()
     common.export_onnx(module, (torch.zeros(1, 3, *PARITY_HW),), out, ["image"],
@@ -91,7 +91,7 @@ def export(weights: str, out: Path, classes: Sequence[str] = CLASSES,
     act = model.config.vision_config.hidden_act
     logit_scale = float(model.logit_scale.exp().item())
     sidecar = {"output": "embeddings", "classes": list(flat_names(classes)),
-               "mean": list(CLIP_MEAN), "std": list(CLIP_STD), "input_size": None,
+               "mean": proc["mean"], "std": proc["std"], "input_size": None,
                "logit_scale": logit_scale, "resize": "keep-ratio",
                "scale": [100000, int(short_side)],
                "note": common.note(weights, "maskclip", f"MaskCLIP dense features (value "

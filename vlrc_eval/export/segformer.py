@@ -6,7 +6,9 @@ decoder), ``logits`` (N, 19, H/4, W/4), with dynamic batch, height and width. Si
 mean/std (the SegFormer processor's) and mmseg's Cityscapes test pipeline, keep-ratio to
 (2048, 1024) then ``slide_inference`` with 1024 x 1024 windows, stride 768
 (``configs/_base_/datasets/cityscapes_1024x1024.py``, ``segformer_mit-b5_8xb1-160k_
-cityscapes-1024x1024.py``); ``--tiling stretch`` feeds the native image instead.
+cityscapes-1024x1024.py``); ``--tiling stretch`` feeds the native image instead. Mean/std
+from the checkpoint's ``preprocessor_config.json`` (nvidia's: ImageNet's, as mmseg's). Its
+``size`` (1024 x 1024, a stretch) is not used: the paper's labeller follows mmseg.
 """
 from __future__ import annotations
 
@@ -42,8 +44,6 @@ def class_names(config, classes: Sequence[str] | None, where) -> list[str]:
 
 def export(weights: str, out: Path, classes: Sequence[str] | None = None,
            tiling: str = "slide") -> dict:
-    from ..models.sidecar import IMAGENET_MEAN, IMAGENET_STD
-
     torch, transformers = common.require_torch(weights)
     if tiling not in TILINGS:
         raise ConfigError(where="--tiling", expected="slide or stretch", found=repr(tiling),
@@ -51,6 +51,7 @@ def export(weights: str, out: Path, classes: Sequence[str] | None = None,
     model = common.from_pretrained(transformers.SegformerForSemanticSegmentation,
                                    weights).eval()
     names = class_names(model.config, classes, "--weights " + str(weights))
+    proc = common.image_processor(weights)
 
     class Logits(torch.nn.Module):
         def __init__(self):
@@ -66,8 +67,8 @@ def export(weights: str, out: Path, classes: Sequence[str] | None = None,
                        {"image": {0: "batch", 2: "height", 3: "width"},
                         "logits": {0: "batch", 2: "h", 3: "w"}},
                        common.metadata(weights, "segformer"))
-    sidecar = {"output": "logits", "classes": names, "mean": list(IMAGENET_MEAN),
-               "std": list(IMAGENET_STD), "input_size": None}
+    sidecar = {"output": "logits", "classes": names, "mean": proc["mean"],
+               "std": proc["std"], "input_size": None}
     if tiling == "slide":
         sidecar.update({"resize": "keep-ratio", "scale": [2048, 1024],
                         "slide": {"crop": [1024, 1024], "stride": [768, 768]}})
