@@ -79,11 +79,21 @@ def cache_files(cache) -> list:
     return sorted(p for p in cache.rglob("*") if p.is_file())
 
 
-def check_cache_intact(cache: Path, hw: tuple) -> tuple[int, int]:
-    """Every file in a kitti-seg cache folder is a whole cache entry or a whole label PNG.
+def distinct_images(kitti: Path, seq: str = "00") -> int:
+    """How many different image_2 files (by content) a sequence has: the label entries a
+    labeler leaves in the cache (keyed by image content, so equal images share one)."""
+    import hashlib
 
-    Returns (number of entries, number of label PNGs)."""
-    import cv2
+    return len({hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in (Path(kitti) / "sequences" / seq / "image_2").glob("*.png")})
+
+
+def check_cache_intact(cache: Path, hw: tuple) -> tuple[int, int]:
+    """Every file in a kitti-seg cache folder is a whole cache entry (pseudo labels too: uint8
+    entries of the image's size, keyed by content; no label folder keyed by frame number).
+
+    Returns (number of entries, number of label entries)."""
+    import numpy as np
 
     from vlrc_eval.models.cache import OutputCache
 
@@ -92,14 +102,12 @@ def check_cache_intact(cache: Path, hw: tuple) -> tuple[int, int]:
     for path in cache_files(cache):
         rel = path.relative_to(cache)
         assert not path.name.startswith(".") and ".tmp" not in path.name, rel
-        if rel.parts[0] == "outputs":
-            assert path.suffix == ".vlrc" and path.parent.name == path.stem[:2], rel
-            assert store.get(path.stem) is not None, f"{rel} is not a whole entry"
-            entries += 1
-        else:
-            assert rel.parts[0] == "labels" and path.suffix == ".png", rel
-            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            assert image is not None and image.shape == tuple(hw), f"{rel} is not whole"
+        assert rel.parts[0] == "outputs", rel
+        assert path.suffix == ".vlrc" and path.parent.name == path.stem[:2], rel
+        value = store.get(path.stem)
+        assert value is not None, f"{rel} is not a whole entry"
+        entries += 1
+        if value.dtype == np.uint8 and value.shape == tuple(hw):
             labels += 1
     assert store.corrupt == 0
     return entries, labels

@@ -269,27 +269,70 @@ def _plain_bilinear(grid: np.ndarray, x: float, y: float, image_hw: tuple) -> np
             + ax * (1 - ay) * grid[y0, x1] + (1 - ax) * ay * grid[y1, x0] + ax * ay * grid[y1, x1])
 
 
+def _plain_valid_depth(depth: np.ndarray, x: float, y: float) -> float | None:
+    """Bilinear depth at depth-grid point (x, y) (clamped to the border), None unless every
+    tap with a weight > 0 is a valid depth (> 0, finite)."""
+    h, w = depth.shape
+    xc, yc = min(max(x, 0.0), w - 1.0), min(max(y, 0.0), h - 1.0)
+    x0, y0 = int(np.floor(xc)), int(np.floor(yc))
+    x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
+    ax, ay = xc - x0, yc - y0
+    total = 0.0
+    for (yy, xx), wt in (((y0, x0), (1 - ax) * (1 - ay)), ((y0, x1), ax * (1 - ay)),
+                         ((y1, x0), (1 - ax) * ay), ((y1, x1), ax * ay)):
+        if wt > 0:
+            value = float(depth[yy, xx])
+            if not (np.isfinite(value) and value > 0):
+                return None
+            total += wt * value
+    return total
+
+
 def plain_fused_logits(u: int, v: int, t: int, depths, poses, Ks, logit_maps, image_hw,
                        window: int = 10, visibility: str = "bounds",
                        ratio: float = 0.25, inv_poses=None, exclude_target: bool = False,
-                       X_cam=None) -> tuple[np.ndarray, int]:
-    """Mean-logits of one target pixel by loops (depth grid = image grid). Returns the fused
-    (C,) float64 logits and the number of views that counted. ``inv_poses``: the inverses of
-    ``poses`` computed once by the caller (else per call). ``exclude_target``: the target
-    view does not count (no view: zeros, 0). ``X_cam``: (3,) the point in the target camera
-    instead of the back-projected depth."""
+                       X_cam=None, crop=None) -> tuple[np.ndarray, int]:
+    """Mean-logits of one target pixel by loops. Returns the fused (C,) float64 logits and the
+    number of views that counted. ``inv_poses``: the inverses of ``poses`` computed once by the
+    caller (else per call). ``exclude_target``: the target view does not count (no view:
+    zeros, 0). ``X_cam``: (3,) the point in the target camera instead of the back-projected
+    depth.
+
+    Depth grids: ``depths[i]`` (h, w) with ``Ks[i]`` in pixels of that grid, made from the
+    image crop ``crop = (x0, y0, cw, ch)`` (None: the whole image) resized to (h, w), by the
+    half-pixel rule written out here: grid x' = (x - x0 + 0.5) * w / cw - 0.5 (same for y).
+    With the grid equal to the image this is the pixel's own depth.
+    """
     n = len(depths)
     lo = 0 if n <= window else min(max(t - window // 2, 0), n - window)
     hi = min(lo + window, n)
-    d = float(depths[t][v, u]) if X_cam is None else float(X_cam[2])
+    H, W = image_hw
+    x0, y0, cw, ch = crop if crop is not None else (0.0, 0.0, float(W), float(H))
+
+    def to_grid(x, y, depth):
+        h, w = depth.shape
+        return (x - x0 + 0.5) * w / cw - 0.5, (y - y0 + 0.5) * h / ch - 0.5
+
+    def to_image(xg, yg, depth):
+        h, w = depth.shape
+        return (xg + 0.5) * cw / w - 0.5 + x0, (yg + 0.5) * ch / h - 0.5 + y0
+
     total = _plain_bilinear(logit_maps[t], u, v, image_hw)
     count = 1
     if exclude_target:
         total, count = np.zeros_like(total), 0
-    if not (np.isfinite(d) and d > 0):
-        return total, count
-    Kinv = np.linalg.inv(Ks[t])
-    X = d * (Kinv @ np.array([u, v, 1.0])) if X_cam is None else np.asarray(X_cam, float)
+    if X_cam is not None:
+        X = np.asarray(X_cam, float)
+        if not (np.isfinite(X[2]) and X[2] > 0):
+            return total, count
+    else:
+        xg, yg = to_grid(float(u), float(v), depths[t])
+        hd, wd = depths[t].shape
+        inside = -0.5 <= xg <= wd - 0.5 and -0.5 <= yg <= hd - 0.5
+        d = _plain_valid_depth(depths[t], xg, yg) if inside else None
+        if d is None:
+            return total, count
+        X = d * (np.linalg.inv(Ks[t]) @ np.array([xg, yg, 1.0]))
     Xw = poses[t] @ np.append(X, 1.0)
     for s in range(lo, hi):
         if s == t:
@@ -299,14 +342,13 @@ def plain_fused_logits(u: int, v: int, t: int, depths, poses, Ks, logit_maps, im
         if z <= 0:
             continue
         q = Ks[s] @ Xs[:3]
-        us, vs = q[0] / z, q[1] / z
-        if not (0 <= us <= image_hw[1] - 1 and 0 <= vs <= image_hw[0] - 1):
+        xs, ys = q[0] / z, q[1] / z
+        us, vs = to_image(xs, ys, depths[s])
+        if not (0 <= us <= W - 1 and 0 <= vs <= H - 1):
             continue
         if visibility == "depth":
-            ds = _plain_bilinear(depths[s][:, :, None], us, vs, image_hw)[0]
-            x0, y0 = int(np.floor(us)), int(np.floor(vs))
-            taps = depths[s][y0:y0 + 2, x0:x0 + 2]
-            if not (np.all(taps > 0) and abs(ds - z) <= ratio * ds):
+            ds = _plain_valid_depth(depths[s], xs, ys)
+            if ds is None or not abs(ds - z) <= ratio * ds:
                 continue
         total = total + _plain_bilinear(logit_maps[s], us, vs, image_hw)
         count += 1

@@ -470,10 +470,10 @@ def _(b, d):
                       calib), "calib.txt"
 
 
-@case("pose", "missing-sequence", "01")
+@case("pose", "missing-sequence", "none for 00")  # the GT decides which sequences count
 def _(b, d):
     pred = copy(b.npz_dumps / "00.npz", d / "pred" / "01.npz")
-    return _pose_args(b.kitti, pred.parent), "01"
+    return _pose_args(b.kitti, pred.parent), "pred"
 
 
 # ---- intrinsics ---------------------------------------------------------------------------
@@ -680,7 +680,7 @@ def _(b, d):
     return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
 
 
-@case("kitti-seg", "text-5-rows", "19")
+@case("kitti-seg", "text-5-rows", "an embedding for the prompt 'a photo of a pole.'")
 def _(b, d):
     a = npz_arrays(b.text)
     text = _text_npz(b, d, prompts=a["prompts"][:5], embeddings=a["embeddings"][:5])
@@ -1366,16 +1366,16 @@ def _(b, d):
 
 # ---- more of each kind -------------------------------------------------------------------------
 
-@case("depth", "missing-sequence", "01")
+@case("depth", "missing-sequence", "none for 00")
 def _(b, d):
     pred = copy(b.gt_dump / "00", d / "pred" / "01")
-    return _depth_args(b.gt_dump, pred.parent), "01"
+    return _depth_args(b.gt_dump, pred.parent), "pred"
 
 
-@case("intrinsics", "missing-sequence", "01")
+@case("intrinsics", "missing-sequence", "none for 00")
 def _(b, d):
     pred = copy(b.npz_dumps / "00.npz", d / "pred" / "01.npz")
-    return _intr_args(b.kitti, pred.parent), "01"
+    return _intr_args(b.kitti, pred.parent), "pred"
 
 
 @case("pose", "gt-root-poses-truncated", "values")
@@ -1497,6 +1497,167 @@ def _(b, d):
     folder.mkdir(parents=True)
     (folder / "model.safetensors").write_bytes(b"")
     return ["export", "clipseg", "--weights", str(folder), "-o", d / "c.onnx"], "config.json"
+
+# ---- never a silently wrong number: units, sizes, pairing, merges (docs/reproducibility.md) ---
+
+@case("depth", "dump-png-no-scale", "PNG depth scale")
+def _(b, d):
+    import cv2
+
+    gt = _gt_folder(b, d)
+    for f in sorted((gt / "depth").glob("*.npy")):
+        cv2.imwrite(str(f.with_suffix(".png")), (np.load(f) * 256).astype(np.uint16))
+        f.unlink()
+    return _depth_args(b.gt_dump, gt), "000000.png"
+
+
+@case("depth", "gt-png-preset-none", "--gt-png-scale")
+def _(b, d):
+    import cv2
+
+    gt = d / "gt png"
+    gt.mkdir(parents=True)
+    for f in sorted((b.gt_dump / "00" / "depth").glob("*.npy")):
+        cv2.imwrite(str(gt / f"{f.stem}.png"), (np.load(f) * 256).astype(np.uint16))
+    return _depth_args(gt, b.gt_dump / "00") + ["--preset", "none"], "000000.png"
+
+
+@case("depth", "npz-member-not-depth", "under the name 'depth'")
+def _(b, d):
+    pred = d / "pred"
+    pred.mkdir(parents=True)
+    for f in sorted((b.gt_dump / "00" / "depth").glob("*.npy")):
+        np.savez(pred / f"{f.stem}.npz", pred=np.load(f))
+    return _depth_args(b.gt_dump / "00", pred), "000000.npz"
+
+
+@case("depth", "zero-prediction-min-depth-0", "--min-depth > 0")
+def _(b, d):
+    pred = d / "zeros.npz"
+    pred.parent.mkdir(parents=True)
+    np.savez(pred, depth=np.zeros((N, H, W), np.float32))
+    return _depth_args(b.gt_dump / "00", pred) + ["--preset", "metric", "--min-depth", "0"], \
+        "zeros.npz"
+
+
+@case("depth", "meta-crop-outside-image", "a crop overlapping the 160x48 image")
+def _(b, d):
+    gt = _gt_folder(b, d)
+    (gt / "meta.json").write_text('{"crop": [500, 0, 160, 48]}')
+    return _depth_args(b.gt_dump / "00", gt), "meta.json"
+
+
+@case("depth", "unknown-sequence", "found 07")
+def _(b, d):
+    return _depth_args(b.gt_dump, b.gt_dump) + ["--sequences", "07"], "07"
+
+
+@case("intrinsics", "text-k-without-size", "--pred-size")
+def _(b, d):
+    pred = d / "vggt.txt"
+    pred.parent.mkdir(parents=True)
+    pred.write_text("300 300 259 78\n")
+    return _intr_args(b.seq / "calib.txt", pred), "vggt.txt"
+
+
+@case("intrinsics", "one-gt-several-predictions", "--gt-for-all")
+def _(b, d):
+    pred = copy(b.npz_dumps / "00.npz", d / "pred" / "00.npz")
+    copy(b.npz_dumps / "00.npz", d / "pred" / "01.npz")
+    return _intr_args(b.seq / "calib.txt", pred.parent), "calib.txt"
+
+
+@case("pose", "rotation-off-5e-4", "<= 0.0001")
+def _(b, d):
+    poses = _arrays(b)["poses"].copy()
+    poses[1, :3, :3] *= 1.00025
+    return _pose_args(b.kitti, _npz_dump(b, d, poses=poses)), "00.npz"
+
+
+@case("kitti-seg", "rotation-off-5e-4", "<= 0.0001")
+def _(b, d):
+    poses = _arrays(b)["poses"].copy()
+    poses[1, :3, :3] *= 1.00025
+    return _seg_args(b, d, pred=_npz_dump(b, d, poses=poses)), "00.npz"
+
+
+@case("kitti-seg", "text-without-prompts", "'prompts'")
+def _(b, d):
+    text = _text_npz(b, d, prompts=None)
+    return _seg_args(b, d, extra=["--text-embeddings", text]), text.name
+
+
+@case("kitti-seg", "labels-and-labeler", "one source of pseudo labels")
+def _(b, d):
+    return _seg_args(b, d, extra=["--labeler", b.segformer]), "--labeler"
+
+
+def _evalset_copy(b: Base, d: Path, change) -> list:
+    ev = copy(b.evalset, d / "evalset")
+    change(ev)
+    args = _seg_args(b, d)
+    i = args.index("--labels")
+    args[i:i + 2] = ["--evalset", ev]
+    return args
+
+
+@case("kitti-seg", "evalset-other-image-size", "image size 160x48")
+def _(b, d):
+    def change(ev):
+        m = json.loads((ev / "manifest.json").read_text())
+        m["sequences"]["00"]["image_hw"] = [96, 320]
+        (ev / "manifest.json").write_text(json.dumps(m))
+    return _evalset_copy(b, d, change), "manifest.json"
+
+
+@case("kitti-seg", "evalset-other-source", "another source")
+def _(b, d):
+    def change(ev):
+        m = json.loads((ev / "manifest.json").read_text())
+        m["source"]["sequences_sha256"]["00"] = "0" * 64
+        (ev / "manifest.json").write_text(json.dumps(m))
+    return _evalset_copy(b, d, change), "manifest.json"
+
+
+@case("kitti-seg", "evalset-point-outside", "inside the 160x48 image")
+def _(b, d):
+    def change(ev):
+        arrays = npz_arrays(ev / "00" / "000001.npz")
+        arrays["uv"][0] = (W + 5, 3)
+        np.savez(ev / "00" / "000001.npz", **arrays)
+    return _evalset_copy(b, d, change), "000001.npz"
+
+
+@case("merge", "other-dataset", "gt_sha256")
+def _(b, d):
+    data = json.loads(b.result.read_text())
+    data["inputs"]["gt_sha256"] = "0" * 64
+    shard = d / "other.json"
+    shard.parent.mkdir(parents=True)
+    shard.write_text(json.dumps(data))
+    return ["merge", b.result, shard, "-q"], "other.json"
+
+
+@case("merge", "null-in-state", "null at state.")
+def _(b, d):
+    data = json.loads(b.result.read_text())
+    frames = data["state"]["sequences"]["00"]["frames"]
+    next(iter(frames.values()))["log_sq"] = None
+    shard = d / "nulls.json"
+    shard.parent.mkdir(parents=True)
+    shard.write_text(json.dumps(data))
+    return ["merge", shard, "-q"], "nulls.json"
+
+
+@case("merge", "missing-frames", "5 of the 6 frames")
+def _(b, d):
+    data = json.loads(b.result.read_text())
+    frames = data["state"]["sequences"]["00"]["frames"]
+    frames.pop(next(iter(frames)))
+    shard = d / "short.json"
+    shard.parent.mkdir(parents=True)
+    shard.write_text(json.dumps(data))
+    return ["merge", shard, "-q"], "short.json"
 
 
 # ---- the tests ----------------------------------------------------------------------------

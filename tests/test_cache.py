@@ -78,3 +78,22 @@ def test_image_digest_is_content(tmp_path):
     (tmp_path / "a.png").write_bytes(b"\x89PNG same")
     (tmp_path / "b.png").write_bytes(b"\x89PNG same")
     assert image_digest(tmp_path / "a.png") == image_digest(tmp_path / "b.png")
+
+
+def test_float32_entries_have_their_own_key(tmp_path):
+    """--cache-dtype float32 never reads a float16 entry of the same key (or the reverse)."""
+    from vlrc_eval.errors import ConfigError
+
+    value = (np.arange(12, dtype=np.float32) / 3.0).reshape(3, 4)
+    half, computed = OutputCache(tmp_path).get_or_compute("d" * 64, lambda: value)
+    assert computed and half.dtype == np.float16
+    full, computed = OutputCache(tmp_path, "float32").get_or_compute("d" * 64, lambda: value)
+    assert computed and full.dtype == np.float32
+    np.testing.assert_array_equal(full, value)
+    again, computed = OutputCache(tmp_path).get_or_compute("d" * 64, lambda: value * 0)
+    assert not computed and again.dtype == np.float16
+    labels, _ = OutputCache(tmp_path, "float32").get_or_compute(
+        "e" * 64, lambda: np.ones((2, 2), np.uint8), dtype=np.uint8)
+    assert labels.dtype == np.uint8  # integer products are stored as they are
+    with pytest.raises(ConfigError, match="--cache-dtype: expected one of float16, float32"):
+        OutputCache(tmp_path, "bfloat16")

@@ -8,7 +8,8 @@ import subprocess
 
 import pytest
 
-from _long_scene import check_cache_intact, compared_parts, kitti_seg_args, write_street
+from _long_scene import (check_cache_intact, compared_parts, distinct_images, kitti_seg_args,
+                         write_street)
 
 
 @pytest.fixture(scope="module")
@@ -45,5 +46,5 @@ def test_two_runs_on_one_cache(street, tmp_path):
           "alone:", reference["stats"]["model_runs"])
     entries, labels = check_cache_intact(shared, street.hw)
     assert (entries, labels) == check_cache_intact(tmp_path / "alone", street.hw)
-    assert labels == street.n
+    assert labels == distinct_images(street.kitti)  # one label entry per image content
     assert _files(shared) == _files(tmp_path / "alone")

@@ -280,5 +280,5 @@ def test_missing_sequence(tmp_path):
     write_npy(tmp_path / "gt" / "s2", gts)
     write_npy(tmp_path / "pred" / "s1", preds)
     write_npy(tmp_path / "pred" / "s3", preds)
-    with pytest.raises(FileFormatError, match="predictions for sequence.*s2"):
+    with pytest.raises(FileFormatError, match="a prediction for every ground-truth sequence.*none for s2"):
         run(DepthJob(tmp_path / "gt", tmp_path / "pred"))

@@ -124,7 +124,7 @@ def test_kitti_and_evalset_errors(tmp_path):
 def test_text_embedding_prompt_count(tmp_path):
     emb = np.eye(3, 4, dtype=np.float32)
     np.savez(tmp_path / "t.npz", embeddings=emb, prompts=np.array(["a", "b"]))
-    with pytest.raises(FileFormatError, match="expected 3 prompts, found 2"):
+    with pytest.raises(FileFormatError, match="expected 3 prompts \\(one per row\\), found 2"):
         load_text_embeddings(tmp_path / "t.npz", 3)
 
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from _depth_data import write_npy
-from _long_scene import check_cache_intact, compared_parts, kitti_seg_args, write_street
+from _long_scene import (check_cache_intact, compared_parts, distinct_images, kitti_seg_args,
+                         write_street)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -59,7 +60,7 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
     assert done.returncode == 0, done.stderr
     whole = json.loads(done.stdout)
     whole_entries, whole_labels = check_cache_intact(whole_cache, street.hw)
-    assert whole_labels == (KITTI_SEG_FRAMES if labeler else 0)
+    assert whole_labels == (distinct_images(street.kitti) if labeler else 0)
 
     cache, out = tmp_path / "cache", tmp_path / "res" / "seg.json"
     out.parent.mkdir()
@@ -75,7 +76,7 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
     assert "interrupted" in err and "Traceback" not in err
     assert list(out.parent.iterdir()) == []  # no result, no temporary file
     entries, labels = check_cache_intact(cache, street.hw)
-    print(f"killed with {entries} of {whole_entries} entries, {labels} label PNGs")
+    print(f"killed with {entries} of {whole_entries} entries, {labels} label entries")
     assert 10 <= entries < whole_entries  # killed mid-way, and what is there is whole
 
     rerun = subprocess.run(kitti_seg_args(street, cache, out, labeler), capture_output=True,
@@ -84,9 +85,9 @@ def test_killed_kitti_seg_run_resumes_from_the_cache(street, tmp_path, sig, labe
     result = json.loads(out.read_text())
     assert json.loads(rerun.stdout) == result
     assert result["stats"]["cache_hits"] >= entries
-    # the rerun runs the dense model only for the frames the killed run did not cache, and the
-    # labeler only for the label PNGs it did not write
-    assert result["stats"]["model_runs"] <= (whole_entries - entries) + (whole_labels - labels)
+    # the rerun runs the dense model and the labeler only for the entries (logits, labels)
+    # the killed run did not cache
+    assert result["stats"]["model_runs"] <= whole_entries - entries
     assert result["stats"]["model_runs"] < whole["stats"]["model_runs"]
     if not labeler:  # (with the labeler, model_runs counts both networks)
         assert result["stats"]["model_runs"] < result["stats"]["n_frames"] == KITTI_SEG_FRAMES

@@ -118,17 +118,21 @@ def test_kitti_calib_text_and_npy(tmp_path, capsys):
     assert list(seqs) == ["00"] and not single
     (tmp_path / "p").mkdir()
     (tmp_path / "p" / "00.txt").write_text("700 710 600 180\n" * 4)
-    code, out, _ = cli(capsys, "intrinsics", "--gt", tmp_path / "KITTI", "--pred",
+    code, _, err = cli(capsys, "intrinsics", "--gt", tmp_path / "KITTI", "--pred",
                        tmp_path / "p", "--format", "json")
+    assert code == 1 and "00.txt: expected the image size the predicted K is for" in err \
+        and "--pred-size" in err  # a text K has no size: never taken to be the GT's
+    code, out, _ = cli(capsys, "intrinsics", "--gt", tmp_path / "KITTI", "--pred",
+                       tmp_path / "p", "--pred-size", "1241x376", "--format", "json")
     data = json.loads(out)
     assert code == 0 and data["per_sequence"]["00"]["n_frames"] == 4
     assert data["per_sequence"]["00"]["afe_fx_px"] == pytest.approx(18.856)
-    assert "used as given" in data["inputs"]["sequences"]["00"]["scaling"]
+    assert "same resolution" in data["inputs"]["sequences"]["00"]["scaling"]
     np.save(tmp_path / "k.npy", K_of(700, 700, 600, 180))
     code, out, _ = cli(capsys, "intrinsics", "--gt", seq / "calib.txt", "--pred",
                        tmp_path / "k.npy", "--pred-size", "620x188", "--format", "json")
     data = json.loads(out)
-    assert data["per_sequence"]["k"]["afe_fx_px"] == pytest.approx(abs(700 * 1241 / 620
+    assert data["per_sequence"]["calib"]["afe_fx_px"] == pytest.approx(abs(700 * 1241 / 620
                                                                       - 718.856))
 
 
@@ -154,7 +158,8 @@ def test_one_line_errors(tmp_path, capsys):
         read_intrinsics(tmp_path / "shape.npy")
     gt = sintel_sequence(tmp_path / "s", [1000.0, 1000.0, 1000.0])
     (tmp_path / "two.txt").write_text("1000 1000 511 217\n" * 2)
-    code, _, err = cli(capsys, "intrinsics", "--gt", gt, "--pred", tmp_path / "two.txt")
+    code, _, err = cli(capsys, "intrinsics", "--gt", gt, "--pred", tmp_path / "two.txt",
+                       "--pred-size", "1024x436")
     assert code == 1 and err.count("\n") == 1 and "one K per ground-truth frame (3)" in err
     np.savez(tmp_path / "d.npz", depth=np.ones((1, 10, 20), np.float32),
              intrinsics=K_of(10, 10, 10, 5))
@@ -168,7 +173,7 @@ def test_one_line_errors(tmp_path, capsys):
     with pytest.raises(ConfigError, match="WxH"):
         run(IntrinsicsJob(gt=gt, pred=tmp_path / "far.npz",
                           config=IntrinsicsConfig(gt_size=(0, 5))))
-    with pytest.raises(FileFormatError, match="none for far"):
+    with pytest.raises(FileFormatError, match="ground-truth sequence \(a\), found none for a"):
         (tmp_path / "gts").mkdir()
         (tmp_path / "preds").mkdir()
         (tmp_path / "gts" / "a.txt").write_text("1 1 1 1\n")

@@ -63,22 +63,27 @@ def test_shards_merge_on_the_command_line(scene, tmp_path, capsys):
 def test_make_labels_and_make_evalset(scene, tmp_path, capsys):
     seg = make_conv_model(tmp_path / "seg.onnx", sidecar=PERFECT_SIDECAR)
     code, out, err = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg,
-                           "--out-dir", tmp_path / "labels", "-o", tmp_path / "ml.json", "-q"],
-                          capsys)
+                           "--out-dir", tmp_path / "labels", "--cache", tmp_path / "cache",
+                           "-o", tmp_path / "ml.json", "-q"], capsys)
     assert code == 0, err
     first = json.loads((tmp_path / "ml.json").read_text())
     assert first["schema"] == "vlrc-eval/make-labels" and first["schema_version"] == 1
     assert first["metrics"] == {"n_frames": 8, "n_sequences": 1}
     assert first["per_sequence"] == {"00": {"n_frames": 8}}
-    assert first["stats"]["written"] == 8 and first["stats"]["kept"] == 0
+    assert first["stats"]["computed"] == 8 and first["stats"]["cached"] == 0
     assert first["inputs"]["labeler_sha256"] and first["config"] == {"frames": None}
     table = out.splitlines()  # the default table: one row per sequence and the total
     assert table[0].startswith("make-labels: ") and table[-1].split() == ["all", "8", "8", "0"]
+    # a second export runs no network (labels cached by content) and rewrites every PNG,
+    # whatever the folder held: the folder is an export, never read back
+    (tmp_path / "labels" / "00" / "000003.png").write_bytes(b"stale")
     code, out, _ = _run(["make-labels", "--kitti", scene.kitti, "--labeler", seg,
-                         "--out-dir", tmp_path / "labels", "--format", "json", "-q"], capsys)
+                         "--out-dir", tmp_path / "labels", "--cache", tmp_path / "cache",
+                         "--format", "json", "-q"], capsys)
     again = json.loads(out)
-    assert again["stats"]["written"] == 0 and again["stats"]["kept"] == 8
-    # the same inputs give the same result, apart from stats (written now or kept)
+    assert again["stats"]["computed"] == 0 and again["stats"]["cached"] == 8
+    assert (tmp_path / "labels" / "00" / "000003.png").read_bytes()[:4] == b"\x89PNG"
+    # the same inputs give the same result, apart from stats (computed now or cached)
     assert {k: v for k, v in again.items() if k != "stats"} == \
         {k: v for k, v in first.items() if k != "stats"}
     code, out, err = _run(["make-evalset", "--kitti", scene.kitti, "--labels",

@@ -161,10 +161,10 @@ def test_option_errors(scene, capsys):
 
 def test_missing_sequence_dump_and_region_masks(scene, capsys):
     code, _, err = _cli(scene, capsys, "--sequences", "00,07")
-    _assert_one_line(code, err, "a dump of sequence 07")
+    _assert_one_line(code, err, "--sequences: expected sequences of")
     (scene.pred / "07.npz").write_bytes((scene.pred / "00.npz").read_bytes())
     code, _, err = _cli(scene, capsys, "--sequences", "07")
-    _assert_one_line(code, err, "sequences/07")
+    _assert_one_line(code, err, "found 07 (known: 00)")  # the GT (KITTI root) decides
     masks = scene.root / "masks"
     masks.mkdir()
     code, _, err = _cli(scene, capsys, "--regions", str(masks))

@@ -2,6 +2,8 @@
 import numpy as np
 import pytest
 
+from vlrc_eval.errors import ConfigError
+
 from _seg_scenes import (K, PERFECT_SIDECAR, H, W, make_conv_model, plain_fused_logits,
                          write_kitti_scene)
 from vlrc_eval.cityscapes import PALETTE
@@ -161,16 +163,17 @@ def test_pool_regions_is_region_mean():
         np.testing.assert_allclose(got, ref, atol=1e-5)
 
 
-def test_labeler_makes_the_label_folder_once(scene, tmp_path):
+def test_labeler_labels_are_cached_by_content_never_written_as_a_folder(scene, tmp_path):
     seg = make_conv_model(tmp_path / "seg.onnx", sidecar=PERFECT_SIDECAR)
-    labels = tmp_path / "made"
-    a = run(_job(scene, tmp_path, labels=labels, labeler=seg, config=KittiSegConfig(frames="0:3")))
+    a = run(_job(scene, tmp_path, labels=None, labeler=seg, config=KittiSegConfig(frames="0:3")))
     assert a.stats["model_runs"] == 3 + 10  # 3 label maps + the dense model on window 0..9
-    assert sorted(p.name for p in (labels / "00").iterdir()) == [f"{i:06d}.png" for i in range(3)]
-    b = run(_job(scene, tmp_path, labels=labels, labeler=seg, config=KittiSegConfig(frames="0:3")))
-    assert b.stats["model_runs"] == 0 and b.state == a.state
-    c = run(_job(scene, tmp_path, labels=None, labeler=seg, config=KittiSegConfig(frames="0:3")))
-    assert c.metrics["miou"] == 1.0 and c.inputs["labels_from"] == "labeler"
+    assert a.metrics["miou"] == 1.0 and a.inputs["labels_from"] == "labeler"
+    assert not (tmp_path / "cache" / "labels").exists()  # no folder keyed by sequence/frame
+    b = run(_job(scene, tmp_path, labels=None, labeler=seg, config=KittiSegConfig(frames="0:3")))
+    assert b.stats["model_runs"] == 0 and b.state == a.state  # labels from the output cache
+    with pytest.raises(ConfigError, match="one source of pseudo labels.*--labels and "
+                       "--labeler"):
+        run(_job(scene, tmp_path, labels=tmp_path / "made", labeler=seg))
 
 
 def test_evalset_scores_the_same_points(scene, tmp_path):
@@ -258,3 +261,45 @@ def test_folder_dump_at_half_resolution(scene, tmp_path):
                                          f"{K_half[1, 2]}\n")
     r = run(_job(scene, tmp_path, pred=tmp_path / "pred"))
     assert r.metrics["overall_acc"] > 0.98
+
+
+@pytest.mark.parametrize("crop,grid,visibility", [
+    ((0, 0, 64, 48), (24, 32), "bounds"),     # a pure resize (half resolution)
+    ((4, 6, 56, 36), (18, 28), "depth"),      # a crop, resized
+    ((8, 4, 48, 40), (40, 48), "bounds"),     # a crop at full resolution
+    ((-4, -2, 72, 52), (26, 36), "depth"),    # a padded crop (leaves the image), resized
+])
+def test_cropped_and_resized_depth_grids_match_plain_loop(scene, blurry_model, tmp_path, crop,
+                                                          grid, visibility):
+    """A dump whose depth grid is a meta.json crop/resize of the image, rendered exactly at
+    that grid with its own K: the confusion matrix equals the plain loop's, entry for entry."""
+    import json as _json
+
+    from _seg_scenes import corridor, render
+    from vlrc_eval.geometry.pinhole import GridMap
+
+    hd, wd = grid
+    K_grid = GridMap.between((H, W), (hd, wd), crop).scale_K(K)
+    depths = [render(corridor(), T, K_grid, (hd, wd))[0] for T in scene.poses]
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    np.savez(pred / "00.npz", depth=np.stack(depths), poses=scene.poses, intrinsics=K_grid,
+             meta=np.array(_json.dumps({"crop": list(crop), "resize": [wd, hd]})))
+    cfg = KittiSegConfig(window=5, visibility=visibility, frames="0:5")
+    r = run(_job(scene, tmp_path, model=blurry_model, pred=pred, config=cfg))
+    model = DenseModel.open(blurry_model)
+    maps = []
+    for i in range(N):
+        rgb = read_rgb(scene.kitti / "sequences" / "00" / "image_2" / f"{i:06d}.png")
+        maps.append(model.run(rgb).transpose(1, 2, 0).astype(np.float16).astype(np.float32))
+    inv = [np.linalg.inv(T) for T in scene.poses]
+    cm = np.zeros((19, 19), np.int64)
+    for t in range(5):
+        lab = scene.label_maps[t]
+        for u, v in scene.uv[t]:
+            fused, _ = plain_fused_logits(int(u), int(v), t, depths, scene.poses, [K_grid] * N,
+                                          maps, (H, W), window=5, visibility=visibility,
+                                          inv_poses=inv, crop=crop)
+            cm[lab[v, u], int(np.argmax(fused))] += 1
+    np.testing.assert_array_equal(np.asarray(r.state["confusion"]), cm)
+    assert cm.sum() == sum(len(scene.uv[t]) for t in range(5))

@@ -41,7 +41,7 @@ def test_table_json_and_output_file(tmp_path, capsys, pair):
                        "-o", tmp_path / "r.json")
     data = json.loads(out)
     assert code == 0 and data["schema"] == "vlrc-eval/pose"
-    m = data["per_sequence"]["est"]
+    m = data["per_sequence"]["gt"]
     for key in ("ate_rmse", "ate_mean", "ate_median", "ate_std", "ate_min", "ate_max",
                 "rpe_trans_rmse", "rpe_trans_mean", "rpe_rot_rmse_deg", "rpe_rot_mean_deg",
                 "sim3_scale"):
@@ -61,7 +61,7 @@ def test_presets_and_flags(capsys, pair):
     data = json.loads(out)
     assert data["config"]["kitti_segments"] is True
     # a 40-pose random walk is far shorter than 100 m: no segment, so null, not 0
-    assert data["per_sequence"]["est"]["kitti_t_err_pct"] is None
+    assert data["per_sequence"]["gt"]["kitti_t_err_pct"] is None
     code, out, _ = cli(capsys, "pose", "--gt", gt, "--pred", est, "--preset", "monst3r",
                        "--format", "json")
     data = json.loads(out)
@@ -69,13 +69,13 @@ def test_presets_and_flags(capsys, pair):
         "index-if-same-length"
     code, out, _ = cli(capsys, "pose", "--gt", gt, "--pred", est, "--align", "se3",
                        "--format", "json")
-    assert "sim3_scale" not in json.loads(out)["per_sequence"]["est"]
+    assert "sim3_scale" not in json.loads(out)["per_sequence"]["gt"]
 
 
 def test_plot_written(tmp_path, capsys, pair):
     gt, est, *_ = pair
     code, _, _ = cli(capsys, "pose", "--gt", gt, "--pred", est, "--save-vis", tmp_path / "plots")
-    png = tmp_path / "plots" / "est.png"
+    png = tmp_path / "plots" / "gt.png"  # a lone pair is named after the ground truth
     assert code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.stat().st_size > 10_000
     assert not list((tmp_path / "plots").glob(".*tmp*"))
@@ -170,7 +170,7 @@ def test_dump_against_kitti_gt_uses_camera_2(tmp_path, capsys):
                        tmp_path / "dump" / "05.npz", "--calib",
                        root / "sequences" / "05" / "calib.txt", "--align", "none",
                        "--format", "json")
-    assert code == 0 and json.loads(out)["per_sequence"]["05"]["ate_max"] < 1e-9
+    assert code == 0 and json.loads(out)["per_sequence"]["alone"]["ate_max"] < 1e-9
 
 
 def test_one_line_errors(tmp_path, capsys, pair):
@@ -210,9 +210,15 @@ def test_protocol_exceptions(tmp_path, pair):
     (tmp_path / "x").mkdir()
     gt_dir, pred_dir = _sequences(tmp_path / "x")
     (pred_dir / "extra.txt").write_text((pred_dir / "s0.txt").read_text())
-    with pytest.raises(FileFormatError, match="none for extra"):
+    extra = run(PoseJob(gt=gt_dir, pred=pred_dir))  # the GT decides: extra is not scored
+    assert "extra" not in extra.per_sequence and extra.inputs["unscored"] == ["extra"]
+    (gt_dir / "more.txt").write_text((gt_dir / "s0.txt").read_text())
+    with pytest.raises(FileFormatError, match="none for more.*pass --sequences"):
         run(PoseJob(gt=gt_dir, pred=pred_dir))
-    with pytest.raises(FileFormatError, match="one trajectory, as --gt is one"):
+    narrowed = run(PoseJob(gt=gt_dir, pred=pred_dir, sequences=("s0",)))
+    assert list(narrowed.per_sequence) == ["s0"]
+    with pytest.raises(ConfigError, match="one ground-truth sequence .* for 4 predicted.*"
+                       "--gt-for-all"):
         run(PoseJob(gt=gt, pred=pred_dir))
     idx = write_kitti(tmp_path / "idx.txt", T_est[:5], frames=[0, 1, 2, 3, 99])
     with pytest.raises(FileFormatError, match="found frame 99"):
@@ -228,4 +234,4 @@ def test_missing_calib_is_a_config_error(tmp_path):
         run(PoseJob(gt=gt, pred=tmp_path / "d.npz"))
     done = run(PoseJob(gt=gt, pred=tmp_path / "d.npz",
                        config=PoseConfig.from_preset("none", dump_camera="P0", align="none")))
-    assert done.per_sequence["d"]["ate_max"] < 1e-9
+    assert done.per_sequence["g"]["ate_max"] < 1e-9

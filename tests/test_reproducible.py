@@ -199,7 +199,8 @@ def test_intrinsics_records_its_inputs(tmp_path, capsys):
         np.save(tmp_path / "gt" / f"{name}.npy", K)
         K[:, 0, 0] += rng.normal(0, 5, 5)
         np.save(tmp_path / "pred" / f"{name}.npy", K)
-    args = ["intrinsics", "--gt", tmp_path / "gt", "--pred", tmp_path / "pred"]
+    args = ["intrinsics", "--gt", tmp_path / "gt", "--pred", tmp_path / "pred",
+            "--pred-size", "640x480", "--gt-size", "640x480"]
     one = run_here([*args, "-q"], capsys)
     check_recorded(one, "no presets", ["a", "b"])
     merged, _ = run_sharded(args, 2, tmp_path, capsys)

@@ -5,19 +5,27 @@ import math
 import numpy as np
 import pytest
 
+from vlrc_eval.errors import NonFiniteError
+
 from vlrc_eval.errors import FileFormatError, SchemaError
 from vlrc_eval.io.results import read_result, write_result
 from vlrc_eval.io.tables import Column, render_table
 from vlrc_eval.schema import Result
 
 
-def test_round_trip_and_nan_is_null(tmp_path):
-    r = Result(command="depth", config={"a": 1}, metrics={"x": np.float32(0.5), "y": math.nan,
+def test_round_trip_undefined_is_null_and_nan_is_an_error(tmp_path):
+    r = Result(command="depth", config={"a": 1}, metrics={"x": np.float32(0.5), "y": None,
                                                           "z": np.int64(3)})
     write_result(r, tmp_path / "r.json")
     back = read_result(tmp_path / "r.json")
     assert back.metrics == {"x": 0.5, "y": None, "z": 3}
     assert back.to_json() == Result.from_dict(json.loads(r.to_json())).to_json()
+    for bad in (math.nan, math.inf, np.float32(-np.inf)):
+        broken = r.replace(state={"seq": {"frames": [{"sq": bad}]}})
+        with pytest.raises(NonFiniteError, match=r"result\.state\.seq\.frames\[0\]\.sq: "
+                           "expected a finite number"):
+            write_result(broken, tmp_path / "nan.json")
+        assert not (tmp_path / "nan.json").exists()
 
 
 def test_unknown_key_and_bad_schema(tmp_path):

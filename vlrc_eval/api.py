@@ -286,7 +286,8 @@ def evaluate_depth(gt, pred, preset: str | None = "kitti", **options) -> Evaluat
     gt, pred: paths (what ``vlrc-eval depth --gt --pred`` takes), or arrays / tensors:
         (H, W), (N, H, W), a list of (H, W), or a dict sequence name -> one of those.
         gt: metres, z-depth, 0 = no GT. pred: depth at any resolution (see DepthMetric).
-    preset: kitti, kitti-eigen, nyu, sintel, bonn, metric or None; ``options`` override it
+    preset: kitti, kitti-eigen, nyu, sintel, bonn, metric, or none (None): compare as given (no
+        crop, no alignment, GT > 0, no cap); ``options`` override it
         (align, align_scope, min_depth, max_depth, crop, pred_is, average, gt_png_scale,
         pred_png_scale).
     """

@@ -74,6 +74,10 @@ class SchemaError(InputError):
     """A result JSON of another schema or schema version."""
 
 
+class NonFiniteError(InputError):
+    """A number that came out NaN or inf (an error, never written as null)."""
+
+
 class IncompatibleStateError(InputError):
     """Results that cannot be merged (other command, other configuration)."""
 

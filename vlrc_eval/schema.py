@@ -1,8 +1,8 @@
 """The result envelope of docs/design.md section 7. Leaf module: stdlib + numpy only.
 
 Every command produces a :class:`Result`; ``to_json`` gives the canonical bytes
-(``sort_keys=True``, ``allow_nan=False``, undefined values as null) so that the same inputs
-give byte-identical files.
+(``sort_keys=True``, ``allow_nan=False``, undefined values as null, non-finite values an
+error) so that the same inputs give byte-identical files.
 """
 from __future__ import annotations
 
@@ -15,27 +15,38 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
-from .errors import SchemaError
+from .errors import NonFiniteError, SchemaError
 
 SCHEMA_VERSION = 1
 SCHEMA_PREFIX = "vlrc-eval/"
 
 
-def to_jsonable(value: Any) -> Any:
-    """Plain JSON types from numpy scalars/arrays, tuples and paths; NaN and inf become None."""
+def to_jsonable(value: Any, where: str = "result") -> Any:
+    """Plain JSON types from numpy scalars/arrays, tuples and paths.
+
+    None (a value undefined by its definition) stays null; a NaN or inf is never written as
+    null (the format reserves null for "undefined"): it raises NonFiniteError naming its key
+    (``where``: the path of keys so far). Commands check their metrics first and say which
+    input and option made them non-finite; this is the last guard.
+    """
     if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v, f"{where}.{k}") for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
+        return [to_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
     if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
+        return to_jsonable(value.tolist(), where)
     if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, (np.integer,)):
         return int(value)
     if isinstance(value, (np.floating, float)):
         value = float(value)
-        return value if math.isfinite(value) else None
+        if not math.isfinite(value):
+            raise NonFiniteError(where=where, expected="a finite number (null is only for a "
+                                 "value undefined by its definition)", found=repr(value),
+                                 fix="check the inputs and options that produced it (the "
+                                 "command's docs page lists what must be finite)")
+        return value
     if value is None or isinstance(value, (str, int)):
         return value
     return str(value)
@@ -54,6 +65,8 @@ class Result:
     state: sums and counts from which ``merge`` recomputes everything exactly.
     stats: timings and counts that do not affect the numbers.
     per_frame: optional per-frame rows.
+    partial: a merge of shards that does not cover every frame its ``inputs`` list
+    (``merge --partial``); written as ``"partial": true`` only then.
     """
 
     command: str
@@ -65,6 +78,7 @@ class Result:
     state: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
     per_frame: list = field(default_factory=list)
+    partial: bool = False
     vlrc_eval_version: str = __version__
     schema_version: int = SCHEMA_VERSION
 
@@ -90,6 +104,8 @@ class Result:
         }
         if self.per_frame:
             out["per_frame"] = self.per_frame
+        if self.partial:
+            out["partial"] = True
         return to_jsonable(out)
 
     def to_json(self) -> str:
@@ -125,7 +141,7 @@ class Result:
                 kwargs[f.name] = data[f.name]
         for name, kind in (("config", dict), ("inputs", dict), ("metrics", dict),
                            ("per_sequence", dict), ("per_class", list), ("state", dict),
-                           ("stats", dict), ("per_frame", list)):
+                           ("stats", dict), ("per_frame", list), ("partial", bool)):
             if name in kwargs and not isinstance(kwargs[name], kind):
                 raise SchemaError(where=where, expected=f"'{name}' to be a JSON {kind.__name__}",
                                   found=type(kwargs[name]).__name__,

@@ -98,3 +98,13 @@ def batch_option(func: Callable) -> Callable:
                         help="Images per network call on cache misses (models with a dynamic "
                              "batch axis; others run one image at a time). The next images "
                              "are decoded while the network runs.")(func)
+
+def sequence_options(func: Callable) -> Callable:
+    """--sequences and --gt-for-all: the one pairing rule of protocols/pairing.py."""
+    func = click.option("--gt-for-all", is_flag=True,
+                        help="One ground-truth sequence is meant for every predicted sequence "
+                             "(else one GT against several predictions is an error).")(func)
+    func = click.option("--sequences",
+                        help="Comma-separated sequences to evaluate, e.g. 00,08 (default: every "
+                             "ground-truth sequence; each needs a prediction).")(func)
+    return func

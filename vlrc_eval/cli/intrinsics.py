@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options
+from ._common import emit, sequence_options, note, output_options
 
 FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
 
@@ -22,11 +22,12 @@ FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
               help="KITTI projection whose K a calib.txt gives.")
 @click.option("--gt-size", help="GT image size WxH (default: from the files; Sintel 1024x436).")
 @click.option("--pred-size", help="Size WxH the predicted K is for (default: a dump's depth "
-                                  "grid; text/npy: the GT size).")
+                                  "grid; text/npy: required, never assumed).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
+@sequence_options
 @output_options
-def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard, fmt, output,
-            quiet):
+def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard, sequences,
+            gt_for_all, fmt, output, quiet):
     """Focal-length error: AFE (px; fx, fy and their mean) and RFE = AFE / f_gt.
 
     A prediction at another resolution is compared after scaling its K to the GT image size;
@@ -36,7 +37,8 @@ def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard,
 
     result = run(job_from_options(gt=gt, pred=pred, gt_format=gt_format,
                                   pred_format=pred_format, camera=camera, gt_size=gt_size,
-                                  pred_size=pred_size, shard=shard))
+                                  pred_size=pred_size, shard=shard,
+                                  sequences=sequences, gt_for_all=gt_for_all))
     for name, info in result.inputs.get("sequences", {}).items():
         note(f"{name}: {info['scaling']}", quiet)
     rows, columns, title = summary_table(result)

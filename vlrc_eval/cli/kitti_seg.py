@@ -49,6 +49,9 @@ P = click.Path(path_type=Path)
               help="Evaluate every k-th target frame.")
 @renamed_option("--stride", "--frame-stride", "evaluate every k-th target frame")
 @click.option("--shard", help="Evaluate shard I of N (I/N); combine with 'vlrc-eval merge'.")
+@click.option("--cache-dtype", type=click.Choice(["float16", "float32"]), default="float16",
+              show_default=True, help="How the dense model's logits are cached (part of the "
+              "cache key and of the config; docs/kitti-seg.md gives the measured difference).")
 @click.option("--save-clouds", type=click.Path(file_okay=False, path_type=Path),
               help="Write each target frame's lifted, labelled cloud as PLY here.")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
@@ -74,8 +77,8 @@ P = click.Path(path_type=Path)
 @batch_option
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
-            frames, frame_stride, cache, shard, device, batch, save_clouds, save_vis, lidar_labels,
-            geometry, ladder, exclude_target, unseen, fmt, output, quiet):
+            frames, frame_stride, cache, shard, cache_dtype, device, batch, save_clouds,
+            save_vis, lidar_labels, geometry, ladder, exclude_target, unseen, fmt, output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
@@ -93,7 +96,8 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            regions=regions, frames=frames, stride=frame_stride, cache=cache,
                            shard=shard, device=device, batch=batch, save_clouds=save_clouds,
                            save_vis=save_vis, lidar_labels=lidar_labels, geometry=geometry,
-                           ladder=ladder, exclude_target=exclude_target, unseen=unseen)
+                           ladder=ladder, exclude_target=exclude_target, unseen=unseen,
+                           cache_dtype=cache_dtype)
     tune_allocator()  # a process setting: the command's, never the library's
     result = run(job)
     for line in result.stats.get("notes", []):  # rungs a sequence could not score

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, note, output_options, renamed_option
+from ._common import emit, note, output_options, renamed_option, sequence_options
 
 PRESETS = ("none", "monst3r", "kitti-odometry")
 FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
@@ -43,10 +43,11 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
               help="Write a top-view PNG per sequence into this folder.")
 @renamed_option("--plot", "--save-vis", "the folder for the pictures, as in depth and "
                 "kitti-seg")
+@sequence_options
 @output_options
 def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
             kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, save_vis,
-            fmt, output, quiet):
+            sequences, gt_for_all, fmt, output, quiet):
     """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
 
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
@@ -59,7 +60,8 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
                                   max_time_diff=max_time_diff, kitti_segments=kitti_segments,
                                   match=match, gt_format=gt_format, pred_format=pred_format,
                                   calib=calib, dump_camera=dump_camera, shard=shard,
-                                  plot=save_vis))
+                                  plot=save_vis, sequences=sequences,
+                                  gt_for_all=gt_for_all))
     for name, info in result.inputs.get("sequences", {}).items():
         if info.get("gt_camera"):
             note(f"{name}: ground truth moved to {info['gt_camera']}", quiet)

@@ -195,3 +195,26 @@ def sample_valid_depth(depth: np.ndarray, xm: np.ndarray,
     valid = np.all(tap_ok | (weights == 0), axis=1) & (weights.sum(axis=1) > 0)
     out = np.einsum("nk,nk->n", weights, np.where(tap_ok, taps, 0.0))
     return np.where(valid, out, 0.0), valid
+
+
+def resample_to_image(grid: np.ndarray, grid_map: GridMap,
+                      image_hw: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """A map read at every pixel of the image it was made from (section 1's rule through
+    ``grid_map``, bilinear, border clamped, invalid values blended as they are, as
+    ``cv2.resize`` does for a whole-image map).
+
+    grid: (h, w) float map. grid_map: image pixels -> map pixels (:meth:`GridMap.between`,
+    with a dump's crop). image_hw: (H, W).
+    Returns values (H, W) float64 and covered (H, W) bool: the pixel lies on the map's
+    footprint (``-0.5 <= x' <= w - 0.5``, same for y'), i.e. inside the crop the map was
+    made from; pixels outside it were never predicted.
+    """
+    grid = np.asarray(grid)
+    h, w = grid.shape[:2]
+    H, W = int(image_hw[0]), int(image_hw[1])
+    xm, ym = grid_map.to_map(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    covered = ((ym >= -0.5) & (ym <= h - 0.5))[:, None] & ((xm >= -0.5) & (xm <= w - 0.5))[None]
+    X = np.broadcast_to(xm[None, :], (H, W)).reshape(-1)
+    Y = np.broadcast_to(ym[:, None], (H, W)).reshape(-1)
+    values = bilinear_sample(grid, X, Y).reshape(H, W)
+    return values, covered

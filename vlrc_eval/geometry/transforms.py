@@ -7,6 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# The one tolerance every command applies to a pose's rotation block: max |R^T R - I|
+# (KITTI files carry 6-7 digits, ~1e-7; float32 dumps ~1e-7). pose, kitti-seg, consistency,
+# query, check and convert refuse (or flag) the same matrices.
+ROTATION_TOL = 1e-4
+
 
 def invert_se3(T: np.ndarray) -> np.ndarray:
     """Inverse of rigid transforms.
@@ -45,7 +50,7 @@ def rotation_defect(R: np.ndarray) -> np.ndarray:
     return np.where(np.linalg.det(R) > 0, defect, np.inf)
 
 
-def is_rotation(R: np.ndarray, tol: float = 1e-4) -> np.ndarray:
+def is_rotation(R: np.ndarray, tol: float = ROTATION_TOL) -> np.ndarray:
     """(...) bool: orthonormal with determinant +1 to within ``tol``."""
     return rotation_defect(R) <= tol
 

@@ -18,14 +18,21 @@ DEPTH_SUFFIXES = (".png", ".npy", ".npz", ".dpt", ".pfm")
 SINTEL_TAG = 202021.25
 
 
-def read_depth(path: str | Path, png_scale: float = 256.0) -> np.ndarray:
-    """Read one depth map. png_scale: PNG value per metre (KITTI 256, NYU 1000, Bonn 5000)."""
+def read_depth(path: str | Path, png_scale: float | None = None,
+               scale_fix: str = "pass the PNG value per metre (--gt-png-scale / "
+               "--pred-png-scale; KITTI 256, NYU 1000, Bonn 5000)") -> np.ndarray:
+    """Read one depth map. png_scale: PNG value per metre (KITTI 256, NYU 1000, Bonn 5000);
+    a PNG read without one is an error (a 16-bit PNG does not say its unit): ``scale_fix``
+    says where the caller takes it from."""
     path = Path(path)
     suffix = path.suffix.lower()
     if not path.is_file():
         raise FileFormatError(where=path, expected="a depth file", found="no such file",
                               fix="check the path and the frame names")
     if suffix == ".png":
+        if png_scale is None:
+            raise FileFormatError(where=path, expected="the PNG depth scale (value per metre)",
+                                  found="none stated", fix=scale_fix)
         return _read_png(path, png_scale)
     if suffix == ".npy":
         return _as_map(_load_npy(path), path)
@@ -68,14 +75,13 @@ def _load_npz_depth(path: Path) -> np.ndarray:
             keys = list(data.keys())
             if "depth" in keys:
                 return data["depth"]
-            if len(keys) == 1:
-                return data[keys[0]]
     except Exception as exc:  # numpy raises many types on damaged archives
         raise FileFormatError(where=path, expected="a NumPy .npz archive",
                               found=f"an unreadable file ({_short(exc)})",
                               fix="re-save it with numpy.savez") from None
     raise FileFormatError(where=path, expected="an .npz with a 'depth' array",
-                          found=f"keys {keys}", fix="name the depth array 'depth'")
+                          found=f"members {keys}", fix="save the map under the name 'depth' "
+                          "(numpy.savez(path, depth=d)): another member is not taken for depth")
 
 
 def _read_png(path: Path, scale: float) -> np.ndarray:

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..errors import FileFormatError
 from .depth_files import DEPTH_SUFFIXES, read_depth
-from .npz_members import load_member, load_npy, npz_keys
+from .dumps import PredictionDump
+from .npz_members import load_npy, npz_keys
 
 FrameKey = Union[int, str]
 
@@ -40,18 +41,33 @@ def sort_key(key: FrameKey) -> tuple:
 
 @dataclass
 class DepthSequence:
-    """One sequence of depth maps. load(key) -> (H, W) float32 in the file's unit."""
+    """One sequence of depth maps. load(key) -> (H, W) float32 in the file's unit.
+
+    dump: the prediction dump it was read from (its meta.json crop/resize places the grid in
+    the image: :meth:`PredictionDump.grid_map`), or None for plain depth files.
+    """
 
     name: str
     where: Path
     keys: list
     loader: Callable[[FrameKey], np.ndarray]
+    dump: PredictionDump | None = None
 
     def load(self, key: FrameKey) -> np.ndarray:
         return self.loader(key)
 
+    def fingerprint(self) -> str:
+        """sha256 of the frame keys and the first and last maps (io/fingerprints.py)."""
+        from .fingerprints import hash_array
 
-def _folder_sequence(name: str, folder: Path, png_scale: float) -> DepthSequence | None:
+        h = hashlib.sha256("\n".join(map(str, self.keys)).encode())
+        for key in dict.fromkeys((self.keys[0], self.keys[-1])) if self.keys else ():
+            hash_array(h, self.load(key))
+        return h.hexdigest()
+
+
+def _folder_sequence(name: str, folder: Path, png_scale: float | None,
+                     scale_fix: str) -> DepthSequence | None:
     files = {}
     for f in folder.iterdir():
         if f.is_file() and f.suffix.lower() in DEPTH_SUFFIXES and not f.name.startswith("."):
@@ -64,21 +80,29 @@ def _folder_sequence(name: str, folder: Path, png_scale: float) -> DepthSequence
     if not files:
         return None
     return DepthSequence(name, folder, sorted(files, key=sort_key),
-                         lambda k: read_depth(files[k], png_scale))
+                         lambda k: read_depth(files[k], png_scale, scale_fix))
+
+
+def _dump_sequence(name: str, path: Path, png_scale: float | None) -> DepthSequence:
+    """A prediction dump (``.npz`` with ``depth``, or a folder with ``depth/``) read through
+    :class:`PredictionDump`, the reader every command shares."""
+    dump = PredictionDump.open(path, name, png_scale=png_scale)
+    if not dump.has_depth:
+        raise FileFormatError(where=path, expected="a 'depth' array (N, H, W)",
+                              found=f"members {dump.members}", fix="name the depth stack "
+                              "'depth' (numpy.savez(path, depth=stack))")
+    dump.depth_shape  # noqa: B018 - checks the stack's shape and dtype now
+    frames = [int(f) for f in dump.frames]
+    if dump.is_npz and dump._depth_stack.shape[0] != len(frames):
+        raise FileFormatError(where=path, expected=f"{dump._depth_stack.shape[0]} frame "
+                              "indices", found=f"{len(frames)}",
+                              fix="write one index per depth map")
+    return DepthSequence(name, path, frames, lambda k: dump.depth(dump.index_of(k)), dump)
 
 
 def _stack_sequence(name: str, path: Path) -> DepthSequence:
-    if path.suffix == ".npy":
-        stack = load_npy(path, "a .npy depth stack (N, H, W)", mmap=True)
-        frames = np.arange(stack.shape[0] if stack.ndim else 0)
-    else:
-        keys = npz_keys(path)
-        if "depth" not in keys:
-            raise FileFormatError(where=path, expected="an .npz with 'depth' (N, H, W)",
-                                  found=f"keys {keys}", fix="name the depth stack 'depth'")
-        stack = load_member(path, "depth")
-        frames = (np.asarray(load_member(path, "frames")).astype(np.int64) if "frames" in keys
-                  else np.arange(stack.shape[0] if stack.ndim else 0))
+    stack = load_npy(path, "a .npy depth stack (N, H, W)", mmap=True)
+    frames = np.arange(stack.shape[0] if stack.ndim else 0)
     if stack.ndim != 3:
         raise FileFormatError(where=path, expected="depth of shape (N, H, W)",
                               found=f"shape {tuple(stack.shape)}", fix="stack one map per frame")
@@ -93,15 +117,17 @@ def _stack_sequence(name: str, path: Path) -> DepthSequence:
     return DepthSequence(name, path, sorted(index), load)
 
 
-def _single(path: Path, png_scale: float) -> DepthSequence | None:
-    if path.is_file() and path.suffix in (".npz", ".npy"):
+def _single(path: Path, png_scale: float | None, scale_fix: str) -> DepthSequence | None:
+    if path.is_file() and path.suffix == ".npz":
+        return _dump_sequence(path.stem, path, png_scale)
+    if path.is_file() and path.suffix == ".npy":
         return _stack_sequence(path.stem, path)
     if path.is_dir():
         if (path / "depth").is_dir():
-            return _folder_sequence(path.name, path / "depth", png_scale)
+            return _dump_sequence(path.name, path, png_scale)
         if _holds_npz_dumps(path):
             return None  # PRED/<seq>.npz dumps: a folder of sequences
-        return _folder_sequence(path.name, path, png_scale)
+        return _folder_sequence(path.name, path, png_scale, scale_fix)
     return None
 
 
@@ -119,13 +145,20 @@ def _holds_npz_dumps(folder: Path) -> bool:
     return "depth" in keys and bool(keys & {"poses", "intrinsics"})
 
 
-def open_depth_source(path: str | Path, png_scale: float) -> tuple[dict[str, DepthSequence], bool]:
-    """Resolve ``path`` to sequences; returns (name -> sequence, found_as_folder_of_sequences)."""
+def open_depth_source(path: str | Path, png_scale: float | None,
+                      scale_fix: str = "pass the PNG value per metre") \
+        -> tuple[dict[str, DepthSequence], bool]:
+    """Resolve ``path`` to sequences; returns (name -> sequence, found_as_folder_of_sequences).
+
+    png_scale: PNG value per metre of plain PNG files (a dump's own meta.json
+    ``depth_scale`` wins; both given and different is an error); None: a PNG is an error whose
+    fix is ``scale_fix``.
+    """
     path = Path(path)
     if not path.exists():
         raise FileFormatError(where=path, expected="a depth folder or .npz", found="no such path",
                               fix="check the path")
-    single = _single(path, png_scale)
+    single = _single(path, png_scale, scale_fix)
     if single is not None:
         return {single.name: single}, False
     if path.is_file():
@@ -136,7 +169,7 @@ def open_depth_source(path: str | Path, png_scale: float) -> tuple[dict[str, Dep
     for child in sorted(path.iterdir()):
         if child.name.startswith("."):
             continue
-        seq = _single(child, png_scale)
+        seq = _single(child, png_scale, scale_fix)
         if seq is not None:
             seqs[seq.name] = seq
     if not seqs:
@@ -144,23 +177,6 @@ def open_depth_source(path: str | Path, png_scale: float) -> tuple[dict[str, Dep
                               " an .npz stack, or folders of sequences", found="none",
                               fix="check the path")
     return seqs, True
-
-
-def pair_sequences(gt: tuple[dict, bool], pred: tuple[dict, bool], gt_path: Path,
-                   pred_path: Path) -> list[tuple[str, DepthSequence, DepthSequence]]:
-    """Match GT and prediction sequences: by name for folders of sequences, else one to one."""
-    (gt_seqs, gt_multi), (pred_seqs, pred_multi) = gt, pred
-    if len(gt_seqs) == 1 and len(pred_seqs) == 1 and not (gt_multi and pred_multi):
-        (name, g), = gt_seqs.items()
-        (_, p), = pred_seqs.items()
-        return [(name, g, p)]
-    missing = [n for n in gt_seqs if n not in pred_seqs]
-    if missing:
-        raise FileFormatError(where=pred_path, expected=f"predictions for sequence(s) "
-                              f"{', '.join(missing[:5])}", found=f"sequences "
-                              f"{', '.join(list(pred_seqs)[:5]) or 'none'}",
-                              fix="name the prediction sequences like the GT's")
-    return [(n, gt_seqs[n], pred_seqs[n]) for n in gt_seqs]
 
 
 def pair_frames(gt: DepthSequence, pred: DepthSequence) -> tuple[list[tuple], str]:
@@ -182,3 +198,8 @@ def pair_frames(gt: DepthSequence, pred: DepthSequence) -> tuple[list[tuple], st
 def list_digest(items: list[str]) -> str:
     """sha256 of a list of names (one per line), to record what was evaluated."""
     return hashlib.sha256("\n".join(items).encode()).hexdigest()
+
+
+def sources_fingerprint(seqs) -> str:
+    """sha256 over (name, fingerprint) of DepthSequence objects, in the order given."""
+    return list_digest([f"{s.name}:{s.fingerprint()}" for s in seqs])

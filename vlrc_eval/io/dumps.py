@@ -11,6 +11,11 @@ One sequence is ``PRED/<seq>.npz`` or a folder ``PRED/<seq>/``::
 Depth is read one frame at a time (npz members and .npy files are memory-mapped), so a long
 sequence never has to fit in memory. Only what a command asks for is read and checked: a
 depth-only dump is fine for ``depth``.
+
+Every command reads a dump through :class:`PredictionDump` (``depth``, ``pose``,
+``intrinsics``, ``kitti-seg``, ``consistency``, ``query``, ``check``): one reading of its
+frames, its ``meta.json`` crop/resize (:meth:`PredictionDump.grid_map`) and its PNG depth
+scale (``depth_scale``; a PNG depth map without a stated scale is an error, never 256).
 """
 from __future__ import annotations
 
@@ -23,11 +28,12 @@ import numpy as np
 
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
+from ..geometry.pinhole import GridMap
 from ..geometry.transforms import poses_from_3x4
 from .depth_files import DEPTH_SUFFIXES, read_depth
-from .intrinsics_files import as_K_stack, read_K_text
+from .images import png_size
 from .npz_members import load_member, load_npy, npz_keys
-from .trajectories import read_kitti_poses, read_numeric_rows
+from .numeric_rows import as_K_stack, read_K_text, read_kitti_poses, read_numeric_rows
 
 META_KEYS = {"crop", "resize", "depth_scale"}
 
@@ -43,13 +49,13 @@ def list_sequences(root: str | Path) -> dict[str, Path]:
                               found="no such path", fix="check the --pred path")
     if root.is_file():
         return {root.stem: root}
-    if _is_sequence_folder(root):
+    if is_sequence_folder(root):
         return {root.name: root}
     out = {}
     for child in sorted(root.iterdir()):
         if child.suffix == ".npz" and child.is_file():
             out[child.stem] = child
-        elif child.is_dir() and _is_sequence_folder(child):
+        elif child.is_dir() and is_sequence_folder(child):
             out[child.name] = child
     if not out:
         raise FileFormatError(where=root, expected="<seq>.npz files or <seq>/ folders with "
@@ -58,7 +64,8 @@ def list_sequences(root: str | Path) -> dict[str, Path]:
     return out
 
 
-def _is_sequence_folder(path: Path) -> bool:
+def is_sequence_folder(path: Path) -> bool:
+    """True when ``path`` is one sequence's dump folder (depth/, poses or intrinsics)."""
     return (path / "depth").is_dir() or any(
         (path / name).is_file() for name in ("poses.txt", "poses.npy", "intrinsics.txt",
                                              "intrinsics.npy"))
@@ -93,14 +100,19 @@ class PredictionDump:
 
     path: the ``.npz`` file or the sequence folder.
     name: the sequence name.
+    members: the npz's member names (empty for a folder).
+    png_scale: PNG value per metre given by the caller (``depth --pred-png-scale``) for a
+    folder whose meta.json states none; None: only the dump's own ``depth_scale`` counts.
     """
 
     path: Path
     name: str
-    _npz_keys: list = field(default_factory=list, repr=False)
+    members: list = field(default_factory=list, repr=False)
+    png_scale: float | None = None
 
     @classmethod
-    def open(cls, path: str | Path, name: str | None = None) -> "PredictionDump":
+    def open(cls, path: str | Path, name: str | None = None,
+             png_scale: float | None = None) -> "PredictionDump":
         path = Path(path)
         if not path.exists():
             raise FileFormatError(where=path, expected="a prediction dump", found="no such path",
@@ -110,11 +122,16 @@ class PredictionDump:
             raise FileFormatError(where=path, expected="an .npz with depth, poses, intrinsics",
                                   found="no arrays",
                                   fix="write the dump as in docs/design.md section 2")
-        return cls(path=path, name=name or path.stem, _npz_keys=keys)
+        return cls(path=path, name=name or path.stem, members=keys, png_scale=png_scale)
 
     @property
     def is_npz(self) -> bool:
         return self.path.is_file()
+
+    @property
+    def has_depth(self) -> bool:
+        """Whether the dump holds depth (an npz member ``depth`` or a ``depth/`` folder)."""
+        return "depth" in self.members if self.is_npz else (self.path / "depth").is_dir()
 
     # --- frames ------------------------------------------------------------------------
     @cached_property
@@ -132,7 +149,7 @@ class PredictionDump:
     def frames(self) -> np.ndarray:
         """(N,) int64 dataset frame index of each entry."""
         if self.is_npz:
-            if "frames" in self._npz_keys:
+            if "frames" in self.members:
                 frames = np.asarray(load_member(self.path, "frames"))
             else:
                 frames = np.arange(self.n_frames_from_arrays(), dtype=np.int64)
@@ -156,7 +173,7 @@ class PredictionDump:
 
     def n_frames_from_arrays(self) -> int:
         for key in ("depth", "poses"):
-            if self.is_npz and key in self._npz_keys:
+            if self.is_npz and key in self.members:
                 return int(load_member(self.path, key).shape[0])
         if not self.is_npz and ((self.path / "poses.txt").is_file()
                                 or (self.path / "poses.npy").is_file()):
@@ -189,9 +206,9 @@ class PredictionDump:
     def _depth_stack(self) -> np.ndarray | None:
         if not self.is_npz:
             return None
-        if "depth" not in self._npz_keys:
+        if "depth" not in self.members:
             raise FileFormatError(where=self.path, expected="a 'depth' array (N, H, W)",
-                                  found=f"keys {self._npz_keys}", fix="add the depth maps")
+                                  found=f"keys {self.members}", fix="add the depth maps")
         stack = load_member(self.path, "depth")
         if stack.dtype.kind not in "fiu":
             raise ShapeError(where=self.path, expected="numeric depth (float32)",
@@ -205,7 +222,7 @@ class PredictionDump:
     def meta(self) -> dict:
         """meta.json of a folder dump (crop, resize, depth_scale); {} when absent."""
         if self.is_npz:
-            if "meta" in self._npz_keys:
+            if "meta" in self.members:
                 raw = load_member(self.path, "meta")
                 return self._parse_meta(str(np.asarray(raw).reshape(-1)[0]) if raw.size else "{}",
                                         self.path)
@@ -243,7 +260,68 @@ class PredictionDump:
         if frame not in files:
             raise FileFormatError(where=self.path / "depth", expected=f"{frame:06d}.npy",
                                   found="no such file", fix="dump every frame's depth")
-        return read_depth(files[frame], png_scale=float(self.meta.get("depth_scale", 256.0)))
+        return read_depth(files[frame], png_scale=self.depth_png_scale,
+                          scale_fix=f"state it in {self.path / 'meta.json'} as "
+                          '{"depth_scale": S} (PNG value per metre, KITTI 256), or save depth '
+                          "as float32 .npy")
+
+    @cached_property
+    def depth_png_scale(self) -> float | None:
+        """PNG value per metre of the dump's PNG depth: meta.json ``depth_scale``, else the
+        caller's ``png_scale``; None when neither says (reading a PNG is then an error).
+        A caller's scale that contradicts the dump's is a FileFormatError."""
+        stated = self.meta.get("depth_scale")
+        if stated is not None and self.png_scale is not None and \
+                float(stated) != float(self.png_scale):
+            raise FileFormatError(where=self.path / "meta.json", expected=f"the depth scale "
+                                  f"given ({self.png_scale:g})", found=f"depth_scale {stated:g}",
+                                  fix="drop --pred-png-scale: the dump states its scale")
+        return float(stated) if stated is not None else self.png_scale
+
+    def fingerprint(self) -> str:
+        """sha256 of the frame list, poses, intrinsics, meta.json and the first and last depth
+        maps (what is present): cheap, the same in every shard (io/fingerprints.py)."""
+        import hashlib
+
+        from .fingerprints import hash_array
+
+        h = hashlib.sha256()
+        hash_array(h, np.asarray(self.frames))
+        for name in ("poses", "intrinsics"):
+            try:
+                hash_array(h, getattr(self, name))
+            except (FileFormatError, ShapeError):
+                h.update(f"no {name}\0".encode())
+        h.update(json.dumps(self.meta, sort_keys=True).encode())
+        if self.has_depth and len(self):
+            for i in sorted({0, len(self) - 1}):
+                hash_array(h, self.depth(i))
+        return h.hexdigest()
+
+    def grid_map(self, image_hw) -> GridMap:
+        """Image pixels -> depth-grid pixels (docs/design.md section 2): the meta.json crop
+        ``[x0, y0, w, h]`` of the image (the whole image without one) resized to the depth
+        grid. image_hw: (H, W) of the image the dump was computed from (the RGB image; for
+        ``depth`` the GT map, which is at the image's size).
+
+        FileFormatError when meta.json's ``resize`` is not the depth grid, or its crop does
+        not overlap the image.
+        """
+        meta = self.meta
+        hd, wd = self.depth_shape
+        where = self.path if self.is_npz else self.path / "meta.json"
+        if "resize" in meta and tuple(meta["resize"]) != (wd, hd):
+            raise FileFormatError(where=where, expected=f"meta resize equal to the depth grid "
+                                  f"[{wd}, {hd}]", found=f"{meta['resize']}",
+                                  fix="store depth at the resized grid, or fix meta.json")
+        crop = meta.get("crop")
+        H, W = int(image_hw[0]), int(image_hw[1])
+        if crop is not None and (crop[0] >= W or crop[1] >= H or crop[0] + crop[2] <= 0
+                                 or crop[1] + crop[3] <= 0):
+            raise FileFormatError(where=where, expected=f"a crop overlapping the {W}x{H} "
+                                  "image", found=f"crop {crop}",
+                                  fix="write the crop in pixels of the original image")
+        return GridMap.between((H, W), (hd, wd), crop)
 
     def checked_depth(self, i: int) -> np.ndarray:
         """:meth:`depth`, and a ShapeError when the map is not on the dump's depth grid
@@ -262,6 +340,10 @@ class PredictionDump:
         """(H, W) of the depth grid."""
         if self.is_npz:
             return tuple(int(x) for x in self._depth_stack.shape[1:])
+        first = self._depth_files.get(int(self.frames[0])) if len(self.frames) else None
+        size = png_size(first) if first is not None and first.suffix.lower() == ".png" else None
+        if size is not None:  # the grid of a PNG is known without its depth scale
+            return int(size[1]), int(size[0])
         return tuple(self.depth(0).shape)
 
     # --- poses and intrinsics ---------------------------------------------------------
@@ -269,9 +351,9 @@ class PredictionDump:
         """``key`` from the npz, or from ``<key>.npy`` in a folder; None when the folder has
         no such .npy (the caller then tries the text form)."""
         if self.is_npz:
-            if key not in self._npz_keys:
+            if key not in self.members:
                 raise FileFormatError(where=self.path, expected=f"a '{key}' array {shape}",
-                                      found=f"keys {self._npz_keys}", fix=fix)
+                                      found=f"keys {self.members}", fix=fix)
             return np.asarray(load_member(self.path, key)), self.path
         where = self.path / f"{key}.npy"
         if not where.is_file():
@@ -334,3 +416,17 @@ class PredictionDump:
             raise ShapeError(where=where, expected=f"{n} intrinsics (one per frame) or one",
                              found=f"{K.shape[0]}", fix="write one K, or one per frame")
         return K
+
+
+def path_fingerprint(path: str | Path) -> str:
+    """Fingerprint (io/fingerprints.py) of one sequence's input path: a dump (file or folder)
+    by :meth:`PredictionDump.fingerprint`, another file by its content, another folder by the
+    files directly inside it (Sintel .cam files, calib.txt, ...)."""
+    from .fingerprints import files_fingerprint
+
+    path = Path(path)
+    if path.is_dir() and is_sequence_folder(path) or (path.suffix == ".npz" and path.is_file()):
+        return PredictionDump.open(path).fingerprint()
+    if path.is_dir():
+        return files_fingerprint(sorted(p for p in path.iterdir() if p.is_file()))
+    return files_fingerprint([path])

@@ -80,6 +80,54 @@ def read_frame(root: str | Path, seq: str, frame: int) -> FramePoints:
                        z[keep].astype(np.float32))
 
 
+def check_points(points: FramePoints, image_hw, where) -> FramePoints:
+    """FileFormatError unless every point lies inside the (H, W) image (a set made for
+    another image size, or a damaged file, would otherwise read labels off the image)."""
+    H, W = int(image_hw[0]), int(image_hw[1])
+    uv = points.uv
+    bad = (uv[:, 0] < 0) | (uv[:, 0] > W - 1) | (uv[:, 1] < 0) | (uv[:, 1] > H - 1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise FileFormatError(where=where, expected=f"points inside the {W}x{H} image",
+                              found=f"{int(bad.sum())} outside (first: u={int(uv[k, 0])}, "
+                              f"v={int(uv[k, 1])})",
+                              fix="rebuild the set with 'vlrc-eval make-evalset' from this "
+                              "KITTI root")
+    return points
+
+
+def check_manifest(root: str | Path, manifest: dict, seq: str, image_hw, frames,
+                   fingerprint: str) -> None:
+    """FileFormatError unless the evalset was made from this sequence: same image size, every
+    evaluated frame listed, the same dataset fingerprint (io/kitti.py dataset_fingerprint of
+    the sequence, recorded by make-evalset in ``source.sequences_sha256``)."""
+    path = Path(root) / "manifest.json"
+    entry = manifest["sequences"].get(seq)
+    fix = "rebuild the set with 'vlrc-eval make-evalset' from this KITTI root"
+    if not isinstance(entry, dict):
+        raise FileFormatError(where=path, expected=f"sequence {seq}",
+                              found=f"sequences {', '.join(sorted(manifest['sequences']))}",
+                              fix=fix)
+    hw = entry.get("image_hw")
+    if hw is None or [int(x) for x in hw] != [int(x) for x in image_hw]:
+        raise FileFormatError(where=path, expected=f"image size {image_hw[1]}x{image_hw[0]} "
+                              f"(sequence {seq} of --kitti)",
+                              found=f"{hw[1]}x{hw[0]}" if hw else "none", fix=fix)
+    listed = set(int(f) for f in entry.get("frames", []))
+    missing = [int(f) for f in frames if int(f) not in listed]
+    if missing:
+        raise FileFormatError(where=path, expected=f"the evaluated frames of {seq}",
+                              found=f"frame {missing[0]} not in the set"
+                              f"{f' ({len(missing)} missing)' if len(missing) > 1 else ''}",
+                              fix="restrict --frames to the set's frames, or " + fix)
+    recorded = (manifest.get("source") or {}).get("sequences_sha256", {}).get(seq)
+    if recorded != fingerprint:
+        raise FileFormatError(where=path, expected=f"a set made from sequence {seq} of "
+                              "--kitti (the same calib, times, images and scans)",
+                              found="another source" if recorded else "no source fingerprint",
+                              fix=fix)
+
+
 def write_manifest(root: str | Path, sequences: dict, source: dict) -> Path:
     data = {"schema": SCHEMA, "schema_version": VERSION, "sequences": sequences,
             "source": source}

@@ -12,10 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import check_finite
-from ..errors import FileFormatError, ShapeError
+from ..errors import ConfigError, FileFormatError, ShapeError
+from .dumps import PredictionDump, is_sequence_folder
 from .images import png_size
+from .kitti import read_calib
 from .npz_members import load_npy
+from .numeric_rows import as_K_stack, read_K_text
 
 SINTEL_TAG = 202021.25
 SINTEL_SIZE = (1024, 436)  # every MPI Sintel frame (W, H)
@@ -64,39 +66,6 @@ def _kitti_image_size(calib_path: Path) -> tuple[int, int] | None:
             if f.suffix.lower() == ".png":
                 return png_size(f)
     return None
-
-
-def read_K_text(path: str | Path,
-                what: str = "intrinsics (fx fy cx cy, or 9 values, a line)",
-                widths: tuple[int, ...] = (4, 9)) -> np.ndarray:
-    """K from text: ``fx fy cx cy`` or the 9 values of K, one camera a line.
-
-    Returns (N, 3, 3) float64, pixels (unchecked: callers check shape and values).
-    """
-    from .trajectories import read_numeric_rows
-
-    return _rows_to_K(read_numeric_rows(path, what, widths), Path(path))
-
-
-def _rows_to_K(rows: np.ndarray, where: Path) -> np.ndarray:
-    if rows.shape[1] == 4:
-        K = np.zeros((rows.shape[0], 3, 3))
-        K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2] = rows.T
-        K[:, 2, 2] = 1.0
-        return K
-    return rows.reshape(-1, 3, 3)
-
-
-def as_K_stack(K: np.ndarray, where: Path) -> np.ndarray:
-    """(3, 3) or (N, 3, 3) -> (N, 3, 3) float64 finite K; ShapeError naming ``where``."""
-    K = np.asarray(K, dtype=np.float64)
-    if K.shape == (3, 3):
-        K = K[None]
-    if K.ndim != 3 or K.shape[1:] != (3, 3):
-        raise ShapeError(where=where, expected="intrinsics of shape (3, 3) or (N, 3, 3)",
-                         found=f"shape {tuple(K.shape)}", fix="write K in pixels")
-    check_finite(K, "intrinsics", where=str(where))
-    return K
 
 
 def _check_K(K: np.ndarray, where: Path) -> np.ndarray:
@@ -155,8 +124,6 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
         frames = np.arange(len(files), dtype=np.int64) if path.is_dir() else None
         return IntrinsicsSeries(_check_K(K, path), frames, SINTEL_SIZE, fmt, path)
     if fmt == "kitti-calib":
-        from .kitti import read_calib
-
         calib_path = path / "calib.txt" if path.is_dir() else path
         K = read_calib(calib_path).K(camera)
         return IntrinsicsSeries(_check_K(K, calib_path), None, _kitti_image_size(calib_path),
@@ -175,31 +142,23 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
         return IntrinsicsSeries(K, None if len(K) == 1 else np.arange(len(K), dtype=np.int64),
                                 None, fmt, path)
     if fmt == "dump":
-        from .dumps import PredictionDump
-
         dump = PredictionDump.open(path)
         K = _check_K(dump.intrinsics, path)
         size = None
-        has_depth = (dump.is_npz and "depth" in dump._npz_keys) or \
-            (not dump.is_npz and (path / "depth").is_dir())
-        if has_depth:
+        if dump.has_depth:
             h, w = dump.depth_shape
             size = (int(w), int(h))
         crop = dump.meta.get("crop")
         return IntrinsicsSeries(K, np.asarray(dump.frames, dtype=np.int64), size, fmt, path,
                                 tuple(float(c) for c in crop) if crop else None)
-    from ..errors import ConfigError
-
     raise ConfigError(where="--gt-format/--pred-format", expected=f"one of "
                       f"{', '.join(INTRINSICS_FORMATS)}", found=repr(fmt),
                       fix="pick a listed format")
 
 
 def _is_intrinsics_sequence(path: Path) -> bool:
-    from .dumps import _is_sequence_folder
-
     return path.is_dir() and (any(f.suffix == ".cam" for f in path.iterdir())
-                              or (path / "calib.txt").is_file() or _is_sequence_folder(path))
+                              or (path / "calib.txt").is_file() or is_sequence_folder(path))
 
 
 def list_intrinsics(root: str | Path) -> tuple[dict[str, Path], bool]:

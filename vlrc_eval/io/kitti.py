@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError
+from .numeric_rows import read_numeric_rows
 
 
 @dataclass(frozen=True)
@@ -110,8 +111,6 @@ def list_kitti_sequences(root: str | Path) -> list[str]:
 
 def read_times(path: str | Path) -> np.ndarray:
     """(N,) float64 seconds of ``times.txt`` (one value a line)."""
-    from .trajectories import read_numeric_rows
-
     return read_numeric_rows(path, "times (one number a line)", (1,))[:, 0]
 
 
@@ -169,3 +168,21 @@ def project_lidar(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray,
     index = np.flatnonzero(keep)
     uv = np.stack([u[index], v[index]], axis=1).astype(np.int64)
     return uv, z[index], index
+
+
+def dataset_fingerprint(root: str | Path, sequences, evalset: str | Path | None = None) -> str:
+    """Fingerprint (io/fingerprints.py) of the KITTI sequences an evaluation reads: per
+    sequence its calib.txt and times.txt, the first and last image_2 frames and Velodyne
+    scans, and the evalset's manifest when one is given. Every shard computes the same."""
+    from .fingerprints import files_fingerprint
+
+    paths: list = []
+    for seq in sequences:
+        folder = Path(root) / "sequences" / seq
+        paths += [folder / "calib.txt", folder / "times.txt"]
+        for sub, suffix in (("image_2", ".png"), ("velodyne", ".bin")):
+            files = sorted((folder / sub).glob(f"*{suffix}")) if (folder / sub).is_dir() else []
+            paths += [files[0], files[-1]] if files else [None]
+    if evalset is not None:
+        paths.append(Path(evalset) / "manifest.json")
+    return files_fingerprint(paths)

@@ -19,10 +19,10 @@ from ..cityscapes import IGNORE
 from ..errors import ConventionError, FileFormatError
 from ..geometry.lifting import ViewGeometry
 from ..geometry.pinhole import GridMap
-from ..geometry.transforms import rotation_defect
+from ..geometry.transforms import ROTATION_TOL, rotation_defect
 from .images import image_hw
 from .kitti import image_paths, project_lidar, read_calib, read_velodyne, sequence_dir
-from .labels import ensure_label
+from .labels import frame_labels
 
 
 class SequenceInputs:
@@ -46,14 +46,7 @@ class SequenceInputs:
         self.image_hw = image_hw(self.image(0 if 0 in self.images else min(self.images)))
         dump.check_counts()
         self.depth_hw = dump.depth_shape
-        meta = dump.meta
-        crop = meta.get("crop")
-        if "resize" in meta and tuple(meta["resize"]) != (self.depth_hw[1], self.depth_hw[0]):
-            raise FileFormatError(where=dump.path, expected=f"meta resize equal to the depth "
-                                  f"grid [{self.depth_hw[1]}, {self.depth_hw[0]}]",
-                                  found=f"{meta['resize']}",
-                                  fix="store depth at the resized grid, or fix meta.json")
-        self.to_depth = GridMap.between(self.image_hw, self.depth_hw, crop)
+        self.to_depth = dump.grid_map(self.image_hw)  # meta.json crop/resize, as every command
         self.poses = dump.poses
         self.K = dump.intrinsics
 
@@ -76,10 +69,13 @@ class SequenceInputs:
         i = self.entry(frame)
         T = self.poses[i]
         defect = rotation_defect(T[:3, :3])
-        if not defect <= 1e-3 or not np.allclose(T[3], [0, 0, 0, 1]):
+        if not defect <= ROTATION_TOL or not np.allclose(T[3], [0, 0, 0, 1]):
             raise ConventionError(where=self.dump.path, expected=f"a rigid camera-to-world pose "
-                                  f"for frame {frame}", found="a non-rotation or a non-SE(3) "
-                                  "matrix", fix="write T_world_cam as [R t; 0 0 0 1]")
+                                  f"for frame {frame} (max |R^T R - I| <= {ROTATION_TOL:g}, "
+                                  "det +1)", found="a non-rotation or a non-SE(3) matrix"
+                                  + (f" (max |R^T R - I| = {defect:.2g})"
+                                     if np.isfinite(defect) else ""),
+                                  fix="write T_world_cam as [R t; 0 0 0 1]")
         depth = self.dump.checked_depth(i) if with_depth else None
         return ViewGeometry(T_world_cam=T, K=self.K[i], depth=depth, image_hw=self.image_hw,
                             to_depth=self.to_depth)
@@ -144,14 +140,15 @@ def scored_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labe
     (a SemanticKITTI root), each point's own label mapped to trainIds; 255 dropped."""
     label_map = None
     if evalset is not None:
-        from .evalset import read_frame
+        from .evalset import check_points, frame_path, read_frame
 
-        pts = read_frame(evalset, seq.seq, frame)
+        pts = check_points(read_frame(evalset, seq.seq, frame), seq.image_hw,
+                           frame_path(evalset, seq.seq, frame))
         uv, lab, z, velo = pts.uv, pts.labels.astype(np.int64), pts.z.astype(np.float64), None
     else:
         scan = read_velodyne(seq.dir / "velodyne" / f"{frame:06d}.bin")
         if lidar_labels is None or with_label_map:
-            label_map = ensure_label(labeler, labels_dir, seq.seq, frame, seq.image(frame),
+            label_map = frame_labels(labeler, labels_dir, seq.seq, frame, seq.image(frame),
                                      seq.image_hw)
         if lidar_labels is None:
             def point_labels(uv, index):

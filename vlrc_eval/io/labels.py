@@ -67,20 +67,21 @@ def write_label_png(path: str | Path, labels: np.ndarray) -> Path:
     return Path(path)
 
 
-def ensure_label(labeler, folder: Path, seq: str, frame: int, image_path: Path,
+def frame_labels(labeler, folder: Path | None, seq: str, frame: int, image_path: Path,
                  image_hw) -> np.ndarray:
-    """(H, W) uint8 trainIds of a frame: read from ``folder``, or made by ``labeler`` (an
-    object with ``labels(image_path) -> (H, W) uint8``, or None) once and written there
-    atomically (a damaged PNG is remade)."""
-    path = label_path(folder, seq, frame)
-    if path.is_file():
-        try:
-            return read_label_png(path, image_hw)
-        except FileFormatError:
-            if labeler is None:
-                raise
-    if labeler is None:
-        return read_label_png(path, image_hw)
-    labels = labeler.labels(image_path)
-    write_label_png(path, labels)
-    return labels
+    """(H, W) uint8 trainIds of a frame.
+
+    labeler: an object with ``labels(image_path) -> (H, W) uint8`` whose outputs are cached
+    by content (models.scoring.Labeler with an OutputCache: the labeler's sha256, its
+    preprocessing and the image's bytes, never a sequence name or frame number), or None:
+    then ``folder`` is the user's label folder ``LABELS/SS/%06d.png``, read, never written.
+    """
+    if labeler is not None:
+        labels = np.asarray(labeler.labels(image_path))
+        if labels.shape != tuple(image_hw):
+            raise FileFormatError(where=image_path, expected=f"labels of the image's size "
+                                  f"{image_hw[1]}x{image_hw[0]}",
+                                  found=f"{labels.shape[1]}x{labels.shape[0]}",
+                                  fix="check the labeler's output")
+        return check_labels(labels, image_path)
+    return read_label_png(label_path(folder, seq, frame), image_hw)

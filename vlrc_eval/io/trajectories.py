@@ -5,40 +5,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FileFormatError
-from ..geometry.transforms import poses_from_3x4
+from .._checks import check_finite
+from ..errors import ConfigError, ConventionError, FileFormatError, ShapeError
+from ..geometry.transforms import poses_from_3x4, poses_from_tum
+from .dumps import PredictionDump, is_sequence_folder
 from .npz_members import load_npy
-
-
-def read_numeric_rows(path: str | Path, what: str, widths: tuple[int, ...]) -> np.ndarray:
-    """Read whitespace-separated numeric rows (``#`` comments and blank lines skipped).
-
-    Returns (R, width) float64; every row must have one width from ``widths``.
-    """
-    return _read_rows_with_lines(Path(path), what, widths)[0]
-
-
-def rows_to_poses(rows: np.ndarray) -> np.ndarray:
-    """(T, 12) KITTI rows -> (T, 4, 4) float64 poses."""
-    return poses_from_3x4(rows.reshape(-1, 3, 4))
-
-
-def read_kitti_poses(path: str | Path) -> np.ndarray:
-    """Read a KITTI pose file.
-
-    Returns T_world_cam: (T, 4, 4) float64, SE(3) as written (camera-to-world in KITTI).
-    """
-    rows = read_numeric_rows(path, "KITTI poses (12 values a row)", (12,))
-    return rows_to_poses(rows)
-
-
-def write_kitti_poses(path: str | Path, poses: np.ndarray) -> None:
-    """Write (T, 4, 4) poses as KITTI rows (atomic)."""
-    from .atomic import write_text
-
-    poses = np.asarray(poses, dtype=np.float64)
-    lines = [" ".join(f"{v:.9e}" for v in p[:3, :4].reshape(-1)) for p in poses]
-    write_text(path, "\n".join(lines) + "\n")
+from .numeric_rows import (check_rigid_poses, read_kitti_poses,  # noqa: F401 (re-exported)
+                           read_numeric_rows, read_rows_with_lines, rows_to_poses,
+                           write_kitti_poses)
 
 
 # --- trajectories for `vlrc-eval pose` ------------------------------------------------------
@@ -50,7 +24,6 @@ def write_kitti_poses(path: str | Path, poses: np.ndarray) -> None:
 #   dump           a prediction dump (docs/design.md section 2): poses + frames, camera of image_2
 
 TRAJECTORY_FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
-ROTATION_TOL = 1e-4  # max |R^T R - I| accepted (KITTI files carry 6-7 digits: ~1e-7)
 
 
 class Trajectory:
@@ -80,46 +53,6 @@ class Trajectory:
         pick = (lambda a: None if a is None else a[index])
         return Trajectory(self.poses[index], pick(self.stamps), pick(self.frames), self.fmt,
                           self.path, pick(self.lines))
-
-
-def _read_rows_with_lines(path: Path, what: str, widths: tuple[int, ...] | None = None
-                          ) -> tuple[np.ndarray, np.ndarray]:
-    """(R, width) float64 rows and their (R,) 1-based line numbers; any width unless
-    ``widths`` lists the allowed ones (checked on the first row)."""
-    if not path.is_file():
-        raise FileFormatError(where=path, expected=what, found="no such file",
-                              fix="check the path")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise FileFormatError(where=path, expected=f"{what} as text", found="binary data",
-                              fix="pass the text file (or an .npy of (N, 4, 4) poses)") from None
-    rows, lines, width = [], [], None
-    for lineno, line in enumerate(text.splitlines(), 1):
-        line = line.split("#", 1)[0].strip().replace(",", " ")
-        if not line:
-            continue
-        parts = line.split()
-        if width is None:
-            width = len(parts)
-            if widths is not None and width not in widths:
-                raise FileFormatError(where=path, line=lineno, expected=f"{what}: rows of "
-                                      f"{' or '.join(map(str, widths))} values",
-                                      found=f"{width} values", fix="check the file's format")
-        if len(parts) != width:
-            raise FileFormatError(where=path, line=lineno, expected=f"{width} values a row "
-                                  "(as on the first row)", found=f"{len(parts)} values",
-                                  fix="every row must have the same number of values")
-        try:
-            rows.append([float(x) for x in parts])
-        except ValueError:
-            raise FileFormatError(where=path, line=lineno, expected="numbers",
-                                  found=repr(line[:40]), fix="remove the non-numeric text") from None
-        lines.append(lineno)
-    if not rows:
-        raise FileFormatError(where=path, expected=what, found="an empty file",
-                              fix="write one row per pose")
-    return np.asarray(rows, dtype=np.float64), np.asarray(lines, dtype=np.int64)
 
 
 def detect_trajectory_format(path: str | Path) -> str:
@@ -158,27 +91,6 @@ def detect_trajectory_format(path: str | Path) -> str:
                           fix="write one row per pose")
 
 
-def _check_rotations(poses: np.ndarray, path: Path, lines: np.ndarray | None) -> None:
-    from .._checks import check_finite
-    from ..errors import ConventionError
-    from ..geometry.transforms import rotation_defect
-
-    if not np.isfinite(poses).all():
-        bad = int(np.argmax(~np.isfinite(poses).reshape(len(poses), -1).all(axis=1)))
-        check_finite(poses, "poses", where=f"{path}:{lines[bad]}" if lines is not None
-                     else f"{path} (pose {bad})", fix="remove or repair the NaN/inf pose")
-    defect = rotation_defect(poses[:, :3, :3])
-    if np.any(defect > ROTATION_TOL):
-        bad = int(np.argmax(defect > ROTATION_TOL))
-        where = f"{path}:{lines[bad]}" if lines is not None else f"{path} (pose {bad})"
-        found = ("a reflection or singular matrix (det <= 0)" if not np.isfinite(defect[bad])
-                 else f"max |R^T R - I| = {defect[bad]:.2g}")
-        raise ConventionError(where=where, expected=f"an orthonormal rotation (max |R^T R - I|"
-                              f" <= {ROTATION_TOL:g}, det +1)", found=found,
-                              fix="write rigid camera-to-world poses (orthonormalise R, e.g. "
-                              "by SVD; a scaled rotation is not a pose)")
-
-
 def _check_stamps(stamps: np.ndarray, path: Path, lines: np.ndarray,
                   allow_duplicates: bool) -> None:
     step = np.diff(stamps)
@@ -204,15 +116,11 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
     path = Path(path)
     fmt = fmt or detect_trajectory_format(path)
     if fmt not in TRAJECTORY_FORMATS:
-        from ..errors import ConfigError
-
         raise ConfigError(where="--gt-format/--pred-format", expected=f"one of "
                           f"{', '.join(TRAJECTORY_FORMATS)}", found=repr(fmt),
                           fix="pick a listed format")
     stamps = frames = lines = None
     if fmt == "dump":
-        from .dumps import PredictionDump
-
         dump = PredictionDump.open(path)
         poses = np.asarray(dump.poses, dtype=np.float64)
         frames = np.asarray(dump.frames, dtype=np.int64)
@@ -221,37 +129,28 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
                                   f"({len(poses)})", found=f"{len(frames)} frames",
                                   fix="write one frame index per pose")
     elif fmt == "npy":
-        arr = load_npy(path, "an .npy of (N, 4, 4) poses")
-        if arr.ndim == 3 and arr.shape[1:] == (3, 4):
-            arr = poses_from_3x4(arr)
-        if arr.ndim != 3 or arr.shape[1:] != (4, 4) or arr.dtype.kind not in "iuf":
-            from ..errors import ShapeError
-
+        raw = load_npy(path, "an .npy of (N, 4, 4) poses")
+        arr = poses_from_3x4(raw) if raw.ndim == 3 and raw.shape[1:] == (3, 4) else raw
+        if arr.ndim != 3 or arr.shape[1:] != (4, 4) or raw.dtype.kind not in "iuf":
             raise ShapeError(where=path, expected="poses of shape (N, 4, 4) (or (N, 3, 4))",
-                             found=f"shape {tuple(arr.shape)}, dtype {arr.dtype}",
+                             found=f"shape {tuple(raw.shape)}, dtype {raw.dtype}",
                              fix="save T_world_cam as an (N, 4, 4) float array")
         poses = arr.astype(np.float64)
         frames = np.arange(len(poses), dtype=np.int64)
     else:
         widths = {"tum": 8, "kitti": 12, "kitti-indexed": 13}
-        rows, lines = _read_rows_with_lines(path, f"{fmt} trajectory")
+        rows, lines = read_rows_with_lines(path, f"{fmt} trajectory")
         if rows.shape[1] != widths[fmt]:
             raise FileFormatError(where=path, line=int(lines[0]), expected=f"{widths[fmt]} "
                                   f"values a row ({fmt})", found=f"{rows.shape[1]} values",
                                   fix="check the file, or the --gt-format/--pred-format given")
         if fmt == "tum":
-            from ..geometry.transforms import poses_from_tum
-
             if not np.isfinite(rows).all():
                 bad = int(np.argmax(~np.isfinite(rows).all(axis=1)))
-                from .._checks import check_finite
-
                 check_finite(rows, "TUM values", where=f"{path}:{lines[bad]}",
                              fix="remove or repair the NaN/inf row")
             norms = np.linalg.norm(rows[:, 4:8], axis=1)
             if np.any(np.abs(norms - 1.0) > 1e-2):
-                from ..errors import ConventionError
-
                 bad = int(np.argmax(np.abs(norms - 1.0) > 1e-2))
                 raise ConventionError(where=path, line=int(lines[bad]), expected="a unit "
                                       "quaternion qx qy qz qw (|q| = 1)",
@@ -280,7 +179,7 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
             else:
                 frames = np.arange(len(rows), dtype=np.int64)
             poses = rows_to_poses(rows)
-    _check_rotations(poses, path, lines)
+    check_rigid_poses(poses, path, lines)
     return Trajectory(poses, stamps, frames, fmt, path, lines)
 
 
@@ -293,15 +192,13 @@ def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
     ``root`` may be one file (name = its stem), one dump folder, a KITTI odometry ROOT (its
     ``poses/`` folder is used), or a folder of trajectory files / dumps named by sequence.
     """
-    from .dumps import _is_sequence_folder
-
     root = Path(root)
     if not root.exists():
         raise FileFormatError(where=root, expected="a trajectory file or folder",
                               found="no such path", fix="check the path")
     if root.is_file():
         return {root.stem: root}, True
-    if _is_sequence_folder(root):
+    if is_sequence_folder(root):
         return {root.name: root}, True
     if (root / "poses").is_dir() and (root / "sequences").is_dir():
         root = root / "poses"
@@ -315,7 +212,7 @@ def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
                                       found=f"{out[child.stem].name} and {child.name}",
                                       fix="keep one file per sequence")
             out[child.stem] = child
-        elif child.is_dir() and _is_sequence_folder(child):
+        elif child.is_dir() and is_sequence_folder(child):
             out[child.name] = child
     if not out:
         raise FileFormatError(where=root, expected="trajectory files (<seq>.txt, .npy, .npz) "

@@ -29,6 +29,7 @@ import numpy as np
 
 MAGIC = b"VLRCCACHE1\n"
 CACHE_VERSION = 1
+CACHE_DTYPES = ("float16", "float32")  # how float model outputs are stored (--cache-dtype)
 
 
 def cache_key(parts: dict, image_sha256: str) -> str:
@@ -44,10 +45,21 @@ def image_digest(path: str | Path) -> str:
 
 
 class OutputCache:
-    """The cache folder. ``hits``, ``misses`` and ``corrupt`` count this process's lookups."""
+    """The cache folder. ``hits``, ``misses`` and ``corrupt`` count this process's lookups.
 
-    def __init__(self, root: str | Path):
+    float_dtype: how :meth:`get_or_compute` stores floating-point values (``float16``, the
+    default: half the disk, or ``float32``: the network's own values). The stored dtype is part
+    of the entry's key, so a float32 run never reads a float16 entry (or the reverse).
+    """
+
+    def __init__(self, root: str | Path, float_dtype: str = "float16"):
+        from ..errors import ConfigError
+
+        if float_dtype not in CACHE_DTYPES:
+            raise ConfigError(where="--cache-dtype", expected=f"one of {', '.join(CACHE_DTYPES)}",
+                              found=repr(float_dtype), fix="pass float16 or float32")
         self.root = Path(root)
+        self.float_dtype = np.dtype(float_dtype)
         self.hits = self.misses = self.corrupt = 0
 
     def __repr__(self) -> str:
@@ -94,7 +106,14 @@ class OutputCache:
     def get_or_compute(self, key: str, compute: Callable[[], np.ndarray],
                        dtype=np.float16) -> tuple[np.ndarray, bool]:
         """(array, computed): the cached entry, or ``compute()`` stored as ``dtype`` (kept in
-        float32 when float16 would overflow)."""
+        float32 when float16 would overflow). A floating ``dtype`` is replaced by the cache's
+        ``float_dtype``; an entry stored as float32 has its own key (``key`` hashed with the
+        dtype), so a float16 entry (stored under ``key`` itself) is never read for it."""
+        dtype = np.dtype(dtype)
+        if dtype.kind == "f":
+            dtype = self.float_dtype
+            if dtype != np.float16:
+                key = hashlib.sha256(f"{key}:{dtype.str}".encode()).hexdigest()
         array = self.get(key)
         if array is not None:
             return array, False

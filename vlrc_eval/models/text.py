@@ -29,9 +29,11 @@ def class_prompts(classes: Sequence[str], template: str = DEFAULT_PROMPT) -> lis
     return [template.replace("[CLASS]", name) for name in classes]
 
 
-def load_text_embeddings(path: str | Path, n_classes: int) -> tuple[list[str], np.ndarray]:
+def load_text_embeddings(path: str | Path, n_classes: int | None
+                         ) -> tuple[list[str], np.ndarray]:
     """Read ``prompts`` and ``embeddings`` (C, D) from an npz. Returns (prompts, (C, D) float32
-    unit rows), rows in class order."""
+    unit rows) as stored (select rows by prompt with :func:`select_text_embeddings`).
+    n_classes: the number of rows required, or None for any."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -51,22 +53,61 @@ def load_text_embeddings(path: str | Path, n_classes: int) -> tuple[list[str], n
         raise FileFormatError(where=path, expected="a text-embedding .npz",
                               found=f"an unreadable file ({exc.__class__.__name__})",
                               fix="save prompts and embeddings with numpy.savez") from None
-    if emb.ndim != 2 or emb.shape[0] != n_classes or emb.dtype.kind not in "fiu":
-        raise FileFormatError(where=path, expected=f"embeddings of shape ({n_classes}, D)",
+    if emb.ndim != 2 or (n_classes is not None and emb.shape[0] != n_classes) \
+            or emb.dtype.kind not in "fiu" or emb.shape[0] == 0:
+        raise FileFormatError(where=path, expected=f"embeddings of shape "
+                              f"({n_classes if n_classes is not None else 'C'}, D)",
                               found=f"shape {tuple(emb.shape)}, dtype {emb.dtype}",
                               fix="write one embedding per evaluated class, in class order")
     if not np.isfinite(emb).all():
         raise FileFormatError(where=path, expected="finite embeddings", found="NaN or inf",
                               fix="recompute the text embeddings")
-    if prompts and len(prompts) != n_classes:
-        raise FileFormatError(where=path, expected=f"{n_classes} prompts",
-                              found=f"{len(prompts)}", fix="one prompt per class")
+    if prompts and len(prompts) != emb.shape[0]:
+        raise FileFormatError(where=path, expected=f"{emb.shape[0]} prompts (one per row)",
+                              found=f"{len(prompts)}", fix="one prompt per embedding")
     return prompts, unit_rows(emb)
 
 
+def select_text_embeddings(path: str | Path, prompts: Sequence[str]) -> np.ndarray:
+    """The rows of a text-embedding npz matched by prompt, never by position.
+
+    prompts: the (C,) prompts wanted, in class order (``class_prompts(classes, --prompt)``).
+    Returns (C, D) float32 unit rows. An npz without ``prompts``, with a prompt twice, or
+    lacking a wanted prompt is an error that names it (rows in another order are fine).
+    """
+    path = Path(path)
+    stored, emb = load_text_embeddings(path, None)
+    if not stored:
+        raise FileFormatError(where=path, expected="a 'prompts' array naming each row of "
+                              "'embeddings'", found="no prompts",
+                              fix="save prompts= with the embeddings (numpy.savez(path, "
+                              "prompts=..., embeddings=...)): rows are matched by prompt")
+    index: dict[str, int] = {}
+    for i, p in enumerate(stored):
+        if p in index:
+            raise FileFormatError(where=path, expected="each prompt once",
+                                  found=f"{p!r} in rows {index[p]} and {i}",
+                                  fix="keep one embedding per prompt")
+        index[p] = i
+    missing = [p for p in prompts if p not in index]
+    if missing:
+        shown = ", ".join(repr(p) for p in stored[:3])
+        raise ConfigError(where=path, expected=f"an embedding for the prompt {missing[0]!r} "
+                          f"(--prompt with the class name{'s' if len(missing) > 1 else ''}"
+                          f"{'; ' + str(len(missing)) + ' missing' if len(missing) > 1 else ''})",
+                          found=f"prompts {shown}{', ...' if len(stored) > 3 else ''}",
+                          fix="embed these prompts into the npz, pass the --prompt and "
+                          "--classes it was made with, or use --text-encoder and --tokenizer")
+    return emb[[index[p] for p in prompts]]
+
+
 def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
-                   prompts: Sequence[str], device: str = "cpu") -> np.ndarray:
+                   prompts: Sequence[str], device: str = "cpu", cache=None) -> np.ndarray:
     """Embed prompts with an ONNX text encoder. Returns (C, D) float32 unit rows.
+
+    cache: an OutputCache, or None. With one, each prompt's embedding is stored under the
+    sha256 of the encoder file, of the tokenizer file and of the prompt's text (float32), so
+    a second run (or a run with more classes) encodes only what it has not seen.
 
     The encoder takes ``input_ids`` (1, L) int (and ``attention_mask`` when it has a second
     input) and returns (1, D). L is the encoder's fixed sequence length (CLIP: 77; ids padded
@@ -107,7 +148,22 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
         pad_id = int(tokenizer.padding.get("pad_id", 0))
     int_type = np.int32 if "int32" in inputs[0].type else np.int64
     rows = []
+    parts = None
+    if cache is not None:
+        import hashlib
+
+        from .cache import cache_key
+        from .onnx_model import file_sha256
+
+        parts = {"product": "text-embedding", "encoder_sha256": file_sha256(encoder_path),
+                 "tokenizer_sha256": file_sha256(tokenizer_path)}
     for prompt in prompts:
+        if parts is not None:
+            key = cache_key(parts, hashlib.sha256(prompt.encode("utf-8")).hexdigest())
+            hit = cache.get(key)
+            if hit is not None and hit.ndim == 1:
+                rows.append(np.asarray(hit, dtype=np.float32))
+                continue
         ids = list(tokenizer.encode(prompt).ids)
         L = length or len(ids)
         ids = ids[:L]
@@ -122,6 +178,8 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
                              found=f"shape {tuple(out.shape)}",
                              fix="export the pooled, projected text features")
         rows.append(out[0])
+        if parts is not None and np.isfinite(out[0]).all():
+            cache.put(key, np.asarray(out[0], dtype=np.float32))
     emb = np.stack(rows)
     if not np.isfinite(emb).all():
         raise ModelError(where=encoder_path, expected="finite embeddings", found="NaN or inf",

@@ -1,4 +1,5 @@
-"""Where the commands keep what they compute once: the cache root and the pseudo-label folder."""
+"""Where the commands keep what they compute once: the cache root (docs/reproducibility.md
+lists every cached value and its key)."""
 from __future__ import annotations
 
 import os
@@ -11,10 +12,3 @@ def default_cache_dir() -> Path:
         return Path(os.environ["VLRC_EVAL_CACHE"])
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "vlrc-eval"
-
-
-def labels_folder(job_labels: Path | None, labeler, cache_root: Path) -> Path:
-    """Where pseudo labels are read (and, with a labeler, written once)."""
-    if job_labels is not None:
-        return Path(job_labels)
-    return cache_root / "labels" / labeler.model.sha256[:16]

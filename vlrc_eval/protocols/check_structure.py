@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
+from ..geometry.transforms import ROTATION_TOL
 from .check_findings import Finding
 
 
@@ -145,7 +146,7 @@ def inspect_poses(poses: np.ndarray, findings: list, seq: str) -> bool:
     scale = np.cbrt(det)
     Rn = R / scale[:, None, None]
     gram = np.abs(np.einsum("nji,njk->nik", Rn, Rn) - np.eye(3)).max(axis=(1, 2))
-    if gram.max() > 1e-3:
+    if gram.max() > ROTATION_TOL:
         findings.append(Finding("error", "poses-not-rotations", f"rotation blocks are not "
                                 f"rotations (max |R^T R - I| = {gram.max():.2g})",
                                 "write orthonormal rotations (row-major 3x4 [R | t])", seq))

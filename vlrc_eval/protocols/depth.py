@@ -1,9 +1,11 @@
 """``vlrc-eval depth``: depth metrics under the published protocols (docs/design.md section 6).
 
-Per frame: resize the prediction to the GT grid (bilinear, half-pixel centres; disparity is
-resized before inversion, as monodepth2 does), mask ``min < gt < max`` inside the crop, align
-(median / least-squares scale / scale and shift, per image or per sequence), clip to
-[min, max], and sum the errors. ``state`` keeps each frame's sums so that merging shards
+Per frame: bring the prediction to the GT grid (bilinear, half-pixel centres; disparity is
+resized before inversion, as monodepth2 does; a dump's meta.json crop places its grid in the
+image exactly as kitti-seg does, and GT pixels outside the crop are not scored), mask
+``min < gt < max`` inside the crop, align (median / least-squares scale / scale and shift, per
+image or per sequence), clip to [min, max], and sum the errors. A metric that comes out
+NaN/inf is an error naming the frame and the fix (e.g. ``--min-depth`` > 0 for log errors). ``state`` keeps each frame's sums so that merging shards
 recomputes every number exactly.
 """
 from __future__ import annotations
@@ -15,14 +17,15 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
-from ..io.depth_sources import (open_depth_source, pair_frames, pair_sequences,
-                                sort_key)
+from ..errors import (ConfigError, FileFormatError, IncompatibleStateError, NonFiniteError,
+                      ShapeError)
+from ..geometry.pinhole import resample_to_image
+from ..io.depth_sources import open_depth_source, pair_frames, sort_key, sources_fingerprint
 from ..io.prefetch import ordered_map
 from ..io.tables import Column
 from ..metrics import depth as dm
 from ..schema import Result
-from . import options
+from . import options, pairing
 from .merging import check_mergeable, merged_stats
 from .presets import preset_settings
 from .progress import progress
@@ -43,16 +46,22 @@ class DepthConfig:
     align: str = "median"
     align_scope: str = "image"
     min_depth: float = 1e-3
-    max_depth: float = 80.0
+    max_depth: float | None = 80.0  # None: no upper cap (preset none)
     crop: str = "garg"
     pred_is: str = "depth"
     average: str = "image"
-    gt_png_scale: float = 256.0
-    pred_png_scale: float = 256.0
+    # PNG value per metre: the preset's (these defaults are the kitti preset) or given; a PNG
+    # read without one is an error, never a guess
+    gt_png_scale: float | None = 256.0
+    pred_png_scale: float | None = None
 
     @classmethod
     def from_preset(cls, preset: str | None, **overrides) -> "DepthConfig":
-        settings = dict(preset_settings("depth", preset)) if preset not in (None, "none") else {}
+        """``preset`` ``none`` (or None) is the plain comparison: no crop, no alignment, every
+        GT pixel > 0 scored, no cap; the flags in ``overrides`` change any of it."""
+        preset = preset or "none"
+        settings = dict(preset_settings("depth", preset)) if preset != "none" else dict(
+            NONE_PRESET)
         settings.update({k: v for k, v in overrides.items() if v is not None})
         config = cls(preset=preset, **settings)
         config.validate()
@@ -67,10 +76,27 @@ class DepthConfig:
             if value not in allowed:
                 raise ConfigError(where=f"--{name}", expected=f"one of {', '.join(allowed)}",
                                   found=repr(value), fix="pick a listed value")
-        if not 0 <= self.min_depth < self.max_depth:
-            raise ConfigError(where="--min-depth/--max-depth", expected="0 <= min < max",
+        top = np.inf if self.max_depth is None else self.max_depth
+        if not (0 <= self.min_depth < top and np.isfinite(self.min_depth)
+                and (self.max_depth is None or np.isfinite(self.max_depth))):
+            raise ConfigError(where="--min-depth/--max-depth", expected="0 <= min < max, finite",
                               found=f"{self.min_depth}..{self.max_depth}",
                               fix="give a valid depth range in metres")
+        for name, scale in (("--gt-png-scale", self.gt_png_scale),
+                            ("--pred-png-scale", self.pred_png_scale)):
+            if scale is not None and not (scale > 0 and np.isfinite(scale)):
+                raise ConfigError(where=name, expected="a PNG value per metre > 0",
+                                  found=repr(scale), fix="KITTI 256, NYU 1000, Bonn 5000")
+
+    @property
+    def depth_cap(self) -> float:
+        """The upper depth bound in metres (inf without one)."""
+        return np.inf if self.max_depth is None else float(self.max_depth)
+
+
+# ``--preset none``: compare as given (no crop, no alignment, GT > 0, no cap)
+NONE_PRESET = {"align": "none", "align_scope": "image", "min_depth": 0.0, "max_depth": None,
+               "crop": "none", "average": "image", "gt_png_scale": None}
 
 
 @dataclass(frozen=True)
@@ -80,11 +106,14 @@ class DepthJob:
     config: DepthConfig = field(default_factory=DepthConfig)
     shard: tuple[int, int] = (0, 1)
     save_vis: Path | None = None
+    sequences: tuple[str, ...] | None = None
+    gt_for_all: bool = False
 
 
 def job_from_options(*, gt, pred, preset="kitti", align=None, align_scope=None, min_depth=None,
                      max_depth=None, crop=None, pred_is=None, average=None, gt_png_scale=None,
-                     pred_png_scale=None, shard=None, save_vis=None) -> DepthJob:
+                     pred_png_scale=None, shard=None, save_vis=None, sequences=None,
+                     gt_for_all=False) -> DepthJob:
     """The Job of ``vlrc-eval depth`` from its options (plain values; None = the preset's)."""
     config = DepthConfig.from_preset(None if preset == "none" else preset, align=align,
                                      align_scope=align_scope, min_depth=min_depth,
@@ -92,15 +121,19 @@ def job_from_options(*, gt, pred, preset="kitti", align=None, align_scope=None, 
                                      average=average, gt_png_scale=gt_png_scale,
                                      pred_png_scale=pred_png_scale)
     return DepthJob(gt=Path(gt), pred=Path(pred), config=config,
-                    shard=options.parse_shard(shard), save_vis=options.as_path(save_vis))
+                    shard=options.parse_shard(shard), save_vis=options.as_path(save_vis),
+                    sequences=options.parse_sequences(sequences), gt_for_all=bool(gt_for_all))
 
 
 def prepare_prediction(pred: np.ndarray, shape: tuple[int, int], pred_is: str,
-                       where: str) -> np.ndarray:
+                       where: str, grid_map=None) -> np.ndarray:
     """Prediction at the GT grid as z-depth.
 
     pred: (h, w) float32, depth (or disparity / inverse depth when ``pred_is`` says so).
-    shape: (H, W) of the GT. Returns (H, W) float64 depth (may hold inf where disparity is 0).
+    shape: (H, W) of the GT. grid_map: GT pixels -> prediction pixels (a dump's meta.json
+    crop, :meth:`PredictionDump.grid_map`), None for a map of the whole image.
+    Returns (H, W) float64 depth (may hold inf where disparity is 0; NaN at GT pixels outside
+    a crop: not predicted, left out of the mask).
     """
     import cv2
 
@@ -109,7 +142,10 @@ def prepare_prediction(pred: np.ndarray, shape: tuple[int, int], pred_is: str,
         raise ShapeError(where=where, expected="a prediction without NaN",
                          found=f"{int(np.isnan(pred).sum())} NaN value(s)",
                          fix="replace NaN by 0 (invalid) or fix the model output")
-    if pred.shape != tuple(shape):
+    if grid_map is not None:
+        values, covered = resample_to_image(pred, grid_map, shape)
+        pred = np.where(covered, values, np.nan)
+    elif pred.shape != tuple(shape):
         pred = cv2.resize(pred, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
     pred = pred.astype(np.float64)
     if pred_is != "depth":
@@ -118,9 +154,14 @@ def prepare_prediction(pred: np.ndarray, shape: tuple[int, int], pred_is: str,
     return pred
 
 
-def _valid_mask(gt: np.ndarray, config: DepthConfig) -> np.ndarray:
+def _valid_mask(gt: np.ndarray, config: DepthConfig, pred: np.ndarray | None = None
+                ) -> np.ndarray:
+    """GT pixels scored: finite, ``min < gt < max``, inside the crop, and predicted (not NaN
+    in ``pred``: outside a dump's crop)."""
     with np.errstate(invalid="ignore"):
-        mask = np.isfinite(gt) & (gt > config.min_depth) & (gt < config.max_depth)
+        mask = np.isfinite(gt) & (gt > config.min_depth) & (gt < config.depth_cap)
+    if pred is not None:
+        mask &= ~np.isnan(pred)
     return mask & dm.crop_mask(gt.shape[0], gt.shape[1], config.crop)
 
 
@@ -132,7 +173,7 @@ def frame_sums(gt: np.ndarray, pred: np.ndarray, config: DepthConfig,
     scale_shift: a sequence-level alignment, else the frame is aligned by itself.
     Returns (sums, scale, shift).
     """
-    mask = _valid_mask(gt, config)
+    mask = _valid_mask(gt, config, pred)
     if not mask.any():
         return None
     g = gt[mask].astype(np.float64)
@@ -146,8 +187,27 @@ def frame_sums(gt: np.ndarray, pred: np.ndarray, config: DepthConfig,
                                     shift=config.align == "scale-shift")
     else:
         scale, shift = 1.0, 0.0
-    aligned = np.clip(p * scale + shift, config.min_depth, config.max_depth)
-    return dm.error_sums(g, aligned), scale, shift
+    aligned = np.clip(p * scale + shift, config.min_depth, config.depth_cap)
+    with np.errstate(divide="ignore", invalid="ignore"):  # non-finite sums: check_finite_sums
+        return dm.error_sums(g, aligned), scale, shift
+
+
+def check_finite_sums(out: tuple[dict, float, float], config: DepthConfig, where: str) -> None:
+    """NonFiniteError unless a frame's error sums, scale and shift are finite (a NaN or inf
+    error is never turned into an "undefined" null): the usual cause is an aligned prediction
+    <= 0 (log errors), i.e. ``--min-depth 0`` with zero or negative predictions."""
+    sums, scale, shift = out
+    bad = sorted(k for k, v in sums.items() if not np.isfinite(v))
+    if not np.isfinite(scale) or not np.isfinite(shift):
+        bad.append("scale/shift")
+    if not bad:
+        return
+    fix = ("pass --min-depth > 0 (the aligned prediction is clipped to it, so log errors stay "
+           "finite), or mask the prediction's invalid pixels in the GT"
+           if config.min_depth <= 0 else "check the prediction for inf values")
+    raise NonFiniteError(where=where, expected="finite depth errors", found=f"non-finite "
+                         f"{', '.join(bad)} (predictions <= 0 or inf at valid GT pixels)",
+                         fix=fix)
 
 
 def _finite(p: np.ndarray) -> np.ndarray:
@@ -158,9 +218,14 @@ def run(job: DepthJob) -> Result:
     """Evaluate ``job``; raises InputError subclasses on bad input."""
     config = job.config
     t0 = time.perf_counter()
-    gt_src = open_depth_source(job.gt, config.gt_png_scale)
-    pred_src = open_depth_source(job.pred, config.pred_png_scale)
-    pairs = pair_sequences(gt_src, pred_src, job.gt, job.pred)
+    gt_src = open_depth_source(job.gt, config.gt_png_scale, "pass --gt-png-scale S (PNG value"
+                               " per metre: KITTI 256, NYU 1000, Bonn 5000) or a preset that "
+                               "states it")
+    pred_src = open_depth_source(job.pred, config.pred_png_scale, "pass --pred-png-scale S (PNG"
+                                 " value per metre), or save the prediction as float32 .npy")
+    (gt_seqs, gt_multi), (pred_seqs, pred_multi) = gt_src, pred_src
+    pairs, unscored = pairing.pair_sequences(gt_seqs, pred_seqs, job.gt, job.pred, job.sequences,
+                                             job.gt_for_all, not gt_multi, not pred_multi)
     index, count = job.shard
     plan, matched_by, names = [], {}, []
     for s_idx, (name, gt_seq, pred_seq) in enumerate(pairs):
@@ -189,6 +254,8 @@ def run(job: DepthJob) -> Result:
         def work(keys, gt_seq=gt_seq, pred_seq=pred_seq, scale_shift=scale_shift):
             gt, pred = _load_pair(gt_seq, pred_seq, keys[0], keys[1], config)
             out = frame_sums(gt, pred, config, scale_shift)
+            if out is not None:
+                check_finite_sums(out, config, f"{pred_seq.where} (frame {keys[1]})")
             return (keys[0], out) + ((gt, pred) if job.save_vis is not None else ())
 
         for g_key, out, *images in ordered_map(work, frames):
@@ -200,18 +267,22 @@ def run(job: DepthJob) -> Result:
 
                 gt, pred = images
                 save_depth_vis(job.save_vis / name / _png_name(g_key), gt, pred, out[1], out[2],
-                               _valid_mask(gt, config), config.min_depth, config.max_depth)
+                               _valid_mask(gt, config, pred), config.min_depth,
+                               config.depth_cap)
         state["sequences"][name] = seq_state
     for _ in it:
         pass
     if plan and all(f["n"] == 0 for s in state["sequences"].values() for f in s["frames"].values()):
         raise FileFormatError(where=job.gt, expected=f"GT pixels with {config.min_depth} < depth"
-                              f" < {config.max_depth} m inside the {config.crop} crop",
+                              f" < {config.depth_cap} m inside the {config.crop} crop",
                               found="no valid pixel in any frame",
                               fix="check the GT scale (--gt-png-scale) and the depth range")
     inputs = {"gt": str(job.gt), "pred": str(job.pred), **list_record("frames", names),
               **list_record("sequences", [p[0] for p in pairs]),
-              "n_frames_listed": len(names), "matched_by": matched_by}
+              "n_frames_listed": len(names), "matched_by": matched_by,
+              "gt_sha256": sources_fingerprint([p[1] for p in pairs]),
+              "pred_sha256": sources_fingerprint([p[2] for p in pairs]),
+              **({"unscored": unscored} if unscored else {})}
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
     return finalize(config_dict(config, job.shard), inputs, state, stats)
 
@@ -222,8 +293,10 @@ def _png_name(key) -> str:
 
 def _load_pair(gt_seq, pred_seq, g_key, p_key, config: DepthConfig):
     gt = gt_seq.load(g_key)
+    dump = pred_seq.dump
+    grid_map = dump.grid_map(gt.shape) if dump is not None and "crop" in dump.meta else None
     pred = prepare_prediction(pred_seq.load(p_key), gt.shape, config.pred_is,
-                              where=f"{pred_seq.where} (frame {p_key})")
+                              where=f"{pred_seq.where} (frame {p_key})", grid_map=grid_map)
     return gt, pred
 
 
@@ -260,7 +333,7 @@ def sequence_alignment(gt_seq, pred_seq, frames, config: DepthConfig) -> tuple[f
     stats = {k: 0.0 for k in ("n", "p", "g", "pp", "pg")}
     for g_key, p_key in frames:
         gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
-        mask = _valid_mask(gt, config)
+        mask = _valid_mask(gt, config, pred)
         g, p = gt[mask].astype(np.float64), pred[mask]
         for k, v in dm.lsq_scale_stats(g, _finite(p)).items():
             stats[k] += v

@@ -19,10 +19,10 @@ from ..io.intrinsics_files import IntrinsicsSeries, list_intrinsics, read_intrin
 from ..io.tables import Column
 from ..metrics import intrinsics as im
 from ..schema import Result
-from . import options
+from . import options, pairing
 from .merging import merge_sequence_states, merged_stats
 from .progress import progress
-from .provenance import list_record
+from .provenance import list_record, paths_record
 
 
 @dataclass(frozen=True)
@@ -55,10 +55,13 @@ class IntrinsicsJob:
     gt_format: str | None = None
     pred_format: str | None = None
     shard: tuple[int, int] = (0, 1)
+    sequences: tuple[str, ...] | None = None
+    gt_for_all: bool = False
 
 
 def job_from_options(*, gt, pred, gt_format=None, pred_format=None, camera="P2", gt_size=None,
-                     pred_size=None, shard=None) -> IntrinsicsJob:
+                     pred_size=None, shard=None, sequences=None,
+                     gt_for_all=False) -> IntrinsicsJob:
     """The Job of ``vlrc-eval intrinsics`` from its options (sizes as "WxH")."""
     from ..io.intrinsics_files import INTRINSICS_FORMATS
 
@@ -69,24 +72,18 @@ def job_from_options(*, gt, pred, gt_format=None, pred_format=None, camera="P2",
         gt=Path(gt), pred=Path(pred), config=config,
         gt_format=options.check_choice("--gt-format", gt_format, INTRINSICS_FORMATS),
         pred_format=options.check_choice("--pred-format", pred_format, INTRINSICS_FORMATS),
-        shard=options.parse_shard(shard))
+        shard=options.parse_shard(shard), sequences=options.parse_sequences(sequences),
+        gt_for_all=bool(gt_for_all))
 
 
-def pair_sequences(gt: Path, pred: Path) -> list[tuple[str, Path, Path]]:
+def pair_sequences(gt: Path, pred: Path, sequences: Sequence[str] | None = None,
+                   gt_for_all: bool = False) -> tuple[list[tuple[str, Path, Path]], list[str]]:
+    """(name, gt path, pred path) per sequence by the one pairing rule of :mod:`.pairing`
+    (one GT for several predictions only with ``gt_for_all``), and the unscored ones."""
     gt_map, gt_single = list_intrinsics(gt)
     pred_map, pred_single = list_intrinsics(pred)
-    if gt_single and pred_single:
-        return [(next(iter(pred_map)), next(iter(gt_map.values())),
-                 next(iter(pred_map.values())))]
-    if gt_single:
-        return [(n, next(iter(gt_map.values())), p) for n, p in pred_map.items()]
-    missing = sorted(set(pred_map) - set(gt_map))
-    if missing:
-        raise FileFormatError(where=gt, expected=f"ground-truth intrinsics for every predicted "
-                              f"sequence ({', '.join(sorted(pred_map))})",
-                              found=f"none for {', '.join(missing)}",
-                              fix="name files / folders by sequence on both sides")
-    return [(n, gt_map[n], pred_map[n]) for n in sorted(pred_map)]
+    return pairing.pair_sequences(gt_map, pred_map, gt, pred, sequences, gt_for_all,
+                                  gt_single, pred_single)
 
 
 def pair_frames(gt: IntrinsicsSeries, pred: IntrinsicsSeries) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +123,11 @@ def to_gt_resolution(gt: IntrinsicsSeries, pred: IntrinsicsSeries,
         return K, (f"pred K of the {grid[0]}x{grid[1]} grid cut at crop {list(pred.crop)} "
                    f"moved to the image")
     if grid is None:
-        return pred.K, "pred K used as given (taken to be at the GT image size)"
+        raise ConfigError(where=pred.path, expected="the image size the predicted K is for "
+                          "(a K in pixels means nothing without it)",
+                          found="none stated (a text / .npy K does not say)",
+                          fix="pass --pred-size WxH (the size of the images the model was run "
+                          "on; the GT's own size if it ran at full resolution)")
     if image is None:
         raise ConfigError(where=gt.path, expected="the ground-truth image size to scale the "
                           f"prediction's {grid[0]}x{grid[1]} K to", found="none known",
@@ -142,11 +143,14 @@ def run(job: IntrinsicsJob) -> Result:
     config = job.config
     config.validate()
     t0 = time.perf_counter()
-    seqs = pair_sequences(job.gt, job.pred)
+    seqs, unscored = pair_sequences(job.gt, job.pred, job.sequences, job.gt_for_all)
     index, count = job.shard
     state: dict = {"sequences": {}}
     inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {},
-                    **list_record("sequences", [s[0] for s in seqs])}
+                    **list_record("sequences", [s[0] for s in seqs]),
+                    **paths_record("gt", [(s[0], s[1]) for s in seqs]),
+                    **paths_record("pred", [(s[0], s[2]) for s in seqs]),
+                    **({"unscored": unscored} if unscored else {})}
     chosen = [s for k, s in enumerate(seqs) if k % count == index]
     for name, gt_path, pred_path in progress(chosen, "intrinsics", length=len(chosen)):
         gt = read_intrinsics(gt_path, job.gt_format, config.camera)

@@ -29,9 +29,10 @@ from ..io.kitti_frames import SequenceInputs
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, segmentation_scores
 from ..schema import Result
-from .cache_dir import default_cache_dir, labels_folder
+from .cache_dir import default_cache_dir
 from .frame_range import parse_frames, plan_frames
 from .kernels import parallel_lift
+from . import pairing
 from .merging import check_mergeable, merge_frame_shards
 from .progress import progress
 
@@ -51,6 +52,7 @@ class KittiSegConfig:
     classes: tuple[str, ...] = CLASSES
     prompt: str = DEFAULT_PROMPT
     frames: str | None = None  # START:STOP
+    cache_dtype: str = "float16"  # how the dense model's logits are cached (docs/kitti-seg.md)
     stride: int = 1
     geometry: str = "pred"  # pred | gt-poses | lidar (docs/kitti-seg.md, the geometry ladder)
     ladder: bool = False  # every rung in one run
@@ -163,9 +165,10 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                      regions="none", frames=None, stride=1, cache=None, shard=None,
                      device="cpu", batch=1, save_clouds=None, save_vis=None, lidar_labels=None,
                      geometry="pred", ladder=False, exclude_target=False,
-                     unseen=None) -> KittiSegJob:
+                     unseen=None, cache_dtype="float16") -> KittiSegJob:
     """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
     "START:STOP", "I/N"); the protocol's settings are validated here."""
+    from ..models.cache import CACHE_DTYPES
     from .options import as_path, check_choice, parse_sequences, parse_shard
 
     if (text_encoder is None) != (tokenizer is None):
@@ -178,7 +181,8 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                             fusion=fusion, regions=str(regions), classes=classes_option(classes),
                             prompt=prompt, frames=frames, stride=stride, geometry=geometry,
                             ladder=bool(ladder), exclude_target=bool(exclude_target),
-                            unseen=unseen)
+                            unseen=unseen,
+                            cache_dtype=check_choice("--cache-dtype", cache_dtype, CACHE_DTYPES))
     config.validate()
     return KittiSegJob(kitti=Path(kitti), pred=Path(pred), model=Path(model),
                        sequences=parse_sequences(sequences), labels=as_path(labels),
@@ -210,14 +214,17 @@ class _Timer:
 
 def _open_models(job: KittiSegJob, cache):
     from ..models.onnx_model import DenseModel
+    from ..io.depth_sources import list_digest
+    from ..models.onnx_model import file_sha256
     from ..models.scoring import ClassScorer, Labeler, flat_names
-    from ..models.text import class_prompts, encode_prompts, load_text_embeddings
+    from ..models.text import class_prompts, encode_prompts, select_text_embeddings
 
     config = job.config
     labeler = None
     if job.labeler is not None:
+        # the labeler's outputs are cached by content like the dense model's (uint8 labels)
         labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
-                          CLASSES, None, batch=job.batch)
+                          CLASSES, cache, batch=job.batch)
     if is_label_oracle(job.model):
         return None, labeler, {}
     model = DenseModel.open(job.model, job.device)
@@ -228,13 +235,15 @@ def _open_models(job: KittiSegJob, cache):
     if model.output == "embeddings":
         prompts = class_prompts(names, config.prompt)
         if job.text_embeddings is not None:
-            stored, text = load_text_embeddings(job.text_embeddings, len(names))
-            text_info.update({"text_embeddings": str(job.text_embeddings),
-                              "prompts": stored or prompts})
+            text = select_text_embeddings(job.text_embeddings, prompts)
+            text_info.update({"text_embeddings": str(job.text_embeddings), "prompts": prompts,
+                              "text_sha256": file_sha256(job.text_embeddings)})
         elif job.text_encoder is not None and job.tokenizer is not None:
-            text = encode_prompts(job.text_encoder, job.tokenizer, prompts, job.device)
+            text = encode_prompts(job.text_encoder, job.tokenizer, prompts, job.device, cache)
             text_info.update({"text_encoder": str(job.text_encoder),
-                              "tokenizer": str(job.tokenizer), "prompts": prompts})
+                              "tokenizer": str(job.tokenizer), "prompts": prompts,
+                              "text_sha256": list_digest([file_sha256(job.text_encoder),
+                                                          file_sha256(job.tokenizer)])})
         else:
             raise ConfigError(where="--model", expected="--text-embeddings E.npz, or "
                               "--text-encoder T.onnx with --tokenizer tokenizer.json, for an "
@@ -298,33 +307,35 @@ def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[in
     return plan_frames(lengths, job.config.frames, job.config.stride, job.shard)
 
 
-def _open_dumps(job: KittiSegJob) -> tuple[dict, dict]:
+def _open_dumps(job: KittiSegJob) -> tuple[dict, dict, list]:
+    """(seq -> PredictionDump, seq -> length, unscored dump names): the sequences of the
+    ground truth (the KITTI root's, or the evalset's), each with a dump, by the one pairing
+    rule (protocols/pairing.py: --sequences narrows)."""
     from ..io.dumps import PredictionDump, list_sequences
     from ..io.kitti import list_kitti_sequences, sequence_length
 
     available = list_sequences(job.pred)
-    names = list(job.sequences) if job.sequences else [s for s in list_kitti_sequences(job.kitti)
-                                                       if s in available]
-    if not names:
-        raise FileFormatError(where=job.pred, expected="dumps named like the KITTI sequences "
-                              "(e.g. 00.npz)", found=f"{', '.join(sorted(available))}",
-                              fix="name each dump after its sequence, or pass --sequences")
+    if job.evalset is not None:
+        from ..io.evalset import read_manifest
+
+        gt_names = sorted(read_manifest(job.evalset)["sequences"])
+        gt_where = job.evalset
+    else:
+        gt_names = list_kitti_sequences(job.kitti)
+        gt_where = job.kitti
+    pairs, unscored = pairing.pair_sequences({s: s for s in gt_names}, available, gt_where,
+                                             job.pred, job.sequences, False, False, False)
     dumps, lengths = {}, {}
-    for seq in names:
-        if seq not in available:
-            raise FileFormatError(where=job.pred, expected=f"a dump of sequence {seq} "
-                                  f"({seq}.npz or {seq}/)",
-                                  found=f"{', '.join(sorted(available)) or 'none'}",
-                                  fix="dump every evaluated sequence")
+    for seq, _, path in pairs:
         n = sequence_length(job.kitti, seq)
-        dump = PredictionDump.open(available[seq], seq)
+        dump = PredictionDump.open(path, seq)
         if job.config.frames is None and len(dump) < n:
             raise FileFormatError(where=dump.path, expected=f"{n} frames (sequence {seq} has "
                                   f"{n})", found=f"{len(dump)} frames",
                                   fix="dump the whole sequence, or restrict --frames to what "
                                   "the dump covers")
         dumps[seq], lengths[seq] = dump, n
-    return dumps, lengths
+    return dumps, lengths, unscored
 
 
 def _resolve(job: KittiSegJob) -> KittiSegConfig:
@@ -368,21 +379,28 @@ def run(job: KittiSegJob) -> Result:
         raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx, "
                           "--evalset DIR or --lidar-labels ROOT", found="none",
                           fix="pass the labels to score against")
+    given = [o for o, v in (("--labels", job.labels), ("--labeler", job.labeler),
+                            ("--evalset", job.evalset)) if v is not None]
+    if len(given) > 1:
+        raise ConfigError(where="kitti-seg", expected="one source of pseudo labels",
+                          found=" and ".join(given), fix="pass only one (a label folder is "
+                          "read as it is; a labeler's labels are cached by image content)")
     cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
-    cache = OutputCache(cache_root / "outputs")
+    cache = OutputCache(cache_root / "outputs", config.cache_dtype)
     scorer, labeler, text_info = _open_models(job, cache)
     timer = _Timer()
     t0 = time.perf_counter()
-    dumps, lengths = _open_dumps(job)
+    dumps, lengths, unscored = _open_dumps(job)
     plan = plan_targets(job, lengths)
     whole_plan = plan_targets(replace(job, shard=(0, 1)), lengths)
-    labels_dir = None
-    if job.labels is not None or job.labeler is not None:
-        labels_dir = labels_folder(job.labels, labeler, cache_root)
+    # a label folder is read as it is; a labeler's labels come from the output cache
+    labels_dir = manifest = None
+    if job.labels is not None and labeler is None:
+        labels_dir = Path(job.labels)
     if job.evalset is not None:
         from ..io.evalset import read_manifest
 
-        read_manifest(job.evalset)
+        manifest = read_manifest(job.evalset)
     timer.io += time.perf_counter() - t0
 
     C = len(config.classes)
@@ -393,7 +411,8 @@ def run(job: KittiSegJob) -> Result:
     total = sum(len(v) for v in plan.values())
     bar = iter(progress(range(total), "kitti-seg", length=total))
     n_points = 0
-    with_label_map = job.save_vis is not None and labels_dir is not None
+    with_label_map = job.save_vis is not None and (labels_dir is not None
+                                                   or labeler is not None)
     for seq, targets in plan.items():
         frames_state[seq] = targets
         if not targets:
@@ -402,6 +421,12 @@ def run(job: KittiSegJob) -> Result:
         sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
                             calib=job.evalset is None or len(rungs) > 1
                             or config.geometry != "pred")
+        if job.evalset is not None:
+            from ..io.evalset import check_manifest
+            from ..io.kitti import dataset_fingerprint
+
+            check_manifest(job.evalset, manifest, seq, sq.image_hw, targets,
+                           dataset_fingerprint(job.kitti, [seq]))
         T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
                                labels_dir, labeler)
         K2 = sq.calib.K("P2") if T_gt is not None else None
@@ -477,6 +502,8 @@ def run(job: KittiSegJob) -> Result:
              "seconds_total": round(time.perf_counter() - t_start, 4),
              "cache_hits": cache.hits, "cache_misses": cache.misses,
              "cache_corrupt": cache.corrupt, "notes": notes}
+    from ..io.depth_sources import list_digest
+    from ..io.kitti import dataset_fingerprint
     from .provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "model": str(job.model),
@@ -489,7 +516,10 @@ def run(job: KittiSegJob) -> Result:
               "labeler_sha256": labeler.model.sha256 if labeler else None,
               "lidar_labels": str(job.lidar_labels) if job.lidar_labels else None,
               "sequences": list(plan), "device": job.device,
-              **frames_record(whole_plan), **text_info}
+              **frames_record(whole_plan),
+              "dataset_sha256": dataset_fingerprint(job.kitti, list(plan), job.evalset),
+              "pred_sha256": list_digest([f"{s}:{d.fingerprint()}" for s, d in dumps.items()]),
+              **({"unscored": unscored} if unscored else {}), **text_info}
     if job.lidar_labels is not None:
         from ..io.semantic_kitti import learning_map
 
@@ -555,9 +585,9 @@ def _sequence_depth_scale(job: KittiSegJob, sq: SequenceInputs, targets: list[in
 
 def _oracle_map(labeler, labels_dir, sq: SequenceInputs, frame: int, C: int) -> FeatureMap:
     """The label oracle's "logits" of a view: its pseudo labels one-hot (255 abstains)."""
-    from ..io.labels import ensure_label
+    from ..io.labels import frame_labels
 
-    labels = ensure_label(labeler, labels_dir, sq.seq, frame, sq.image(frame), sq.image_hw)
+    labels = frame_labels(labeler, labels_dir, sq.seq, frame, sq.image(frame), sq.image_hw)
     return FeatureMap.from_labels(labels, C, sq.image_hw)
 
 

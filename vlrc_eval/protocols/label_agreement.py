@@ -24,7 +24,7 @@ from ..errors import ConfigError, FileFormatError
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
-from .cache_dir import default_cache_dir, labels_folder
+from .cache_dir import default_cache_dir
 from .frame_range import parse_frames, plan_frames
 from .merging import check_mergeable, merge_frame_shards
 from .progress import progress
@@ -96,7 +96,7 @@ def run(job: LabelAgreementJob) -> Result:
     from ..io.kitti import (image_paths, project_lidar, read_calib, read_velodyne,
                             sequence_dir, sequence_length)
     from ..io.images import image_hw
-    from ..io.labels import ensure_label
+    from ..io.labels import frame_labels
     from ..io.semantic_kitti import learning_map, lidar_train_ids
 
     t_start = time.perf_counter()
@@ -109,9 +109,13 @@ def run(job: LabelAgreementJob) -> Result:
         from ..models.onnx_model import DenseModel
         from ..models.scoring import Labeler
 
-        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES)
-    cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
-    folder = labels_folder(job.labels, labeler, cache_root)
+        from ..models.cache import OutputCache
+
+        cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
+        # labels cached by the labeler's and the image's content (docs/reproducibility.md)
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES,
+                            OutputCache(cache_root / "outputs"))
+    folder = None if labeler is not None else Path(job.labels)
     seqs = list(job.sequences) if job.sequences else lidar_label_sequences(job.kitti,
                                                                            job.lidar_labels)
     if not seqs:
@@ -144,7 +148,7 @@ def run(job: LabelAgreementJob) -> Result:
             scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
             real_all = lidar_train_ids(job.lidar_labels, seq, f, len(scan))
             uv, _, index = project_lidar(scan, P2, Tr, hw)
-            pseudo = ensure_label(labeler, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
+            pseudo = frame_labels(labeler, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
             real = real_all[index]
             scored = real != IGNORE
             state["lidar_ignore"] += int((~scored).sum())
@@ -163,7 +167,8 @@ def run(job: LabelAgreementJob) -> Result:
     from .provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "lidar_labels": str(job.lidar_labels),
-              "labels": str(folder), "labels_from": "labeler" if job.labeler else "folder",
+              "labels": None if folder is None else str(folder),
+              "labels_from": "labeler" if job.labeler else "folder",
               "labeler_sha256": labeler.model.sha256 if labeler else None,
               "label_map_source": mapping.source, "sequences": list(plan),
               **frames_record(plan_frames(lengths, job.config.frames, job.config.frame_stride,

@@ -16,10 +16,10 @@ from ..io.evalset import FramePoints, write_frame, write_manifest
 from ..io.images import image_hw
 from ..io.kitti import image_paths, list_kitti_sequences, read_calib, sequence_dir, sequence_length
 from ..io.kitti_frames import lidar_label_points
-from ..io.labels import ensure_label
+from ..io.labels import frame_labels
 from ..io.tables import Column
 from ..schema import Result
-from .cache_dir import default_cache_dir, labels_folder
+from .cache_dir import default_cache_dir
 from .frame_range import parse_frames
 from .progress import progress
 
@@ -53,9 +53,12 @@ def run(job: MakeEvalsetJob) -> Result:
         from ..models.onnx_model import DenseModel
         from ..models.scoring import Labeler
 
-        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES)
-    folder = labels_folder(job.labels, labeler,
-                           Path(job.cache) if job.cache else default_cache_dir())
+        from ..models.cache import OutputCache
+
+        cache = OutputCache((Path(job.cache) if job.cache else default_cache_dir()) / "outputs")
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES,
+                            cache)
+    folder = None if labeler is not None else Path(job.labels)
     seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
     start, stop = parse_frames(job.frames)
     manifest, n_points, seq_points = {}, 0, {}
@@ -77,12 +80,15 @@ def run(job: MakeEvalsetJob) -> Result:
             hw = hw or image_hw(images[f])
             uv, lab, z, _ = lidar_label_points(
                 sdir / "velodyne" / f"{f:06d}.bin", P2, Tr, hw,
-                lambda: ensure_label(labeler, folder, seq, f, images[f], hw))
+                lambda: frame_labels(labeler, folder, seq, f, images[f], hw))
             write_frame(job.out, seq, f, FramePoints(uv, lab, z))
             n_points += len(lab)
             seq_points[seq] = seq_points.get(seq, 0) + len(lab)
         manifest[seq] = {"image_hw": list(hw) if hw else None, "frames": frames}
-    source = {"kitti": str(job.kitti), "labels": str(folder),
+    from ..io.kitti import dataset_fingerprint
+
+    source = {"kitti": str(job.kitti), "labels": None if folder is None else str(folder),
+              "sequences_sha256": {seq: dataset_fingerprint(job.kitti, [seq]) for seq in seqs},
               "labeler_sha256": labeler.model.sha256 if labeler else None,
               "projection": "p = P2 @ Tr @ [x y z 1], z > 0, round, inside image_2",
               "n_points": n_points}

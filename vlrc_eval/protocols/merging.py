@@ -1,6 +1,10 @@
-"""What every ``merge_results`` shares: refuse results of other commands or configurations."""
+"""What every merge shares (docs/reproducibility.md "Merging shards"): refuse results of other
+commands, configurations, models, labelers, datasets, predictions or sequence lists, shards
+that overlap (each protocol's ``merge_results``), and a merge that does not cover the frame
+list its ``inputs`` record unless ``--partial`` (then the result says ``"partial": true``)."""
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 from ..errors import IncompatibleStateError
@@ -8,6 +12,16 @@ from ..schema import Result
 
 # config keys that may differ between shards of one evaluation
 SHARD_KEYS = ("shard",)
+# inputs keys that say what was evaluated, besides every "<name>_sha256" and "n_<name>"
+IDENTITY_KEYS = ("prompts", "labels_from", "model_output", "text_sha256")
+
+
+def identity(inputs: dict) -> dict:
+    """The part of ``inputs`` two shards of one evaluation share: content digests (models,
+    labeler, dataset, predictions, sequence and frame lists), list lengths and the other
+    IDENTITY_KEYS; paths are left out (shards may run on machines that mount data elsewhere)."""
+    return {k: v for k, v in inputs.items()
+            if k.endswith("_sha256") or k.startswith("n_") or k in IDENTITY_KEYS}
 
 
 def check_mergeable(results: Sequence[Result], command: str,
@@ -32,6 +46,17 @@ def check_mergeable(results: Sequence[Result], command: str,
             raise IncompatibleStateError(where=where, expected="results of one configuration",
                                          found=f"different {', '.join(diff)}",
                                          fix="merge shards of the same evaluation only")
+    base_inputs = identity(results[0].inputs)
+    for r, where in zip(results[1:], names[1:]):
+        other = identity(r.inputs)
+        if other != base_inputs:
+            diff = sorted(k for k in set(base_inputs) | set(other)
+                          if base_inputs.get(k) != other.get(k))
+            raise IncompatibleStateError(where=where, expected=f"a shard of the same evaluation"
+                                         f" as {names[0] or 'the first result'}",
+                                         found=f"different {', '.join(diff)} (other models, "
+                                         "data, predictions or sequences)",
+                                         fix="merge shards of one evaluation only")
     keys = sorted(results[0].state)
     for r, where in zip(results, names):
         if not r.state or sorted(r.state) != keys:
@@ -39,6 +64,29 @@ def check_mergeable(results: Sequence[Result], command: str,
                                          f"counts merge needs (keys {', '.join(keys) or '-'})",
                                          found=f"keys {', '.join(sorted(r.state)) or 'none'}",
                                          fix="merge unmodified results written with -o")
+        hole = _first_null(r.state, "state")
+        if hole is not None:
+            raise IncompatibleStateError(where=where, expected="a 'state' of numbers (sums and "
+                                         "counts)", found=f"null at {hole}",
+                                         fix="re-run that shard with this version (a NaN or "
+                                         "inf is an error now, never written as null)")
+
+
+def _first_null(value, where: str) -> str | None:
+    """The key path of the first null (or non-finite number) inside ``value``, else None."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return where
+    if isinstance(value, dict):
+        for k, v in value.items():
+            found = _first_null(v, f"{where}.{k}")
+            if found is not None:
+                return found
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            found = _first_null(v, f"{where}[{i}]")
+            if found is not None:
+                return found
+    return None
 
 
 def merged_stats(results: Sequence[Result]) -> dict:
@@ -88,3 +136,49 @@ def merge_frame_shards(results: Sequence[Result]) -> tuple[dict, dict]:
             per_seq.setdefault(seq, []).append(m)
     return ({s: sorted(fs) for s, fs in frames.items()},
             {s: add_confusions(ms).tolist() for s, ms in per_seq.items()})
+
+def evaluated_lists(command: str, state: dict) -> dict[str, list[str]]:
+    """What a (merged) ``state`` covers, as the lists ``inputs`` records a digest of
+    (protocols/provenance.py): frames ``<seq>/<frame:06d>`` for the frame-wise commands,
+    sequence names for pose and intrinsics (split by sequence)."""
+    from .provenance import frame_name
+
+    def key(k: str):
+        return int(k) if k.isdigit() else k
+
+    if command in ("pose", "intrinsics"):
+        return {"sequences": list(state.get("sequences", {}))}
+    if command == "kitti-seg":
+        return {"frames": [frame_name(s, int(f)) for s, fs in state.get("frames", {}).items()
+                           for f in fs]}
+    return {"frames": [frame_name(s, key(f)) for s, seq in state.get("sequences", {}).items()
+                       for f in seq.get("frames", {})]}
+
+
+def check_coverage(merged: Result, partial: bool = False, names: Sequence | None = None
+                   ) -> Result:
+    """``merged``, or IncompatibleStateError when it does not cover the frame (or sequence)
+    list of its ``inputs``; with ``partial`` the result is marked ``"partial": true`` instead.
+    """
+    from .provenance import list_record
+
+    short = []
+    for name, items in evaluated_lists(merged.command, merged.state).items():
+        recorded = merged.inputs.get(f"{name}_sha256")
+        if recorded is None:
+            continue
+        if list_record(name, items)[f"{name}_sha256"] != recorded:
+            short.append(f"{len(set(items))} of the {merged.inputs.get(f'n_{name}', '?')} "
+                         f"{name}")
+    if not short:
+        return merged
+    if not partial:
+        where = None if not names else (str(names[0]) if len(names) == 1 else
+                                        f"{names[0]} and {len(names) - 1} more shard(s)")
+        raise IncompatibleStateError(where=where, expected="shards covering every frame the "
+                                     "evaluation "
+                                     "lists (inputs.frames_sha256 / sequences_sha256)",
+                                     found=f"{'; '.join(short)}",
+                                     fix="merge every shard, or pass --partial (the result is "
+                                     'then marked "partial": true)')
+    return merged.replace(partial=True)

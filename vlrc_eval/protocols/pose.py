@@ -27,11 +27,11 @@ from ..io.trajectories import (Trajectory, associate_stamps, find_kitti_calib,
                                list_trajectories, read_trajectory)
 from ..metrics import trajectory as tm
 from ..schema import Result
-from . import options
+from . import options, pairing
 from .merging import merge_sequence_states, merged_stats
 from .presets import preset_settings
 from .progress import progress
-from .provenance import list_record
+from .provenance import list_record, paths_record
 
 DELTA_UNITS = ("frames", "m")
 MATCHES = ("time", "index-if-same-length")
@@ -93,12 +93,14 @@ class PoseJob:
     calib: Path | None = None
     shard: tuple[int, int] = (0, 1)
     plot: Path | None = None
+    sequences: tuple[str, ...] | None = None
+    gt_for_all: bool = False
 
 
 def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
                      all_pairs=None, max_time_diff=None, kitti_segments=None, match=None,
                      gt_format=None, pred_format=None, calib=None, dump_camera=None,
-                     shard=None, plot=None) -> PoseJob:
+                     shard=None, plot=None, sequences=None, gt_for_all=False) -> PoseJob:
     """The Job of ``vlrc-eval pose`` from its options (plain values; None = the preset's)."""
     from ..io.trajectories import TRAJECTORY_FORMATS
 
@@ -111,29 +113,19 @@ def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_u
                    pred_format=options.check_choice("--pred-format", pred_format,
                                                     TRAJECTORY_FORMATS),
                    calib=options.as_path(calib), shard=options.parse_shard(shard),
-                   plot=options.as_path(plot))
+                   plot=options.as_path(plot), sequences=options.parse_sequences(sequences),
+                   gt_for_all=bool(gt_for_all))
 
 
 # --- pairing -------------------------------------------------------------------------------
-def pair_sequences(gt: Path, pred: Path) -> list[tuple[str, Path, Path]]:
-    """(name, gt path, pred path) per sequence, matched by name (a single file on both sides
-    is one sequence, named after the prediction)."""
+def pair_sequences(gt: Path, pred: Path, sequences: Sequence[str] | None = None,
+                   gt_for_all: bool = False) -> tuple[list[tuple[str, Path, Path]], list[str]]:
+    """(name, gt path, pred path) per sequence by the one pairing rule of
+    :mod:`.pairing` (the GT decides), and the predicted sequences left unscored."""
     gt_map, gt_single = list_trajectories(gt)
     pred_map, pred_single = list_trajectories(pred)
-    if gt_single and pred_single:
-        (name, p), (_, g) = next(iter(pred_map.items())), next(iter(gt_map.items()))
-        return [(name, g, p)]
-    if gt_single and not pred_single:
-        raise FileFormatError(where=pred, expected="one trajectory, as --gt is one",
-                              found=f"a folder of {len(pred_map)} sequences",
-                              fix="pass a folder of ground-truth trajectories as --gt")
-    missing = sorted(set(pred_map) - set(gt_map))
-    if missing:
-        raise FileFormatError(where=gt, expected=f"a ground truth for every predicted sequence "
-                              f"({', '.join(sorted(pred_map))})",
-                              found=f"none for {', '.join(missing)}",
-                              fix="name files by sequence on both sides (e.g. 09.txt)")
-    return [(n, gt_map[n], pred_map[n]) for n in sorted(pred_map)]
+    return pairing.pair_sequences(gt_map, pred_map, gt, pred, sequences, gt_for_all,
+                                  gt_single, pred_single)
 
 
 def pair_poses(gt: Trajectory, pred: Trajectory, config: PoseConfig) -> tuple[np.ndarray,
@@ -230,12 +222,15 @@ def run(job: PoseJob) -> Result:
     """Evaluate ``job``; raises InputError subclasses on bad input."""
     config = job.config
     t0 = time.perf_counter()
-    seqs = pair_sequences(job.gt, job.pred)
+    seqs, unscored = pair_sequences(job.gt, job.pred, job.sequences, job.gt_for_all)
     index, count = job.shard
     chosen = [s for k, s in enumerate(seqs) if k % count == index]
     state: dict = {"sequences": {}}
     inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {},
-                    **list_record("sequences", [s[0] for s in seqs])}
+                    **list_record("sequences", [s[0] for s in seqs]),
+                    **paths_record("gt", [(s[0], s[1]) for s in seqs]),
+                    **paths_record("pred", [(s[0], s[2]) for s in seqs]),
+                    **({"unscored": unscored} if unscored else {})}
     for name, gt_path, pred_path in progress(chosen, "pose", length=len(chosen)):
         gt = read_trajectory(gt_path, job.gt_format, allow_duplicate_stamps=True)
         pred = read_trajectory(pred_path, job.pred_format)

@@ -37,3 +37,11 @@ def list_record(name: str, items: Iterable[str]) -> dict:
 def frames_record(frames: Mapping[str, Iterable[int]]) -> dict:
     """:func:`list_record` of the sequences and of the frames of ``frames`` (seq -> frames)."""
     return {**list_record("sequences", frames), **list_record("frames", frame_names(frames))}
+
+
+def paths_record(name: str, pairs) -> dict:
+    """``{"<name>_sha256": ...}``: the fingerprints (io/fingerprints.py) of every sequence's
+    path, ``pairs`` = [(sequence, path)], for every shard alike."""
+    from ..io.dumps import path_fingerprint
+
+    return {f"{name}_sha256": list_digest([f"{seq}:{path_fingerprint(p)}" for seq, p in pairs])}

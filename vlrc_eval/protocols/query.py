@@ -248,7 +248,7 @@ def run(job: QueryJob) -> Result:
     """Lift, fuse, merge, score and write the outputs of ``job``."""
     from ..io.images import read_rgb
     from ..io.kitti_frames import SequenceInputs
-    from ..io.labels import ensure_label
+    from ..io.labels import frame_labels
     from ..models.cache import OutputCache
     from ..models.onnx_model import DenseModel
     from ..models.scoring import ClassScorer
@@ -298,7 +298,7 @@ def run(job: QueryJob) -> Result:
         px = np.clip(np.round(uv).astype(np.int64), 0, [sq.image_hw[1] - 1, sq.image_hw[0] - 1])
         labels = None
         if job.labels is not None:
-            lab = ensure_label(None, Path(job.labels), job.sequence, t, sq.image(t), sq.image_hw)
+            lab = frame_labels(None, Path(job.labels), job.sequence, t, sq.image(t), sq.image_hw)
             labels = lab[px[:, 1], px[:, 0]].astype(np.uint8)[valid]
         frames.append(_Frame(frame=t, uv=uv[valid], cells=cells[valid],
                              points=points[valid].astype(np.float32),

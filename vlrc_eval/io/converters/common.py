@@ -10,7 +10,7 @@ import numpy as np
 
 from ..._checks import check_finite
 from ...errors import ConventionError, FileFormatError, ShapeError
-from ...geometry.transforms import poses_from_3x4, rotation_defect
+from ...geometry.transforms import ROTATION_TOL, poses_from_3x4, rotation_defect
 from ..npz_members import load_member, load_npy, npz_keys
 
 
@@ -120,7 +120,7 @@ def as_poses(array: np.ndarray, where: str, n: int | None = None) -> np.ndarray:
         raise ShapeError(where=where, expected=f"{n} poses (one per depth map)",
                          found=f"{poses.shape[0]}", fix="save one pose per frame")
     defect = rotation_defect(poses[:, :3, :3])
-    if np.any(defect > 1e-3):
+    if np.any(defect > ROTATION_TOL):
         bad = int(np.argmax(defect))
         raise ConventionError(where=where, expected="rotation matrices in the poses",
                               found=f"entry {bad} with |R^T R - I| = {defect[bad]:.3g}",

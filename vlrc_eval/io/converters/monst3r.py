@@ -20,8 +20,7 @@ import numpy as np
 from ...errors import ConfigError, FileFormatError, ShapeError
 from ...geometry.transforms import poses_from_tum
 from ..npz_members import load_member
-from ..intrinsics_files import read_K_text
-from ..trajectories import read_numeric_rows
+from ..numeric_rows import read_K_text, read_numeric_rows
 from .common import (Converted, as_intrinsics, as_poses, frame_indices, load_npy_map,
                      numbered_files)
 
