@@ -79,12 +79,13 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=96)
     args = parser.parse_args()
-    from vlrc_eval.protocols.synth import SynthConfig, run as synth
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run as synth
 
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         street = work / "street"
-        synth(SynthConfig(frames=args.frames, width=args.width, height=args.height), street)
+        synth(SynthJob(street, SynthConfig(frames=args.frames, width=args.width,
+                                           height=args.height)))
         rows = {"synth": measure(street, street / "models" / "synth_clip.onnx",
                                  street / "models" / "synth_clip_text.npz", work),
                 "random-clipseg": measure(street, random_clipseg(work / "clipseg.onnx"), None,

@@ -19,9 +19,9 @@ W, H, N = 160, 48, 6
 
 
 def make_street(root: Path, seed: int) -> Path:
-    from vlrc_eval.protocols.synth import SynthConfig, run
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
 
-    run(SynthConfig(frames=N, width=W, height=H, lidar_azimuth=256, seed=seed), root)
+    run(SynthJob(root, SynthConfig(frames=N, width=W, height=H, lidar_azimuth=256, seed=seed)))
     return root
 
 

@@ -173,7 +173,7 @@ def test_one_line_errors(tmp_path, capsys):
     with pytest.raises(ConfigError, match="WxH"):
         run(IntrinsicsJob(gt=gt, pred=tmp_path / "far.npz",
                           config=IntrinsicsConfig(gt_size=(0, 5))))
-    with pytest.raises(FileFormatError, match="ground-truth sequence \(a\), found none for a"):
+    with pytest.raises(FileFormatError, match=r"ground-truth sequence \(a\), found none for a"):
         (tmp_path / "gts").mkdir()
         (tmp_path / "preds").mkdir()
         (tmp_path / "gts" / "a.txt").write_text("1 1 1 1\n")

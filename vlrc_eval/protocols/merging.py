@@ -148,8 +148,8 @@ def evaluated_lists(command: str, state: dict) -> dict[str, list[str]]:
 
     if command in ("pose", "intrinsics"):
         return {"sequences": list(state.get("sequences", {}))}
-    if command == "kitti-seg":
-        return {"frames": [frame_name(s, int(f)) for s, fs in state.get("frames", {}).items()
+    if isinstance(state.get("frames"), dict):  # kitti-seg, label-agreement: seq -> frames
+        return {"frames": [frame_name(s, int(f)) for s, fs in state["frames"].items()
                            for f in fs]}
     return {"frames": [frame_name(s, key(f)) for s, seq in state.get("sequences", {}).items()
                        for f in seq.get("frames", {})]}
