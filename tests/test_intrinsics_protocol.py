@@ -132,7 +132,7 @@ def test_kitti_calib_text_and_npy(tmp_path, capsys):
     code, out, _ = cli(capsys, "intrinsics", "--gt", seq / "calib.txt", "--pred",
                        tmp_path / "k.npy", "--pred-size", "620x188", "--format", "json")
     data = json.loads(out)
-    assert data["per_sequence"]["calib"]["afe_fx_px"] == pytest.approx(abs(700 * 1241 / 620
+    assert data["per_sequence"]["00"]["afe_fx_px"] == pytest.approx(abs(700 * 1241 / 620
                                                                       - 718.856))
 
 

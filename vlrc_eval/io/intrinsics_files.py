@@ -172,7 +172,9 @@ def list_intrinsics(root: str | Path) -> tuple[dict[str, Path], bool]:
         raise FileFormatError(where=root, expected="an intrinsics file or folder",
                               found="no such path", fix="check the path")
     if root.is_file() or _is_intrinsics_sequence(root):
-        return {root.stem if root.is_file() else root.name: root}, True
+        # a KITTI sequence's calib.txt is named after its sequence folder (00), not "calib"
+        name = root.parent.name if root.name == "calib.txt" else root.stem
+        return {name if root.is_file() else root.name: root}, True
     if (root / "sequences").is_dir():
         root = root / "sequences"
     out = {}
