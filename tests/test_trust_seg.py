@@ -102,7 +102,7 @@ def test_evalset_is_checked_against_the_kitti_root(streets, tmp_path, capsys):
     # situation 7: the evalset's image size, frames and source were trusted
     A, B = streets
     ev = tmp_path / "ev"
-    code, _, err = cli(["make-evalset", "--kitti", A, "--labels", A / "labels", "--out", ev,
+    code, _, err = cli(["make-evalset", "--kitti", A, "--labels", A / "labels", "--out-dir", ev,
                         "-q"], capsys)
     assert code == 0, err
     args = ["kitti-seg", "--kitti", A, "--pred", A / "gt", "--model",
