@@ -140,3 +140,21 @@ def test_evalset_is_checked_against_the_kitti_root(streets, tmp_path, capsys):
     args_out = list(args)
     args_out[args_out.index("--evalset") + 1] = outside
     refused(args_out, capsys, "000002.npz", "inside the 160x48 image", "u=500")
+
+
+def test_cache_dtype_float32_stores_float32_and_never_merges_with_float16(streets, tmp_path,
+                                                                          capsys):
+    from vlrc_eval.models.cache import OutputCache
+
+    A, _ = streets
+    cache = tmp_path / "c"
+    r32 = ok(_seg(A, cache, "--cache-dtype", "float32", "--shard", "0/2", "-o",
+                  tmp_path / "s0.json"), capsys)
+    assert r32["config"]["cache_dtype"] == "float32"
+    store = OutputCache(cache / "outputs")
+    dtypes = {str(store.get(p.stem).dtype) for p in (cache / "outputs").rglob("*.vlrc")}
+    assert "float32" in dtypes and "float16" not in dtypes  # logits float32, labels uint8
+    r16 = ok(_seg(A, cache, "--shard", "1/2", "-o", tmp_path / "s1.json"), capsys)
+    assert r16["stats"]["model_runs"] > 0  # float16 entries are their own, not the float32
+    refused(["merge", tmp_path / "s0.json", tmp_path / "s1.json"], capsys, "s1.json",
+            "cache_dtype")

@@ -103,17 +103,27 @@ class OutputCache:
             raise
         return path
 
+    def entry_dtype(self, dtype) -> np.dtype:
+        """The dtype an array asked to be stored as ``dtype`` is stored as: floats as the
+        cache's ``float_dtype``, anything else as it is."""
+        dtype = np.dtype(dtype)
+        return self.float_dtype if dtype.kind == "f" else dtype
+
+    def entry_key(self, key: str, dtype) -> str:
+        """The key of ``key``'s entry when stored as ``dtype``: float32 entries have their own
+        (``key`` hashed with the dtype), so a float16 entry is never read for them."""
+        dtype = self.entry_dtype(dtype)
+        if dtype.kind == "f" and dtype != np.float16:
+            return hashlib.sha256(f"{key}:{dtype.str}".encode()).hexdigest()
+        return key
+
     def get_or_compute(self, key: str, compute: Callable[[], np.ndarray],
                        dtype=np.float16) -> tuple[np.ndarray, bool]:
         """(array, computed): the cached entry, or ``compute()`` stored as ``dtype`` (kept in
         float32 when float16 would overflow). A floating ``dtype`` is replaced by the cache's
         ``float_dtype``; an entry stored as float32 has its own key (``key`` hashed with the
         dtype), so a float16 entry (stored under ``key`` itself) is never read for it."""
-        dtype = np.dtype(dtype)
-        if dtype.kind == "f":
-            dtype = self.float_dtype
-            if dtype != np.float16:
-                key = hashlib.sha256(f"{key}:{dtype.str}".encode()).hexdigest()
+        key, dtype = self.entry_key(key, dtype), self.entry_dtype(dtype)
         array = self.get(key)
         if array is not None:
             return array, False

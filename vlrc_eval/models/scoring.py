@@ -123,8 +123,9 @@ class _Cached:
         return self._digests[memo]
 
     def _key(self, path: Path) -> str:
-        return cache_key({**self.model.cache_key_parts(), "product": self.tag},
-                         self._digest(path))
+        key = cache_key({**self.model.cache_key_parts(), "product": self.tag},
+                        self._digest(path))
+        return key if self.cache is None else self.cache.entry_key(key, self.dtype)
 
     def _missing(self, path: Path) -> bool:
         return path not in self._ready and (
@@ -189,8 +190,8 @@ class _Cached:
         value = np.asarray(value)
         if self.cache is None:
             return value.astype(self.dtype)
-        with np.errstate(over="ignore"):
-            stored = value.astype(self.dtype)
+        with np.errstate(over="ignore"):  # the cache's --cache-dtype for float outputs
+            stored = value.astype(self.cache.entry_dtype(self.dtype))
         if stored.dtype.kind == "f" and not np.isfinite(stored).all() \
                 and np.isfinite(value).all():
             stored = value.astype(np.float32)  # float16 would overflow
