@@ -44,8 +44,9 @@ def test_kitti_seg_and_make_labels_with_exported_models(tmp_path, capsys):
     labels = tmp_path / "labels"
     summary = json.loads(_run(["make-labels", "--kitti", street, "--labeler",
                                tmp_path / "models" / "segformer.onnx", "--out-dir", labels,
-                               "--batch", "3", "--format", "json", "-q"], capsys))
-    assert summary["stats"]["written"] == 4 and summary["stats"]["kept"] == 0
+                               "--batch", "3", "--cache", tmp_path / "label-cache",
+                               "--format", "json", "-q"], capsys))
+    assert summary["stats"]["computed"] == 4 and summary["stats"]["cached"] == 0
     made = [read_label_png(labels / "00" / f"{i:06d}.png", (48, 160)) for i in range(4)]
     assert all(m.max() <= 18 for m in made)
 
@@ -60,9 +61,16 @@ def test_kitti_seg_and_make_labels_with_exported_models(tmp_path, capsys):
     assert one["metrics"]["n_frames"] == 4 and one["stats"]["model_runs"] == 8
     assert one["state"] == three["state"] and one["metrics"] == three["metrics"]
     assert three["stats"]["model_runs"] == 8
-    # kitti-seg's labeler wrote the same labels as make-labels (one code path)
-    sha = three["inputs"]["labeler_sha256"][:16]
+    # kitti-seg's labeler cached the same labels as make-labels exported (one code path,
+    # entries keyed by the labeler's and the image's content)
+    from vlrc_eval.cityscapes import CLASSES
+    from vlrc_eval.models.cache import OutputCache
+    from vlrc_eval.models.onnx_model import DenseModel
+    from vlrc_eval.models.scoring import Labeler
+
+    labeler = Labeler(DenseModel.open(tmp_path / "models" / "segformer.onnx", role="labeler"),
+                      CLASSES, OutputCache(tmp_path / "cache3" / "outputs"))
     for i in range(4):
-        again = read_label_png(tmp_path / "cache3" / "labels" / sha / "00" / f"{i:06d}.png",
-                               (48, 160))
+        again = labeler.labels(street / "sequences" / "00" / "image_2" / f"{i:06d}.png")
         np.testing.assert_array_equal(again, made[i])
+    assert labeler.model_runs == 0
