@@ -303,3 +303,28 @@ def test_cropped_and_resized_depth_grids_match_plain_loop(scene, blurry_model, t
             cm[lab[v, u], int(np.argmax(fused))] += 1
     np.testing.assert_array_equal(np.asarray(r.state["confusion"]), cm)
     assert cm.sum() == sum(len(scene.uv[t]) for t in range(5))
+
+
+def test_shards_with_another_sidecar_of_the_same_onnx_do_not_merge(scene, tmp_path):
+    """The .onnx's sha256 alone does not say how it was run: the inference mode is part of the
+    result's identity (inputs.model_setup_sha256)."""
+    import json
+    import shutil
+
+    from vlrc_eval.errors import IncompatibleStateError
+
+    slid = tmp_path / "slid" / "model.onnx"
+    slid.parent.mkdir()
+    shutil.copy(scene.model, slid)
+    side = json.loads(scene.model.with_suffix(".json").read_text()) \
+        if scene.model.with_suffix(".json").is_file() else {}
+    side["slide"] = {"crop": [32, 48], "stride": [24, 40]}
+    slid.with_suffix(".json").write_text(json.dumps(side))
+    cfg = KittiSegConfig(window=4)
+    a = run(_job(scene, tmp_path, config=cfg, shard=(0, 2)))
+    b = run(_job(scene, tmp_path, model=slid, config=cfg, shard=(1, 2)))
+    assert a.inputs["model_sha256"] == b.inputs["model_sha256"]
+    assert a.inputs["model_setup_sha256"] != b.inputs["model_setup_sha256"]
+    assert b.inputs["model_mode"] == {"slide": {"crop": [32, 48], "stride": [24, 40]}}
+    with pytest.raises(IncompatibleStateError, match="different model_setup_sha256"):
+        merge_results([a, b])

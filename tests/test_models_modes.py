@@ -115,6 +115,13 @@ def test_every_mode_key_changes_the_cache_key():
                 {"input_size": [32, 32], "slide": {"crop": [32, 32], "stride": [16, 16]}}]
     prep = [json.dumps(parse_sidecar(v, "m").preprocessing(), sort_keys=True) for v in variants]
     assert len(set(prep)) == len(prep)
+    # and the setup digest results record (two sidecars of one .onnx never merge)
+    digests = set()
+    for v in variants:
+        m = DenseModel.__new__(DenseModel)
+        m.sha256, m.sidecar, m.external_data = "0" * 64, parse_sidecar(v, "m"), {}
+        digests.add(m.setup_sha256())
+    assert len(digests) == len(variants)
     # the default keeps today's description (existing caches stay valid)
     assert "mode" not in Sidecar().preprocessing()
 

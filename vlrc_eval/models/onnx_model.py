@@ -181,6 +181,16 @@ class DenseModel:
             parts["external_data_sha256"] = dict(self.external_data)
         return parts
 
+    def setup_sha256(self) -> str:
+        """sha256 of everything besides the image that decides the outputs (``cache_key_parts``:
+        the model file and its external data, the output kind, the preprocessing and inference
+        mode of the sidecar). Results record it, so shards run with different sidecars of one
+        .onnx never merge."""
+        import json
+
+        blob = json.dumps(self.cache_key_parts(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode("utf-8")).hexdigest()
+
     def _check_output_shape(self, shape, static: bool = False, batch: int = 1) -> None:
         if len(shape) != 4:
             raise ModelError(where=self.path, expected=f"an output of rank 4 (1, "

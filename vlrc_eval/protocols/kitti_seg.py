@@ -514,6 +514,10 @@ def run(job: KittiSegJob) -> Result:
               "labels_from": ("evalset" if job.evalset else "labeler" if job.labeler else
                               "folder" if job.labels else None),
               "labeler_sha256": labeler.model.sha256 if labeler else None,
+              # what decides the outputs besides the model file: sidecar, inference mode
+              "model_setup_sha256": scorer.model.setup_sha256() if scorer else None,
+              "model_mode": scorer.model.sidecar.mode() if scorer else None,
+              "labeler_setup_sha256": labeler.model.setup_sha256() if labeler else None,
               "lidar_labels": str(job.lidar_labels) if job.lidar_labels else None,
               "sequences": list(plan), "device": job.device,
               **frames_record(whole_plan),
