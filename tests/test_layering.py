@@ -4,8 +4,8 @@
 
 ``cli`` (the click commands, ``__main__``) and ``api`` (the Python functions) are the two
 front ends: both build a protocol's Job and call its ``run``; neither imports the other.
-geometry/ and metrics/ use numpy only; heavy libraries are imported inside functions. The
-import graph counts every import, function-local ones included.
+geometry/ and metrics/ use numpy only; heavy libraries are imported inside functions. Every
+import counts, function-local ones included: a cycle hidden inside a function is a cycle.
 """
 import ast
 from pathlib import Path
@@ -142,6 +142,18 @@ def test_import_direction(path):
         if top and root in HEAVY:
             pytest.fail(f"{path}:{lineno}: heavy import {name} at module level; import it "
                         "inside the function that needs it")
+
+
+def test_no_import_cycles():
+    graph = import_graph()
+    cycles = strongly_connected(graph)
+    lines = []
+    for component in cycles:
+        members = set(component)
+        edges = [f"{m} -> {o} ({MODULES[m].relative_to(PKG)}:{line})"
+                 for m in component for o, line in sorted(graph[m].items()) if o in members]
+        lines.append("; ".join(edges))
+    assert not cycles, "import cycles (function-local imports count):\n" + "\n".join(lines)
 
 
 def test_cycle_finder_finds_cycles():
