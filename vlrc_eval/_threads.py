@@ -11,11 +11,20 @@ whose results are put back together in input order (docs/reproducibility.md).
 from __future__ import annotations
 
 import os
+import threading
 
 ENV = "VLRC_EVAL_THREADS"
 NATIVE_ENVS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
 MAX_DEFAULT = 8
+
+#: Held around every ``np.load`` and ``np.lib.format`` header read of the package (a test checks
+#: that none is outside it). numpy parses a ``.npy`` header with ``ast.literal_eval``, and
+#: CPython 3.11's AST constructor keeps its recursion depth in interpreter-wide state: two
+#: threads building ASTs at once can fail with ``SystemError: AST constructor recursion depth
+#: mismatch`` (CPython gh-106905), which the per-frame prefetch hit once in four demo runs as
+#: "unreadable file". Only the reads are serialised; decoding and the math stay parallel.
+NUMPY_FILE_LOCK = threading.RLock()
 
 
 def requested() -> int | None:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._threads import NUMPY_FILE_LOCK
 from ..errors import FileFormatError
 
 DEPTH_SUFFIXES = (".png", ".npy", ".npz", ".dpt", ".pfm")
@@ -62,7 +63,8 @@ def _as_map(array: np.ndarray, path: Path) -> np.ndarray:
 
 def _load_npy(path: Path) -> np.ndarray:
     try:
-        return np.load(path, mmap_mode="r", allow_pickle=False)
+        with NUMPY_FILE_LOCK:
+            return np.load(path, mmap_mode="r", allow_pickle=False)
     except Exception as exc:  # numpy raises many types on damaged headers
         raise FileFormatError(where=path, expected="a NumPy .npy array",
                               found=f"an unreadable file ({_short(exc)})",
@@ -71,7 +73,7 @@ def _load_npy(path: Path) -> np.ndarray:
 
 def _load_npz_depth(path: Path) -> np.ndarray:
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with NUMPY_FILE_LOCK, np.load(path, allow_pickle=False) as data:
             keys = list(data.keys())
             if "depth" in keys:
                 return data["depth"]

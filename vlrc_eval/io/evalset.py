@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cityscapes import IGNORE, NUM_CLASSES
+from .._threads import NUMPY_FILE_LOCK
 from ..errors import FileFormatError
 from .atomic import atomic_path, write_text
 
@@ -61,7 +62,7 @@ def read_frame(root: str | Path, seq: str, frame: int) -> FramePoints:
                               found="no such file",
                               fix="rebuild the set with 'vlrc-eval make-evalset'")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with NUMPY_FILE_LOCK, np.load(path, allow_pickle=False) as data:
             uv, labels, z = data["uv"], data["labels"], data["z"]
     except Exception as exc:  # zipfile/numpy raise many types on damaged archives
         raise FileFormatError(where=path, expected="an npz with uv, labels, z",

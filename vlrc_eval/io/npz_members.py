@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._threads import NUMPY_FILE_LOCK
 from ..errors import FileFormatError
 
 
@@ -34,7 +35,7 @@ def load_member(path: str | Path, key: str) -> np.ndarray:
             info = zf.getinfo(key + ".npy")
             stored = info.compress_type == zipfile.ZIP_STORED
             if not stored:
-                with zf.open(info) as handle:
+                with NUMPY_FILE_LOCK, zf.open(info) as handle:
                     return np.lib.format.read_array(handle, allow_pickle=False)
         with open(path, "rb") as handle:
             handle.seek(info.header_offset)
@@ -43,11 +44,12 @@ def load_member(path: str | Path, key: str) -> np.ndarray:
                 raise ValueError("bad local header")
             name_len, extra_len = struct.unpack("<HH", local[26:30])
             handle.seek(info.header_offset + 30 + name_len + extra_len)
-            version = np.lib.format.read_magic(handle)
-            if version == (1, 0):
-                shape, fortran, dtype = np.lib.format.read_array_header_1_0(handle)
-            else:
-                shape, fortran, dtype = np.lib.format.read_array_header_2_0(handle)
+            with NUMPY_FILE_LOCK:
+                version = np.lib.format.read_magic(handle)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(handle)
+                else:
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(handle)
             offset = handle.tell()
         if dtype.hasobject:
             raise ValueError("object arrays are not allowed")
@@ -73,7 +75,8 @@ def load_npy(path: str | Path, expected: str, mmap: bool = False,
     (numpy raises many exception types on damaged headers) becomes one FileFormatError:
     ``<path>: expected <expected>, found an unreadable file. Fix: <fix>``."""
     try:
-        return np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+        with NUMPY_FILE_LOCK:
+            return np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
     except Exception:  # ValueError, EOFError, SyntaxError, TokenError, OSError, ...
         raise FileFormatError(where=path, expected=expected, found="an unreadable file",
                               fix=fix) from None

@@ -17,6 +17,7 @@ import numpy as np
 
 from .._lazy import onnxruntime
 from ..cityscapes import DEFAULT_PROMPT
+from .._threads import NUMPY_FILE_LOCK
 from ..errors import ConfigError, FileFormatError, ModelError
 from ..metrics.similarity import unit_rows
 
@@ -36,7 +37,7 @@ def load_text_embeddings(path: str | Path, n_classes: int | None
     n_classes: the number of rows required, or None for any."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with NUMPY_FILE_LOCK, np.load(path, allow_pickle=False) as data:
             keys = set(data.files)
             if "embeddings" not in keys:
                 raise FileFormatError(where=path, expected="an 'embeddings' array (C, D)",

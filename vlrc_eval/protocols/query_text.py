@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from ..cityscapes import DEFAULT_PROMPT
+from .._threads import NUMPY_FILE_LOCK
 from ..errors import ConfigError, FileFormatError
 
 
@@ -16,7 +17,7 @@ def _npz_rows(path: Path) -> tuple[list[str], np.ndarray]:
     from ..models.text import load_text_embeddings
 
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with NUMPY_FILE_LOCK, np.load(path, allow_pickle=False) as data:
             rows = int(np.asarray(data["embeddings"]).shape[0]) if "embeddings" in data.files \
                 and np.asarray(data["embeddings"]).ndim >= 1 else 0
     except Exception:  # unreadable: let the shared reader say why, in its words
