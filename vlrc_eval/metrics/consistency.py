@@ -233,7 +233,7 @@ class TargetSamples:
     image_mean, image_sq: (Hg, Wg, C) float64 3x3 box means of the image and of its square
     (the target's half of SSIM), or None. features: the target's feature map, or None (read
     at the grid's pixels chunk by chunk, never as one (Hg * Wg, D) array); taps: its bilinear
-    taps at the grid's pixels, rows (Hg * Wg, 4) intp and weights (Hg * Wg, 4) float32.
+    taps at the grid's pixels (:class:`GridTaps`, evaluated only at the pixels a source needs).
     mask: (Hg * Wg,) bool target validity mask at the grid's pixels.
     """
 
@@ -241,9 +241,67 @@ class TargetSamples:
     image: np.ndarray | None
     features: FeatureMap | None
     mask: np.ndarray
-    taps: tuple[np.ndarray, np.ndarray] | None = None
+    taps: "GridTaps | None" = None
     image_mean: np.ndarray | None = None
     image_sq: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class GridTaps:
+    """The bilinear taps of a feature map at a regular grid's pixels, kept per column and per
+    row (the grid's x depends on the column alone, y on the row alone, so every pixel's taps
+    are a column's and a row's: the values of :func:`_taps` on the whole grid, computed on
+    Wg + Hg points instead of Wg * Hg).
+
+    width: Wg. x0, x_next: (Wg,) intp first map column and 1 where a second column exists;
+    fx, gx: (Wg,) float32 fraction and 1 - fraction. y0w, dy: (Hg,) intp first map row times the
+    map width and the step to the next row (0 on the last); fy, gy: (Hg,) float32.
+    rows: the feature map's cell -> table row lookup, or None.
+    """
+
+    width: int
+    x0: np.ndarray
+    x_next: np.ndarray
+    fx: np.ndarray
+    gx: np.ndarray
+    y0w: np.ndarray
+    dy: np.ndarray
+    fy: np.ndarray
+    gy: np.ndarray
+    rows: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, fmap: FeatureMap, grid: TargetGrid) -> "GridTaps":
+        h, w = fmap.grid_hw
+        xm, ym = fmap.to_grid.to_map(np.asarray(grid.x[0], np.float64),
+                                     np.asarray(grid.y[:, 0], np.float64))
+        xc = np.clip(xm, 0.0, w - 1.0)
+        yc = np.clip(ym, 0.0, h - 1.0)
+        x0 = xc.astype(np.intp)  # >= 0: truncation is floor
+        y0 = yc.astype(np.intp)
+        fx = (xc - x0).astype(np.float32)
+        fy = (yc - y0).astype(np.float32)
+        return cls(width=int(grid.shape[1]), x0=x0, x_next=(x0 < w - 1).astype(np.intp),
+                   fx=fx, gx=1 - fx, y0w=y0 * w, dy=(y0 < h - 1) * w, fy=fy, gy=1 - fy,
+                   rows=fmap.rows)
+
+    def at(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Table rows (n, 4) intp and weights (n, 4) float32 at flat grid pixels idx (n,)."""
+        r, c = np.divmod(idx, self.width)
+        n = idx.shape[0]
+        cells = np.empty((n, 4), dtype=np.intp)
+        weights = np.empty((n, 4), dtype=np.float32)
+        np.add(self.y0w[r], self.x0[c], out=cells[:, 0])
+        np.add(cells[:, 0], self.x_next[c], out=cells[:, 1])
+        dy = self.dy[r]
+        np.add(cells[:, 0], dy, out=cells[:, 2])
+        np.add(cells[:, 1], dy, out=cells[:, 3])
+        fx, gx, fy, gy = self.fx[c], self.gx[c], self.fy[r], self.gy[r]
+        np.multiply(gx, gy, out=weights[:, 0])
+        np.multiply(fx, gy, out=weights[:, 1])
+        np.multiply(gx, fy, out=weights[:, 2])
+        np.multiply(fx, fy, out=weights[:, 3])
+        return (cells if self.rows is None else self.rows[cells]), weights
 
 
 def _chunk_rows(channels: int) -> int:
@@ -271,7 +329,7 @@ def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | 
         box = box or box3
         mean = box(image)
         sq = box(image * image)
-    taps = None if features_t is None else feature_taps(features_t, x, y)
+    taps = None if features_t is None else GridTaps.of(features_t, grid)
     mask = (np.ones(x.shape, bool) if mask_t is None
             else mask_at(np.asarray(mask_t, dtype=bool), x, y))
     return TargetSamples(grid=grid, image=image, features=features_t, mask=mask,
@@ -441,8 +499,8 @@ def _photometric(prepared: TargetSamples, image_s: np.ndarray, u_s: np.ndarray,
 def _feature_sums(prepared: TargetSamples, features_s, warps, outs, kernel) -> None:
     """Add ``vlrc_sum`` / ``vlrc_n`` of every source to ``outs``, chunk by chunk of the grid."""
     fmap = prepared.features
-    rows_t, weights_t = prepared.taps
-    n = rows_t.shape[0]
+    taps_t = prepared.taps
+    n = prepared.mask.shape[0]
     step = _chunk_rows(fmap.channels)
     live = [j for j, (w, f) in enumerate(zip(warps, features_s))
             if w is not None and f is not None]
@@ -452,16 +510,20 @@ def _feature_sums(prepared: TargetSamples, features_s, warps, outs, kernel) -> N
     for a in range(0, n, step):
         b = min(a + step, n)
         sel = {j: np.flatnonzero(warps[j][2][a:b]) for j in live}
-        union = np.zeros(b - a, dtype=bool)
-        for j in live:
-            union[sel[j]] = True
-        if not union.any():
+        if len(live) == 1:  # one source (adjacent pairs): its pixels are the union
+            at = sel[live[0]]
+        else:
+            union = np.zeros(b - a, dtype=bool)
+            for j in live:
+                union[sel[j]] = True
+            at = np.flatnonzero(union)
+        if not at.size:
             continue
-        at = np.flatnonzero(union)
-        f_t = kernel(fmap.table, rows_t[a:b][at], weights_t[a:b][at])
+        f_t = kernel(fmap.table, *taps_t.at(at + a))
         norm_t = np.sqrt(np.einsum("nd,nd->n", f_t, f_t))
-        where = np.full(b - a, -1, dtype=np.intp)
-        where[at] = np.arange(at.size)
+        if len(live) > 1:
+            where = np.full(b - a, -1, dtype=np.intp)
+            where[at] = np.arange(at.size)
         for j in live:
             k = sel[j]
             if not k.size:
@@ -469,7 +531,10 @@ def _feature_sums(prepared: TargetSamples, features_s, warps, outs, kernel) -> N
             u_s, v_s, _ = warps[j]
             rows_s, weights_s = feature_taps(features_s[j], u_s[a:b][k], v_s[a:b][k])
             f_s = kernel(features_s[j].table, rows_s, weights_s)
-            err, ok = cosine_error(f_t[where[k]], f_s, norm_t[where[k]])
+            if len(live) == 1:
+                err, ok = cosine_error(f_t, f_s, norm_t)
+            else:
+                err, ok = cosine_error(f_t[where[k]], f_s, norm_t[where[k]])
             total[j][0] += float(err[ok].sum())
             total[j][1] += int(ok.sum())
     for j in live:
