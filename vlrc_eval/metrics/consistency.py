@@ -347,8 +347,22 @@ def _grid_image(image: np.ndarray, grid: TargetGrid) -> np.ndarray:
             and np.array_equal(grid.x, np.broadcast_to(xs, grid.x.shape))
             and np.array_equal(grid.y, np.broadcast_to(ys[:, None], grid.y.shape))):
         rows, cols = ys.astype(np.intp), xs.astype(np.intp)
-        return np.asarray(image, dtype=np.float64)[rows[:, None], cols[None, :]]
+        image = np.asarray(image, dtype=np.float64)
+        rs, cs = _as_slice(rows), _as_slice(cols)
+        if rs is not None and cs is not None:  # a strided view (the whole image at stride 1)
+            return image[rs, cs]
+        return image[rows[:, None], cols[None, :]]
     return sample_image(image, grid.x, grid.y)
+
+
+def _as_slice(index: np.ndarray) -> slice | None:
+    """The slice that reads ``index`` (n,) intp (ascending, evenly spaced), or None."""
+    if index.size == 1:
+        return slice(int(index[0]), int(index[0]) + 1)
+    step = int(index[1] - index[0])
+    if step <= 0 or not np.array_equal(np.diff(index), np.full(index.size - 1, step)):
+        return None
+    return slice(int(index[0]), int(index[-1]) + 1, step)
 
 
 def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
@@ -446,9 +460,17 @@ def _rays(grid: TargetGrid, K: np.ndarray) -> np.ndarray:
     K = np.asarray(K, dtype=np.float64)
     check_shape(K, (3, 3), "K")
     fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
-    y = (grid.yd.ravel() - cy) / fy
-    x = (grid.xd.ravel() - cx - skew * y) / fx
-    return np.stack([x, y, np.ones_like(x)])
+    out = np.empty((3,) + grid.shape)
+    # y depends on the row alone and, without skew, x on the column alone: the same
+    # element-wise operations on one row / column, broadcast
+    y = (grid.yd[:, :1] - cy) / fy
+    out[1] = y
+    if skew == 0:
+        out[0] = (grid.xd[:1] - cx - skew * y[:1]) / fx
+    else:
+        out[0] = (grid.xd - cx - skew * out[1]) / fx
+    out[2] = 1.0
+    return out.reshape(3, -1)
 
 
 def _warp(rays: np.ndarray, depth: np.ndarray, T_world_cam_t: np.ndarray,
@@ -461,11 +483,19 @@ def _warp(rays: np.ndarray, depth: np.ndarray, T_world_cam_t: np.ndarray,
     P = K_s @ T[:3]  # (3, 4): camera-t points -> homogeneous source pixels
     X = rays[0] * depth
     Y = rays[1] * depth
-    hom = [P[r, 0] * X + P[r, 1] * Y + P[r, 2] * depth + P[r, 3] for r in range(3)]
-    z_t = T[2, 0] * X + T[2, 1] * Y + T[2, 2] * depth + T[2, 3]
+    tmp = np.empty_like(X)
+
+    def row(M, r):  # M[r, 0] X + M[r, 1] Y + M[r, 2] depth + M[r, 3], left to right, in place
+        out = np.multiply(M[r, 0], X)
+        out += np.multiply(M[r, 1], Y, out=tmp)
+        out += np.multiply(M[r, 2], depth, out=tmp)
+        out += M[r, 3]
+        return out
+
+    xs, ys, z_t = row(P, 0), row(P, 1), row(T, 2)
     with np.errstate(divide="ignore", invalid="ignore"):
-        xs = hom[0] / z_t
-        ys = hom[1] / z_t
+        xs /= z_t
+        ys /= z_t
     return xs, ys, z_t
 
 
