@@ -55,7 +55,8 @@ def warp_pixels(xy_t: np.ndarray, depth_t: np.ndarray, K_t: np.ndarray, K_s: np.
 class TargetGrid:
     """The pixels a pair is scored on: every ``stride``-th pixel of the target's depth grid.
 
-    xd, yd: (Hg, Wg) float64, pixels of the depth grid (integers, rows/columns 0, stride, ...).
+    xd, yd: (Hg, Wg) float64, pixels of the depth grid (integers, rows/columns 0, stride, ...);
+    from :meth:`of`, read-only broadcast views of one row (x) or column (y).
     x, y: (Hg, Wg) float64, the same points in pixels of the target's image (docs/design.md section
     1,
     or the dump's crop and resize). stride: the step between scored depth-grid pixels.
@@ -73,9 +74,11 @@ class TargetGrid:
         stride = max(1, int(stride))
         ys = np.arange(0, int(depth_hw[0]), stride, dtype=np.float64)
         xs = np.arange(0, int(depth_hw[1]), stride, dtype=np.float64)
-        xd, yd = np.meshgrid(xs, ys)
-        x, y = to_depth.to_image(xd, yd)
-        return cls(xd=xd, yd=yd, x=x, y=y, stride=stride)
+        shape = (ys.size, xs.size)
+        x, y = to_depth.to_image(xs, ys)  # per column / row, broadcast (read-only views)
+        return cls(xd=np.broadcast_to(xs, shape), yd=np.broadcast_to(ys[:, None], shape),
+                   x=np.broadcast_to(x, shape), y=np.broadcast_to(y[:, None], shape),
+                   stride=stride)
 
     @property
     def shape(self) -> tuple[int, int]:

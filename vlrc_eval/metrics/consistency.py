@@ -80,6 +80,7 @@ def _ssim_with(a: np.ndarray, b: np.ndarray, mu_a: np.ndarray, box_aa: np.ndarra
     box = box or box3
     c1 = (0.01 * data_range) ** 2
     c2 = (0.03 * data_range) ** 2
+    # the operations of the formula below in its order, in place (few fresh full-size arrays)
     mu_b = box(b)
     ab = a * b
     cov = box(ab)
@@ -87,18 +88,17 @@ def _ssim_with(a: np.ndarray, b: np.ndarray, mu_a: np.ndarray, box_aa: np.ndarra
     cov -= mu_ab  # cov = box3(a b) - mu_a mu_b
     np.multiply(b, b, out=ab)
     var_b = box(ab)
-    mu_bb = mu_b * mu_b
+    mu_bb = np.multiply(mu_b, mu_b, out=mu_b)
     var_b -= mu_bb
-    mu_aa = mu_a * mu_a
-    var_a = box_aa - mu_aa
+    mu_aa = np.multiply(mu_a, mu_a, out=ab)
     # num = (2 mu_a mu_b + c1) (2 cov + c2); den = (mu_a^2 + mu_b^2 + c1) (var_a + var_b + c2)
-    num = 2 * mu_ab
+    num = np.multiply(mu_ab, 2, out=mu_ab)
     num += c1
     cov *= 2
     cov += c2
     num *= cov
-    den = mu_aa
-    den += mu_bb
+    var_a = np.subtract(box_aa, mu_aa, out=cov)
+    den = np.add(mu_aa, mu_bb, out=mu_bb)
     den += c1
     var_a += var_b
     var_a += c2
@@ -183,21 +183,30 @@ def _taps(xm: np.ndarray, ym: np.ndarray, h: int, w: int, dtype):
     if any_bad:
         xm = np.where(bad, 0.0, xm)
         ym = np.where(bad, 0.0, ym)
-    xc = np.clip(xm, 0.0, w - 1.0)
-    yc = np.clip(ym, 0.0, h - 1.0)
+    # clip to the border (no NaN left: minimum(maximum()) is np.clip), in place
+    xc = np.maximum(xm, 0.0)
+    np.minimum(xc, w - 1.0, out=xc)
+    yc = np.maximum(ym, 0.0)
+    np.minimum(yc, h - 1.0, out=yc)
     x0 = xc.astype(np.intp)  # >= 0: truncation is floor
     y0 = yc.astype(np.intp)
-    fx = (xc - x0).astype(dtype, copy=False)
-    fy = (yc - y0).astype(dtype, copy=False)
+    xc -= x0
+    yc -= y0
+    fx = xc.astype(dtype, copy=False)
+    fy = yc.astype(dtype, copy=False)
     r00 = y0 * w
     r00 += x0
     r01 = r00 + (x0 < w - 1)
-    dy = (y0 < h - 1) * w
+    dy = np.less(y0, h - 1).astype(np.intp)
+    dy *= w
     r10 = r00 + dy
-    r11 = r01 + dy
-    gx = 1 - fx
-    gy = 1 - fy
-    weights = [gx * gy, fx * gy, gx * fy, fx * fy]
+    r11 = np.add(r01, dy, out=dy)
+    gx = np.subtract(1, fx, dtype=dtype)
+    gy = np.subtract(1, fy, dtype=dtype)
+    weights = [gx * gy, fx * gy]
+    gx *= fy
+    fy *= fx
+    weights += [gx, fy]
     if any_bad:
         for k in weights:
             k[bad] = 0
@@ -322,7 +331,6 @@ def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | 
         raise ShapeError(expected="the target frame's depth", found="None",
                          fix="load the depth of every target frame")
     grid = TargetGrid.of(target.depth.shape, target.to_depth, stride)
-    x, y = grid.x.ravel(), grid.y.ravel()
     image = mean = sq = None
     if image_t is not None:
         image = _grid_image(np.asarray(image_t), grid)
@@ -330,8 +338,8 @@ def prepare_target(target: ViewGeometry, stride: int = 1, image_t: np.ndarray | 
         mean = box(image)
         sq = box(image * image)
     taps = None if features_t is None else GridTaps.of(features_t, grid)
-    mask = (np.ones(x.shape, bool) if mask_t is None
-            else mask_at(np.asarray(mask_t, dtype=bool), x, y))
+    mask = (np.ones(grid.x.size, bool) if mask_t is None
+            else mask_at(np.asarray(mask_t, dtype=bool), grid.x.ravel(), grid.y.ravel()))
     return TargetSamples(grid=grid, image=image, features=features_t, mask=mask,
                          taps=taps, image_mean=mean, image_sq=sq)
 
@@ -344,8 +352,10 @@ def _grid_image(image: np.ndarray, grid: TargetGrid) -> np.ndarray:
     if (np.array_equal(xs, np.round(xs)) and np.array_equal(ys, np.round(ys))
             and xs.size and ys.size and xs.min() >= 0 and xs.max() <= W - 1
             and ys.min() >= 0 and ys.max() <= H - 1
-            and np.array_equal(grid.x, np.broadcast_to(xs, grid.x.shape))
-            and np.array_equal(grid.y, np.broadcast_to(ys[:, None], grid.y.shape))):
+            and (grid.x.strides[0] == 0 or  # a broadcast row (TargetGrid.of)
+                 np.array_equal(grid.x, np.broadcast_to(xs, grid.x.shape)))
+            and (grid.y.strides[1] == 0 or
+                 np.array_equal(grid.y, np.broadcast_to(ys[:, None], grid.y.shape)))):
         rows, cols = ys.astype(np.intp), xs.astype(np.intp)
         image = np.asarray(image, dtype=np.float64)
         rs, cs = _as_slice(rows), _as_slice(cols)
