@@ -58,6 +58,24 @@ def project(points_cam: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return uv, z
 
 
+def _to_map(v, origin: float, scale: float):
+    """``(v - origin + 0.5) * scale - 0.5``, the same operations on one fresh array."""
+    t = np.subtract(v, origin)
+    t += 0.5
+    t *= scale
+    t -= 0.5
+    return t
+
+
+def _to_image(v, origin: float, scale: float):
+    """``(v + 0.5) / scale - 0.5 + origin``, the same operations on one fresh array."""
+    t = np.add(v, 0.5)
+    t /= scale
+    t -= 0.5
+    t += origin
+    return t
+
+
 @dataclass(frozen=True)
 class GridMap:
     """Per-axis affine map from image pixels (x, y) to map pixels (x', y').
@@ -94,11 +112,11 @@ class GridMap:
 
     def to_map(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Image pixels -> map pixels. x, y: (...) float. Returns two (...) float arrays."""
-        return (x - self.x0 + 0.5) * self.sx - 0.5, (y - self.y0 + 0.5) * self.sy - 0.5
+        return _to_map(x, self.x0, self.sx), _to_map(y, self.y0, self.sy)
 
     def to_image(self, xm: np.ndarray, ym: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map pixels -> image pixels (the inverse of :meth:`to_map`)."""
-        return (xm + 0.5) / self.sx - 0.5 + self.x0, (ym + 0.5) / self.sy - 0.5 + self.y0
+        return _to_image(xm, self.x0, self.sx), _to_image(ym, self.y0, self.sy)
 
     def scale_K(self, K_image: np.ndarray) -> np.ndarray:
         """(..., 3, 3) float64 intrinsics of the map grid from image intrinsics ``K_image``

@@ -159,13 +159,18 @@ def sample_image(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     flat = image.reshape(h * w, -1).astype(np.float64, copy=False)
     (r00, r01, r10, r11), (w00, w01, w10, w11) = _taps(np.ravel(x), np.ravel(y), h, w,
                                                        np.float64)
-    # np.take of whole rows (a memcpy each), several times faster than flat[r] indexing
-    out = np.take(flat, r00, axis=0)
-    out *= w00[:, None]
-    for r, w in ((r01, w01), (r10, w10), (r11, w11)):
-        tap = np.take(flat, r, axis=0)
-        tap *= w[:, None]
-        out += tap
+    # channel by channel on contiguous planes (np.take of a plane, products of whole vectors):
+    # the same operations per value as the (N, C) rows, with fast inner loops
+    out = np.empty((r00.size, flat.shape[1]))
+    for c in range(flat.shape[1]):
+        plane = np.ascontiguousarray(flat[:, c])
+        acc = np.take(plane, r00)
+        acc *= w00
+        for r, w in ((r01, w01), (r10, w10), (r11, w11)):
+            tap = np.take(plane, r)
+            tap *= w
+            acc += tap
+        out[:, c] = acc
     out = out.reshape(shape + (flat.shape[1],))
     return out[..., 0] if image.ndim == 2 else out
 
