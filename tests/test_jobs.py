@@ -89,3 +89,15 @@ def test_options_are_checked_where_the_job_is_built():
     assert options.parse_sequences(()) is None and options.parse_sequences(None) is None
     with pytest.raises(ConfigError, match="--device: expected one of cpu, cuda"):
         options.check_choice("--device", "tpu", ("cpu", "cuda"))
+
+
+def test_api_keywords_follow_the_option_table_for_strides():
+    """A frame stride and a pixel stride keep their table names in the API too."""
+    import inspect
+
+    from vlrc_eval.protocols import kitti_seg, query
+
+    assert "frame_stride" in inspect.signature(kitti_seg.job_from_options).parameters
+    assert "pixel_stride" in inspect.signature(query.job_from_options).parameters
+    assert "stride" not in inspect.signature(kitti_seg.job_from_options).parameters
+    assert "stride" not in inspect.signature(query.job_from_options).parameters

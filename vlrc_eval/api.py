@@ -10,7 +10,9 @@ For a training loop's validation step, :class:`DepthMetric` accumulates batches 
 or torch tensors) and gives the same numbers as ``vlrc-eval depth`` on the same frames.
 
 Every command with a result is also reachable as ``evaluate(command, **options)``, with the
-command's own option names (``vlrc-eval <command> --help``): the protocol's
+command's own option names in snake case (``vlrc-eval <command> --help``, the table in
+docs/index.md: ``frame_stride``, ``pixel_stride``; query names its one sequence ``sequence``
+and its output folder ``out``): the protocol's
 ``job_from_options`` builds the same Job the CLI builds and ``run(Job) -> Result`` evaluates
 it. A protocol gets a named function with one line at the end of this module::
 

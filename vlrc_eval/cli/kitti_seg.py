@@ -93,7 +93,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            tokenizer=tokenizer, labels=labels, labeler=labeler, evalset=evalset,
                            classes=classes, prompt=prompt, window=window,
                            visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
-                           regions=regions, frames=frames, stride=frame_stride, cache=cache,
+                           regions=regions, frames=frames, frame_stride=frame_stride, cache=cache,
                            shard=shard, device=device, batch=batch, save_clouds=save_clouds,
                            save_vis=save_vis, lidar_labels=lidar_labels, geometry=geometry,
                            ladder=ladder, exclude_target=exclude_target, unseen=unseen,

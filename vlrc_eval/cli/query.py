@@ -75,8 +75,8 @@ def command(kitti, sequences, pred, model, texts, text_embeddings, text_encoder,
                                   text_encoder=text_encoder, tokenizer=tokenizer, frames=frames,
                                   tau=tau, score=score, voxel=voxel, window=window,
                                   visibility=visibility, depth_ratio=depth_ratio,
-                                  stride=pixel_stride, labels=labels, cache=cache, device=device,
-                                  out=out, no_pictures=no_pictures))
+                                  pixel_stride=pixel_stride, labels=labels, cache=cache,
+                                  device=device, out=out, no_pictures=no_pictures))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     note(f"wrote {out} (per query: heat.ply, mask.ply"

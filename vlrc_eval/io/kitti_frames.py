@@ -4,7 +4,7 @@
 poses and K, checked once per sequence and read per frame as ``ViewGeometry``.
 ``lidar_label_points``: the LiDAR points of a frame in image_2 with the pseudo label at their
 pixel (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded pixel inside the image, label 255 dropped),
-the one rule kitti-seg and make-evalset share. ``reference_points``: a target frame's scored
+the one rule kitti-seg and make-evalset share. ``scored_points``: a target frame's scored
 points, from an evalset or from LiDAR and labels.
 """
 from __future__ import annotations
@@ -165,14 +165,3 @@ def scored_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labe
     order = np.argsort(uv[:, 1] * seq.image_hw[1] + uv[:, 0], kind="stable")
     return ScoredPoints(uv=uv[order], labels=lab[order], z=np.asarray(z, np.float64)[order],
                         points_velo=None if velo is None else velo[order], label_map=label_map)
-
-
-def reference_points(seq: SequenceInputs, frame: int, labels_dir: Path | None, labeler,
-                     evalset: Path | None = None, with_label_map: bool = False):
-    """(uv (M, 2) int64, labels (M,) int64) of a target frame (:func:`scored_points` with
-    pseudo labels); with ``with_label_map`` also the (H, W) uint8 pseudo-label image (None
-    from an evalset). Points are in row-major pixel order."""
-    pts = scored_points(seq, frame, labels_dir, labeler, evalset, None, with_label_map)
-    if with_label_map:
-        return pts.uv, pts.labels, pts.label_map
-    return pts.uv, pts.labels

@@ -162,7 +162,7 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                      text_encoder=None, tokenizer=None, labels=None, labeler=None, evalset=None,
                      classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
                      visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
-                     regions="none", frames=None, stride=1, cache=None, shard=None,
+                     regions="none", frames=None, frame_stride=1, cache=None, shard=None,
                      device="cpu", batch=1, save_clouds=None, save_vis=None, lidar_labels=None,
                      geometry="pred", ladder=False, exclude_target=False,
                      unseen=None, cache_dtype="float16") -> KittiSegJob:
@@ -179,7 +179,7 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                           found=repr(regions), fix="check the folder path")
     config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
                             fusion=fusion, regions=str(regions), classes=classes_option(classes),
-                            prompt=prompt, frames=frames, stride=stride, geometry=geometry,
+                            prompt=prompt, frames=frames, stride=frame_stride, geometry=geometry,
                             ladder=bool(ladder), exclude_target=bool(exclude_target),
                             unseen=unseen,
                             cache_dtype=check_choice("--cache-dtype", cache_dtype, CACHE_DTYPES))

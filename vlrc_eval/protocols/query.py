@@ -139,7 +139,7 @@ class QueryJob:
 
 def job_from_options(*, kitti, sequence, pred, model, texts=(), text_embeddings=None,
                      text_encoder=None, tokenizer=None, frames=None, tau=0.5, score="cosine",
-                     voxel=0.1, window=10, visibility="depth", depth_ratio=0.25, stride=1,
+                     voxel=0.1, window=10, visibility="depth", depth_ratio=0.25, pixel_stride=1,
                      labels=None, cache=None, device="cpu", out="vlrc-query",
                      no_pictures=False) -> QueryJob:
     """The Job of ``vlrc-eval query`` from its options (plain values)."""
@@ -147,7 +147,7 @@ def job_from_options(*, kitti, sequence, pred, model, texts=(), text_embeddings=
 
     texts = (texts,) if isinstance(texts, str) else tuple(texts)
     config = QueryConfig(queries=texts, score=score, tau=tau, voxel=voxel, window=window,
-                         visibility=visibility, depth_ratio=depth_ratio, stride=stride,
+                         visibility=visibility, depth_ratio=depth_ratio, stride=pixel_stride,
                          frames=frames)
     return QueryJob(kitti=Path(kitti), sequence=str(sequence), pred=Path(pred),
                     model=Path(model), out=Path(out), text_embeddings=as_path(text_embeddings),
