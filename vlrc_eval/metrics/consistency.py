@@ -24,6 +24,7 @@ ring only. Numpy only, no files.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Callable, Sequence
 
 import numpy as np
@@ -36,6 +37,9 @@ from ..geometry.warping import TargetGrid, in_image, relative_pose
 
 ALPHA = 0.85  # monodepth2's SSIM weight
 BoxFilter = Callable[[np.ndarray], np.ndarray]  # box3's contract
+#: photometric_error's contract, less ``box``: (image_t, mean_t, sq_t, image_s, u_s, v_s,
+#: ok_depth, alpha) -> (Hg, Wg) float64
+PhotoError = Callable[..., np.ndarray]
 SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n",
             "geo_sum", "geo_n")
 
@@ -386,7 +390,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
                mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
                alpha: float = ALPHA, prepared: TargetSamples | None = None,
                geometric: bool = False, rows_sum: RowsSum | None = None,
-               box: BoxFilter | None = None) -> dict[str, float]:
+               box: BoxFilter | None = None,
+               photo_error: PhotoError | None = None) -> dict[str, float]:
     """The sums of one pair (t, s): warp t's pixels into s and compare.
 
     target, source: the predicted geometry (``depth`` of the target is required; K of each
@@ -404,6 +409,9 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     rows_sum: the gather-and-weight kernel of the feature samples (default
         ``geometry.lifting.weighted_rows_sum``; the protocols pass a sparse product).
     box: the 3x3 box mean of SSIM (default :func:`box3`; the protocols pass OpenCV's).
+    photo_error: the photometric error map (contract of :func:`photometric_error` less
+        ``box``; default :func:`photometric_error` with ``box``; the protocols pass the
+        compiled ``protocols.photometric_kernel.photometric_error``).
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
@@ -415,7 +423,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
         prepared = prepare_target(target, stride, image_t, features_t, mask_t, box)
     return score_sources(target, [source], prepared=prepared, images_s=[image_s],
                          features_s=[features_s], masks_s=[mask_s], alpha=alpha,
-                         geometric=geometric, rows_sum=rows_sum, box=box)[0]
+                         geometric=geometric, rows_sum=rows_sum, box=box,
+                         photo_error=photo_error)[0]
 
 
 def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
@@ -423,7 +432,8 @@ def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
                   features_s: Sequence[FeatureMap | None] | None = None,
                   masks_s: Sequence[np.ndarray | None] | None = None, alpha: float = ALPHA,
                   geometric: bool = False, rows_sum: RowsSum | None = None,
-                  box: BoxFilter | None = None) -> list[dict[str, float]]:
+                  box: BoxFilter | None = None,
+                  photo_error: PhotoError | None = None) -> list[dict[str, float]]:
     """:func:`score_pair` of one target against several sources (a window): the same sums, one
     dict per source in the order given. The target's features are sampled once per chunk of
     pixels for all sources; memory holds a chunk of features, never the whole grid's.
@@ -456,7 +466,9 @@ def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
                    n_valid=float(valid.sum()))
         idx = np.flatnonzero(valid)
         if prepared.image is not None and image_s is not None and idx.size:
-            photo = _photometric(prepared, image_s, u_s, v_s, ok_depth, alpha, box).ravel()
+            photo = (photo_error or partial(photometric_error, box=box))(
+                prepared.image, prepared.image_mean, prepared.image_sq, image_s, u_s, v_s,
+                ok_depth, alpha).ravel()
             out.update(photo_sum=float(photo[idx].sum()), photo_n=float(idx.size))
         if geometric and source.depth is not None and idx.size:
             d_s, ok = sample_valid_depth(source.depth, xs[idx], ys[idx])
@@ -514,16 +526,58 @@ def _warp(rays: np.ndarray, depth: np.ndarray, T_world_cam_t: np.ndarray,
     return xs, ys, z_t
 
 
-def _photometric(prepared: TargetSamples, image_s: np.ndarray, u_s: np.ndarray,
-                 v_s: np.ndarray, ok_depth: np.ndarray, alpha: float, box=None) -> np.ndarray:
-    """(Hg, Wg) float64 photometric error map of the warped source (see :func:`score_pair`)."""
-    it = prepared.image
-    shape = prepared.grid.shape
-    warped = sample_image(image_s, u_s.reshape(shape), v_s.reshape(shape))
+def check_photometric_inputs(image_t, mean_t, sq_t, image_s, u_s, v_s, ok_depth):
+    """The arguments of :func:`photometric_error` as float64 (Hg, Wg, C) target image and box
+    means, (H, W, C) float64 source image, (Hg, Wg) float64 u, v and (Hg, Wg) bool ok_depth,
+    C-contiguous (copies only where needed); a 2-D image is one channel. Raises ShapeError
+    when the shapes do not fit together."""
+    def planes(x):
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        return x[..., None] if x.ndim == 2 else x
+
+    it, mu_a, box_aa, img = (planes(x) for x in (image_t, mean_t, sq_t, image_s))
+    ok = np.ascontiguousarray(ok_depth, dtype=bool)
+    if (it.ndim != 3 or mu_a.shape != it.shape or box_aa.shape != it.shape
+            or img.ndim != 3 or img.shape[2] != it.shape[2] or ok.shape != it.shape[:2]
+            or np.size(u_s) != ok.size or np.size(v_s) != ok.size or min(it.shape[:2]) < 3):
+        raise ShapeError(expected="a target image, its box means and ok_depth on one (Hg, Wg) "
+                         "grid (Hg, Wg >= 3), a source image of as many channels and one u, v "
+                         "per grid pixel",
+                         found=f"target {np.shape(image_t)}, means {np.shape(mean_t)} and "
+                         f"{np.shape(sq_t)}, source {np.shape(image_s)}, u {np.shape(u_s)}, "
+                         f"v {np.shape(v_s)}, ok_depth {np.shape(ok_depth)}",
+                         fix="pass prepare_target's image, image_mean and image_sq with the "
+                         "source pixels of that grid")
+    u = np.ascontiguousarray(u_s, dtype=np.float64).reshape(ok.shape)
+    v = np.ascontiguousarray(v_s, dtype=np.float64).reshape(ok.shape)
+    return it, mu_a, box_aa, img, u, v, ok
+
+
+def photometric_error(image_t: np.ndarray, mean_t: np.ndarray, sq_t: np.ndarray,
+                      image_s: np.ndarray, u_s: np.ndarray, v_s: np.ndarray,
+                      ok_depth: np.ndarray, alpha: float = ALPHA,
+                      box: BoxFilter | None = None) -> np.ndarray:
+    """The photometric error map of a warped source (see :func:`score_pair`), numpy.
+
+    image_t: (Hg, Wg, C) or (Hg, Wg) float64 target image on the scored grid, intensities in
+    [0, 1]; mean_t, sq_t: its 3x3 box means of a and a * a (:class:`TargetSamples`'
+    image_mean, image_sq). image_s: (H, W, C) or (H, W) source image, [0, 1]. u_s, v_s:
+    (Hg * Wg,) or (Hg, Wg) float64 source image pixels of the grid's pixels (NaN: sample 0).
+    ok_depth: (Hg, Wg) bool, False where the target has no valid depth (the target's own value
+    stands in for the sample there). box: the 3x3 box mean (default :func:`box3`).
+    Returns (Hg, Wg) float64: the channel mean of
+    ``alpha clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) |image_t - warped|``.
+    ``protocols.photometric_kernel.photometric_error`` is the compiled twin (same values).
+    """
+    it = np.asarray(image_t, dtype=np.float64)
+    shape = it.shape[:2]
+    ok_depth = np.asarray(ok_depth, dtype=bool)
+    warped = sample_image(image_s, np.reshape(u_s, shape), np.reshape(v_s, shape))
     if not ok_depth.all():
         warped = np.where(ok_depth[..., None] if warped.ndim == 3 else ok_depth, warped, it)
     # alpha clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) |it - warped|, the same operations in place
-    err = _ssim_with(it, warped, prepared.image_mean, prepared.image_sq, box=box)
+    err = _ssim_with(it, warped, np.asarray(mean_t, dtype=np.float64),
+                     np.asarray(sq_t, dtype=np.float64), box=box)
     np.subtract(1.0, err, out=err)
     err /= 2.0
     np.clip(err, 0.0, 1.0, out=err)
