@@ -41,6 +41,7 @@ import _consistency_reference as reference  # noqa: E402
 from vlrc_eval.metrics.consistency import (prepare_target, score_pair, score_sources,  # noqa: E402
                                            scores_from_sums)
 from vlrc_eval.protocols.kernels import box_filter3, sparse_rows_sum  # noqa: E402
+from vlrc_eval.protocols.feature_kernel import sampled_cosine_error  # noqa: E402
 from vlrc_eval.protocols.photometric_kernel import photometric_error  # noqa: E402
 
 H, W = 376, 1241
@@ -115,7 +116,8 @@ def pair_scores(fn, K, target, source, photometric: bool, **kw):
 
 def library_pair(K, target, source, photometric):
     return pair_scores(score_pair, K, target, source, photometric, rows_sum=sparse_rows_sum,
-                       box=box_filter3, photo_error=photometric_error)
+                       box=box_filter3, photo_error=photometric_error,
+                       feature_error=sampled_cosine_error)
 
 
 def reference_pair(K, target, source, photometric):
@@ -133,7 +135,8 @@ def window_library(K, frames, photometric):
     outs = score_sources(views[t], [views[i] for i in others], prepared=prepared,
                          images_s=[frames[i][2] if photometric else None for i in others],
                          features_s=[fms[i] for i in others], rows_sum=sparse_rows_sum,
-                         box=box_filter3, photo_error=photometric_error)
+                         box=box_filter3, photo_error=photometric_error,
+                         feature_error=sampled_cosine_error)
     return [(scores_from_sums(o)["vlrc"], scores_from_sums(o)["photometric"]) for o in outs]
 
 
@@ -180,7 +183,7 @@ def clip_memory() -> tuple[float, float]:
     tracemalloc.start()
     score_pair(views[0], views[1], image_t=frames[0][2], image_s=frames[1][2],
                features_t=fms[0], features_s=fms[1], rows_sum=sparse_rows_sum, box=box_filter3,
-               photo_error=photometric_error)
+               photo_error=photometric_error, feature_error=sampled_cosine_error)
     peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
     tracemalloc.stop()
     return peak, H * W * 512 * 4 / 2 ** 20

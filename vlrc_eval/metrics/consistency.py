@@ -40,6 +40,8 @@ BoxFilter = Callable[[np.ndarray], np.ndarray]  # box3's contract
 #: photometric_error's contract, less ``box``: (image_t, mean_t, sq_t, image_s, u_s, v_s,
 #: ok_depth, alpha) -> (Hg, Wg) float64
 PhotoError = Callable[..., np.ndarray]
+#: sampled_cosine_error's contract: (fmap_t, taps_t, fmap_s, idx, u_s, v_s) -> (err, ok)
+FeatureError = Callable[..., tuple[np.ndarray, np.ndarray]]
 SUM_KEYS = ("n_grid", "n_depth", "n_valid", "vlrc_sum", "vlrc_n", "photo_sum", "photo_n",
             "geo_sum", "geo_n")
 
@@ -322,6 +324,68 @@ class GridTaps:
         return (cells if self.rows is None else self.rows[cells]), weights
 
 
+def check_feature_inputs(fmap_t: FeatureMap, taps_t: GridTaps, fmap_s: FeatureMap,
+                         idx: np.ndarray, u_s: np.ndarray, v_s: np.ndarray):
+    """The pixel arguments of :func:`sampled_cosine_error` as (n,) intp idx and (n,) float64
+    u, v; raises ShapeError unless idx are pixels of ``taps_t``'s grid, u and v one per idx,
+    both tables of one width and each map's table rows cover its grid (a compiled kernel reads
+    these indices unchecked)."""
+    idx = np.ascontiguousarray(idx, dtype=np.intp).reshape(-1)
+    u = np.ascontiguousarray(u_s, dtype=np.float64).reshape(-1)
+    v = np.ascontiguousarray(v_s, dtype=np.float64).reshape(-1)
+    n_grid = int(taps_t.width) * int(taps_t.y0w.shape[0])
+    problem = None
+    if u.shape != idx.shape or v.shape != idx.shape:
+        problem = f"{idx.size} pixels, {u.size} u and {v.size} v"
+    elif idx.size and (int(idx.min()) < 0 or int(idx.max()) >= n_grid):
+        problem = f"pixel indices {int(idx.min())}..{int(idx.max())} on a grid of {n_grid}"
+    elif fmap_t.table.ndim != 2 or fmap_s.table.ndim != 2 or \
+            fmap_t.table.shape[1] != fmap_s.table.shape[1]:
+        problem = f"tables {fmap_t.table.shape} and {fmap_s.table.shape}"
+    else:
+        for fmap in (fmap_t, fmap_s):
+            cells = fmap.grid_hw[0] * fmap.grid_hw[1]
+            rows = np.arange(cells) if fmap.rows is None else np.asarray(fmap.rows)
+            if rows.shape != (cells,) or (cells and (int(rows.min()) < 0 or
+                                                     int(rows.max()) >= fmap.table.shape[0])):
+                problem = (f"a {fmap.grid_hw} grid reading rows of a table of "
+                           f"{fmap.table.shape[0]}")
+    if problem is not None:
+        raise ShapeError(expected="grid pixels of the target's taps with one source pixel u, v "
+                         "each, and two feature maps of one width whose tables cover their "
+                         "grids", found=problem,
+                         fix="pass the pixels of prepare_target's grid and FeatureMap.from_dense "
+                         "maps")
+    return idx, u, v
+
+
+def sampled_cosine_error(fmap_t: FeatureMap, taps_t: GridTaps, fmap_s: FeatureMap,
+                         idx: np.ndarray, u_s: np.ndarray, v_s: np.ndarray,
+                         rows_sum: RowsSum | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The feature score's per-pixel error of one source, numpy: ``cosine_error`` of the
+    target's features sampled at grid pixels ``idx`` and the source's at (u_s, v_s).
+
+    fmap_t, taps_t: the target's feature map and its taps on the scored grid
+    (:class:`TargetSamples`' features and taps). fmap_s: the source's feature map.
+    idx: (n,) intp flat pixels of the grid; u_s, v_s: (n,) float64 their source image pixels.
+    rows_sum: the gather-and-weight kernel (default ``weighted_rows_sum``).
+    Returns err (n,) float64 and ok (n,) bool as :func:`cosine_error` gives them, computed a
+    chunk of pixels at a time (no (n, D) array). ``protocols.feature_kernel.
+    sampled_cosine_error`` is the compiled twin.
+    """
+    idx, u, v = check_feature_inputs(fmap_t, taps_t, fmap_s, idx, u_s, v_s)
+    kernel = rows_sum or weighted_rows_sum
+    err = np.empty(idx.size)
+    ok = np.empty(idx.size, dtype=bool)
+    step = _chunk_rows(fmap_t.channels)
+    for a in range(0, idx.size, step):
+        b = min(a + step, idx.size)
+        f_t = kernel(fmap_t.table, *taps_t.at(idx[a:b]))
+        f_s = kernel(fmap_s.table, *feature_taps(fmap_s, u[a:b], v[a:b]))
+        err[a:b], ok[a:b] = cosine_error(f_t, f_s)
+    return err, ok
+
+
 def _chunk_rows(channels: int) -> int:
     """Pixels per chunk of the feature score: about 8 MiB of float32 features a chunk."""
     return max(1024, (1 << 21) // max(1, int(channels)))
@@ -390,8 +454,8 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
                mask_t: np.ndarray | None = None, mask_s: np.ndarray | None = None,
                alpha: float = ALPHA, prepared: TargetSamples | None = None,
                geometric: bool = False, rows_sum: RowsSum | None = None,
-               box: BoxFilter | None = None,
-               photo_error: PhotoError | None = None) -> dict[str, float]:
+               box: BoxFilter | None = None, photo_error: PhotoError | None = None,
+               feature_error: FeatureError | None = None) -> dict[str, float]:
     """The sums of one pair (t, s): warp t's pixels into s and compare.
 
     target, source: the predicted geometry (``depth`` of the target is required; K of each
@@ -412,6 +476,10 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     photo_error: the photometric error map (contract of :func:`photometric_error` less
         ``box``; default :func:`photometric_error` with ``box``; the protocols pass the
         compiled ``protocols.photometric_kernel.photometric_error``).
+    feature_error: the feature score's per-pixel error of one source (contract of
+        :func:`sampled_cosine_error`), or None: the target's features are then sampled once
+        per chunk of pixels for all sources with ``rows_sum`` (the numpy path); the protocols
+        pass the compiled ``protocols.feature_kernel.sampled_cosine_error``.
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
@@ -424,7 +492,7 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     return score_sources(target, [source], prepared=prepared, images_s=[image_s],
                          features_s=[features_s], masks_s=[mask_s], alpha=alpha,
                          geometric=geometric, rows_sum=rows_sum, box=box,
-                         photo_error=photo_error)[0]
+                         photo_error=photo_error, feature_error=feature_error)[0]
 
 
 def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
@@ -432,11 +500,13 @@ def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
                   features_s: Sequence[FeatureMap | None] | None = None,
                   masks_s: Sequence[np.ndarray | None] | None = None, alpha: float = ALPHA,
                   geometric: bool = False, rows_sum: RowsSum | None = None,
-                  box: BoxFilter | None = None,
-                  photo_error: PhotoError | None = None) -> list[dict[str, float]]:
+                  box: BoxFilter | None = None, photo_error: PhotoError | None = None,
+                  feature_error: FeatureError | None = None) -> list[dict[str, float]]:
     """:func:`score_pair` of one target against several sources (a window): the same sums, one
-    dict per source in the order given. The target's features are sampled once per chunk of
-    pixels for all sources; memory holds a chunk of features, never the whole grid's.
+    dict per source in the order given. Without ``feature_error`` the target's features are
+    sampled once per chunk of pixels for all sources; with it, per source (the compiled kernel
+    samples both frames in one pass). Memory holds a chunk of features at most, never the
+    whole grid's.
 
     images_s, features_s, masks_s: one entry per source (None entries, or None for all).
     """
@@ -476,7 +546,15 @@ def score_sources(target: ViewGeometry, sources: Sequence[ViewGeometry], *,
             out.update(geo_sum=float(rel[ok].sum()), geo_n=float(ok.sum()))
         outs.append(out)
         warps.append((u_s, v_s, valid) if idx.size else None)
-    if prepared.features is not None:
+    if prepared.features is not None and feature_error is not None:
+        for j, (w, f) in enumerate(zip(warps, features_s)):
+            if w is not None and f is not None:
+                u_s, v_s, valid = w
+                idx = np.flatnonzero(valid)
+                err, ok = feature_error(prepared.features, prepared.taps, f, idx, u_s[idx],
+                                        v_s[idx])
+                outs[j].update(vlrc_sum=float(err[ok].sum()), vlrc_n=float(ok.sum()))
+    elif prepared.features is not None:
         _feature_sums(prepared, features_s, warps, outs, rows_sum or weighted_rows_sum)
     return outs
 

@@ -283,10 +283,12 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
     """{target frame: {source frame: sums}} of the planned pairs (keys are str frame ids).
 
     All sources of a target are scored in one :func:`metrics.consistency.score_sources` call
-    (the target's features are sampled once per chunk of pixels for all of them), with the
-    sparse gather-and-weight kernel and OpenCV's box filter of :mod:`vlrc_eval.protocols.kernels`
-    and the compiled photometric error of :mod:`vlrc_eval.protocols.photometric_kernel`.
+    (the target's grid, taps and half of SSIM are prepared once for all of them), with the
+    OpenCV box filter of :mod:`vlrc_eval.protocols.kernels` for the target's half of SSIM, the
+    compiled photometric error of :mod:`vlrc_eval.protocols.photometric_kernel` and the compiled
+    feature score of :mod:`vlrc_eval.protocols.feature_kernel`.
     """
+    from .feature_kernel import sampled_cosine_error
     from .kernels import box_filter3, sparse_rows_sum
     from .photometric_kernel import photometric_error
 
@@ -302,7 +304,8 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
             images_s=[source.image(s) if config.photometric else None for s in sources],
             features_s=[source.features(s) if config.features else None for s in sources],
             masks_s=[source.mask(s) for s in sources], alpha=config.alpha,
-            rows_sum=sparse_rows_sum, box=box_filter3, photo_error=photometric_error)
+            rows_sum=sparse_rows_sum, box=box_filter3, photo_error=photometric_error,
+            feature_error=sampled_cosine_error)
         out[str(source.frames[t])] = {str(source.frames[s]): e for s, e in zip(sources, sums)}
         tick()
     return out

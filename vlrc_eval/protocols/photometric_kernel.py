@@ -9,7 +9,7 @@ nothing but the (Hg, Wg) result. It performs the numpy version's floating-point 
 their order (the taps and weights of ``metrics.consistency._taps``, ``box3``'s row-then-column
 sums divided by 9, the SSIM formula of ``_ssim_with``, the channel mean as ``np.mean`` sums it),
 compiled by numba without fast-math (no reassociation, no fused multiply-add), so its map
-equals the numpy map with ``box=box3`` bit for bit (tests/test_photometric_kernel.py).
+equals the numpy map with ``box=box3`` bit for bit (tests/test_consistency_kernels.py).
 
 numba is imported on the first call (``vlrc-eval --help`` stays instant); the compiled code is
 cached next to this file (``cache=True``), so later processes load it instead of compiling.
