@@ -38,7 +38,7 @@ def test_help_is_light():
             "import click\n"
             "try:\n    cli.main(['--help'], standalone_mode=False)\nexcept SystemExit: pass\n"
             "heavy = [m for m in ('numpy', 'open3d', 'onnxruntime', 'cv2', 'skimage', "
-            "'matplotlib') if m in sys.modules]\nprint('HEAVY=' + ','.join(heavy))")
+            "'matplotlib', 'numba') if m in sys.modules]\nprint('HEAVY=' + ','.join(heavy))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "Commands:" in out.stdout
     assert out.stdout.strip().splitlines()[-1] == "HEAVY="

@@ -17,7 +17,7 @@ RANK = {"leaf": 0, "geometry": 1, "metrics": 2, "io": 3, "models": 3, "synth": 3
         "protocols": 4, "export": 4, "cli": 5, "api": 5}
 FRONT_ENDS = {"cli", "api"}
 HEAVY = {"open3d", "onnxruntime", "skimage", "matplotlib", "cv2", "onnx", "tokenizers",
-         "scipy", "evo", "torch", "transformers", "onnxscript"}
+         "scipy", "evo", "torch", "transformers", "onnxscript", "numba"}
 FILES = sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
 
 
