@@ -224,6 +224,8 @@ class LiftResult:
     depth_valid: (N,) bool, the target depth at p was valid.
     points_world: (N, 3) float64, the lifted points (NaN where the depth was invalid).
     visible: (V, N) bool per window view (the target's row is all True).
+    argmax: (N,) int64 the labels when the producer computed them with the scores (a compiled
+        kernel does), else None and :attr:`labels` takes the argmax of ``scores``.
     """
 
     scores: np.ndarray
@@ -231,11 +233,14 @@ class LiftResult:
     depth_valid: np.ndarray
     points_world: np.ndarray
     visible: np.ndarray
+    argmax: np.ndarray | None = None
 
     @property
     def labels(self) -> np.ndarray:
         """(N,) int64 argmax over the fused scores (first class on ties)."""
-        return np.argmax(self.scores, axis=1)
+        if self.argmax is None:
+            self.argmax = np.argmax(self.scores, axis=1)
+        return self.argmax
 
 
 def backproject(uv: np.ndarray, view: ViewGeometry) -> tuple[np.ndarray, np.ndarray]:
@@ -299,24 +304,10 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     All views are processed at once as (V, N) arrays (one row per view); the only per-view loops are the depth
     test (``depth`` visibility) and region-pooled maps.
     """
-    if fusion not in FUSIONS:
-        raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
-                          found=repr(fusion), fix="pick a listed value")
-    if visibility_mode not in VISIBILITIES:
-        raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
-                          found=repr(visibility_mode), fix="pick a listed value")
     wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
-    if len(wf.maps) != len(views):
-        raise ShapeError(expected=f"{len(views)} feature maps (one per view)",
-                         found=f"{len(wf.maps)}", fix="pass one map per window frame")
-    uv = np.asarray(uv, dtype=np.float64)
-    check_shape(uv, ("N", 2), "uv")
+    uv = check_lift_args(uv, views, wf, fusion, visibility_mode)
     n, V = uv.shape[0], len(views)
-    uv = np.ascontiguousarray(uv.T).T  # column-major: u and v are contiguous
-    if points_cam is None:
-        points, valid, points_cam = _backproject(uv, views[target])
-    else:
-        points_cam, valid, points = _given_points(points_cam, n, views[target])
+    points, valid, points_cam = target_points(uv, views[target], points_cam)
     # row 0 is the target, rows 1.. the other views in window order; (V, N) arrays
     order = [target] + [i for i in range(V) if i != target]
     X = np.zeros((V, n), dtype=np.float32)
@@ -353,6 +344,36 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
     visible_windows[order] = visible
     return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
                       visible=visible_windows)
+
+
+def check_lift_args(uv, views: Sequence[ViewGeometry], wf: WindowFeatures, fusion: str,
+                    visibility_mode: str) -> np.ndarray:
+    """Refuse what :func:`lift_window` cannot do; returns uv as (N, 2) float64 with its
+    columns contiguous."""
+    if fusion not in FUSIONS:
+        raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
+                          found=repr(fusion), fix="pick a listed value")
+    if visibility_mode not in VISIBILITIES:
+        raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
+                          found=repr(visibility_mode), fix="pick a listed value")
+    if len(wf.maps) != len(views):
+        raise ShapeError(expected=f"{len(views)} feature maps (one per view)",
+                         found=f"{len(wf.maps)}", fix="pass one map per window frame")
+    uv = np.asarray(uv, dtype=np.float64)
+    check_shape(uv, ("N", 2), "uv")
+    return np.ascontiguousarray(uv.T).T  # column-major: u and v are contiguous
+
+
+def target_points(uv: np.ndarray, view: ViewGeometry, points_cam: np.ndarray | None = None):
+    """Step 2's 3D points of N target pixels: (points_world (N, 3) float64 world frame, metres,
+    NaN where invalid; valid (N,) bool; points_cam (N, 3) float64 target-camera frame, NaN
+    where invalid). uv: (N, 2) float64 image pixels. With ``points_cam`` given (metres,
+    target camera), those points are used instead of back-projecting ``uv`` with the depth;
+    see :func:`lift_window`."""
+    if points_cam is None:
+        return _backproject(uv, view)
+    points_cam, valid, points = _given_points(points_cam, uv.shape[0], view)
+    return points, valid, points_cam
 
 
 def _backproject(uv: np.ndarray, view: ViewGeometry):
@@ -398,18 +419,52 @@ def _rigid(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return out.T
 
 
+@dataclass(frozen=True)
+class ProjectionRows:
+    """Target camera -> image pixels of S other views, in the float32 numbers step 3 computes
+    with (relative error ~1e-7: ~1e-4 px at 1000 px from the principal point).
+
+    M: (S, 3, 4) float32, ``K_s [R | t]`` of ``T_world_cam[s]^-1 T_world_cam[t]`` (depth-grid
+        pixels of view s from target-camera metres).
+    grid: (S, 4) float32, x0, y0, sx, sy of each view's ``to_depth`` map.
+    identity: every view's depth grid is its image grid (then grid is not applied).
+    bounds: (S, 2) float32, W - 1 and H - 1 of each view's image.
+    """
+
+    M: np.ndarray
+    grid: np.ndarray
+    identity: bool
+    bounds: np.ndarray
+
+    @classmethod
+    def of(cls, target: ViewGeometry, others: Sequence[ViewGeometry]) -> "ProjectionRows":
+        T_t = np.asarray(target.T_world_cam, dtype=np.float64)
+        P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
+                      for o in others]).reshape(len(others), 3, 4)
+        grid = np.array([[o.to_depth.x0, o.to_depth.y0, o.to_depth.sx, o.to_depth.sy]
+                         for o in others], dtype=np.float32).reshape(len(others), 4)
+        identity = bool(np.all(grid[:, 2:] == 1) and not grid[:, :2].any())
+        bounds = np.array([[o.image_hw[1] - 1, o.image_hw[0] - 1] for o in others],
+                          dtype=np.float32).reshape(len(others), 2)
+        return cls(P.astype(np.float32), grid, identity, bounds)
+
+
+def camera_rows(points_cam: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(3, N) float32 coordinate rows of (N, 3) target-camera points, 0 where not ``valid``
+    (what step 3 projects)."""
+    pts = np.ascontiguousarray(points_cam.T, dtype=np.float32)
+    if not valid.all():
+        pts[:, ~valid] = 0.0
+    return pts
+
+
 def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometry,
                   others: Sequence[ViewGeometry], mode: str, depth_ratio: float):
     """Image pixels u, v (S, N) float32 of target-camera points in S other views and their
     visibility m (S, N) bool (step 4)."""
-    T_t = np.asarray(target.T_world_cam, dtype=np.float64)
-    P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
-                  for o in others])  # (S, 3, 4): target camera -> pixels of view s
-    pts = np.ascontiguousarray(points_cam.T, dtype=np.float32)  # (3, N) coordinate rows
-    if not valid.all():
-        pts[:, ~valid] = 0.0
-    # float32 products (relative error ~1e-7: ~1e-4 px at 1000 px from the principal point)
-    M = P.transpose(1, 0, 2).astype(np.float32)  # (3, S, 4): x rows of every view, y.., z..
+    rows = ProjectionRows.of(target, others)
+    pts = camera_rows(points_cam, valid)
+    M = rows.M.transpose(1, 0, 2)  # (3, S, 4): x rows of every view, y.., z..
     # broadcast products, not BLAS: a (27, 3) x (3, N) product is slower through a threaded
     # BLAS on a loaded machine than three fused multiply-adds
     hom = M[:, :, 0:1] * pts[0]
@@ -421,18 +476,13 @@ def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometr
         inv_z = np.float32(1.0) / z
         xd = hom[0] * inv_z
         yd = hom[1] * inv_z
-    col = lambda vals: np.array(vals, dtype=np.float32)[:, None]  # noqa: E731
-    gx0 = col([o.to_depth.x0 for o in others])
-    gy0 = col([o.to_depth.y0 for o in others])
-    gsx = col([o.to_depth.sx for o in others])
-    gsy = col([o.to_depth.sy for o in others])
-    if np.all(gsx == 1) and np.all(gsy == 1) and not gx0.any() and not gy0.any():
+    gx0, gy0, gsx, gsy = (rows.grid[:, k:k + 1] for k in range(4))
+    if rows.identity:
         u, v = xd, yd
     else:
         u = (xd + 0.5) / gsx - 0.5 + gx0
         v = (yd + 0.5) / gsy - 0.5 + gy0
-    Hs = col([o.image_hw[0] - 1 for o in others])
-    Ws = col([o.image_hw[1] - 1 for o in others])
+    Ws, Hs = rows.bounds[:, 0:1], rows.bounds[:, 1:2]
     with np.errstate(invalid="ignore"):
         m = z > 0
         m &= u >= 0
@@ -446,6 +496,32 @@ def _project_into(points_cam: np.ndarray, valid: np.ndarray, target: ViewGeometr
     return u, v, m
 
 
+@dataclass(frozen=True)
+class TapParams:
+    """Image pixels -> bilinear taps of the V maps of a window, in the float32 / int32 numbers
+    step 5 computes with; row j is window view ``order[j]``.
+
+    scale: (V, 4) float32, sx, sy, bx, by: map pixel = image pixel * s + b (before the clamp).
+    grid: (V, 3) int32, w, h of each map and the offset of its rows in the window's table.
+    """
+
+    scale: np.ndarray
+    grid: np.ndarray
+
+    @classmethod
+    def of(cls, wf: WindowFeatures, order: Sequence[int]) -> "TapParams":
+        maps = [wf.maps[i] for i in order]
+        col = lambda vals, dt=np.float32: np.array(vals, dtype=dt)[:, None]  # noqa: E731
+        fsx = col([m.to_grid.sx for m in maps])
+        fsy = col([m.to_grid.sy for m in maps])
+        bx = (0.5 - col([m.to_grid.x0 for m in maps])) * fsx - 0.5
+        by = (0.5 - col([m.to_grid.y0 for m in maps])) * fsy - 0.5
+        grid = np.concatenate([col([m.grid_hw[1] for m in maps], np.int32),
+                               col([m.grid_hw[0] for m in maps], np.int32),
+                               col([wf.offsets[i] for i in order], np.int32)], axis=1)
+        return cls(np.concatenate([fsx, fsy, bx, by], axis=1), grid)
+
+
 def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeatures,
                  order: Sequence[int]):
     """Bilinear taps of every (view row, point): rows (V, 4, N) int32 into ``wf.table`` and
@@ -453,13 +529,9 @@ def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeat
     visible). Row j reads the map of window view ``order[j]``; coordinates are clamped to the
     map border (docs/design.md section 1)."""
     maps = [wf.maps[i] for i in order]
-    col = lambda vals, dt=np.float32: np.array(vals, dtype=dt)[:, None]  # noqa: E731
-    fsx = col([m.to_grid.sx for m in maps])
-    fsy = col([m.to_grid.sy for m in maps])
-    bx = (0.5 - col([m.to_grid.x0 for m in maps])) * fsx - 0.5
-    by = (0.5 - col([m.to_grid.y0 for m in maps])) * fsy - 0.5
-    fh = col([m.grid_hw[0] for m in maps], np.int32)
-    fw = col([m.grid_hw[1] for m in maps], np.int32)
+    params = TapParams.of(wf, order)
+    fsx, fsy, bx, by = (params.scale[:, k:k + 1] for k in range(4))
+    fw, fh, offsets = (params.grid[:, k:k + 1] for k in range(3))
     xm = X * fsx
     xm += bx
     np.clip(xm, np.float32(0), (fw - 1).astype(np.float32), out=xm)
@@ -477,7 +549,7 @@ def _window_taps(X: np.ndarray, Y: np.ndarray, scale: np.ndarray, wf: WindowFeat
     r0 = rows[:, 0]
     np.multiply(y0, fw, out=r0)
     r0 += x0
-    r0 += col([wf.offsets[i] for i in order], np.int32)
+    r0 += offsets
     np.add(r0, dx, out=rows[:, 1])
     np.add(r0, dy, out=rows[:, 2])
     np.add(rows[:, 2], dx, out=rows[:, 3])

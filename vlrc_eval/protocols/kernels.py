@@ -82,18 +82,27 @@ def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode:
                   depth_ratio: float = 0.25, fusion: str = "mean-logits", *,
                   points_cam: np.ndarray | None = None, exclude_target: bool = False):
     """``geometry.lifting.lift_window`` with the points split into contiguous chunks lifted on
-    ``thread_count()`` threads (numpy and scipy release the GIL in their loops). Points are
-    independent, so the result is the one-call result, concatenated. ``points_cam`` and
-    ``exclude_target`` as in ``lift_window``."""
+    ``thread_count()`` threads. The protocol's default (``mean-logits`` of dense maps) runs the
+    compiled ``lift_kernel.fused_lift`` (same labels and scores); other fusions and
+    region-pooled maps run ``lift_window`` per chunk (numpy and scipy release the GIL in their
+    loops). Points are independent, so the result is the one-call result, concatenated.
+    ``points_cam`` and ``exclude_target`` as in ``lift_window``."""
     from ..geometry.lifting import LiftResult, WindowFeatures, lift_window
+    from . import lift_kernel
 
+    wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
+    threads = thread_count()
+    if lift_kernel.supported(wf, fusion):
+        return lift_kernel.fused_lift(uv, target, views, wf, visibility_mode, depth_ratio,
+                                      points_cam=points_cam, exclude_target=exclude_target,
+                                      pool=_pool(threads) if threads > 1 else None,
+                                      threads=threads)
     n = len(uv)
-    parts = max(1, min(thread_count(), n // MIN_ROWS_PER_THREAD))
+    parts = max(1, min(threads, n // MIN_ROWS_PER_THREAD))
     if parts == 1:
         return lift_window(uv, target, views, features, visibility_mode, depth_ratio, fusion,
                            rows_sum=sparse_rows_sum, points_cam=points_cam,
                            exclude_target=exclude_target)
-    wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
     bounds = np.linspace(0, n, parts + 1).astype(int)
     results = list(_pool(parts).map(
         lambda ab: lift_window(uv[ab[0]:ab[1]], target, views, wf, visibility_mode, depth_ratio,

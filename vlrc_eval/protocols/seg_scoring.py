@@ -49,12 +49,14 @@ class Tally:
     def add(self, seq: str, gt: np.ndarray, pred: np.ndarray, missing: np.ndarray) -> None:
         """gt, pred: (N,) int64; missing: (N,) bool points without a label (not confused)."""
         C = self.C
-        keep = ~missing
-        cm = np.bincount(gt[keep] * C + pred[keep], minlength=C * C).reshape(C, C)
+        # one bincount: cells 0 .. C*C-1 the confusion, C*C + k the unlabelled points of class k
+        cells = np.where(missing, C * C + gt, gt * C + pred)
+        counts = np.bincount(cells, minlength=C * C + C)
+        cm = counts[:C * C].reshape(C, C)
         self.confusion += cm
         seq_cm = self.per_sequence.setdefault(seq, np.zeros((C, C), np.int64))
         seq_cm += cm
-        lost = np.bincount(gt[missing], minlength=C)
+        lost = counts[C * C:]
         self.unseen += lost
         seq_lost = self.unseen_per_sequence.setdefault(seq, np.zeros(C, np.int64))
         seq_lost += lost

@@ -1,0 +1,155 @@
+"""protocols.lift_kernel: the compiled mean-logits lifting equals geometry.lifting.lift_window
+(with the sparse product kitti-seg used before it) label for label and score for score, in
+every case the kernel takes: bounds and depth visibility, the target left out, given points,
+depth grids other than the image, maps at other resolutions, pixels off the depth grid,
+non-integer pixels, one view, no points, several threads."""
+import numpy as np
+import pytest
+
+from _seg_scenes import H, W, K, corridor, render, street_poses
+from vlrc_eval.geometry.lifting import (FeatureMap, FeatureStack, ViewGeometry, WindowFeatures,
+                                        lift_window)
+from vlrc_eval.geometry.pinhole import GridMap
+from vlrc_eval.protocols import kernels, lift_kernel
+
+
+def _scene(n, grid=None):
+    poses = street_poses(n)
+    if grid is None:
+        depths = [render(corridor(), T)[0] for T in poses]
+        return [ViewGeometry(T, K, d, (H, W)) for d, T in zip(depths, poses)]
+    Kg = grid.scale_K(K)
+    hw = (round(H * grid.sy), round(W * grid.sx))
+    return [ViewGeometry(T, Kg, render(corridor(), T, Kg, hw)[0], (H, W), grid) for T in poses]
+
+
+def _maps(rng, n, shapes, C=19):
+    return [FeatureMap.from_dense(rng.standard_normal((*shapes[i % len(shapes)], C))
+                                  .astype(np.float32) * 3, (H, W)) for i in range(n)]
+
+
+def _stacked(feats):
+    stack = FeatureStack(len(feats))
+    for i, f in enumerate(feats):
+        stack.put(i, f)
+    return stack.window(range(len(feats)))
+
+
+def _same(a, b):
+    assert np.array_equal(a.labels, b.labels)
+    assert np.array_equal(a.scores, b.scores)  # -0.0 == 0.0: only the sign of a zero may differ
+    assert np.array_equal(a.n_views, b.n_views)
+    assert np.array_equal(a.visible, b.visible)
+    assert np.array_equal(a.depth_valid, b.depth_valid)
+    assert np.array_equal(a.points_world, b.points_world, equal_nan=True)
+
+
+def _reference(uv, t, views, wf, **kw):
+    return lift_window(uv, t, views, wf, rows_sum=kernels.sparse_rows_sum, **kw)
+
+
+@pytest.mark.parametrize("visibility", ["bounds", "depth"])
+@pytest.mark.parametrize("exclude_target", [False, True])
+def test_kernel_equals_lift_window(visibility, exclude_target):
+    rng = np.random.default_rng(0)
+    views = _scene(7)
+    views[3].depth[20:30, 40:60] = 0.0  # holes: invalid depth
+    views[3].depth[35, 5:9] = np.nan
+    wf = _stacked(_maps(rng, 7, [(12, 16), (6, 21), (48, 64)]))
+    uv = np.stack(np.meshgrid(np.arange(0, W, 2), np.arange(0, H, 2)), -1).reshape(-1, 2)
+    counts = []
+    for t in (0, 3, 6):
+        kw = dict(visibility_mode=visibility, exclude_target=exclude_target)
+        ref = _reference(uv, t, views, wf, **kw)
+        got = lift_kernel.fused_lift(uv, t, views, wf, **kw)
+        _same(got, ref)
+        counts.append(got.n_views)
+    counts = np.concatenate(counts)
+    assert (counts < 7).any() and (counts > 1).any()
+
+
+def test_given_points_non_integer_pixels_other_grids_and_threads():
+    rng = np.random.default_rng(1)
+    views = _scene(5, GridMap.between((H, W), (H // 2, W // 2)))
+    wf = _stacked(_maps(rng, 5, [(12, 16), (24, 32)], C=7))
+    n = 9000
+    uv = np.stack([rng.uniform(-3, W + 3, n), rng.uniform(-3, H + 3, n)], 1)
+    pool = kernels._pool(3)
+    for kw in ({}, {"visibility_mode": "depth"}):
+        _same(lift_kernel.fused_lift(uv, 2, views, wf, pool=pool, threads=3, **kw),
+              _reference(uv, 2, views, wf, **kw))
+    X = rng.uniform(-4, 4, (n, 3)) + [0, 0, 6]
+    X[:50] = np.nan
+    X[50:100, 2] = -1.0
+    for exclude in (False, True):
+        _same(lift_kernel.fused_lift(uv, 2, views, wf, points_cam=X, exclude_target=exclude,
+                                     pool=pool, threads=3),
+              _reference(uv, 2, views, wf, points_cam=X, exclude_target=exclude))
+
+
+def test_integer_pixels_are_back_projected_in_the_kernel():
+    rng = np.random.default_rng(2)
+    views = _scene(6)
+    wf = _stacked(_maps(rng, 6, [(47, 62)]))
+    n = 20000
+    inside = np.stack([rng.integers(0, W, n), rng.integers(0, H, n)], 1)
+    inside = inside[np.argsort(inside[:, 1] * W + inside[:, 0], kind="stable")]
+    assert lift_kernel._direct_pixels(inside, views[4]) is not None
+    off_grid = inside.copy()
+    off_grid[7] = (W, 3)  # off the depth grid: back-projected by numpy, invalid
+    assert lift_kernel._direct_pixels(off_grid, views[4]) is None
+    for uv in (inside, off_grid):
+        for threads in (1, 2):
+            got = lift_kernel.fused_lift(uv, 4, views, wf, pool=kernels._pool(2),
+                                         threads=threads)
+            _same(got, _reference(uv, 4, views, wf))
+    assert not lift_kernel.fused_lift(off_grid, 4, views, wf).depth_valid[7]
+
+
+def test_edge_cases_one_view_no_points_plain_list():
+    rng = np.random.default_rng(3)
+    views = _scene(3)
+    feats = _maps(rng, 3, [(12, 16)], C=5)
+    uv = np.stack([rng.integers(0, W, 300), rng.integers(0, H, 300)], 1)
+    _same(lift_kernel.fused_lift(uv, 0, views[:1], feats[:1]),
+          _reference(uv, 0, views[:1], feats[:1]))
+    empty = lift_kernel.fused_lift(uv[:0], 1, views, feats)
+    assert empty.scores.shape == (0, 5) and empty.labels.shape == (0,)
+    _same(lift_kernel.fused_lift(uv, 1, views, feats), _reference(uv, 1, views, feats))
+
+
+def test_parallel_lift_takes_the_kernel_only_where_it_applies(monkeypatch):
+    rng = np.random.default_rng(4)
+    views = _scene(4)
+    dense = _maps(rng, 4, [(12, 16)], C=6)
+    uv = np.stack([rng.integers(0, W, 500), rng.integers(0, H, 500)], 1)
+    calls = []
+    real = lift_kernel.fused_lift
+    monkeypatch.setattr(lift_kernel, "fused_lift", lambda *a, **k: calls.append(1) or real(*a, **k))
+    kernels.parallel_lift(uv, 1, views, dense)
+    assert calls == [1]
+    kernels.parallel_lift(uv, 1, views, dense, fusion="vote")
+    pooled = [FeatureMap(f.table, f.grid_hw, f.to_grid, rows=np.arange(12 * 16)) for f in dense]
+    kernels.parallel_lift(uv, 1, views, pooled)
+    assert calls == [1]
+    assert lift_kernel.supported(WindowFeatures.of(dense), "mean-logits")
+    assert not lift_kernel.supported(WindowFeatures.of(pooled), "mean-logits")
+
+
+def test_a_point_on_a_views_focal_plane_divides_by_zero_like_numpy():
+    """An invalid-depth point is projected as the origin: with a sideways move between the
+    views its z in the other view is exactly 0 (1 / 0 is inf, not an error)."""
+    rng = np.random.default_rng(5)
+    base = _scene(1)[0]
+    views = []
+    for dx in (0.0, 0.5, -0.5):
+        T = base.T_world_cam.copy()
+        T[:3, 3] += base.T_world_cam[:3, 0] * dx  # along the camera's own x axis
+        views.append(ViewGeometry(T, K, base.depth.copy(), (H, W)))
+    views[0].depth[:5] = 0.0
+    feats = _maps(rng, 3, [(12, 16)], C=4)
+    uv = np.stack([rng.integers(0, W, 400), rng.integers(0, H, 400)], 1)
+    uv[:20, 1] = 2  # rows with invalid depth
+    from vlrc_eval.geometry.lifting import ProjectionRows
+    assert np.all(ProjectionRows.of(views[0], views[1:]).M[:, 2, 3] == 0)
+    _same(lift_kernel.fused_lift(uv, 0, views, feats), _reference(uv, 0, views, feats))

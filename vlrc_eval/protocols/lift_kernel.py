@@ -1,0 +1,341 @@
+"""The protocol's default lifting (``mean-logits`` fusion of dense maps) as one compiled pass
+over the points (numba), equal to ``geometry.lifting.lift_window`` label for label and score
+for score (docs/design.md section 5; docs/performance.md).
+
+``lift_window`` builds (V, N) arrays of pixels, taps and weights and multiplies them with the
+window's stacked table: about twenty temporaries of a megabyte per target frame, written and
+read again. Here blocks of 256 points are finished one after the other, in buffers that stay in
+the CPU cache: project into the S other views, test the bounds, weigh the four taps of every
+view that sees a point by ``1 / n_views``, add the taps' rows of the table, take the argmax. The float32 operations and their order are those of
+``lift_window`` (the projection rows of ``ProjectionRows``, the tap numbers of ``TapParams``,
+the sparse product's per-channel sum over views then taps), so the labels are the same bit for
+bit; the only difference is that a view which does not see a point adds nothing instead of
+0 x its taps, which can only change the sign of an all-zero score.
+
+numba is imported (and the kernel compiled, or read from numba's cache next to this file) on
+the first call; ``vlrc-eval --help`` never imports it. Points are split over
+``kernels.thread_count()`` threads (the kernel releases the GIL).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+MIN_POINTS_PER_THREAD = 4096
+
+
+def supported(features, fusion: str) -> bool:
+    """Whether :func:`fused_lift` covers this call: ``mean-logits`` of dense maps (no region
+    pooling, which reads a cell -> row map)."""
+    return fusion == "mean-logits" and all(m.rows is None for m in features.maps)
+
+
+@lru_cache(maxsize=1)
+def _compiled():
+    import numba
+
+    @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+    def lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0, scale,
+                    taps, table, channels, include_target, start, stop,
+                    scores, n_views, visible, labels):  # pragma: no cover (compiled)
+        # blocks of B points: per block, (1) every view's pixels and visibility, (2) the
+        # counts, (3) per view the four taps and weights, then their rows of the table added.
+        # Loops over a block's points read and write whole rows (row views): they compile
+        # to vector instructions.
+        S = M.shape[0]
+        V = S + 1
+        Cp = table.shape[1]  # padded channels (zero columns past ``channels``)
+        B = 256
+        one = np.float32(1.0)
+        zero = np.float32(0.0)
+        half = np.float32(0.5)
+        P = np.empty((3, B), np.float32)  # camera coordinates, float32, 0 where invalid
+        ok = np.empty(B, np.float32)  # 1: valid point
+        U = np.empty((V, B), np.float32)  # image pixels in each view (0 where not visible)
+        Vv = np.empty((V, B), np.float32)
+        F = np.empty((V, B), np.float32)  # 1: the view counts, 0: it does not
+        cnt = np.empty(B, np.float32)
+        wv = np.empty(B, np.float32)
+        R = np.empty((4, B), np.int32)
+        Wt = np.empty((4, B), np.float32)
+        acc = np.empty((B, Cp), np.float32)
+        inc = one if include_target else zero
+        for a in range(start, stop, B):
+            nb = min(B, stop - a)
+            p0 = P[0]
+            p1 = P[1]
+            p2 = P[2]
+            for b in range(nb):  # lifting.camera_rows: float32, 0 where the point is invalid
+                good = valid[a + b]
+                ok[b] = one if good else zero
+                p0[b] = np.float32(pts[a + b, 0]) if good else zero
+                p1[b] = np.float32(pts[a + b, 1]) if good else zero
+                p2[b] = np.float32(pts[a + b, 2]) if good else zero
+            u_row = U[0]
+            v_row = Vv[0]
+            f_row = F[0]
+            for b in range(nb):
+                u_row[b] = X0[a + b]
+                v_row[b] = Y0[a + b]
+                f_row[b] = inc
+                cnt[b] = inc
+            for s in range(S):  # step 3: lift_window's _project_into, same float32 order
+                m00 = M[s, 0, 0]
+                m01 = M[s, 0, 1]
+                m02 = M[s, 0, 2]
+                m03 = M[s, 0, 3]
+                m10 = M[s, 1, 0]
+                m11 = M[s, 1, 1]
+                m12 = M[s, 1, 2]
+                m13 = M[s, 1, 3]
+                m20 = M[s, 2, 0]
+                m21 = M[s, 2, 1]
+                m22 = M[s, 2, 2]
+                m23 = M[s, 2, 3]
+                w_max = bounds[s, 0]
+                h_max = bounds[s, 1]
+                gx0 = grid[s, 0]
+                gy0 = grid[s, 1]
+                gsx = grid[s, 2]
+                gsy = grid[s, 3]
+                u_row = U[s + 1]
+                v_row = Vv[s + 1]
+                f_row = F[s + 1]
+                for b in range(nb):
+                    h0 = m00 * p0[b]
+                    h0 = h0 + m01 * p1[b]
+                    h0 = h0 + m02 * p2[b]
+                    h0 = h0 + m03
+                    h1 = m10 * p0[b]
+                    h1 = h1 + m11 * p1[b]
+                    h1 = h1 + m12 * p2[b]
+                    h1 = h1 + m13
+                    z = m20 * p0[b]
+                    z = z + m21 * p1[b]
+                    z = z + m22 * p2[b]
+                    z = z + m23
+                    inv_z = one / z
+                    u = h0 * inv_z
+                    v = h1 * inv_z
+                    if not identity:
+                        u = (u + half) / gsx - half + gx0
+                        v = (v + half) / gsy - half + gy0
+                    m = (ok[b] > zero) & (z > zero) & (u >= zero) & (u <= w_max) \
+                        & (v >= zero) & (v <= h_max)
+                    u_row[b] = u if m else zero
+                    v_row[b] = v if m else zero
+                    f_row[b] = one if m else zero
+                if use_given:  # depth visibility, computed by lifting.visibility
+                    for b in range(nb):
+                        if not given[s, a + b]:
+                            u_row[b] = zero
+                            v_row[b] = zero
+                            f_row[b] = zero
+                for b in range(nb):
+                    cnt[b] += f_row[b]
+            for j in range(V):
+                f_row = F[j]
+                for b in range(nb):
+                    visible[j, a + b] = f_row[b] > zero
+            for b in range(nb):
+                k = np.int32(cnt[b])
+                n_views[a + b] = k
+                wv[b] = np.float32(1.0 / k) if k > 0 else zero  # float64 1 / n, then float32
+                row = acc[b]
+                for c in range(Cp):
+                    row[c] = zero
+            r0_row = R[0]
+            r1_row = R[1]
+            r2_row = R[2]
+            r3_row = R[3]
+            w0_row = Wt[0]
+            w1_row = Wt[1]
+            w2_row = Wt[2]
+            w3_row = Wt[3]
+            for j in range(V):  # step 5: lift_window's _window_taps, same float32 order
+                sx = scale[j, 0]
+                sy = scale[j, 1]
+                bx = scale[j, 2]
+                by = scale[j, 3]
+                fw = taps[j, 0]
+                fh = taps[j, 1]
+                off = taps[j, 2]
+                fw_max = np.float32(fw - 1)
+                fh_max = np.float32(fh - 1)
+                u_row = U[j]
+                v_row = Vv[j]
+                f_row = F[j]
+                for b in range(nb):
+                    xm = u_row[b] * sx + bx
+                    ym = v_row[b] * sy + by
+                    xm = min(max(xm, zero), fw_max)
+                    ym = min(max(ym, zero), fh_max)
+                    x0 = np.int32(xm)
+                    y0 = np.int32(ym)
+                    ax = xm - np.float32(x0)
+                    ay = ym - np.float32(y0)
+                    dx = np.int32(x0 < fw - 1)
+                    dy = np.int32(y0 < fh - 1) * fw
+                    r0 = y0 * fw + x0 + off
+                    r0_row[b] = r0
+                    r1_row[b] = r0 + dx
+                    r2_row[b] = r0 + dy
+                    r3_row[b] = r0 + dy + dx
+                    w = wv[b] * f_row[b]  # visible * (1 / n_views) as lift_window's scale
+                    gx = (one - ax) * w
+                    ax = ax * w
+                    gy = one - ay
+                    w0_row[b] = gx * gy
+                    w1_row[b] = ax * gy
+                    w2_row[b] = gx * ay
+                    w3_row[b] = ax * ay
+                for b in range(nb):  # the sparse product's order: views, then taps
+                    if f_row[b] == zero:
+                        continue
+                    w0 = w0_row[b]
+                    w1 = w1_row[b]
+                    w2 = w2_row[b]
+                    w3 = w3_row[b]
+                    t0 = table[r0_row[b]]
+                    t1 = table[r1_row[b]]
+                    t2 = table[r2_row[b]]
+                    t3 = table[r3_row[b]]
+                    row = acc[b]
+                    for c in range(Cp):
+                        x = row[c] + w0 * t0[c]
+                        x = x + w1 * t1[c]
+                        x = x + w2 * t2[c]
+                        row[c] = x + w3 * t3[c]
+            for b in range(nb):  # argmax, first class on ties
+                row = acc[b]
+                best = 0
+                for c in range(channels):
+                    scores[a + b, c] = row[c]
+                    if row[c] > row[best]:
+                        best = c
+                labels[a + b] = best
+
+    @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+    def backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
+                           points_world):  # pragma: no cover (compiled)
+        # lifting._backproject on integer pixels of an identity depth grid, same float64 order
+        fx = K[0, 0]
+        fy = K[1, 1]
+        cx = K[0, 2]
+        cy = K[1, 2]
+        skew = K[0, 1]
+        nan = np.nan
+        for n in range(start, stop):
+            d = np.float64(depth[v[n], u[n]])
+            ok = np.isfinite(d) and d > 0
+            if not ok:
+                d = nan
+            valid[n] = ok
+            y = (np.float64(v[n]) - cy) / fy
+            x = (np.float64(u[n]) - cx - skew * y) / fx
+            X = x * d
+            Y = y * d
+            points_cam[n, 0] = X
+            points_cam[n, 1] = Y
+            points_cam[n, 2] = d
+            for r in range(3):
+                w = T[r, 0] * X
+                w = w + T[r, 1] * Y
+                w = w + T[r, 2] * d
+                points_world[n, r] = w + T[r, 3]
+
+    return lift_points, backproject_pixels
+
+
+def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
+               depth_ratio: float = 0.25, *, points_cam: np.ndarray | None = None,
+               exclude_target: bool = False, pool=None, threads: int = 1):
+    """``lift_window(..., fusion="mean-logits")`` of dense maps (see :func:`supported`) in one
+    compiled pass. uv: (N, 2) image pixels of the target frame; views: (V,) ViewGeometry;
+    features: the window's WindowFeatures; ``pool`` / ``threads``: a ThreadPoolExecutor and
+    how many contiguous chunks of points to run on it. Returns a LiftResult with ``argmax``."""
+    from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
+                                    _project_into, check_lift_args, target_points)
+
+    if not isinstance(features, WindowFeatures):
+        features = WindowFeatures.of(features)
+    uv_in = uv
+    uv = check_lift_args(uv, views, features, "mean-logits", visibility_mode)
+    n, V = uv.shape[0], len(views)
+    lift_points, backproject_pixels = _compiled()
+    view_t = views[target]
+    pixels = None if points_cam is not None else _direct_pixels(uv_in, view_t)
+    if pixels is None:
+        points, valid, points_cam = target_points(uv, view_t, points_cam)
+    else:  # back-projected in the kernel's threads
+        points_cam = np.empty((n, 3), np.float64)
+        points = np.empty((n, 3), np.float64)
+        valid = np.empty(n, bool)
+    order = [target] + [i for i in range(V) if i != target]
+    others = [views[i] for i in order[1:]]
+    if others:
+        rows = ProjectionRows.of(view_t, others)
+    else:
+        rows = ProjectionRows(np.zeros((0, 3, 4), np.float32), np.zeros((0, 4), np.float32),
+                              True, np.zeros((0, 2), np.float32))
+    depth_given = visibility_mode == "depth" and bool(others)
+    if depth_given and pixels is not None:  # the depth test reads the lifted points first
+        points, valid, points_cam = target_points(uv, view_t)
+        pixels = None
+    given = (_project_into(points_cam, valid, view_t, others, "depth", depth_ratio)[2]
+             if depth_given else np.zeros((0, 0), bool))
+    params = TapParams.of(features, order)
+    channels = features.channels
+    scores = np.empty((n, channels), np.float32)
+    n_views = np.empty(n, np.int32)
+    visible = np.empty((V, n), bool)
+    labels = np.empty(n, np.int64)
+    X0 = uv[:, 0].astype(np.float32)
+    Y0 = uv[:, 1].astype(np.float32)
+    args = (np.ascontiguousarray(points_cam, dtype=np.float64), valid, rows.M, rows.grid, rows.identity, rows.bounds, given,
+            given.size > 0, X0, Y0, np.ascontiguousarray(params.scale),
+            np.ascontiguousarray(params.grid), features.table, channels, not exclude_target)
+    outs = (scores, n_views, visible, labels)
+    if pixels is not None:
+        depth = np.ascontiguousarray(view_t.depth)
+        K = np.ascontiguousarray(view_t.K, dtype=np.float64)
+        T = np.ascontiguousarray(view_t.T_world_cam, dtype=np.float64)
+
+    def chunk(lo_hi):
+        lo, hi = int(lo_hi[0]), int(lo_hi[1])
+        if pixels is not None:
+            backproject_pixels(pixels[0], pixels[1], depth, K, T, lo, hi, points_cam, valid,
+                               points)
+        lift_points(*args, lo, hi, *outs)
+
+    parts = max(1, min(int(threads), n // MIN_POINTS_PER_THREAD))
+    bounds = np.linspace(0, n, parts + 1).astype(int)
+    if parts == 1 or pool is None:
+        chunk((0, n))
+    else:  # the calling thread takes the first chunk (one thread hand-off fewer)
+        spans = list(zip(bounds[:-1], bounds[1:]))
+        futures = [pool.submit(chunk, span) for span in spans[1:]]
+        chunk(spans[0])
+        for f in futures:
+            f.result()
+    visible_windows = np.empty((V, n), dtype=bool)
+    visible_windows[order] = visible
+    return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
+                      visible=visible_windows, argmax=labels)
+
+
+def _direct_pixels(uv, view) -> tuple[np.ndarray, np.ndarray] | None:
+    """(u, v) (N,) int64 columns when the target's depth is read at integer pixels of its own
+    grid, all inside it (the kernel then back-projects; ``lifting._backproject``'s first
+    branch), else None."""
+    uv = np.asarray(uv)
+    if view.depth is None or not view.to_depth.is_identity or uv.ndim != 2 \
+            or uv.shape[1] != 2 or not np.issubdtype(uv.dtype, np.integer):
+        return None
+    hd, wd = view.depth.shape
+    u = np.ascontiguousarray(uv[:, 0], dtype=np.int64)
+    v = np.ascontiguousarray(uv[:, 1], dtype=np.int64)
+    if u.size and (u.min() < 0 or u.max() >= wd or v.min() < 0 or v.max() >= hd):
+        return None
+    return u, v
