@@ -74,16 +74,15 @@ def test_given_points_non_integer_pixels_other_grids_and_threads():
     wf = _stacked(_maps(rng, 5, [(12, 16), (24, 32)], C=7))
     n = 9000
     uv = np.stack([rng.uniform(-3, W + 3, n), rng.uniform(-3, H + 3, n)], 1)
-    pool = kernels._pool(3)
     for kw in ({}, {"visibility_mode": "depth"}):
-        _same(lift_kernel.fused_lift(uv, 2, views, wf, pool=pool, threads=3, **kw),
+        _same(lift_kernel.fused_lift(uv, 2, views, wf, threads=3, **kw),
               _reference(uv, 2, views, wf, **kw))
     X = rng.uniform(-4, 4, (n, 3)) + [0, 0, 6]
     X[:50] = np.nan
     X[50:100, 2] = -1.0
     for exclude in (False, True):
         _same(lift_kernel.fused_lift(uv, 2, views, wf, points_cam=X, exclude_target=exclude,
-                                     pool=pool, threads=3),
+                                     threads=3),
               _reference(uv, 2, views, wf, points_cam=X, exclude_target=exclude))
 
 
@@ -100,8 +99,7 @@ def test_integer_pixels_are_back_projected_in_the_kernel():
     assert lift_kernel._direct_pixels(off_grid, views[4]) is None
     for uv in (inside, off_grid):
         for threads in (1, 2):
-            got = lift_kernel.fused_lift(uv, 4, views, wf, pool=kernels._pool(2),
-                                         threads=threads)
+            got = lift_kernel.fused_lift(uv, 4, views, wf, threads=threads)
             _same(got, _reference(uv, 4, views, wf))
     assert not lift_kernel.fused_lift(off_grid, 4, views, wf).depth_valid[7]
 
@@ -153,3 +151,53 @@ def test_a_point_on_a_views_focal_plane_divides_by_zero_like_numpy():
     from vlrc_eval.geometry.lifting import ProjectionRows
     assert np.all(ProjectionRows.of(views[0], views[1:]).M[:, 2, 3] == 0)
     _same(lift_kernel.fused_lift(uv, 0, views, feats), _reference(uv, 0, views, feats))
+
+
+def test_projection_rows_are_the_per_view_products():
+    """ProjectionRows.of stacks the views' products; each equals K_s (T_s^-1 T_t)[:3] of that
+    view alone, bit for bit (the float32 rows the projection of step 3 uses)."""
+    from scipy.spatial.transform import Rotation
+
+    from vlrc_eval.geometry.lifting import ProjectionRows
+    from vlrc_eval.geometry.transforms import invert_se3
+
+    rng = np.random.default_rng(6)
+    for trial in range(20):
+        views = []
+        for i in range(10):
+            T = np.eye(4)
+            T[:3, :3] = Rotation.random(random_state=100 * trial + i).as_matrix()
+            T[:3, 3] = rng.standard_normal(3) * 30
+            K_ = np.array([[700 + rng.uniform(-50, 50), rng.uniform(-1, 1), 600.0],
+                           [0, 700.0, 180 + rng.uniform(-5, 5)], [0, 0, 1]])
+            views.append(ViewGeometry(T, K_, None, (H, W)))
+        one_by_one = np.stack([o.K @ (invert_se3(o.T_world_cam) @ views[0].T_world_cam)[:3]
+                               for o in views[1:]]).astype(np.float32)
+        assert np.array_equal(ProjectionRows.of(views[0], views[1:]).M, one_by_one)
+
+
+def test_threading_layer_prints_nothing(tmp_path):
+    """A fresh process that lifts on two threads writes nothing on stderr (numba tries TBB
+    first by default and warns when the TBB it finds is too old)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np\n"
+            "from vlrc_eval._lazy import open3d\n"
+            "open3d()  # loads a TBB older than numba's TBB layer wants\n"
+            "from test_lift_kernel import _scene, _maps, _stacked\n"
+            "from vlrc_eval.protocols import lift_kernel\n"
+            "views = _scene(3)\n"
+            "wf = _stacked(_maps(np.random.default_rng(0), 3, [(12, 16)], C=4))\n"
+            "rng = np.random.default_rng(1)\n"
+            "uv = np.stack([rng.integers(0, 64, 9000), rng.integers(0, 48, 9000)], 1)\n"
+            "r = lift_kernel.fused_lift(uv, 1, views, wf, threads=2)\n"
+            "import numba; print(numba.threading_layer(), r.labels.shape[0])\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    env["PYTHONPATH"] = os.pathsep.join([os.path.dirname(__file__)] + sys.path)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr == ""
+    assert out.stdout.split()[1] == "9000"

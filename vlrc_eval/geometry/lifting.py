@@ -161,6 +161,15 @@ class WindowFeatures:
         return cls(np.concatenate([m.table for m in maps], axis=0), offsets, maps)
 
 
+def _aligned_zeros(shape: tuple[int, int], align: int = 64) -> np.ndarray:
+    """float32 zeros whose first element starts on an ``align``-byte boundary (a cache line):
+    the vector loads of the lifting's rows then cross lines the same way in every process."""
+    count = int(np.prod(shape))
+    raw = np.zeros(count + align // 4, dtype=np.float32)
+    skip = (-raw.ctypes.data % align) // 4
+    return raw[skip:skip + count].reshape(shape)
+
+
 class FeatureStack:
     """Slots of feature tables keyed by frame index (slot = frame % slots).
 
@@ -191,7 +200,7 @@ class FeatureStack:
             self._rows_per_slot = rows
             # rows padded to a multiple of 4 floats: the sparse product vectorises better
             padded = -(-channels // 4) * 4
-            self._buffer = np.zeros((self.slots * rows, padded), dtype=np.float32)
+            self._buffer = _aligned_zeros((self.slots * rows, padded))
             if old is not None:
                 for slot in self._held:
                     self._buffer[slot * rows:slot * rows + old_rows] = \
@@ -439,8 +448,11 @@ class ProjectionRows:
     @classmethod
     def of(cls, target: ViewGeometry, others: Sequence[ViewGeometry]) -> "ProjectionRows":
         T_t = np.asarray(target.T_world_cam, dtype=np.float64)
-        P = np.stack([np.asarray(o.K, np.float64) @ (invert_se3(o.T_world_cam) @ T_t)[:3]
-                      for o in others]).reshape(len(others), 3, 4)
+        S = len(others)
+        Ks = np.array([o.K for o in others], dtype=np.float64).reshape(S, 3, 3)
+        Ts = np.array([o.T_world_cam for o in others], dtype=np.float64).reshape(S, 4, 4)
+        # K_s @ (T_s^-1 @ T_t)[:3], stacked (the same products as one view at a time)
+        P = np.matmul(Ks, np.matmul(invert_se3(Ts), T_t)[:, :3])
         grid = np.array([[o.to_depth.x0, o.to_depth.y0, o.to_depth.sx, o.to_depth.sy]
                          for o in others], dtype=np.float32).reshape(len(others), 4)
         identity = bool(np.all(grid[:, 2:] == 1) and not grid[:, :2].any())

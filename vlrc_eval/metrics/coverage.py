@@ -71,20 +71,37 @@ def add_points(cov: dict, gt: np.ndarray, pred: np.ndarray, n_views: np.ndarray,
     the LiDAR depth of the point.
     """
     C = next(iter(cov["by_range"].values())).shape[0]
+    add_counts(cov, *point_counts(gt, pred, n_views, target_only, range_m, C,
+                                  len(cov["views"])))
+
+
+def point_counts(gt: np.ndarray, pred: np.ndarray, n_views: np.ndarray,
+                 target_only: np.ndarray, range_m: np.ndarray, C: int, width: int):
+    """The counts :func:`add_points` adds (arguments as there; ``width`` = V + 1 entries of
+    the view histogram): views (width,) int64, target_only int, by_range (K, C, C) and
+    by_views (L, C, C) int64 confusions per bin of :data:`RANGE_BINS_M` / :data:`VIEW_BINS`."""
     n_views = np.asarray(n_views, np.int64)
     range_m = np.asarray(range_m)
-    cov["views"] += np.bincount(n_views, minlength=len(cov["views"]))[:len(cov["views"])]
-    cov["target_only"] += int(np.count_nonzero(target_only))
+    views = np.bincount(n_views, minlength=width)[:width].astype(np.int64)
     pairs = np.asarray(gt, np.int64) * C + np.asarray(pred, np.int64)
     seen = n_views > 0
     with np.errstate(invalid="ignore"):
         by_range = _bin_of(range_m, [b[1] for b in RANGE_BINS_M], RANGE_BINS_M[-1][2], False,
                            seen)
-    for (name, _, _), cm in zip(RANGE_BINS_M,
-                                _binned_confusions(by_range, len(RANGE_BINS_M), pairs, C)):
-        cov["by_range"][name] += cm
     by_views = _bin_of(n_views, [b[1] for b in VIEW_BINS], VIEW_BINS[-1][2], True, seen)
-    for (name, _, _), cm in zip(VIEW_BINS, _binned_confusions(by_views, len(VIEW_BINS), pairs, C)):
+    return (views, int(np.count_nonzero(target_only)),
+            _binned_confusions(by_range, len(RANGE_BINS_M), pairs, C),
+            _binned_confusions(by_views, len(VIEW_BINS), pairs, C))
+
+
+def add_counts(cov: dict, views: np.ndarray, target_only: int, by_range: np.ndarray,
+               by_views: np.ndarray) -> None:
+    """Add the counts of :func:`point_counts` (or their compiled twin) to ``cov`` in place."""
+    cov["views"] += views
+    cov["target_only"] += int(target_only)
+    for (name, _, _), cm in zip(RANGE_BINS_M, by_range):
+        cov["by_range"][name] += cm
+    for (name, _, _), cm in zip(VIEW_BINS, by_views):
         cov["by_views"][name] += cm
 
 

@@ -95,7 +95,6 @@ def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode:
     if lift_kernel.supported(wf, fusion):
         return lift_kernel.fused_lift(uv, target, views, wf, visibility_mode, depth_ratio,
                                       points_cam=points_cam, exclude_target=exclude_target,
-                                      pool=_pool(threads) if threads > 1 else None,
                                       threads=threads)
     n = len(uv)
     parts = max(1, min(threads, n // MIN_ROWS_PER_THREAD))

@@ -18,11 +18,13 @@ the first call; ``vlrc-eval --help`` never imports it. Points are split over
 """
 from __future__ import annotations
 
+import threading
 from functools import lru_cache
 
 import numpy as np
 
 MIN_POINTS_PER_THREAD = 4096
+_KERNEL_LOCK = threading.Lock()
 
 
 def supported(features, fusion: str) -> bool:
@@ -33,11 +35,18 @@ def supported(features, fusion: str) -> bool:
 
 @lru_cache(maxsize=1)
 def _compiled():
+    import os
+
     import numba
+
+    if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+        # OpenMP first: numba tries TBB first by default and warns on stderr when the TBB it
+        # finds is too old (Open3D ships one); the user's own setting wins
+        numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
     @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
     def lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0, scale,
-                    taps, table, channels, include_target, start, stop,
+                    taps, table, channels, include_target, out_rows, start, stop,
                     scores, n_views, visible, labels):  # pragma: no cover (compiled)
         # blocks of B points: per block, (1) every view's pixels and visibility, (2) the
         # counts, (3) per view the four taps and weights, then their rows of the table added.
@@ -134,10 +143,11 @@ def _compiled():
                             f_row[b] = zero
                 for b in range(nb):
                     cnt[b] += f_row[b]
-            for j in range(V):
+            for j in range(V):  # visible in window order: row j is window view out_rows[j]
                 f_row = F[j]
+                vis_row = visible[out_rows[j]]
                 for b in range(nb):
-                    visible[j, a + b] = f_row[b] > zero
+                    vis_row[a + b] = f_row[b] > zero
             for b in range(nb):
                 k = np.int32(cnt[b])
                 n_views[a + b] = k
@@ -245,16 +255,33 @@ def _compiled():
                 w = w + T[r, 2] * d
                 points_world[n, r] = w + T[r, 3]
 
-    return lift_points, backproject_pixels
+    @numba.njit(cache=True, parallel=True, boundscheck=False, error_model="numpy")
+    def lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_world,
+                    M, grid, identity, bounds, given, use_given, X0, Y0, scale, taps, table,
+                    channels, include_target, out_rows, scores, n_views, visible,
+                    labels):  # pragma: no cover (compiled)
+        # ``parts`` contiguous chunks of the points on numba's threads (points are
+        # independent: the result does not depend on the split)
+        for i in numba.prange(parts):
+            lo = i * n // parts
+            hi = (i + 1) * n // parts
+            if direct:
+                backproject_pixels(u, v, depth, K, T, lo, hi, points_cam, valid, points_world)
+            lift_points(points_cam, valid, M, grid, identity, bounds, given, use_given, X0, Y0,
+                        scale, taps, table, channels, include_target, out_rows, lo, hi,
+                        scores, n_views, visible, labels)
+
+    return lift_chunks
 
 
 def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
                depth_ratio: float = 0.25, *, points_cam: np.ndarray | None = None,
-               exclude_target: bool = False, pool=None, threads: int = 1):
+               exclude_target: bool = False, threads: int = 1):
     """``lift_window(..., fusion="mean-logits")`` of dense maps (see :func:`supported`) in one
     compiled pass. uv: (N, 2) image pixels of the target frame; views: (V,) ViewGeometry;
-    features: the window's WindowFeatures; ``pool`` / ``threads``: a ThreadPoolExecutor and
-    how many contiguous chunks of points to run on it. Returns a LiftResult with ``argmax``."""
+    features: the window's WindowFeatures (or a list of FeatureMap); ``threads``: how many
+    contiguous chunks of points run at once on numba's threads (chunks of at least
+    ``MIN_POINTS_PER_THREAD`` points). Returns a LiftResult with ``argmax``."""
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
                                     _project_into, check_lift_args, target_points)
 
@@ -263,11 +290,11 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     uv_in = uv
     uv = check_lift_args(uv, views, features, "mean-logits", visibility_mode)
     n, V = uv.shape[0], len(views)
-    lift_points, backproject_pixels = _compiled()
     view_t = views[target]
     pixels = None if points_cam is not None else _direct_pixels(uv_in, view_t)
     if pixels is None:
         points, valid, points_cam = target_points(uv, view_t, points_cam)
+        points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
     else:  # back-projected in the kernel's threads
         points_cam = np.empty((n, 3), np.float64)
         points = np.empty((n, 3), np.float64)
@@ -293,36 +320,40 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     labels = np.empty(n, np.int64)
     X0 = uv[:, 0].astype(np.float32)
     Y0 = uv[:, 1].astype(np.float32)
-    args = (np.ascontiguousarray(points_cam, dtype=np.float64), valid, rows.M, rows.grid, rows.identity, rows.bounds, given,
-            given.size > 0, X0, Y0, np.ascontiguousarray(params.scale),
-            np.ascontiguousarray(params.grid), features.table, channels, not exclude_target)
-    outs = (scores, n_views, visible, labels)
     if pixels is not None:
+        u, v = pixels
         depth = np.ascontiguousarray(view_t.depth)
         K = np.ascontiguousarray(view_t.K, dtype=np.float64)
         T = np.ascontiguousarray(view_t.T_world_cam, dtype=np.float64)
-
-    def chunk(lo_hi):
-        lo, hi = int(lo_hi[0]), int(lo_hi[1])
-        if pixels is not None:
-            backproject_pixels(pixels[0], pixels[1], depth, K, T, lo, hi, points_cam, valid,
-                               points)
-        lift_points(*args, lo, hi, *outs)
-
+    else:
+        u = v = np.zeros(0, np.int64)
+        depth = np.zeros((1, 1), np.float32)
+        K = np.eye(3)
+        T = np.eye(4)
     parts = max(1, min(int(threads), n // MIN_POINTS_PER_THREAD))
-    bounds = np.linspace(0, n, parts + 1).astype(int)
-    if parts == 1 or pool is None:
-        chunk((0, n))
-    else:  # the calling thread takes the first chunk (one thread hand-off fewer)
-        spans = list(zip(bounds[:-1], bounds[1:]))
-        futures = [pool.submit(chunk, span) for span in spans[1:]]
-        chunk(spans[0])
-        for f in futures:
-            f.result()
-    visible_windows = np.empty((V, n), dtype=bool)
-    visible_windows[order] = visible
+    with _KERNEL_LOCK:  # numba's workqueue threading layer takes one caller at a time
+        _run_on_threads(parts, _compiled(), (
+            parts, n, pixels is not None, u, v, depth, K, T, points_cam, valid, points,
+            rows.M, rows.grid, rows.identity, rows.bounds, given, given.size > 0, X0, Y0,
+            np.ascontiguousarray(params.scale), np.ascontiguousarray(params.grid),
+            features.table, channels, not exclude_target, np.array(order, np.int64),
+            scores, n_views, visible, labels))
     return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
-                      visible=visible_windows, argmax=labels)
+                      visible=visible, argmax=labels)
+
+
+def _run_on_threads(parts: int, kernel, args) -> None:
+    """Call the parallel ``kernel`` with numba's thread count set to ``parts`` (at most the
+    threads numba started, ``NUMBA_NUM_THREADS``)."""
+    import numba
+
+    threads = max(1, min(parts, numba.config.NUMBA_NUM_THREADS))
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        kernel(*args)
+    finally:
+        numba.set_num_threads(before)
 
 
 def _direct_pixels(uv, view) -> tuple[np.ndarray, np.ndarray] | None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import IncompatibleStateError
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
-from ..metrics.coverage import (add_points, coverage_jsonable, coverage_metrics, empty_coverage,
+from ..metrics.coverage import (add_counts, coverage_jsonable, coverage_metrics, empty_coverage,
                                 merge_coverage)
 
 UNSEEN = ("wrong", "ignore")
@@ -46,17 +46,14 @@ class Tally:
         self.confusion = np.zeros((self.C, self.C), np.int64)
         self.unseen = np.zeros(self.C, np.int64)
 
-    def add(self, seq: str, gt: np.ndarray, pred: np.ndarray, missing: np.ndarray) -> None:
-        """gt, pred: (N,) int64; missing: (N,) bool points without a label (not confused)."""
+    def add(self, seq: str, confusion: np.ndarray, unseen: np.ndarray) -> None:
+        """Add one frame's (C, C) int64 ``confusion`` of its labelled points and (C,) int64
+        ``unseen`` ground-truth points per class without a label."""
         C = self.C
-        # one bincount: cells 0 .. C*C-1 the confusion, C*C + k the unlabelled points of class k
-        cells = np.where(missing, C * C + gt, gt * C + pred)
-        counts = np.bincount(cells, minlength=C * C + C)
-        cm = counts[:C * C].reshape(C, C)
+        cm, lost = confusion, unseen
         self.confusion += cm
         seq_cm = self.per_sequence.setdefault(seq, np.zeros((C, C), np.int64))
         seq_cm += cm
-        lost = counts[C * C:]
         self.unseen += lost
         seq_lost = self.unseen_per_sequence.setdefault(seq, np.zeros(C, np.int64))
         seq_lost += lost
@@ -83,13 +80,15 @@ class SegTally:
         """Count one rung's LiftResult ``res`` of N points with ground truth ``gt`` (N,) int64;
         range_m: (N,) float metres (LiDAR depth in camera 2). Returns the (N,) bool points
         without a label."""
+        from .count_kernel import frame_counts
+
         missing = no_label(res, oracle)
-        pred = res.labels
-        self.rungs[rung].add(seq, gt, pred, missing)
+        counts = frame_counts(gt, res.labels, missing, res.n_views, target_in, range_m,
+                              self.rungs[rung].C, len(self.coverage["views"]) - 1)
+        self.rungs[rung].add(seq, counts.confusion, counts.unseen)
         if rung == self.headline:
-            n_views = np.where(missing, 0, res.n_views)
-            others = res.n_views - (1 if target_in else 0)
-            add_points(self.coverage, gt, pred, n_views, others == 0, range_m)
+            add_counts(self.coverage, counts.views, counts.target_only, counts.by_range,
+                       counts.by_views)
         return missing
 
     def state(self, sequences: Sequence[str]) -> dict:
