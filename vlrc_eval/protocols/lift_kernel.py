@@ -33,245 +33,256 @@ def supported(features, fusion: str) -> bool:
     return fusion == "mean-logits" and all(m.rows is None for m in features.maps)
 
 
+def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0, scale,
+                taps, table, channels, include_target, out_rows, start, stop,
+                scores, n_views, visible, labels):  # pragma: no cover
+    # blocks of B points: per block, (1) every view's pixels and visibility, (2) the
+    # counts, (3) per view the four taps and weights, then their rows of the table added.
+    # Loops over a block's points read and write whole rows (row views): they compile
+    # to vector instructions.
+    S = M.shape[0]
+    V = S + 1
+    Cp = table.shape[1]  # padded channels (zero columns past ``channels``)
+    B = 256
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    half = np.float32(0.5)
+    P = np.empty((3, B), np.float32)  # camera coordinates, float32, 0 where invalid
+    ok = np.empty(B, np.float32)  # 1: valid point
+    U = np.empty((V, B), np.float32)  # image pixels in each view (0 where not visible)
+    Vv = np.empty((V, B), np.float32)
+    F = np.empty((V, B), np.float32)  # 1: the view counts, 0: it does not
+    cnt = np.empty(B, np.float32)
+    wv = np.empty(B, np.float32)
+    R = np.empty((4, B), np.int32)
+    Wt = np.empty((4, B), np.float32)
+    acc = np.empty((B, Cp), np.float32)
+    inc = one if include_target else zero
+    for a in range(start, stop, B):
+        nb = min(B, stop - a)
+        p0 = P[0]
+        p1 = P[1]
+        p2 = P[2]
+        for b in range(nb):  # lifting.camera_rows: float32, 0 where the point is invalid
+            good = valid[a + b]
+            ok[b] = one if good else zero
+            p0[b] = np.float32(pts[a + b, 0]) if good else zero
+            p1[b] = np.float32(pts[a + b, 1]) if good else zero
+            p2[b] = np.float32(pts[a + b, 2]) if good else zero
+        u_row = U[0]
+        v_row = Vv[0]
+        f_row = F[0]
+        for b in range(nb):
+            u_row[b] = X0[a + b]
+            v_row[b] = Y0[a + b]
+            f_row[b] = inc
+            cnt[b] = inc
+        for s in range(S):  # step 3: lift_window's _project_into, same float32 order
+            m00 = M[s, 0, 0]
+            m01 = M[s, 0, 1]
+            m02 = M[s, 0, 2]
+            m03 = M[s, 0, 3]
+            m10 = M[s, 1, 0]
+            m11 = M[s, 1, 1]
+            m12 = M[s, 1, 2]
+            m13 = M[s, 1, 3]
+            m20 = M[s, 2, 0]
+            m21 = M[s, 2, 1]
+            m22 = M[s, 2, 2]
+            m23 = M[s, 2, 3]
+            w_max = bounds[s, 0]
+            h_max = bounds[s, 1]
+            gx0 = grid[s, 0]
+            gy0 = grid[s, 1]
+            gsx = grid[s, 2]
+            gsy = grid[s, 3]
+            u_row = U[s + 1]
+            v_row = Vv[s + 1]
+            f_row = F[s + 1]
+            for b in range(nb):
+                h0 = m00 * p0[b]
+                h0 = h0 + m01 * p1[b]
+                h0 = h0 + m02 * p2[b]
+                h0 = h0 + m03
+                h1 = m10 * p0[b]
+                h1 = h1 + m11 * p1[b]
+                h1 = h1 + m12 * p2[b]
+                h1 = h1 + m13
+                z = m20 * p0[b]
+                z = z + m21 * p1[b]
+                z = z + m22 * p2[b]
+                z = z + m23
+                inv_z = one / z
+                u = h0 * inv_z
+                v = h1 * inv_z
+                if not identity:
+                    u = (u + half) / gsx - half + gx0
+                    v = (v + half) / gsy - half + gy0
+                m = (ok[b] > zero) & (z > zero) & (u >= zero) & (u <= w_max) \
+                    & (v >= zero) & (v <= h_max)
+                u_row[b] = u if m else zero
+                v_row[b] = v if m else zero
+                f_row[b] = one if m else zero
+            if use_given:  # depth visibility, computed by lifting.visibility
+                for b in range(nb):
+                    if not given[s, a + b]:
+                        u_row[b] = zero
+                        v_row[b] = zero
+                        f_row[b] = zero
+            for b in range(nb):
+                cnt[b] += f_row[b]
+        for j in range(V):  # visible in window order: row j is window view out_rows[j]
+            f_row = F[j]
+            vis_row = visible[out_rows[j]]
+            for b in range(nb):
+                vis_row[a + b] = f_row[b] > zero
+        for b in range(nb):
+            k = np.int32(cnt[b])
+            n_views[a + b] = k
+            wv[b] = np.float32(1.0 / k) if k > 0 else zero  # float64 1 / n, then float32
+            row = acc[b]
+            for c in range(Cp):
+                row[c] = zero
+        r0_row = R[0]
+        r1_row = R[1]
+        r2_row = R[2]
+        r3_row = R[3]
+        w0_row = Wt[0]
+        w1_row = Wt[1]
+        w2_row = Wt[2]
+        w3_row = Wt[3]
+        for j in range(V):  # step 5: lift_window's _window_taps, same float32 order
+            sx = scale[j, 0]
+            sy = scale[j, 1]
+            bx = scale[j, 2]
+            by = scale[j, 3]
+            fw = taps[j, 0]
+            fh = taps[j, 1]
+            off = taps[j, 2]
+            fw_max = np.float32(fw - 1)
+            fh_max = np.float32(fh - 1)
+            u_row = U[j]
+            v_row = Vv[j]
+            f_row = F[j]
+            for b in range(nb):
+                xm = u_row[b] * sx + bx
+                ym = v_row[b] * sy + by
+                xm = min(max(xm, zero), fw_max)
+                ym = min(max(ym, zero), fh_max)
+                x0 = np.int32(xm)
+                y0 = np.int32(ym)
+                ax = xm - np.float32(x0)
+                ay = ym - np.float32(y0)
+                dx = np.int32(x0 < fw - 1)
+                dy = np.int32(y0 < fh - 1) * fw
+                r0 = y0 * fw + x0 + off
+                r0_row[b] = r0
+                r1_row[b] = r0 + dx
+                r2_row[b] = r0 + dy
+                r3_row[b] = r0 + dy + dx
+                w = wv[b] * f_row[b]  # visible * (1 / n_views) as lift_window's scale
+                gx = (one - ax) * w
+                ax = ax * w
+                gy = one - ay
+                w0_row[b] = gx * gy
+                w1_row[b] = ax * gy
+                w2_row[b] = gx * ay
+                w3_row[b] = ax * ay
+            for b in range(nb):  # the sparse product's order: views, then taps
+                if f_row[b] == zero:
+                    continue
+                w0 = w0_row[b]
+                w1 = w1_row[b]
+                w2 = w2_row[b]
+                w3 = w3_row[b]
+                t0 = table[r0_row[b]]
+                t1 = table[r1_row[b]]
+                t2 = table[r2_row[b]]
+                t3 = table[r3_row[b]]
+                row = acc[b]
+                for c in range(Cp):
+                    x = row[c] + w0 * t0[c]
+                    x = x + w1 * t1[c]
+                    x = x + w2 * t2[c]
+                    row[c] = x + w3 * t3[c]
+        for b in range(nb):  # argmax, first class on ties
+            row = acc[b]
+            best = 0
+            for c in range(channels):
+                scores[a + b, c] = row[c]
+                if row[c] > row[best]:
+                    best = c
+            labels[a + b] = best
+
+
+def _backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
+                       points_world):  # pragma: no cover
+    # lifting._backproject on integer pixels of an identity depth grid, same float64 order
+    fx = K[0, 0]
+    fy = K[1, 1]
+    cx = K[0, 2]
+    cy = K[1, 2]
+    skew = K[0, 1]
+    nan = np.nan
+    for n in range(start, stop):
+        d = np.float64(depth[v[n], u[n]])
+        ok = np.isfinite(d) and d > 0
+        if not ok:
+            d = nan
+        valid[n] = ok
+        y = (np.float64(v[n]) - cy) / fy
+        x = (np.float64(u[n]) - cx - skew * y) / fx
+        X = x * d
+        Y = y * d
+        points_cam[n, 0] = X
+        points_cam[n, 1] = Y
+        points_cam[n, 2] = d
+        for r in range(3):
+            w = T[r, 0] * X
+            w = w + T[r, 1] * Y
+            w = w + T[r, 2] * d
+            points_world[n, r] = w + T[r, 3]
+
+
+def _lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_world,
+                M, grid, identity, bounds, given, use_given, X0, Y0, scale, taps, table,
+                channels, include_target, out_rows, scores, n_views, visible,
+                labels):  # pragma: no cover
+    # ``parts`` contiguous chunks of the points on numba's threads (points are
+    # independent: the result does not depend on the split)
+    for i in _prange(parts):
+        lo = i * n // parts
+        hi = (i + 1) * n // parts
+        if direct:
+            _BACKPROJECT(u, v, depth, K, T, lo, hi, points_cam, valid, points_world)
+        _LIFT_POINTS(points_cam, valid, M, grid, identity, bounds, given, use_given, X0, Y0,
+                    scale, taps, table, channels, include_target, out_rows, lo, hi,
+                    scores, n_views, visible, labels)
+
+
+# the compiled twins of the functions above, set by _compiled() (module globals, so that numba
+# caches _lift_chunks with the functions it calls)
+_prange = range
+_LIFT_POINTS = _BACKPROJECT = None
+
+
 @lru_cache(maxsize=1)
 def _compiled():
+    """The parallel kernel, compiled (or loaded from numba's cache) on the first call."""
     import os
 
     import numba
 
+    global _prange, _LIFT_POINTS, _BACKPROJECT
     if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
         # OpenMP first: numba tries TBB first by default and warns on stderr when the TBB it
         # finds is too old (Open3D ships one); the user's own setting wins
         numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
-
-    @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
-    def lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0, scale,
-                    taps, table, channels, include_target, out_rows, start, stop,
-                    scores, n_views, visible, labels):  # pragma: no cover (compiled)
-        # blocks of B points: per block, (1) every view's pixels and visibility, (2) the
-        # counts, (3) per view the four taps and weights, then their rows of the table added.
-        # Loops over a block's points read and write whole rows (row views): they compile
-        # to vector instructions.
-        S = M.shape[0]
-        V = S + 1
-        Cp = table.shape[1]  # padded channels (zero columns past ``channels``)
-        B = 256
-        one = np.float32(1.0)
-        zero = np.float32(0.0)
-        half = np.float32(0.5)
-        P = np.empty((3, B), np.float32)  # camera coordinates, float32, 0 where invalid
-        ok = np.empty(B, np.float32)  # 1: valid point
-        U = np.empty((V, B), np.float32)  # image pixels in each view (0 where not visible)
-        Vv = np.empty((V, B), np.float32)
-        F = np.empty((V, B), np.float32)  # 1: the view counts, 0: it does not
-        cnt = np.empty(B, np.float32)
-        wv = np.empty(B, np.float32)
-        R = np.empty((4, B), np.int32)
-        Wt = np.empty((4, B), np.float32)
-        acc = np.empty((B, Cp), np.float32)
-        inc = one if include_target else zero
-        for a in range(start, stop, B):
-            nb = min(B, stop - a)
-            p0 = P[0]
-            p1 = P[1]
-            p2 = P[2]
-            for b in range(nb):  # lifting.camera_rows: float32, 0 where the point is invalid
-                good = valid[a + b]
-                ok[b] = one if good else zero
-                p0[b] = np.float32(pts[a + b, 0]) if good else zero
-                p1[b] = np.float32(pts[a + b, 1]) if good else zero
-                p2[b] = np.float32(pts[a + b, 2]) if good else zero
-            u_row = U[0]
-            v_row = Vv[0]
-            f_row = F[0]
-            for b in range(nb):
-                u_row[b] = X0[a + b]
-                v_row[b] = Y0[a + b]
-                f_row[b] = inc
-                cnt[b] = inc
-            for s in range(S):  # step 3: lift_window's _project_into, same float32 order
-                m00 = M[s, 0, 0]
-                m01 = M[s, 0, 1]
-                m02 = M[s, 0, 2]
-                m03 = M[s, 0, 3]
-                m10 = M[s, 1, 0]
-                m11 = M[s, 1, 1]
-                m12 = M[s, 1, 2]
-                m13 = M[s, 1, 3]
-                m20 = M[s, 2, 0]
-                m21 = M[s, 2, 1]
-                m22 = M[s, 2, 2]
-                m23 = M[s, 2, 3]
-                w_max = bounds[s, 0]
-                h_max = bounds[s, 1]
-                gx0 = grid[s, 0]
-                gy0 = grid[s, 1]
-                gsx = grid[s, 2]
-                gsy = grid[s, 3]
-                u_row = U[s + 1]
-                v_row = Vv[s + 1]
-                f_row = F[s + 1]
-                for b in range(nb):
-                    h0 = m00 * p0[b]
-                    h0 = h0 + m01 * p1[b]
-                    h0 = h0 + m02 * p2[b]
-                    h0 = h0 + m03
-                    h1 = m10 * p0[b]
-                    h1 = h1 + m11 * p1[b]
-                    h1 = h1 + m12 * p2[b]
-                    h1 = h1 + m13
-                    z = m20 * p0[b]
-                    z = z + m21 * p1[b]
-                    z = z + m22 * p2[b]
-                    z = z + m23
-                    inv_z = one / z
-                    u = h0 * inv_z
-                    v = h1 * inv_z
-                    if not identity:
-                        u = (u + half) / gsx - half + gx0
-                        v = (v + half) / gsy - half + gy0
-                    m = (ok[b] > zero) & (z > zero) & (u >= zero) & (u <= w_max) \
-                        & (v >= zero) & (v <= h_max)
-                    u_row[b] = u if m else zero
-                    v_row[b] = v if m else zero
-                    f_row[b] = one if m else zero
-                if use_given:  # depth visibility, computed by lifting.visibility
-                    for b in range(nb):
-                        if not given[s, a + b]:
-                            u_row[b] = zero
-                            v_row[b] = zero
-                            f_row[b] = zero
-                for b in range(nb):
-                    cnt[b] += f_row[b]
-            for j in range(V):  # visible in window order: row j is window view out_rows[j]
-                f_row = F[j]
-                vis_row = visible[out_rows[j]]
-                for b in range(nb):
-                    vis_row[a + b] = f_row[b] > zero
-            for b in range(nb):
-                k = np.int32(cnt[b])
-                n_views[a + b] = k
-                wv[b] = np.float32(1.0 / k) if k > 0 else zero  # float64 1 / n, then float32
-                row = acc[b]
-                for c in range(Cp):
-                    row[c] = zero
-            r0_row = R[0]
-            r1_row = R[1]
-            r2_row = R[2]
-            r3_row = R[3]
-            w0_row = Wt[0]
-            w1_row = Wt[1]
-            w2_row = Wt[2]
-            w3_row = Wt[3]
-            for j in range(V):  # step 5: lift_window's _window_taps, same float32 order
-                sx = scale[j, 0]
-                sy = scale[j, 1]
-                bx = scale[j, 2]
-                by = scale[j, 3]
-                fw = taps[j, 0]
-                fh = taps[j, 1]
-                off = taps[j, 2]
-                fw_max = np.float32(fw - 1)
-                fh_max = np.float32(fh - 1)
-                u_row = U[j]
-                v_row = Vv[j]
-                f_row = F[j]
-                for b in range(nb):
-                    xm = u_row[b] * sx + bx
-                    ym = v_row[b] * sy + by
-                    xm = min(max(xm, zero), fw_max)
-                    ym = min(max(ym, zero), fh_max)
-                    x0 = np.int32(xm)
-                    y0 = np.int32(ym)
-                    ax = xm - np.float32(x0)
-                    ay = ym - np.float32(y0)
-                    dx = np.int32(x0 < fw - 1)
-                    dy = np.int32(y0 < fh - 1) * fw
-                    r0 = y0 * fw + x0 + off
-                    r0_row[b] = r0
-                    r1_row[b] = r0 + dx
-                    r2_row[b] = r0 + dy
-                    r3_row[b] = r0 + dy + dx
-                    w = wv[b] * f_row[b]  # visible * (1 / n_views) as lift_window's scale
-                    gx = (one - ax) * w
-                    ax = ax * w
-                    gy = one - ay
-                    w0_row[b] = gx * gy
-                    w1_row[b] = ax * gy
-                    w2_row[b] = gx * ay
-                    w3_row[b] = ax * ay
-                for b in range(nb):  # the sparse product's order: views, then taps
-                    if f_row[b] == zero:
-                        continue
-                    w0 = w0_row[b]
-                    w1 = w1_row[b]
-                    w2 = w2_row[b]
-                    w3 = w3_row[b]
-                    t0 = table[r0_row[b]]
-                    t1 = table[r1_row[b]]
-                    t2 = table[r2_row[b]]
-                    t3 = table[r3_row[b]]
-                    row = acc[b]
-                    for c in range(Cp):
-                        x = row[c] + w0 * t0[c]
-                        x = x + w1 * t1[c]
-                        x = x + w2 * t2[c]
-                        row[c] = x + w3 * t3[c]
-            for b in range(nb):  # argmax, first class on ties
-                row = acc[b]
-                best = 0
-                for c in range(channels):
-                    scores[a + b, c] = row[c]
-                    if row[c] > row[best]:
-                        best = c
-                labels[a + b] = best
-
-    @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
-    def backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
-                           points_world):  # pragma: no cover (compiled)
-        # lifting._backproject on integer pixels of an identity depth grid, same float64 order
-        fx = K[0, 0]
-        fy = K[1, 1]
-        cx = K[0, 2]
-        cy = K[1, 2]
-        skew = K[0, 1]
-        nan = np.nan
-        for n in range(start, stop):
-            d = np.float64(depth[v[n], u[n]])
-            ok = np.isfinite(d) and d > 0
-            if not ok:
-                d = nan
-            valid[n] = ok
-            y = (np.float64(v[n]) - cy) / fy
-            x = (np.float64(u[n]) - cx - skew * y) / fx
-            X = x * d
-            Y = y * d
-            points_cam[n, 0] = X
-            points_cam[n, 1] = Y
-            points_cam[n, 2] = d
-            for r in range(3):
-                w = T[r, 0] * X
-                w = w + T[r, 1] * Y
-                w = w + T[r, 2] * d
-                points_world[n, r] = w + T[r, 3]
-
-    @numba.njit(cache=True, parallel=True, boundscheck=False, error_model="numpy")
-    def lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_world,
-                    M, grid, identity, bounds, given, use_given, X0, Y0, scale, taps, table,
-                    channels, include_target, out_rows, scores, n_views, visible,
-                    labels):  # pragma: no cover (compiled)
-        # ``parts`` contiguous chunks of the points on numba's threads (points are
-        # independent: the result does not depend on the split)
-        for i in numba.prange(parts):
-            lo = i * n // parts
-            hi = (i + 1) * n // parts
-            if direct:
-                backproject_pixels(u, v, depth, K, T, lo, hi, points_cam, valid, points_world)
-            lift_points(points_cam, valid, M, grid, identity, bounds, given, use_given, X0, Y0,
-                        scale, taps, table, channels, include_target, out_rows, lo, hi,
-                        scores, n_views, visible, labels)
-
-    return lift_chunks
+    options = dict(cache=True, boundscheck=False, error_model="numpy")
+    _prange = numba.prange
+    _LIFT_POINTS = numba.njit(nogil=True, **options)(_lift_points)
+    _BACKPROJECT = numba.njit(nogil=True, **options)(_backproject_pixels)
+    return numba.njit(parallel=True, **options)(_lift_chunks)
 
 
 def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
