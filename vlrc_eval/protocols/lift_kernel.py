@@ -5,16 +5,19 @@ for score (docs/design.md section 5; docs/performance.md).
 ``lift_window`` builds (V, N) arrays of pixels, taps and weights and multiplies them with the
 window's stacked table: about twenty temporaries of a megabyte per target frame, written and
 read again. Here blocks of 256 points are finished one after the other, in buffers that stay in
-the CPU cache: project into the S other views, test the bounds, weigh the four taps of every
-view that sees a point by ``1 / n_views``, add the taps' rows of the table, take the argmax. The float32 operations and their order are those of
+the CPU cache: back-project the target pixels, project into the S other views, test the
+bounds, weigh the four taps of every view that sees a point by ``1 / n_views``, add the taps'
+rows of the table, take the argmax. The float32 operations and their order are those of
 ``lift_window`` (the projection rows of ``ProjectionRows``, the tap numbers of ``TapParams``,
 the sparse product's per-channel sum over views then taps), so the labels are the same bit for
 bit; the only difference is that a view which does not see a point adds nothing instead of
 0 x its taps, which can only change the sign of an all-zero score.
 
-numba is imported (and the kernel compiled, or read from numba's cache next to this file) on
-the first call; ``vlrc-eval --help`` never imports it. Points are split over
-``kernels.thread_count()`` threads (the kernel releases the GIL).
+numba is imported (and the kernels compiled, or read from numba's cache next to this file) on
+the first call; ``vlrc-eval --help`` never imports it. Contiguous chunks of at least
+``MIN_POINTS_PER_THREAD`` points run on numba's threads (``prange``; ``threads`` of
+:func:`fused_lift`, which ``kernels.parallel_lift`` sets from ``VLRC_EVAL_THREADS``); the
+result does not depend on the split.
 """
 from __future__ import annotations
 
@@ -36,10 +39,22 @@ def supported(features, fusion: str) -> bool:
 def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0, scale,
                 taps, table, channels, include_target, out_rows, start, stop,
                 scores, n_views, visible, labels):  # pragma: no cover
-    # blocks of B points: per block, (1) every view's pixels and visibility, (2) the
-    # counts, (3) per view the four taps and weights, then their rows of the table added.
-    # Loops over a block's points read and write whole rows (row views): they compile
-    # to vector instructions.
+    """Points [start, stop) of one target frame (compiled by numba: plain loops).
+
+    pts: (N, 3) float64 target-camera points, metres (NaN where invalid); valid: (N,) bool.
+    M: (S, 3, 4) float32 projection rows (target camera -> pixels of view s), grid: (S, 4)
+    float32 depth-grid maps, identity: bool, bounds: (S, 2) float32 W - 1, H - 1 (all from
+    ``ProjectionRows``); given: (S, N) bool depth-test mask when use_given, else unused.
+    X0, Y0: (N,) float32 target image pixels. scale: (V, 4) float32 and taps: (V, 3) int32 of
+    ``TapParams`` (row 0 the target, then the other views); table: (R, Cp) float32 window
+    table; channels: C <= Cp; include_target: bool; out_rows: (V,) int64 window index of each
+    row. Writes scores (N, C) float32 mean logits, n_views (N,) int32, visible (V, N) bool in
+    window order, labels (N,) int64 argmax (first class on ties).
+
+    Per block of B points: (1) every view's pixels and visibility, (2) the counts, (3) per view
+    the four taps and weights, then their rows of the table added. Loops over a block's points
+    read and write whole rows (row views): they compile to vector instructions.
+    """
     S = M.shape[0]
     V = S + 1
     Cp = table.shape[1]  # padded channels (zero columns past ``channels``)
@@ -217,7 +232,11 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
 
 def _backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
                        points_world):  # pragma: no cover
-    # lifting._backproject on integer pixels of an identity depth grid, same float64 order
+    """``lifting._backproject`` of points [start, stop) on integer pixels of an identity depth
+    grid, the same float64 operations in the same order. u, v: (N,) int64 image pixels inside
+    depth (H, W) (metres; invalid: not finite or <= 0); K: (3, 3) float64; T: (4, 4) float64
+    T_world_cam. Writes points_cam (N, 3) float64 camera frame and points_world (N, 3) float64
+    world frame, metres (NaN where invalid), valid (N,) bool."""
     fx = K[0, 0]
     fy = K[1, 1]
     cx = K[0, 2]
@@ -248,8 +267,9 @@ def _lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_
                 M, grid, identity, bounds, given, use_given, X0, Y0, scale, taps, table,
                 channels, include_target, out_rows, scores, n_views, visible,
                 labels):  # pragma: no cover
-    # ``parts`` contiguous chunks of the points on numba's threads (points are
-    # independent: the result does not depend on the split)
+    """``parts`` contiguous chunks of the n points on numba's threads: back-project them
+    (when ``direct``: u, v, depth, K, T as in :func:`_backproject_pixels`), then
+    :func:`_lift_points`. Points are independent: the result does not depend on the split."""
     for i in _prange(parts):
         lo = i * n // parts
         hi = (i + 1) * n // parts
