@@ -75,14 +75,14 @@ def test_given_points_non_integer_pixels_other_grids_and_threads():
     n = 9000
     uv = np.stack([rng.uniform(-3, W + 3, n), rng.uniform(-3, H + 3, n)], 1)
     for kw in ({}, {"visibility_mode": "depth"}):
-        _same(lift_kernel.fused_lift(uv, 2, views, wf, threads=3, **kw),
+        _same(lift_kernel.fused_lift(uv, 2, views, wf, parts=3, **kw),
               _reference(uv, 2, views, wf, **kw))
     X = rng.uniform(-4, 4, (n, 3)) + [0, 0, 6]
     X[:50] = np.nan
     X[50:100, 2] = -1.0
     for exclude in (False, True):
         _same(lift_kernel.fused_lift(uv, 2, views, wf, points_cam=X, exclude_target=exclude,
-                                     threads=3),
+                                     parts=3),
               _reference(uv, 2, views, wf, points_cam=X, exclude_target=exclude))
 
 
@@ -99,7 +99,7 @@ def test_integer_pixels_are_back_projected_in_the_kernel():
     assert lift_kernel._direct_pixels(off_grid, views[4]) is None
     for uv in (inside, off_grid):
         for threads in (1, 2):
-            got = lift_kernel.fused_lift(uv, 4, views, wf, threads=threads)
+            got = lift_kernel.fused_lift(uv, 4, views, wf, parts=threads)
             _same(got, _reference(uv, 4, views, wf))
     assert not lift_kernel.fused_lift(off_grid, 4, views, wf).depth_valid[7]
 
@@ -192,7 +192,7 @@ def test_threading_layer_prints_nothing(tmp_path):
             "wf = _stacked(_maps(np.random.default_rng(0), 3, [(12, 16)], C=4))\n"
             "rng = np.random.default_rng(1)\n"
             "uv = np.stack([rng.integers(0, 64, 9000), rng.integers(0, 48, 9000)], 1)\n"
-            "r = lift_kernel.fused_lift(uv, 1, views, wf, threads=2)\n"
+            "r = lift_kernel.fused_lift(uv, 1, views, wf, parts=2)\n"
             "import numba; print(numba.threading_layer(), r.labels.shape[0])\n")
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
     env["PYTHONPATH"] = os.pathsep.join([os.path.dirname(__file__)] + sys.path)

@@ -161,15 +161,6 @@ class WindowFeatures:
         return cls(np.concatenate([m.table for m in maps], axis=0), offsets, maps)
 
 
-def _aligned_zeros(shape: tuple[int, int], align: int = 64) -> np.ndarray:
-    """float32 zeros whose first element starts on an ``align``-byte boundary (a cache line):
-    the vector loads of the lifting's rows then cross lines the same way in every process."""
-    count = int(np.prod(shape))
-    raw = np.zeros(count + align // 4, dtype=np.float32)
-    skip = (-raw.ctypes.data % align) // 4
-    return raw[skip:skip + count].reshape(shape)
-
-
 class FeatureStack:
     """Slots of feature tables keyed by frame index (slot = frame % slots).
 
@@ -200,7 +191,7 @@ class FeatureStack:
             self._rows_per_slot = rows
             # rows padded to a multiple of 4 floats: the sparse product vectorises better
             padded = -(-channels // 4) * 4
-            self._buffer = _aligned_zeros((self.slots * rows, padded))
+            self._buffer = np.zeros((self.slots * rows, padded), dtype=np.float32)
             if old is not None:
                 for slot in self._held:
                     self._buffer[slot * rows:slot * rows + old_rows] = \

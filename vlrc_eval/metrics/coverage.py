@@ -34,32 +34,8 @@ def empty_coverage(max_views: int, num_classes: int) -> dict:
             "by_views": {name: zero.copy() for name, _, _ in VIEW_BINS}}
 
 
-def _bin_of(x: np.ndarray, lowers: Sequence[float], upper: float, upper_inclusive: bool,
-            keep: np.ndarray) -> np.ndarray:
-    """(N,) int64 bin of each value for contiguous bins (bin k from ``lowers[k]`` up to the
-    next lower edge, the last up to ``upper``); ``len(lowers)`` = in no bin (below the first
-    edge, above ``upper``, NaN, or not ``keep``)."""
-    k = np.zeros(len(x), np.int64)
-    for edge in lowers[1:]:
-        k += x >= edge
-    inside = (x >= lowers[0]) & ((x <= upper) if upper_inclusive else (x < upper))
-    inside &= keep
-    k[~inside] = len(lowers)
-    return k
-
-
-def _binned_confusions(bins: np.ndarray, n_bins: int, pairs: np.ndarray, C: int) -> np.ndarray:
-    """(n_bins, C, C) int64 confusions of the points in each bin, one bincount: bins (N,) int
-    bin of each point (``n_bins`` = in none), pairs (N,) int64 ``gt * C + pred``."""
-    counts = np.bincount(bins * (C * C) + pairs, minlength=(n_bins + 1) * C * C)
-    return counts[:n_bins * C * C].reshape(n_bins, C, C).astype(np.int64)
-
-
-def _contiguous(bins) -> bool:
-    return all(a[2] == b[1] or a[2] + 1 == b[1] for a, b in zip(bins[:-1], bins[1:]))
-
-
-assert _contiguous(RANGE_BINS_M) and _contiguous(VIEW_BINS)  # what _bin_of counts on
+def _confusion(gt: np.ndarray, pred: np.ndarray, C: int) -> np.ndarray:
+    return np.bincount(gt * C + pred, minlength=C * C).reshape(C, C).astype(np.int64)
 
 
 def add_points(cov: dict, gt: np.ndarray, pred: np.ndarray, n_views: np.ndarray,
@@ -79,19 +55,19 @@ def point_counts(gt: np.ndarray, pred: np.ndarray, n_views: np.ndarray,
                  target_only: np.ndarray, range_m: np.ndarray, C: int, width: int):
     """The counts :func:`add_points` adds (arguments as there; ``width`` = V + 1 entries of
     the view histogram): views (width,) int64, target_only int, by_range (K, C, C) and
-    by_views (L, C, C) int64 confusions per bin of :data:`RANGE_BINS_M` / :data:`VIEW_BINS`."""
+    by_views (L, C, C) int64 confusions per bin of :data:`RANGE_BINS_M` / :data:`VIEW_BINS`.
+    The plain per-bin reference of ``protocols/count_kernel.py``, which ``kitti-seg`` runs."""
+    gt = np.asarray(gt, np.int64)
+    pred = np.asarray(pred, np.int64)
     n_views = np.asarray(n_views, np.int64)
-    range_m = np.asarray(range_m)
     views = np.bincount(n_views, minlength=width)[:width].astype(np.int64)
-    pairs = np.asarray(gt, np.int64) * C + np.asarray(pred, np.int64)
     seen = n_views > 0
     with np.errstate(invalid="ignore"):
-        by_range = _bin_of(range_m, [b[1] for b in RANGE_BINS_M], RANGE_BINS_M[-1][2], False,
-                           seen)
-    by_views = _bin_of(n_views, [b[1] for b in VIEW_BINS], VIEW_BINS[-1][2], True, seen)
-    return (views, int(np.count_nonzero(target_only)),
-            _binned_confusions(by_range, len(RANGE_BINS_M), pairs, C),
-            _binned_confusions(by_views, len(VIEW_BINS), pairs, C))
+        by_range = [_confusion(gt[m], pred[m], C) for m in
+                    (seen & (range_m >= lo) & (range_m < hi) for _, lo, hi in RANGE_BINS_M)]
+    by_views = [_confusion(gt[m], pred[m], C) for m in
+                ((n_views >= lo) & (n_views <= hi) for _, lo, hi in VIEW_BINS)]
+    return (views, int(np.count_nonzero(target_only)), np.stack(by_range), np.stack(by_views))
 
 
 def add_counts(cov: dict, views: np.ndarray, target_only: int, by_range: np.ndarray,

@@ -91,15 +91,14 @@ def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode:
     from . import lift_kernel
 
     wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
-    threads = thread_count()
+    n = len(uv)
+    parts = max(1, min(thread_count(), n // MIN_ROWS_PER_THREAD))
     if lift_kernel.supported(wf, fusion):
         return lift_kernel.fused_lift(uv, target, views, wf, visibility_mode, depth_ratio,
                                       points_cam=points_cam, exclude_target=exclude_target,
-                                      threads=threads)
-    n = len(uv)
-    parts = max(1, min(threads, n // MIN_ROWS_PER_THREAD))
+                                      parts=parts)
     if parts == 1:
-        return lift_window(uv, target, views, features, visibility_mode, depth_ratio, fusion,
+        return lift_window(uv, target, views, wf, visibility_mode, depth_ratio, fusion,
                            rows_sum=sparse_rows_sum, points_cam=points_cam,
                            exclude_target=exclude_target)
     bounds = np.linspace(0, n, parts + 1).astype(int)

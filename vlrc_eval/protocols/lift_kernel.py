@@ -14,10 +14,10 @@ bit; the only difference is that a view which does not see a point adds nothing 
 0 x its taps, which can only change the sign of an all-zero score.
 
 numba is imported (and the kernels compiled, or read from numba's cache next to this file) on
-the first call; ``vlrc-eval --help`` never imports it. Contiguous chunks of at least
-``MIN_POINTS_PER_THREAD`` points run on numba's threads (``prange``; ``threads`` of
-:func:`fused_lift`, which ``kernels.parallel_lift`` sets from ``VLRC_EVAL_THREADS``); the
-result does not depend on the split.
+the first call; ``vlrc-eval --help`` never imports it. ``parts`` contiguous chunks of the
+points run on numba's threads (``prange``; ``kernels.parallel_lift`` picks ``parts`` from
+``VLRC_EVAL_THREADS`` and ``kernels.MIN_ROWS_PER_THREAD``); the result does not depend on the
+split.
 """
 from __future__ import annotations
 
@@ -26,7 +26,6 @@ from functools import lru_cache
 
 import numpy as np
 
-MIN_POINTS_PER_THREAD = 4096
 _KERNEL_LOCK = threading.Lock()
 
 
@@ -307,12 +306,11 @@ def _compiled():
 
 def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
                depth_ratio: float = 0.25, *, points_cam: np.ndarray | None = None,
-               exclude_target: bool = False, threads: int = 1):
+               exclude_target: bool = False, parts: int = 1):
     """``lift_window(..., fusion="mean-logits")`` of dense maps (see :func:`supported`) in one
     compiled pass. uv: (N, 2) image pixels of the target frame; views: (V,) ViewGeometry;
-    features: the window's WindowFeatures (or a list of FeatureMap); ``threads``: how many
-    contiguous chunks of points run at once on numba's threads (chunks of at least
-    ``MIN_POINTS_PER_THREAD`` points). Returns a LiftResult with ``argmax``."""
+    features: the window's WindowFeatures (or a list of FeatureMap); ``parts``: how many
+    contiguous chunks of points run at once on numba's threads. Returns a LiftResult with ``argmax``."""
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
                                     _project_into, check_lift_args, target_points)
 
@@ -322,7 +320,11 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     uv = check_lift_args(uv, views, features, "mean-logits", visibility_mode)
     n, V = uv.shape[0], len(views)
     view_t = views[target]
-    pixels = None if points_cam is not None else _direct_pixels(uv_in, view_t)
+    order = [target] + [i for i in range(V) if i != target]
+    others = [views[i] for i in order[1:]]
+    depth_given = visibility_mode == "depth" and bool(others)  # reads the lifted points first
+    direct = points_cam is None and not depth_given
+    pixels = _direct_pixels(uv_in, view_t) if direct else None
     if pixels is None:
         points, valid, points_cam = target_points(uv, view_t, points_cam)
         points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
@@ -330,17 +332,11 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
         points_cam = np.empty((n, 3), np.float64)
         points = np.empty((n, 3), np.float64)
         valid = np.empty(n, bool)
-    order = [target] + [i for i in range(V) if i != target]
-    others = [views[i] for i in order[1:]]
     if others:
         rows = ProjectionRows.of(view_t, others)
     else:
         rows = ProjectionRows(np.zeros((0, 3, 4), np.float32), np.zeros((0, 4), np.float32),
                               True, np.zeros((0, 2), np.float32))
-    depth_given = visibility_mode == "depth" and bool(others)
-    if depth_given and pixels is not None:  # the depth test reads the lifted points first
-        points, valid, points_cam = target_points(uv, view_t)
-        pixels = None
     given = (_project_into(points_cam, valid, view_t, others, "depth", depth_ratio)[2]
              if depth_given else np.zeros((0, 0), bool))
     params = TapParams.of(features, order)
@@ -361,7 +357,7 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
         depth = np.zeros((1, 1), np.float32)
         K = np.eye(3)
         T = np.eye(4)
-    parts = max(1, min(int(threads), n // MIN_POINTS_PER_THREAD))
+    parts = max(1, min(int(parts), n))
     with _KERNEL_LOCK:  # numba's workqueue threading layer takes one caller at a time
         _run_on_threads(parts, _compiled(), (
             parts, n, pixels is not None, u, v, depth, K, T, points_cam, valid, points,

@@ -50,13 +50,10 @@ class Tally:
         """Add one frame's (C, C) int64 ``confusion`` of its labelled points and (C,) int64
         ``unseen`` ground-truth points per class without a label."""
         C = self.C
-        cm, lost = confusion, unseen
-        self.confusion += cm
-        seq_cm = self.per_sequence.setdefault(seq, np.zeros((C, C), np.int64))
-        seq_cm += cm
-        self.unseen += lost
-        seq_lost = self.unseen_per_sequence.setdefault(seq, np.zeros(C, np.int64))
-        seq_lost += lost
+        self.confusion += confusion
+        self.per_sequence.setdefault(seq, np.zeros((C, C), np.int64))[...] += confusion
+        self.unseen += unseen
+        self.unseen_per_sequence.setdefault(seq, np.zeros(C, np.int64))[...] += unseen
 
     def jsonable(self) -> dict:
         return {"confusion": self.confusion.tolist(), "unseen": self.unseen.tolist(),
