@@ -68,6 +68,37 @@ def test_kernel_equals_lift_window(visibility, exclude_target):
     assert (counts < 7).any() and (counts > 1).any()
 
 
+@pytest.mark.parametrize("C", [3, 5, 8, 16, 19, 21])
+def test_every_channel_count(C):
+    """The kernel sums 8 channels at a time, then 4: every size of the last group, from the
+    stacked window and from a plain list of maps."""
+    rng = np.random.default_rng(C)
+    views = _scene(5)
+    feats = _maps(rng, 5, [(12, 16), (47, 62)], C=C)
+    wf = _stacked(feats)
+    assert wf.table.shape[1] % 4 == 0 and WindowFeatures.of(feats).table.shape[1] % 4 == 0
+    uv = np.stack([rng.integers(0, W, 4000), rng.integers(0, H, 4000)], 1)
+    for threads in (1, 2):
+        _same(lift_kernel.fused_lift(uv, 2, views, wf, parts=threads),
+              _reference(uv, 2, views, wf))
+    _same(lift_kernel.fused_lift(uv, 2, views, WindowFeatures.of(feats)),
+          _reference(uv, 2, views, wf))
+    unpadded = WindowFeatures(np.ascontiguousarray(wf.table[:, :C]), wf.offsets, wf.maps)
+    _same(lift_kernel.fused_lift(uv, 2, views, unpadded), _reference(uv, 2, views, wf))
+
+
+def test_labels_only_leaves_the_scores_out_and_nothing_else():
+    rng = np.random.default_rng(11)
+    views = _scene(6)
+    wf = _stacked(_maps(rng, 6, [(47, 62)]))
+    uv = np.stack([rng.integers(0, W, 6000), rng.integers(0, H, 6000)], 1)
+    ref = _reference(uv, 3, views, wf)
+    got = kernels.parallel_lift(uv, 3, views, wf, keep_scores=False)
+    assert got.scores is None
+    got.scores = ref.scores  # everything else must be the full call's
+    _same(got, ref)
+
+
 def test_given_points_non_integer_pixels_other_grids_and_threads():
     rng = np.random.default_rng(1)
     views = _scene(5, GridMap.between((H, W), (H // 2, W // 2)))
@@ -201,3 +232,24 @@ def test_threading_layer_prints_nothing(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out.stderr == ""
     assert out.stdout.split()[1] == "9000"
+
+
+def test_threads_share_the_chunks_through_an_atomic_counter():
+    """The kernel's threads take chunks from one counter (lift_kernel._fetch_add): every
+    ticket is handed out once, however the threads interleave."""
+    import numba
+
+    lift_kernel._compiled()
+    fetch_add = lift_kernel._FETCH_ADD
+
+    @numba.njit(parallel=True)
+    def tickets(counter, out, per_thread):
+        for t in numba.prange(2):
+            for k in range(per_thread):
+                out[t, k] = fetch_add(counter, 1)
+
+    counter = np.zeros(1, np.int64)
+    out = np.empty((2, 50000), np.int64)
+    lift_kernel._run_on_threads(2, tickets, (counter, out, 50000))
+    assert counter[0] == 100000
+    assert np.array_equal(np.sort(out.ravel()), np.arange(100000))

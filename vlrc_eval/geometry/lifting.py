@@ -158,7 +158,12 @@ class WindowFeatures:
             raise ShapeError(expected="one channel count in every view",
                              found=f"{sorted(channels)}", fix="use one model for the window")
         offsets = np.cumsum([0] + [m.table.shape[0] for m in maps])[:-1]
-        return cls(np.concatenate([m.table for m in maps], axis=0), offsets, maps)
+        C = channels.pop()
+        # rows padded to a multiple of 4 floats, as FeatureStack's (the compiled lifting sums
+        # channels 4 or 8 at a time)
+        table = np.zeros((sum(m.table.shape[0] for m in maps), -(-C // 4) * 4), np.float32)
+        table[:, :C] = np.concatenate([m.table for m in maps], axis=0)
+        return cls(table, offsets, maps)
 
 
 class FeatureStack:
@@ -189,7 +194,8 @@ class FeatureStack:
         if rows > self._rows_per_slot:
             old, old_rows = self._buffer, self._rows_per_slot
             self._rows_per_slot = rows
-            # rows padded to a multiple of 4 floats: the sparse product vectorises better
+            # rows padded to a multiple of 4 floats: the sparse product vectorises better,
+            # and the compiled lifting sums channels 8 or 4 at a time
             padded = -(-channels // 4) * 4
             self._buffer = np.zeros((self.slots * rows, padded), dtype=np.float32)
             if old is not None:
@@ -218,7 +224,8 @@ class LiftResult:
     """Fused scores of N target pixels.
 
     scores: (N, C) float32 fused scores (mean logits for ``mean-logits`` and ``confidence``,
-        mean probabilities for ``mean-probs``, vote counts for ``vote``).
+        mean probabilities for ``mean-probs``, vote counts for ``vote``); None when the
+        caller asked the compiled lifting for the labels only (``keep_scores=False``).
     n_views: (N,) int32 views that counted (the target included, so >= 1, unless it was
         excluded: then 0 for a point no other view sees, whose scores are all 0).
     depth_valid: (N,) bool, the target depth at p was valid.

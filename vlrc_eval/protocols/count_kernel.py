@@ -63,16 +63,14 @@ def _compiled():
                 continue
             r = range_m[i]
             if r >= range_lowers[0] and r < range_upper:
-                k = 0
-                for e in range(1, K):
-                    if r >= range_lowers[e]:
-                        k += 1
+                k = 0  # the bin: how many lower edges past the first r reaches (no branches:
+                for e in range(1, K):  # the range of neighbouring points jumps between bins)
+                    k += np.int64(r >= range_lowers[e])
                 by_range[k, g, p] += 1
             if nv >= view_lowers[0] and nv <= view_upper:
                 k = 0
                 for e in range(1, L):
-                    if nv >= view_lowers[e]:
-                        k += 1
+                    k += np.int64(nv >= view_lowers[e])
                 by_views[k, g, p] += 1
         return target_only
 

@@ -80,13 +80,16 @@ def box_filter3(x: np.ndarray) -> np.ndarray:
 
 def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
                   depth_ratio: float = 0.25, fusion: str = "mean-logits", *,
-                  points_cam: np.ndarray | None = None, exclude_target: bool = False):
-    """``geometry.lifting.lift_window`` with the points split into contiguous chunks lifted on
-    ``thread_count()`` threads. The protocol's default (``mean-logits`` of dense maps) runs the
-    compiled ``lift_kernel.fused_lift`` (same labels and scores); other fusions and
-    region-pooled maps run ``lift_window`` per chunk (numpy and scipy release the GIL in their
-    loops). Points are independent, so the result is the one-call result, concatenated.
-    ``points_cam`` and ``exclude_target`` as in ``lift_window``."""
+                  points_cam: np.ndarray | None = None, exclude_target: bool = False,
+                  keep_scores: bool = True):
+    """``geometry.lifting.lift_window`` on ``thread_count()`` threads (at most one per
+    ``MIN_ROWS_PER_THREAD`` points). The protocol's default (``mean-logits`` of dense maps)
+    runs the compiled ``lift_kernel.fused_lift`` (same labels and scores; its threads share
+    out chunks of points as they go); other fusions and region-pooled maps run ``lift_window``
+    on contiguous chunks, one a thread (numpy and scipy release the GIL in their loops).
+    Points are independent, so the result is the one-call result, concatenated.
+    ``points_cam`` and ``exclude_target`` as in ``lift_window``; ``keep_scores=False``: the
+    caller wants the labels only, and the compiled path leaves ``scores`` None."""
     from ..geometry.lifting import LiftResult, WindowFeatures, lift_window
     from . import lift_kernel
 
@@ -96,7 +99,7 @@ def parallel_lift(uv: np.ndarray, target: int, views, features, visibility_mode:
     if lift_kernel.supported(wf, fusion):
         return lift_kernel.fused_lift(uv, target, views, wf, visibility_mode, depth_ratio,
                                       points_cam=points_cam, exclude_target=exclude_target,
-                                      parts=parts)
+                                      parts=parts, keep_scores=keep_scores)
     if parts == 1:
         return lift_window(uv, target, views, wf, visibility_mode, depth_ratio, fusion,
                            rows_sum=sparse_rows_sum, points_cam=points_cam,

@@ -474,7 +474,8 @@ def run(job: KittiSegJob) -> Result:
                     points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
                 res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
                                     config.depth_ratio, config.fusion, points_cam=points_cam,
-                                    exclude_target=config.exclude_target)
+                                    exclude_target=config.exclude_target,
+                                    keep_scores=oracle)  # the oracle's abstentions read them
                 tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
                 if rung == config.geometry:
                     pred = res.labels

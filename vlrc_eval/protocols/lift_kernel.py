@@ -6,22 +6,25 @@ for score (docs/design.md section 5; docs/performance.md).
 window's stacked table: about twenty temporaries of a megabyte per target frame, written and
 read again. Here blocks of 256 points are finished one after the other, in buffers that stay in
 the CPU cache: back-project the target pixels, project into the S other views, test the
-bounds, weigh the four taps of every view that sees a point by ``1 / n_views``, add the taps'
-rows of the table, take the argmax. The float32 operations and their order are those of
+bounds, weigh the four taps of every view that sees a point by ``1 / n_views``, then for each
+point add the taps' rows of the table, 8 channels at a time held in registers over all the
+views (then 4), and take the argmax. The float32 operations and their order are those of
 ``lift_window`` (the projection rows of ``ProjectionRows``, the tap numbers of ``TapParams``,
 the sparse product's per-channel sum over views then taps), so the labels are the same bit for
 bit; the only difference is that a view which does not see a point adds nothing instead of
 0 x its taps, which can only change the sign of an all-zero score.
 
 numba is imported (and the kernels compiled, or read from numba's cache next to this file) on
-the first call; ``vlrc-eval --help`` never imports it. ``parts`` contiguous chunks of the
-points run on numba's threads (``prange``; ``kernels.parallel_lift`` picks ``parts`` from
-``VLRC_EVAL_THREADS`` and ``kernels.MIN_ROWS_PER_THREAD``); the result does not depend on the
-split.
+the first call; ``vlrc-eval --help`` never imports it. ``parts`` of numba's threads
+(``prange``; ``kernels.parallel_lift`` picks ``parts`` from ``VLRC_EVAL_THREADS`` and
+``kernels.MIN_ROWS_PER_THREAD``) take chunks of ``CHUNK`` points from a shared atomic counter
+until none is left, so that a thread that wakes late or a core that runs slower (a shared
+virtual machine's) takes fewer; the result does not depend on who lifted what.
 """
 from __future__ import annotations
 
 import threading
+from contextlib import contextmanager
 from functools import lru_cache
 
 import numpy as np
@@ -37,7 +40,7 @@ def supported(features, fusion: str) -> bool:
 
 def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0, scale,
                 taps, table, channels, include_target, out_rows, start, stop,
-                scores, n_views, visible, labels):  # pragma: no cover
+                keep_scores, scores, n_views, visible, labels):  # pragma: no cover
     """Points [start, stop) of one target frame (compiled by numba: plain loops).
 
     pts: (N, 3) float64 target-camera points, metres (NaN where invalid); valid: (N,) bool.
@@ -47,8 +50,9 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
     X0, Y0: (N,) float32 target image pixels. scale: (V, 4) float32 and taps: (V, 3) int32 of
     ``TapParams`` (row 0 the target, then the other views); table: (R, Cp) float32 window
     table; channels: C <= Cp; include_target: bool; out_rows: (V,) int64 window index of each
-    row. Writes scores (N, C) float32 mean logits, n_views (N,) int32, visible (V, N) bool in
-    window order, labels (N,) int64 argmax (first class on ties).
+    row. Writes scores (N, C) float32 mean logits (when keep_scores; else scores is unused),
+    n_views (N,) int32, visible (V, N) bool in window order, labels (N,) int64 argmax (first
+    class on ties).
 
     Per block of B points: (1) every view's pixels and visibility, (2) the counts, (3) per view
     the four taps and weights, then their rows of the table added. Loops over a block's points
@@ -68,9 +72,11 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
     F = np.empty((V, B), np.float32)  # 1: the view counts, 0: it does not
     cnt = np.empty(B, np.float32)
     wv = np.empty(B, np.float32)
-    R = np.empty((4, B), np.int32)
-    Wt = np.empty((4, B), np.float32)
-    acc = np.empty((B, Cp), np.float32)
+    R = np.empty((V, 4, B), np.int32)  # table rows of the four taps, per view
+    Wt = np.empty((V, 4, B), np.float32)  # their weights (0 where the view does not count)
+    lanes = np.empty(8, np.float32)
+    row = np.empty(Cp, np.float32)  # a point's sums when the scores are not kept
+    n8 = Cp // 8 * 8  # channels summed 8 at a time, then the last 4 (Cp is a multiple of 4)
     inc = one if include_target else zero
     for a in range(start, stop, B):
         nb = min(B, stop - a)
@@ -154,17 +160,6 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
             k = np.int32(cnt[b])
             n_views[a + b] = k
             wv[b] = np.float32(1.0 / k) if k > 0 else zero  # float64 1 / n, then float32
-            row = acc[b]
-            for c in range(Cp):
-                row[c] = zero
-        r0_row = R[0]
-        r1_row = R[1]
-        r2_row = R[2]
-        r3_row = R[3]
-        w0_row = Wt[0]
-        w1_row = Wt[1]
-        w2_row = Wt[2]
-        w3_row = Wt[3]
         for j in range(V):  # step 5: lift_window's _window_taps, same float32 order
             sx = scale[j, 0]
             sy = scale[j, 1]
@@ -178,6 +173,14 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
             u_row = U[j]
             v_row = Vv[j]
             f_row = F[j]
+            r0_row = R[j, 0]
+            r1_row = R[j, 1]
+            r2_row = R[j, 2]
+            r3_row = R[j, 3]
+            w0_row = Wt[j, 0]
+            w1_row = Wt[j, 1]
+            w2_row = Wt[j, 2]
+            w3_row = Wt[j, 3]
             for b in range(nb):
                 xm = u_row[b] * sx + bx
                 ym = v_row[b] * sy + by
@@ -202,29 +205,80 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
                 w1_row[b] = ax * gy
                 w2_row[b] = gx * ay
                 w3_row[b] = ax * ay
-            for b in range(nb):  # the sparse product's order: views, then taps
-                if f_row[b] == zero:
-                    continue
-                w0 = w0_row[b]
-                w1 = w1_row[b]
-                w2 = w2_row[b]
-                w3 = w3_row[b]
-                t0 = table[r0_row[b]]
-                t1 = table[r1_row[b]]
-                t2 = table[r2_row[b]]
-                t3 = table[r3_row[b]]
-                row = acc[b]
-                for c in range(Cp):
-                    x = row[c] + w0 * t0[c]
-                    x = x + w1 * t1[c]
-                    x = x + w2 * t2[c]
-                    row[c] = x + w3 * t3[c]
-        for b in range(nb):  # argmax, first class on ties
-            row = acc[b]
-            best = 0
+        for b in range(nb):
+            # the sparse product's order, channel by channel: the views in turn, each view's
+            # four taps in turn; 8 (then 4) channels held in registers over all the views
+            # (LLVM's SLP vectoriser packs the lanes: _slp_vectorizer)
+            out = scores[a + b] if keep_scores else row
+            for c in range(0, n8, 8):
+                s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
+                for j in range(V):
+                    if F[j, b] == zero:
+                        continue
+                    w0 = Wt[j, 0, b]
+                    w1 = Wt[j, 1, b]
+                    w2 = Wt[j, 2, b]
+                    w3 = Wt[j, 3, b]
+                    t0 = table[R[j, 0, b], c:c + 8]
+                    t1 = table[R[j, 1, b], c:c + 8]
+                    t2 = table[R[j, 2, b], c:c + 8]
+                    t3 = table[R[j, 3, b], c:c + 8]
+                    s0 = (((s0 + w0 * t0[0]) + w1 * t1[0]) + w2 * t2[0]) \
+                        + w3 * t3[0]
+                    s1 = (((s1 + w0 * t0[1]) + w1 * t1[1]) + w2 * t2[1]) \
+                        + w3 * t3[1]
+                    s2 = (((s2 + w0 * t0[2]) + w1 * t1[2]) + w2 * t2[2]) \
+                        + w3 * t3[2]
+                    s3 = (((s3 + w0 * t0[3]) + w1 * t1[3]) + w2 * t2[3]) \
+                        + w3 * t3[3]
+                    s4 = (((s4 + w0 * t0[4]) + w1 * t1[4]) + w2 * t2[4]) \
+                        + w3 * t3[4]
+                    s5 = (((s5 + w0 * t0[5]) + w1 * t1[5]) + w2 * t2[5]) \
+                        + w3 * t3[5]
+                    s6 = (((s6 + w0 * t0[6]) + w1 * t1[6]) + w2 * t2[6]) \
+                        + w3 * t3[6]
+                    s7 = (((s7 + w0 * t0[7]) + w1 * t1[7]) + w2 * t2[7]) \
+                        + w3 * t3[7]
+                lanes[0] = s0
+                lanes[1] = s1
+                lanes[2] = s2
+                lanes[3] = s3
+                lanes[4] = s4
+                lanes[5] = s5
+                lanes[6] = s6
+                lanes[7] = s7
+                for k in range(min(8, channels - c)):
+                    out[c + k] = lanes[k]
+            for c in range(n8, Cp, 4):
+                s0 = s1 = s2 = s3 = zero
+                for j in range(V):
+                    if F[j, b] == zero:
+                        continue
+                    w0 = Wt[j, 0, b]
+                    w1 = Wt[j, 1, b]
+                    w2 = Wt[j, 2, b]
+                    w3 = Wt[j, 3, b]
+                    t0 = table[R[j, 0, b], c:c + 4]
+                    t1 = table[R[j, 1, b], c:c + 4]
+                    t2 = table[R[j, 2, b], c:c + 4]
+                    t3 = table[R[j, 3, b], c:c + 4]
+                    s0 = (((s0 + w0 * t0[0]) + w1 * t1[0]) + w2 * t2[0]) \
+                        + w3 * t3[0]
+                    s1 = (((s1 + w0 * t0[1]) + w1 * t1[1]) + w2 * t2[1]) \
+                        + w3 * t3[1]
+                    s2 = (((s2 + w0 * t0[2]) + w1 * t1[2]) + w2 * t2[2]) \
+                        + w3 * t3[2]
+                    s3 = (((s3 + w0 * t0[3]) + w1 * t1[3]) + w2 * t2[3]) \
+                        + w3 * t3[3]
+                lanes[0] = s0
+                lanes[1] = s1
+                lanes[2] = s2
+                lanes[3] = s3
+                for k in range(min(4, channels - c)):
+                    out[c + k] = lanes[k]
+            best = 0  # argmax, first class on ties
             for c in range(channels):
-                scores[a + b, c] = row[c]
-                if row[c] > row[best]:
+                if out[c] > out[best]:
                     best = c
             labels[a + b] = best
 
@@ -264,25 +318,58 @@ def _backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
 
 def _lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_world,
                 M, grid, identity, bounds, given, use_given, X0, Y0, scale, taps, table,
-                channels, include_target, out_rows, scores, n_views, visible,
+                channels, include_target, out_rows, keep_scores, scores, n_views, visible,
                 labels):  # pragma: no cover
-    """``parts`` contiguous chunks of the n points on numba's threads: back-project them
-    (when ``direct``: u, v, depth, K, T as in :func:`_backproject_pixels`), then
-    :func:`_lift_points`. Points are independent: the result does not depend on the split."""
-    for i in _prange(parts):
-        lo = i * n // parts
-        hi = (i + 1) * n // parts
-        if direct:
-            _BACKPROJECT(u, v, depth, K, T, lo, hi, points_cam, valid, points_world)
-        _LIFT_POINTS(points_cam, valid, M, grid, identity, bounds, given, use_given, X0, Y0,
-                    scale, taps, table, channels, include_target, out_rows, lo, hi,
-                    scores, n_views, visible, labels)
+    """The n points in chunks of ``CHUNK`` on ``parts`` of numba's threads: each thread takes
+    the next chunk from a shared atomic counter until none is left (so a thread that starts
+    late, or a core that runs slower, takes fewer), back-projects it (when ``direct``: u, v,
+    depth, K, T as in :func:`_backproject_pixels`), then :func:`_lift_points`. Points are
+    independent: the result does not depend on which thread lifted which chunk."""
+    chunks = (n + CHUNK - 1) // CHUNK
+    taken = np.zeros(1, np.int64)  # chunks handed out so far (shared by the threads)
+    for _ in _prange(parts):
+        while True:
+            i = _FETCH_ADD(taken, 1)
+            if i >= chunks:
+                break
+            lo = i * CHUNK
+            hi = min(lo + CHUNK, n)
+            if direct:
+                _BACKPROJECT(u, v, depth, K, T, lo, hi, points_cam, valid, points_world)
+            _LIFT_POINTS(points_cam, valid, M, grid, identity, bounds, given, use_given, X0,
+                        Y0, scale, taps, table, channels, include_target, out_rows, lo, hi,
+                        keep_scores, scores, n_views, visible, labels)
 
+
+CHUNK = 512  # points a thread takes at a time (2 of _lift_points' blocks)
 
 # the compiled twins of the functions above, set by _compiled() (module globals, so that numba
 # caches _lift_chunks with the functions it calls)
 _prange = range
-_LIFT_POINTS = _BACKPROJECT = None
+_LIFT_POINTS = _BACKPROJECT = _FETCH_ADD = None
+
+
+def _fetch_add():
+    """A numba intrinsic: ``fetch_add(counter, k)`` adds k to ``counter[0]`` (a 1-element
+    int64 array) atomically and returns the value before (LLVM ``atomicrmw add``, sequentially
+    consistent), so that threads can share out work without a lock."""
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fetch_add(typingctx, counter, k):
+        if not (isinstance(counter, types.Array) and counter.dtype == types.int64
+                and counter.ndim == 1 and isinstance(k, types.Integer)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            ary = context.make_array(sig.args[0])(context, builder, args[0])
+            step = context.cast(builder, args[1], sig.args[1], types.int64)
+            return builder.atomic_rmw("add", ary.data, step, "seq_cst")
+
+        return types.int64(counter, k), codegen
+
+    return fetch_add
 
 
 @lru_cache(maxsize=1)
@@ -292,25 +379,44 @@ def _compiled():
 
     import numba
 
-    global _prange, _LIFT_POINTS, _BACKPROJECT
+    global _prange, _LIFT_POINTS, _BACKPROJECT, _FETCH_ADD
     if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
         # OpenMP first: numba tries TBB first by default and warns on stderr when the TBB it
         # finds is too old (Open3D ships one); the user's own setting wins
         numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
     options = dict(cache=True, boundscheck=False, error_model="numpy")
     _prange = numba.prange
+    _FETCH_ADD = _fetch_add()
     _LIFT_POINTS = numba.njit(nogil=True, **options)(_lift_points)
     _BACKPROJECT = numba.njit(nogil=True, **options)(_backproject_pixels)
     return numba.njit(parallel=True, **options)(_lift_chunks)
 
 
+@contextmanager
+def _slp_vectorizer():
+    """numba compiles with LLVM's SLP vectoriser off by default; the kernel's channel lanes
+    (eight scalar sums per point) need it to become vector instructions. It packs identical
+    scalar operations into one vector operation, lane by lane, so the IEEE results do not
+    change (no fast-math). Only the kernel's own compilation (its first call, when numba's
+    cache has no copy) reads the setting; it is put back after the call."""
+    from numba.core import config
+
+    before = config.SLP_VECTORIZE
+    config.SLP_VECTORIZE = 1
+    try:
+        yield
+    finally:
+        config.SLP_VECTORIZE = before
+
+
 def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: str = "bounds",
                depth_ratio: float = 0.25, *, points_cam: np.ndarray | None = None,
-               exclude_target: bool = False, parts: int = 1):
+               exclude_target: bool = False, parts: int = 1, keep_scores: bool = True):
     """``lift_window(..., fusion="mean-logits")`` of dense maps (see :func:`supported`) in one
     compiled pass. uv: (N, 2) image pixels of the target frame; views: (V,) ViewGeometry;
-    features: the window's WindowFeatures (or a list of FeatureMap); ``parts``: how many
-    contiguous chunks of points run at once on numba's threads. Returns a LiftResult with ``argmax``."""
+    features: the window's WindowFeatures (or a list of FeatureMap); ``parts``: how many of
+    numba's threads share the points' chunks; ``keep_scores=False``: only the labels are
+    wanted, the LiftResult's ``scores`` is None (the sums are not written out: faster). Returns a LiftResult with ``argmax``."""
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
                                     _project_into, check_lift_args, target_points)
 
@@ -341,7 +447,7 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
              if depth_given else np.zeros((0, 0), bool))
     params = TapParams.of(features, order)
     channels = features.channels
-    scores = np.empty((n, channels), np.float32)
+    scores = np.empty((n if keep_scores else 0, channels), np.float32)
     n_views = np.empty(n, np.int32)
     visible = np.empty((V, n), bool)
     labels = np.empty(n, np.int64)
@@ -358,15 +464,20 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
         K = np.eye(3)
         T = np.eye(4)
     parts = max(1, min(int(parts), n))
-    with _KERNEL_LOCK:  # numba's workqueue threading layer takes one caller at a time
+    table = features.table
+    if table.shape[1] % 4:  # the kernel sums channels 4 or 8 at a time: zero columns to 4k
+        padded = np.zeros((table.shape[0], -(-table.shape[1] // 4) * 4), table.dtype)
+        padded[:, :table.shape[1]] = table
+        table = padded
+    with _KERNEL_LOCK, _slp_vectorizer():  # workqueue threading: one caller at a time
         _run_on_threads(parts, _compiled(), (
             parts, n, pixels is not None, u, v, depth, K, T, points_cam, valid, points,
             rows.M, rows.grid, rows.identity, rows.bounds, given, given.size > 0, X0, Y0,
             np.ascontiguousarray(params.scale), np.ascontiguousarray(params.grid),
-            features.table, channels, not exclude_target, np.array(order, np.int64),
+            table, channels, not exclude_target, np.array(order, np.int64), keep_scores,
             scores, n_views, visible, labels))
-    return LiftResult(scores=scores, n_views=n_views, depth_valid=valid, points_world=points,
-                      visible=visible, argmax=labels)
+    return LiftResult(scores=scores if keep_scores else None, n_views=n_views,
+                      depth_valid=valid, points_world=points, visible=visible, argmax=labels)
 
 
 def _run_on_threads(parts: int, kernel, args) -> None:
