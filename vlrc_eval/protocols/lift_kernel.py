@@ -341,7 +341,8 @@ def _lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_
                         keep_scores, scores, n_views, visible, labels)
 
 
-CHUNK = 512  # points a thread takes at a time (2 of _lift_points' blocks)
+CHUNK = 2048  # points a thread takes at a time (8 of _lift_points' blocks; smaller chunks
+# measured slower: each call sets up its block buffers)
 
 # the compiled twins of the functions above, set by _compiled() (module globals, so that numba
 # caches _lift_chunks with the functions it calls)
