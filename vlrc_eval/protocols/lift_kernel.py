@@ -402,7 +402,7 @@ def _slp_vectorizer():
     cache has no copy) reads the setting; it is put back after the call."""
     from numba.core import config
 
-    before = config.SLP_VECTORIZE
+    before = getattr(config, "SLP_VECTORIZE", 0)  # numba >= 0.60 reads it (pyproject pins)
     config.SLP_VECTORIZE = 1
     try:
         yield
