@@ -162,7 +162,8 @@ class WindowFeatures:
         # rows padded to a multiple of 4 floats, as FeatureStack's (the compiled lifting sums
         # channels 4 or 8 at a time)
         table = np.zeros((sum(m.table.shape[0] for m in maps), -(-C // 4) * 4), np.float32)
-        table[:, :C] = np.concatenate([m.table for m in maps], axis=0)
+        for o, m in zip(offsets, maps):
+            table[o:o + m.table.shape[0], :C] = m.table
         return cls(table, offsets, maps)
 
 
