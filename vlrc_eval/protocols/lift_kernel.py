@@ -210,7 +210,8 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
             # four taps in turn; 8 (then 4) channels held in registers over all the views
             # (LLVM's SLP vectoriser packs the lanes: _slp_vectorizer). The 4-channel group is
             # the 8-channel one with half the lanes, for the last 4 of a row; summing every row
-            # 4 channels at a time instead measured 1.8x slower
+            # 4 channels at a time measured 1.8x slower, and one 4-lane helper called once or
+            # twice per view (numba inline="always") 3.5x slower, so both are written out
             out = scores[a + b] if keep_scores else row
             for c in range(0, n8, 8):
                 s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
