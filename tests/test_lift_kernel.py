@@ -68,10 +68,11 @@ def test_kernel_equals_lift_window(visibility, exclude_target):
     assert (counts < 7).any() and (counts > 1).any()
 
 
-@pytest.mark.parametrize("C", [3, 5, 8, 16, 19, 21])
+@pytest.mark.parametrize("C", [3, 5, 8, 16, 19, 20, 21, 29, 37])
 def test_every_channel_count(C):
-    """The kernel sums 8 channels at a time, then 4: every size of the last group, from the
-    stacked window and from a plain list of maps."""
+    """The kernel sums the first 20 channels at once, then 8 at a time, then 4: every size of
+    the last group, with and without the 20, from the stacked window and from a plain list
+    of maps."""
     rng = np.random.default_rng(C)
     views = _scene(5)
     feats = _maps(rng, 5, [(12, 16), (47, 62)], C=C)

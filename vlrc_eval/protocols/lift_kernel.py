@@ -7,8 +7,8 @@ window's stacked table: about twenty temporaries of a megabyte per target frame,
 read again. Here blocks of 256 points are finished one after the other, in buffers that stay in
 the CPU cache: back-project the target pixels, project into the S other views, test the
 bounds, weigh the four taps of every view that sees a point by ``1 / n_views``, then for each
-point add the taps' rows of the table, 8 channels at a time held in registers over all the
-views (then 4), and take the argmax. The float32 operations and their order are those of
+point add the taps' rows of the table, 20 channels at a time held in registers over all
+the views (then 8, then 4), and take the argmax. The float32 operations and their order are those of
 ``lift_window`` (the projection rows of ``ProjectionRows``, the tap numbers of ``TapParams``,
 the sparse product's per-channel sum over views then taps), so the labels are the same bit for
 bit; the only difference is that a view which does not see a point adds nothing instead of
@@ -74,9 +74,10 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
     wv = np.empty(B, np.float32)
     R = np.empty((V, 4, B), np.int32)  # table rows of the four taps, per view
     Wt = np.empty((V, 4, B), np.float32)  # their weights (0 where the view does not count)
-    lanes = np.empty(8, np.float32)
+    lanes = np.empty(20, np.float32)
     row = np.empty(Cp, np.float32)  # a point's sums when the scores are not kept
-    n8 = Cp // 8 * 8  # channels summed 8 at a time, then the last 4 (Cp is a multiple of 4)
+    n20 = 20 if Cp >= 20 else 0  # the first 20 channels summed at once, then 8 at a time,
+    n8 = n20 + (Cp - n20) // 8 * 8  # then the last 4 (Cp is a multiple of 4)
     inc = one if include_target else zero
     for a in range(start, stop, B):
         nb = min(B, stop - a)
@@ -207,13 +208,68 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
                 w3_row[b] = ax * ay
         for b in range(nb):
             # the sparse product's order, channel by channel: the views in turn, each view's
-            # four taps in turn; 8 (then 4) channels held in registers over all the views
-            # (LLVM's SLP vectoriser packs the lanes: _slp_vectorizer). The 4-channel group is
-            # the 8-channel one with half the lanes, for the last 4 of a row; summing every row
-            # 4 channels at a time measured 1.8x slower, and one 4-lane helper called once or
-            # twice per view (numba inline="always") 3.5x slower, so both are written out
+            # four taps in turn. A point's channels are summed in registers over all the views
+            # (LLVM's SLP vectoriser packs the lanes: _slp_vectorizer): the first 20 (8 + 8 + 4
+            # lanes: three independent chains of additions, where one alone waits on each
+            # addition's latency; 19 classes pad to 20), then 8 at a time, then the last 4.
+            # The groups are written out: the 20-channel one measured 1.3x faster than 8 + 8
+            # + 4 one after the other (and 13 % faster than a loop of 20-channel groups),
+            # summing every row 4 channels at a time 1.8x slower than 8, and one 4-lane helper
+            # called once or twice per view (numba inline="always") 3.5x slower than writing
+            # it out
             out = scores[a + b] if keep_scores else row
-            for c in range(0, n8, 8):
+            if n20:
+                s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = zero
+                s10 = s11 = s12 = s13 = s14 = s15 = s16 = s17 = s18 = s19 = zero
+                for j in range(V):
+                    if F[j, b] == zero:
+                        continue
+                    for q in range(4):
+                        w = Wt[j, q, b]
+                        t = table[R[j, q, b]]  # the tap's row
+                        s0 = s0 + w * t[0]
+                        s1 = s1 + w * t[1]
+                        s2 = s2 + w * t[2]
+                        s3 = s3 + w * t[3]
+                        s4 = s4 + w * t[4]
+                        s5 = s5 + w * t[5]
+                        s6 = s6 + w * t[6]
+                        s7 = s7 + w * t[7]
+                        s8 = s8 + w * t[8]
+                        s9 = s9 + w * t[9]
+                        s10 = s10 + w * t[10]
+                        s11 = s11 + w * t[11]
+                        s12 = s12 + w * t[12]
+                        s13 = s13 + w * t[13]
+                        s14 = s14 + w * t[14]
+                        s15 = s15 + w * t[15]
+                        s16 = s16 + w * t[16]
+                        s17 = s17 + w * t[17]
+                        s18 = s18 + w * t[18]
+                        s19 = s19 + w * t[19]
+                lanes[0] = s0
+                lanes[1] = s1
+                lanes[2] = s2
+                lanes[3] = s3
+                lanes[4] = s4
+                lanes[5] = s5
+                lanes[6] = s6
+                lanes[7] = s7
+                lanes[8] = s8
+                lanes[9] = s9
+                lanes[10] = s10
+                lanes[11] = s11
+                lanes[12] = s12
+                lanes[13] = s13
+                lanes[14] = s14
+                lanes[15] = s15
+                lanes[16] = s16
+                lanes[17] = s17
+                lanes[18] = s18
+                lanes[19] = s19
+                for k in range(min(20, channels)):
+                    out[k] = lanes[k]
+            for c in range(n20, n8, 8):
                 s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
                 for j in range(V):
                     if F[j, b] == zero:
