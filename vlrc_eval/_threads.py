@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import threading
+from functools import lru_cache
 
 ENV = "VLRC_EVAL_THREADS"
 NATIVE_ENVS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -37,7 +38,13 @@ def requested() -> int | None:
 
 def thread_count() -> int:
     """``VLRC_EVAL_THREADS`` if set, else the CPU count (at most 8)."""
-    return requested() or max(1, min(os.cpu_count() or 1, MAX_DEFAULT))
+    return requested() or max(1, min(_cpu_count(), MAX_DEFAULT))
+
+
+@lru_cache(maxsize=1)
+def _cpu_count() -> int:
+    """``os.cpu_count()``, read once (it reads /sys each time: ~15 us, per lifted frame)."""
+    return os.cpu_count() or 1
 
 
 def apply_to_native_libraries() -> None:

@@ -358,6 +358,15 @@ def check_lift_args(uv, views: Sequence[ViewGeometry], wf: WindowFeatures, fusio
                     visibility_mode: str) -> np.ndarray:
     """Refuse what :func:`lift_window` cannot do; returns uv as (N, 2) float64 with its
     columns contiguous."""
+    check_lift_options(views, wf, fusion, visibility_mode)
+    uv = np.asarray(uv, dtype=np.float64)
+    check_shape(uv, ("N", 2), "uv")
+    return np.ascontiguousarray(uv.T).T  # column-major: u and v are contiguous
+
+
+def check_lift_options(views: Sequence[ViewGeometry], wf: WindowFeatures, fusion: str,
+                       visibility_mode: str) -> None:
+    """The checks of :func:`check_lift_args` that do not read the pixels."""
     if fusion not in FUSIONS:
         raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
                           found=repr(fusion), fix="pick a listed value")
@@ -367,9 +376,6 @@ def check_lift_args(uv, views: Sequence[ViewGeometry], wf: WindowFeatures, fusio
     if len(wf.maps) != len(views):
         raise ShapeError(expected=f"{len(views)} feature maps (one per view)",
                          found=f"{len(wf.maps)}", fix="pass one map per window frame")
-    uv = np.asarray(uv, dtype=np.float64)
-    check_shape(uv, ("N", 2), "uv")
-    return np.ascontiguousarray(uv.T).T  # column-major: u and v are contiguous
 
 
 def target_points(uv: np.ndarray, view: ViewGeometry, points_cam: np.ndarray | None = None):

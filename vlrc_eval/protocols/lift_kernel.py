@@ -342,13 +342,14 @@ def _lift_points(pts, valid, M, grid, identity, bounds, given, use_given, X0, Y0
             labels[a + b] = best
 
 
-def _backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
-                       points_world):  # pragma: no cover
+def _backproject_pixels(pix, depth, K, T, start, stop, points_cam, valid, points_world, X0,
+                       Y0):  # pragma: no cover
     """``lifting._backproject`` of points [start, stop) on integer pixels of an identity depth
-    grid, the same float64 operations in the same order. u, v: (N,) int64 image pixels inside
-    depth (H, W) (metres; invalid: not finite or <= 0); K: (3, 3) float64; T: (4, 4) float64
-    T_world_cam. Writes points_cam (N, 3) float64 camera frame and points_world (N, 3) float64
-    world frame, metres (NaN where invalid), valid (N,) bool."""
+    grid, the same float64 operations in the same order. pix: (N, 2) int64 image pixels u, v
+    inside depth (H, W) (metres; invalid: not finite or <= 0); K: (3, 3) float64; T: (4, 4)
+    float64 T_world_cam. Writes points_cam (N, 3) float64 camera frame and points_world (N, 3)
+    float64 world frame, metres (NaN where invalid), valid (N,) bool, and X0, Y0 (N,) float32
+    the pixels (through float64, as ``check_lift_args``' columns then ``astype``)."""
     fx = K[0, 0]
     fy = K[1, 1]
     cx = K[0, 2]
@@ -356,13 +357,17 @@ def _backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
     skew = K[0, 1]
     nan = np.nan
     for n in range(start, stop):
-        d = np.float64(depth[v[n], u[n]])
+        pu = np.float64(pix[n, 0])
+        pv = np.float64(pix[n, 1])
+        X0[n] = np.float32(pu)
+        Y0[n] = np.float32(pv)
+        d = np.float64(depth[pix[n, 1], pix[n, 0]])
         ok = np.isfinite(d) and d > 0
         if not ok:
             d = nan
         valid[n] = ok
-        y = (np.float64(v[n]) - cy) / fy
-        x = (np.float64(u[n]) - cx - skew * y) / fx
+        y = (pv - cy) / fy
+        x = (pu - cx - skew * y) / fx
         X = x * d
         Y = y * d
         points_cam[n, 0] = X
@@ -375,14 +380,15 @@ def _backproject_pixels(u, v, depth, K, T, start, stop, points_cam, valid,
             points_world[n, r] = w + T[r, 3]
 
 
-def _lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_world,
+def _lift_chunks(parts, n, direct, pix, depth, K, T, points_cam, valid, points_world,
                 M, grid, identity, bounds, given, use_given, X0, Y0, scale, taps, table,
                 channels, include_target, out_rows, keep_scores, scores, n_views, visible,
                 labels):  # pragma: no cover
     """The n points in chunks of ``CHUNK`` on ``parts`` of numba's threads: each thread takes
     the next chunk from a shared atomic counter until none is left (so a thread that starts
-    late, or a core that runs slower, takes fewer), back-projects it (when ``direct``: u, v,
-    depth, K, T as in :func:`_backproject_pixels`), then :func:`_lift_points`. Points are
+    late, or a core that runs slower, takes fewer), back-projects it (when ``direct``: pix,
+    depth, K, T as in :func:`_backproject_pixels`, which also writes X0, Y0), then
+    :func:`_lift_points`. Points are
     independent: the result does not depend on which thread lifted which chunk."""
     chunks = (n + CHUNK - 1) // CHUNK
     taken = np.zeros(1, np.int64)  # chunks handed out so far (shared by the threads)
@@ -394,7 +400,8 @@ def _lift_chunks(parts, n, direct, u, v, depth, K, T, points_cam, valid, points_
             lo = i * CHUNK
             hi = min(lo + CHUNK, n)
             if direct:
-                _BACKPROJECT(u, v, depth, K, T, lo, hi, points_cam, valid, points_world)
+                _BACKPROJECT(pix, depth, K, T, lo, hi, points_cam, valid, points_world, X0,
+                             Y0)
             _LIFT_POINTS(points_cam, valid, M, grid, identity, bounds, given, use_given, X0,
                         Y0, scale, taps, table, channels, include_target, out_rows, lo, hi,
                         keep_scores, scores, n_views, visible, labels)
@@ -478,26 +485,39 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     numba's threads share the points' chunks; ``keep_scores=False``: only the labels are
     wanted, the LiftResult's ``scores`` is None (the sums are not written out: faster). Returns a LiftResult with ``argmax``."""
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
-                                    _project_into, check_lift_args, target_points)
+                                    _project_into, check_lift_args, check_lift_options,
+                                    target_points)
 
     if not isinstance(features, WindowFeatures):
         features = WindowFeatures.of(features)
-    uv_in = uv
-    uv = check_lift_args(uv, views, features, "mean-logits", visibility_mode)
-    n, V = uv.shape[0], len(views)
+    V = len(views)
     view_t = views[target]
     order = [target] + [i for i in range(V) if i != target]
     others = [views[i] for i in order[1:]]
     depth_given = visibility_mode == "depth" and bool(others)  # reads the lifted points first
-    direct = points_cam is None and not depth_given
-    pixels = _direct_pixels(uv_in, view_t) if direct else None
-    if pixels is None:
-        points, valid, points_cam = target_points(uv, view_t, points_cam)
-        points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
-    else:  # back-projected in the kernel's threads
+    pix = _direct_pixels(uv, view_t) if points_cam is None and not depth_given else None
+    if pix is not None:  # back-projected in the kernel's threads, which also write X0, Y0
+        check_lift_options(views, features, "mean-logits", visibility_mode)
+        n = pix.shape[0]
         points_cam = np.empty((n, 3), np.float64)
         points = np.empty((n, 3), np.float64)
         valid = np.empty(n, bool)
+        X0 = np.empty(n, np.float32)
+        Y0 = np.empty(n, np.float32)
+        depth = np.ascontiguousarray(view_t.depth)
+        K = np.ascontiguousarray(view_t.K, dtype=np.float64)
+        T = np.ascontiguousarray(view_t.T_world_cam, dtype=np.float64)
+    else:
+        uv = check_lift_args(uv, views, features, "mean-logits", visibility_mode)
+        n = uv.shape[0]
+        points, valid, points_cam = target_points(uv, view_t, points_cam)
+        points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
+        X0 = uv[:, 0].astype(np.float32)
+        Y0 = uv[:, 1].astype(np.float32)
+        pix = np.zeros((0, 2), np.int64)
+        depth = np.zeros((1, 1), np.float32)
+        K = np.eye(3)
+        T = np.eye(4)
     if others:
         rows = ProjectionRows.of(view_t, others)
     else:
@@ -511,18 +531,6 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     n_views = np.empty(n, np.int32)
     visible = np.empty((V, n), bool)
     labels = np.empty(n, np.int64)
-    X0 = uv[:, 0].astype(np.float32)
-    Y0 = uv[:, 1].astype(np.float32)
-    if pixels is not None:
-        u, v = pixels
-        depth = np.ascontiguousarray(view_t.depth)
-        K = np.ascontiguousarray(view_t.K, dtype=np.float64)
-        T = np.ascontiguousarray(view_t.T_world_cam, dtype=np.float64)
-    else:
-        u = v = np.zeros(0, np.int64)
-        depth = np.zeros((1, 1), np.float32)
-        K = np.eye(3)
-        T = np.eye(4)
     parts = max(1, min(int(parts), n))
     table = features.table
     if table.shape[1] % 4:  # the kernel sums channels 4 or 8 at a time: zero columns to 4k
@@ -531,7 +539,7 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
         table = padded
     with _KERNEL_LOCK, _slp_vectorizer():  # workqueue threading: one caller at a time
         _run_on_threads(parts, _compiled(), (
-            parts, n, pixels is not None, u, v, depth, K, T, points_cam, valid, points,
+            parts, n, pix.shape[0] > 0, pix, depth, K, T, points_cam, valid, points,
             rows.M, rows.grid, rows.identity, rows.bounds, given, given.size > 0, X0, Y0,
             np.ascontiguousarray(params.scale), np.ascontiguousarray(params.grid),
             table, channels, not exclude_target, np.array(order, np.int64), keep_scores,
@@ -554,8 +562,8 @@ def _run_on_threads(parts: int, kernel, args) -> None:
         numba.set_num_threads(before)
 
 
-def _direct_pixels(uv, view) -> tuple[np.ndarray, np.ndarray] | None:
-    """(u, v) (N,) int64 columns when the target's depth is read at integer pixels of its own
+def _direct_pixels(uv, view) -> np.ndarray | None:
+    """uv as (N, 2) int64 (C order) when the target's depth is read at integer pixels of its own
     grid, all inside it (the kernel then back-projects; ``lifting._backproject``'s first
     branch), else None."""
     uv = np.asarray(uv)
@@ -563,8 +571,9 @@ def _direct_pixels(uv, view) -> tuple[np.ndarray, np.ndarray] | None:
             or uv.shape[1] != 2 or not np.issubdtype(uv.dtype, np.integer):
         return None
     hd, wd = view.depth.shape
-    u = np.ascontiguousarray(uv[:, 0], dtype=np.int64)
-    v = np.ascontiguousarray(uv[:, 1], dtype=np.int64)
-    if u.size and (u.min() < 0 or u.max() >= wd or v.min() < 0 or v.max() >= hd):
+    uv = np.ascontiguousarray(uv, dtype=np.int64)
+    u, v = uv[:, 0], uv[:, 1]  # column by column: numpy's axis-0 reduction of an (N, 2)
+    if uv.size and (u.min() < 0 or u.max() >= wd or v.min() < 0  # array runs 20x slower
+                    or v.max() >= hd):
         return None
-    return u, v
+    return uv
