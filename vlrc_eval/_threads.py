@@ -5,8 +5,9 @@ Honoured by: the lifting kernels (``protocols.kernels``), the per-frame prefetch
 it is also copied into ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
 ``NUMEXPR_NUM_THREADS`` and ``OPENCV_FOR_THREADS_NUM`` (unless those are set already) by
 :func:`apply_to_native_libraries`, which the package runs at import, before numpy loads its
-BLAS and before OpenCV starts its thread pool. No result depends on the count: every threaded path splits work into pieces
-whose results are put back together in input order (docs/reproducibility.md).
+BLAS and before OpenCV starts its thread pool. No result depends on the count: every threaded
+path splits work into pieces whose results are put back together in input order
+(docs/reproducibility.md).
 """
 from __future__ import annotations
 

@@ -309,8 +309,8 @@ def lift_window(uv: np.ndarray, target: int, views: Sequence[ViewGeometry],
         a point no other view sees then has ``n_views`` 0 and all-zero scores.
     Returns a :class:`LiftResult`; ``labels`` is the protocol's per-point prediction.
 
-    All views are processed at once as (V, N) arrays (one row per view); the only per-view loops are the depth
-    test (``depth`` visibility) and region-pooled maps.
+    All views are processed at once as (V, N) arrays (one row per view); the only per-view
+    loops are the depth test (``depth`` visibility) and region-pooled maps.
     """
     wf = features if isinstance(features, WindowFeatures) else WindowFeatures.of(features)
     uv = check_lift_args(uv, views, wf, fusion, visibility_mode)

@@ -483,7 +483,9 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     compiled pass. uv: (N, 2) image pixels of the target frame; views: (V,) ViewGeometry;
     features: the window's WindowFeatures (or a list of FeatureMap); ``parts``: how many of
     numba's threads share the points' chunks; ``keep_scores=False``: only the labels are
-    wanted, the LiftResult's ``scores`` is None (the sums are not written out: faster). Returns a LiftResult with ``argmax``."""
+    wanted, the LiftResult's ``scores`` is None (the sums are not written out: faster).
+    Integer pixels inside the target's own depth grid are back-projected (and converted to
+    float32) in the kernel's threads. Returns a LiftResult with ``argmax``."""
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
                                     _project_into, check_lift_args, check_lift_options,
                                     target_points)
