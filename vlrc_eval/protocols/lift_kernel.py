@@ -7,12 +7,13 @@ window's stacked table: about twenty temporaries of a megabyte per target frame,
 read again. Here blocks of 256 points are finished one after the other, in buffers that stay in
 the CPU cache: back-project the target pixels, project into the S other views, test the
 bounds, weigh the four taps of every view that sees a point by ``1 / n_views``, then for each
-point add the taps' rows of the table, 20 channels at a time held in registers over all
-the views (then 8, then 4), and take the argmax. The float32 operations and their order are those of
-``lift_window`` (the projection rows of ``ProjectionRows``, the tap numbers of ``TapParams``,
-the sparse product's per-channel sum over views then taps), so the labels are the same bit for
-bit; the only difference is that a view which does not see a point adds nothing instead of
-0 x its taps, which can only change the sign of an all-zero score.
+point add the taps' rows of the table, the first 20 channels at once held in registers over
+all the views (then 8 at a time, then 4), and take the argmax. The float32 operations and
+their order are those of ``lift_window`` (the projection rows of ``ProjectionRows``, the tap
+numbers of ``TapParams``, the sparse product's per-channel sum over views then taps), so the
+labels are the same bit for bit; the only difference is that a view which does not see a
+point adds nothing instead of 0 x its taps, which can only change the sign of an all-zero
+score.
 
 numba is imported (and the kernels compiled, or read from numba's cache next to this file) on
 the first call; ``vlrc-eval --help`` never imports it. ``parts`` of numba's threads
@@ -388,8 +389,8 @@ def _lift_chunks(parts, n, direct, pix, depth, K, T, points_cam, valid, points_w
     the next chunk from a shared atomic counter until none is left (so a thread that starts
     late, or a core that runs slower, takes fewer), back-projects it (when ``direct``: pix,
     depth, K, T as in :func:`_backproject_pixels`, which also writes X0, Y0), then
-    :func:`_lift_points`. Points are
-    independent: the result does not depend on which thread lifted which chunk."""
+    :func:`_lift_points`. Points are independent: the result does not depend on which thread
+    lifted which chunk."""
     chunks = (n + CHUNK - 1) // CHUNK
     taken = np.zeros(1, np.int64)  # chunks handed out so far (shared by the threads)
     for _ in _prange(parts):
