@@ -39,11 +39,11 @@ def requested() -> int | None:
 
 def thread_count() -> int:
     """``VLRC_EVAL_THREADS`` if set, else the CPU count (at most 8)."""
-    return requested() or max(1, min(_cpu_count(), MAX_DEFAULT))
+    return requested() or max(1, min(cpu_count(), MAX_DEFAULT))
 
 
 @lru_cache(maxsize=1)
-def _cpu_count() -> int:
+def cpu_count() -> int:
     """``os.cpu_count()``, read once (it reads /sys each time: ~15 us, per lifted frame)."""
     return os.cpu_count() or 1
 

@@ -6,7 +6,6 @@ sequence length; results come back in input order, so outputs are deterministic.
 """
 from __future__ import annotations
 
-import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, Iterator, TypeVar
@@ -19,7 +18,7 @@ R = TypeVar("R")
 
 def default_workers() -> int:
     """``VLRC_EVAL_THREADS`` if set, else the CPU count, at most 4 (``vlrc_eval._threads``)."""
-    return _threads.requested() or max(1, min(4, os.cpu_count() or 1))
+    return _threads.requested() or max(1, min(4, _threads.cpu_count()))
 
 
 def ordered_map(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None,
