@@ -138,6 +138,13 @@ class FeatureMap:
         return (cells if self.rows is None else self.rows[cells]), weights
 
 
+def padded_width(channels: int) -> int:
+    """Columns of a window table row for ``channels`` features: the next multiple of 4 (zero
+    columns past ``channels``). The sparse product vectorises better on such rows, and the
+    compiled lifting (``protocols/lift_kernel.py``) sums 20, 8 or 4 channels at a time."""
+    return -(-int(channels) // 4) * 4
+
+
 class WindowFeatures:
     """The feature tables of the frames of one window stacked into one (sum R, C) table.
 
@@ -159,9 +166,7 @@ class WindowFeatures:
                              found=f"{sorted(channels)}", fix="use one model for the window")
         offsets = np.cumsum([0] + [m.table.shape[0] for m in maps])[:-1]
         C = channels.pop()
-        # rows padded to a multiple of 4 floats, as FeatureStack's (the compiled lifting sums
-        # channels 4 or 8 at a time)
-        table = np.zeros((sum(m.table.shape[0] for m in maps), -(-C // 4) * 4), np.float32)
+        table = np.zeros((sum(m.table.shape[0] for m in maps), padded_width(C)), np.float32)
         for o, m in zip(offsets, maps):
             table[o:o + m.table.shape[0], :C] = m.table
         return cls(table, offsets, maps)
@@ -195,10 +200,8 @@ class FeatureStack:
         if rows > self._rows_per_slot:
             old, old_rows = self._buffer, self._rows_per_slot
             self._rows_per_slot = rows
-            # rows padded to a multiple of 4 floats: the sparse product vectorises better,
-            # and the compiled lifting sums channels 8 or 4 at a time
-            padded = -(-channels // 4) * 4
-            self._buffer = np.zeros((self.slots * rows, padded), dtype=np.float32)
+            self._buffer = np.zeros((self.slots * rows, padded_width(channels)),
+                                    dtype=np.float32)
             if old is not None:
                 for slot in self._held:
                     self._buffer[slot * rows:slot * rows + old_rows] = \

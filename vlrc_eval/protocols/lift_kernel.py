@@ -489,7 +489,7 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     float32) in the kernel's threads. Returns a LiftResult with ``argmax``."""
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
                                     _project_into, check_lift_args, check_lift_options,
-                                    target_points)
+                                    padded_width, target_points)
 
     if not isinstance(features, WindowFeatures):
         features = WindowFeatures.of(features)
@@ -499,7 +499,8 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     others = [views[i] for i in order[1:]]
     depth_given = visibility_mode == "depth" and bool(others)  # reads the lifted points first
     pix = _direct_pixels(uv, view_t) if points_cam is None and not depth_given else None
-    if pix is not None:  # back-projected in the kernel's threads, which also write X0, Y0
+    direct = pix is not None
+    if direct:  # back-projected in the kernel's threads, which also write X0, Y0
         check_lift_options(views, features, "mean-logits", visibility_mode)
         n = pix.shape[0]
         points_cam = np.empty((n, 3), np.float64)
@@ -536,13 +537,13 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     labels = np.empty(n, np.int64)
     parts = max(1, min(int(parts), n))
     table = features.table
-    if table.shape[1] % 4:  # the kernel sums channels 4 or 8 at a time: zero columns to 4k
-        padded = np.zeros((table.shape[0], -(-table.shape[1] // 4) * 4), table.dtype)
+    if table.shape[1] != padded_width(table.shape[1]):  # a table built by hand
+        padded = np.zeros((table.shape[0], padded_width(table.shape[1])), table.dtype)
         padded[:, :table.shape[1]] = table
         table = padded
     with _KERNEL_LOCK, _slp_vectorizer():  # workqueue threading: one caller at a time
         _run_on_threads(parts, _compiled(), (
-            parts, n, pix.shape[0] > 0, pix, depth, K, T, points_cam, valid, points,
+            parts, n, direct, pix, depth, K, T, points_cam, valid, points,
             rows.M, rows.grid, rows.identity, rows.bounds, given, given.size > 0, X0, Y0,
             np.ascontiguousarray(params.scale), np.ascontiguousarray(params.grid),
             table, channels, not exclude_target, np.array(order, np.int64), keep_scores,
