@@ -102,3 +102,81 @@ def test_text_encoder_errors(tmp_path):
     make_conv_model(tmp_path / "conv.onnx")
     with pytest.raises(ModelError, match="inputs input_ids"):
         encode_prompts(tmp_path / "conv.onnx", tmp_path / "tokenizer.json", ["a"])
+
+
+class _Encoding:
+    def __init__(self, ids):
+        self.ids = ids
+
+
+class _TokenizerV0:
+    """The tokenizers 0.x shape: encode on the Tokenizer, padding a dict."""
+
+    padding = {"pad_id": 7}
+
+    def encode(self, text):
+        return _Encoding([len(w) for w in text.split()])
+
+
+class _Compiled:
+    def encode(self, text):
+        return _Encoding([len(w) for w in text.split()])
+
+
+class _Padding:
+    pad_id = 3
+
+
+class _TokenizerV1:
+    """The tokenizers 1.x shape: encode on the compiled tokenizer, padding an object."""
+
+    padding = _Padding()
+
+    def compile(self):
+        return _Compiled()
+
+
+@pytest.mark.parametrize("tok, pad_id", [(_TokenizerV0(), 7), (_TokenizerV1(), 3)])
+def test_tokenizer_api_of_both_major_versions(tok, pad_id):
+    from vlrc_eval.models.text import tokenizer_api
+
+    encode, pad = tokenizer_api(tok)
+    assert encode("a photo of") == [1, 5, 2]
+    assert pad == pad_id
+
+
+def test_tokenizer_api_without_padding_pads_with_zero():
+    from vlrc_eval.models.text import tokenizer_api
+
+    tok = _TokenizerV1()
+    tok.padding = None
+    assert tokenizer_api(tok)[1] == 0
+
+
+def test_tokenizer_of_another_api_is_one_line_error():
+    from vlrc_eval.models.text import tokenizer_api
+
+    class Other:  # neither encode nor compile: a tokenizers release outside the bounds
+        padding = None
+
+    with pytest.raises(ConfigError, match=r"tokenizers .* without either.*pip install "
+                       r"'tokenizers>=0.15,<2'"):
+        tokenizer_api(Other())
+
+
+def test_installed_tokenizers_pads_to_the_encoder_length(tmp_path):
+    """With the installed tokenizers (0.x or 1.x), a tokenizer whose padding sets pad_id pads
+    a fixed-length encoder with that id."""
+    tokenizers = pytest.importorskip("tokenizers")
+    vocab = {"[PAD]": 0, "[UNK]": 1, "a": 2, "photo": 3, "[X]": 4}
+    tok = tokenizers.Tokenizer(tokenizers.models.WordLevel(vocab, unk_token="[UNK]"))
+    tok.pre_tokenizer = tokenizers.pre_tokenizers.Whitespace()
+    try:
+        tok.padding = tokenizers.Padding(pad_id=4, pad_token="[X]")  # 1.x
+    except AttributeError:
+        tok.enable_padding(pad_id=4, pad_token="[X]")  # 0.x
+    tok.save(str(tmp_path / "tokenizer.json"))
+    table = _text_encoder(tmp_path / "text.onnx", len(vocab), 5, 6, False)
+    emb = encode_prompts(tmp_path / "text.onnx", tmp_path / "tokenizer.json", ["a photo"])
+    ref = table[[2, 3, 4, 4, 4, 4]].mean(0)
+    np.testing.assert_allclose(emb[0], ref / np.linalg.norm(ref), rtol=1e-5, atol=1e-6)

@@ -3,15 +3,15 @@ section 4).
 
 Prompts default to ``"a photo of a [CLASS]."`` over the 19 Cityscapes classes. Embeddings come
 from an ``.npz`` (``prompts`` (C,) str, ``embeddings`` (C, D) float) or from an ONNX text
-encoder with its HuggingFace ``tokenizer.json`` (the optional extra ``text``: ``pip install
-vlrc-eval[text]``; ``tokenizers`` is imported only here, only when used).
+encoder with its HuggingFace ``tokenizer.json`` (the optional extra ``text``, ``pip install -e
+".[text]"`` in a clone; ``tokenizers`` 0.15 .. 1.x, imported only here, only when used).
 
 Class scores of a (D, h, w) embedding map are ``logit_scale * cos(f, t_k)``.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -102,6 +102,44 @@ def select_text_embeddings(path: str | Path, prompts: Sequence[str]) -> np.ndarr
     return emb[[index[p] for p in prompts]]
 
 
+def tokenizer_api(tokenizer, where=None) -> tuple[Callable[[str], list[int]], int]:
+    """``(encode, pad_id)`` of a loaded ``tokenizers.Tokenizer``, whichever API it has.
+
+    tokenizers 0.15 .. 0.x encodes with ``Tokenizer.encode`` and keeps ``padding`` as a dict;
+    1.x encodes with the ``CompiledTokenizer`` that ``Tokenizer.compile()`` returns and keeps
+    ``padding`` as a ``Padding`` object (or None). encode: prompt -> token ids (list of int);
+    pad_id: the id the encoder's fixed length is padded with (0 when the tokenizer sets none).
+    Any other shape is the package's version outside the supported range: a ConfigError that
+    names the installed version, never an AttributeError.
+    """
+    padding = getattr(tokenizer, "padding", None)
+    if isinstance(padding, dict):
+        pad_id = int(padding.get("pad_id", 0))
+    else:
+        pad_id = int(getattr(padding, "pad_id", 0) or 0)
+    if callable(getattr(tokenizer, "compile", None)):  # tokenizers 1.x
+        try:
+            compiled = tokenizer.compile()
+        except ValueError as exc:
+            raise FileFormatError(where=where, expected="a tokenizer.json tokenizers can compile",
+                                  found=" ".join(str(exc).split())[:120],
+                                  fix="pass the tokenizer.json of the text encoder") from None
+        if callable(getattr(compiled, "encode", None)):
+            return (lambda text: [int(i) for i in compiled.encode(text).ids]), pad_id
+    elif callable(getattr(tokenizer, "encode", None)):  # tokenizers 0.x
+        return (lambda text: [int(i) for i in tokenizer.encode(text).ids]), pad_id
+    try:
+        from importlib.metadata import version
+
+        installed = version("tokenizers")
+    except Exception:  # metadata missing: report what the object is
+        installed = "unknown"
+    raise ConfigError(where="--tokenizer", expected="the 'tokenizers' package 0.15 .. 1.x "
+                      "(Tokenizer.encode or Tokenizer.compile().encode)",
+                      found=f"tokenizers {installed} without either",
+                      fix="pip install 'tokenizers>=0.15,<2'")
+
+
 def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
                    prompts: Sequence[str], device: str = "cpu", cache=None) -> np.ndarray:
     """Embed prompts with an ONNX text encoder. Returns (C, D) float32 unit rows.
@@ -120,7 +158,8 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
         from tokenizers import Tokenizer
     except ImportError:
         raise ConfigError(where="--tokenizer", expected="the 'tokenizers' package",
-                          found="not installed", fix="pip install 'vlrc-eval[text]'") from None
+                          found="not installed",
+                          fix="pip install 'tokenizers>=0.15,<2'") from None
     tokenizer_path, encoder_path = Path(tokenizer_path), Path(encoder_path)
     try:
         tokenizer = Tokenizer.from_file(str(tokenizer_path))
@@ -128,6 +167,7 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
         raise FileFormatError(where=tokenizer_path, expected="a HuggingFace tokenizer.json",
                               found="an unreadable file",
                               fix="pass the tokenizer.json of the text encoder") from None
+    encode, pad_id = tokenizer_api(tokenizer, tokenizer_path)
     if not encoder_path.is_file():
         raise ModelError(where=encoder_path, expected="an ONNX text encoder", found="no such file",
                          fix="check --text-encoder")
@@ -144,9 +184,6 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
                          found=", ".join(f"{i.name} {i.shape}" for i in inputs),
                          fix="export the text encoder with token-id inputs")
     length = inputs[0].shape[1] if isinstance(inputs[0].shape[1], int) else None
-    pad_id = 0
-    if tokenizer.padding is not None:
-        pad_id = int(tokenizer.padding.get("pad_id", 0))
     int_type = np.int32 if "int32" in inputs[0].type else np.int64
     rows = []
     parts = None
@@ -165,7 +202,7 @@ def encode_prompts(encoder_path: str | Path, tokenizer_path: str | Path,
             if hit is not None and hit.ndim == 1:
                 rows.append(np.asarray(hit, dtype=np.float32))
                 continue
-        ids = list(tokenizer.encode(prompt).ids)
+        ids = encode(prompt)
         L = length or len(ids)
         ids = ids[:L]
         mask = [1] * len(ids) + [0] * (L - len(ids))
