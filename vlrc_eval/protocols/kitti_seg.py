@@ -33,7 +33,7 @@ from .cache_dir import default_cache_dir
 from .frame_range import parse_frames, plan_frames
 from .kernels import parallel_lift
 from . import pairing
-from .merging import check_mergeable, merge_frame_shards
+from .merging import check_mergeable, environment_stats, merge_frame_shards
 from .progress import progress
 
 REGION_MODES = ("none", "slic")
@@ -708,7 +708,7 @@ def merge_results(results: Sequence[Result]) -> Result:
     state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
              "per_sequence": per_sequence, "frames": frames,
              **merge_diagnostics([r.state for r in results])}
-    stats = {"merged_from": len(results)}
+    stats = {"merged_from": len(results), **environment_stats(results)}
     for key in ("n_points", "n_frames", "model_runs", "seconds_network", "seconds_lifting",
                 "seconds_io", "seconds_total"):
         stats[key] = sum(r.stats.get(key, 0) for r in results)

@@ -26,7 +26,7 @@ from ..metrics.confusion import add_confusions, per_class_scores, segmentation_s
 from ..schema import Result
 from .cache_dir import default_cache_dir
 from .frame_range import parse_frames, plan_frames
-from .merging import check_mergeable, merge_frame_shards
+from .merging import check_mergeable, environment_stats, merge_frame_shards
 from .progress import progress
 
 
@@ -221,7 +221,7 @@ def merge_results(results: Sequence[Result]) -> Result:
              "pseudo_ignore": np.sum([np.asarray(r.state["pseudo_ignore"], np.int64)
                                       for r in results], axis=0).tolist(),
              "lidar_ignore": int(sum(int(r.state["lidar_ignore"]) for r in results))}
-    stats = {"merged_from": len(results),
+    stats = {"merged_from": len(results), **environment_stats(results),
              **{k: sum(r.stats.get(k, 0) for r in results)
                 for k in ("n_frames", "model_runs", "seconds_total")}}
     return finalize(dict(results[0].config, shard="merged"), results[0].inputs, state, stats)

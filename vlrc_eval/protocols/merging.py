@@ -90,9 +90,20 @@ def _first_null(value, where: str) -> str | None:
 
 
 def merged_stats(results: Sequence[Result]) -> dict:
-    """``stats`` of a merge: how many shards, and their seconds added up."""
+    """``stats`` of a merge: how many shards, their seconds added up, and the environments
+    they ran in (one, or the list of distinct ones: information, never a reason to refuse)."""
     return {"merged_from": len(results),
-            "seconds": sum(r.stats.get("seconds", 0.0) for r in results)}
+            "seconds": sum(r.stats.get("seconds", 0.0) for r in results),
+            **environment_stats(results)}
+
+
+def environment_stats(results: Sequence[Result]) -> dict:
+    """``{"environment": ...}`` of a merge (the one its parts share, or the list of distinct
+    ones), or {} when no part recorded one."""
+    from ..environment import merged_environment
+
+    env = merged_environment([r.stats.get("environment") for r in results])
+    return {} if env is None else {"environment": env}
 
 
 def merge_sequence_states(results: Sequence[Result], command: str) -> tuple[dict, dict, dict]:
