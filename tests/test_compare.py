@@ -93,11 +93,48 @@ def test_directions(name, direction):
     assert direction_of(name) == direction
 
 
-def test_default_tolerances():
-    assert default_tolerance("delta1", "higher") == Tolerance(abs=5e-4)
-    assert default_tolerance("miou", "higher") == Tolerance(abs=5e-4)
-    assert default_tolerance("abs_rel", "lower") == Tolerance(abs=1e-9, rel=1e-3)
-    assert default_tolerance("n_frames", "info") == Tolerance()
+@pytest.mark.parametrize("name, level, tol", [
+    # fractions: 0.01 points over a result, 0.05 points for one class (docs/compare.md)
+    ("delta1", "overall", Tolerance(abs=1e-4)), ("miou", "sequence", Tolerance(abs=1e-4)),
+    ("geometry_loss", "overall", Tolerance(abs=1e-4)), ("iou", "class", Tolerance(abs=5e-4)),
+    ("acc", "class", Tolerance(abs=5e-4)),
+    # counts: 0.1 %
+    ("n_frames", "overall", Tolerance(rel=1e-3)), ("support", "class", Tolerance(rel=1e-3)),
+    ("pixels", "class", Tolerance(rel=1e-3)), ("n_lidar_points_mean", "overall",
+                                              Tolerance(rel=1e-3)),
+    # units: 0.1 % with a floor of a micro-unit
+    ("ate_rmse", "overall", Tolerance(abs=1e-6, rel=1e-3)),
+    ("rpe_trans_mean", "sequence", Tolerance(abs=1e-6, rel=1e-3)),
+    ("rmse", "overall", Tolerance(abs=1e-6, rel=1e-3)),
+    ("afe_fx_px", "overall", Tolerance(abs=1e-6, rel=1e-3)),
+    ("rpe_rot_mean_deg", "overall", Tolerance(abs=1e-6, rel=1e-3)),
+    # unitless errors and unknown names: 0.1 % with a 1e-9 floor
+    ("abs_rel", "overall", Tolerance(abs=1e-9, rel=1e-3)),
+    ("sim3_scale", "sequence", Tolerance(abs=1e-9, rel=1e-3)),
+    ("frobnicity", "overall", Tolerance(abs=1e-9, rel=1e-3)),
+    ("id", "class", Tolerance())])
+def test_default_tolerances_per_kind(name, level, tol):
+    assert default_tolerance(name, level) == tol
+
+
+def test_every_metric_of_the_baseline_has_a_kind_of_its_own():
+    """No metric of the committed baseline falls through to the default kind by accident."""
+    import json
+    from pathlib import Path
+
+    from vlrc_eval.metrics.directions import KIND_EXACT, KIND_PATTERNS
+    from fnmatch import fnmatchcase
+
+    names = set()
+    for path in (Path(__file__).resolve().parents[1] / "ci" / "baseline").rglob("*.json"):
+        data = json.loads(path.read_text())
+        groups = [data["metrics"], *[v for v in data["per_sequence"].values()
+                                     if isinstance(v, dict)], *data["per_class"]]
+        names |= {k for g in groups for k, v in g.items()
+                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    unknown = sorted(n for n in names if n not in KIND_EXACT
+                     and not any(fnmatchcase(n, p) for p, _ in KIND_PATTERNS))
+    assert not unknown
 
 
 @pytest.mark.parametrize("text, tol", [("0.002", Tolerance(abs=0.002)),
@@ -156,7 +193,7 @@ def test_verdicts_against_reference():
         if rng.random() < 0.05:
             after = None
         direction = direction_of(name)
-        tol = default_tolerance(name, direction) if direction else Tolerance()
+        tol = default_tolerance(name) if direction else Tolerance()
         got = judge(name, before, after, CompareConfig())["status"]
         assert got == reference_status(before, after, direction, tol.abs, tol.rel), \
             (name, before, after)
@@ -173,8 +210,8 @@ def test_combined_tolerance_is_the_larger():
 def test_overrides_last_match_wins():
     config = CompareConfig(tolerances=parse_tolerance_options(["*=0", "ate_*=10%"]),
                            directions=(("mystery", "higher"), ("mys*", "lower")))
-    assert config.tolerance("ate_rmse", "lower") == Tolerance(rel=0.1)
-    assert config.tolerance("abs_rel", "lower") == Tolerance(abs=0.0)
+    assert config.tolerance("ate_rmse") == Tolerance(rel=0.1)
+    assert config.tolerance("abs_rel", "class") == Tolerance(abs=0.0)
     assert config.direction("mystery") == "lower"
     assert judge("mystery", 1.0, 0.5, config)["status"] == "better"
     assert judge("abs_rel", 0.1, 0.1 + 1e-12, config)["status"] == "regressed"

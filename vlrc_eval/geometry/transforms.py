@@ -13,6 +13,25 @@ import numpy as np
 ROTATION_TOL = 1e-4
 
 
+def matmul_fixed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` for a small inner dimension k, summed in one fixed order of IEEE float64
+    operations (``((a0 b0 + a1 b1) + a2 b2) + ...``, no BLAS, no FMA): the same bits on every CPU.
+
+    BLAS kernels are chosen by CPU (OpenBLAS's Haswell / SkylakeX / Zen / Sandybridge kernels
+    use FMA or not, and sum in other orders), so ``@`` can differ in the last bit from one
+    machine to another. Geometry whose *decisions* must not depend on the machine (the
+    synthetic street's ground truth, docs/reproducibility.md) multiplies with this.
+
+    a: (..., n, k) float. b: (..., k, m) float, broadcastable. Returns (..., n, m) float64.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    out = a[..., :, 0:1] * b[..., 0:1, :]
+    for j in range(1, a.shape[-1]):
+        out = out + a[..., :, j:j + 1] * b[..., j:j + 1, :]
+    return out
+
+
 def invert_se3(T: np.ndarray) -> np.ndarray:
     """Inverse of rigid transforms.
 
@@ -25,7 +44,7 @@ def invert_se3(T: np.ndarray) -> np.ndarray:
     out = np.zeros_like(T)
     Rt = np.swapaxes(R, -1, -2)
     out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, t)
+    out[..., :3, 3] = -matmul_fixed(Rt, t[..., :, None])[..., 0]
     out[..., 3, 3] = 1.0
     return out
 

@@ -1,21 +1,18 @@
 """Which way is better for each metric, and how much change counts (for ``compare``).
 
 Numpy-free tables: the metric names of every protocol's result JSON (docs/design.md section 6/7)
-with
-their direction (``higher`` better, ``lower`` better, or ``info`` = a count or fitted quantity
-that is shown but never judged) and the default tolerance under which a change is "ok".
+with their direction (``higher`` better, ``lower`` better, or ``info`` = a count or fitted
+quantity that is shown but never judged better or worse) and their *kind* (a fraction, a count,
+metres, pixels, degrees, a unitless ratio, an identifier), which sets the default tolerance
+under which a change is "ok".
 
 A tolerance is ``(abs, rel)``: a change ``d = new - base`` is within tolerance when
-``|d| <= max(abs, rel * |base|)``. Defaults (docs/compare.md):
-
-- accuracies that papers print as percentages with one decimal (delta1..3, mIoU, mAcc, IoU,
-  Acc): ``abs = 5e-4`` (0.05 percentage points), ``rel = 0``;
-- errors and distances (abs_rel, rmse, ATE, RPE, t_err, AFE, ...): ``rel = 1e-3`` (0.1 % of the
-  baseline value), with an ``abs = 1e-9`` floor so that a zero baseline does not make any
-  round-off a regression.
+``|d| <= max(abs, rel * |base|)``. The defaults per kind and level, and why, are the table of
+docs/compare.md ("Tolerances"); :data:`KIND_TOLERANCES` is that table.
 
 Pure tables (this layer is numpy-only and pattern matching lives in protocols/compare.py):
-names in ``EXACT`` first, then the shell-style patterns of ``PATTERNS`` in order.
+names in ``EXACT`` / ``KIND_EXACT`` first, then the shell-style patterns of ``PATTERNS`` /
+``KIND_PATTERNS`` in order.
 """
 from __future__ import annotations
 
@@ -43,9 +40,48 @@ class Tolerance:
         return f"{self.abs:g}"
 
 
-ACCURACY_TOL = Tolerance(abs=5e-4, rel=0.0)
-ERROR_TOL = Tolerance(abs=1e-9, rel=1e-3)
-INFO_TOL = Tolerance(abs=0.0, rel=0.0)
+# Kinds of metric. A fraction is a share in [0, 1] (mIoU, delta1, a coverage share, or a
+# difference of two such, the geometry loss); a count counts points, pixels, frames (or is a
+# mean of counts); metres, pixels and degrees are errors or distances in that unit; a ratio is
+# a unitless error or fitted factor (abs_rel, RFE, the VLRC score, a Sim3 scale); an
+# identifier is a label, compared exactly.
+FRACTION, COUNT, METRES, PIXELS, DEGREES, RATIO, IDENTIFIER = (
+    "fraction", "count", "metres", "pixels", "degrees", "ratio", "identifier")
+LEVELS = ("overall", "sequence", "class")
+
+# kind -> level -> default tolerance (docs/compare.md gives the reason for each row)
+_FRACTION_MEAN = Tolerance(abs=1e-4)   # 0.01 percentage points over a whole result
+_FRACTION_CLASS = Tolerance(abs=5e-4)  # one class holds fewer points: 0.05 points
+_ERROR = Tolerance(abs=1e-9, rel=1e-3)
+KIND_TOLERANCES: dict[str, dict[str, Tolerance]] = {
+    FRACTION: {"overall": _FRACTION_MEAN, "sequence": _FRACTION_MEAN, "class": _FRACTION_CLASS},
+    COUNT: {level: Tolerance(rel=1e-3) for level in LEVELS},
+    METRES: {level: Tolerance(abs=1e-6, rel=1e-3) for level in LEVELS},
+    PIXELS: {level: Tolerance(abs=1e-6, rel=1e-3) for level in LEVELS},
+    DEGREES: {level: Tolerance(abs=1e-6, rel=1e-3) for level in LEVELS},
+    RATIO: {level: _ERROR for level in LEVELS},
+    IDENTIFIER: {level: Tolerance() for level in LEVELS},
+}
+DEFAULT_KIND = RATIO  # a name no table knows: 0.1 % of the baseline, as for errors
+
+KIND_EXACT: dict[str, str] = {
+    "id": IDENTIFIER,
+    "miou": FRACTION, "macc": FRACTION, "overall_acc": FRACTION, "iou": FRACTION,
+    "acc": FRACTION, "geometry_loss": FRACTION, "coverage": FRACTION,
+    "support": COUNT, "pixels": COUNT, "lidar_points": COUNT,
+    "rmse": METRES, "sq_rel": METRES, "path_length_m": METRES,
+    "abs_rel": RATIO, "rmse_log": RATIO, "log10": RATIO, "silog": RATIO,
+    "kitti_t_err_pct": RATIO, "kitti_r_err_deg_per_100m": DEGREES,
+}
+KIND_PATTERNS: tuple[tuple[str, str], ...] = (
+    ("n_*", COUNT), ("*_count", COUNT), ("*_points", COUNT), ("*_pixels", COUNT),
+    ("seconds*", RATIO),
+    ("delta*", FRACTION), ("*iou*", FRACTION), ("*acc*", FRACTION), ("*_share*", FRACTION),
+    ("*_frac*", FRACTION), ("auc*", FRACTION), ("rra*", FRACTION), ("rta*", FRACTION),
+    ("*_px", PIXELS), ("afe*", PIXELS), ("*_deg", DEGREES), ("*_deg_*", DEGREES),
+    ("ate_*", METRES), ("rpe_trans*", METRES), ("*_m", METRES),
+    ("rfe*", RATIO), ("vlrc*", RATIO), ("photometric*", RATIO), ("*scale*", RATIO),
+)
 
 # Exact names first. Sources: depth (metrics/depth.py, monodepth2), pose / intrinsics
 # (issue 3: evo's APE/RPE, kitti-odom-eval, AFE/RFE), kitti-seg (issue 4 / docs/design.md section

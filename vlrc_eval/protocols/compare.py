@@ -20,8 +20,9 @@ from typing import Iterator, Sequence
 from ..errors import ConfigError, FileFormatError, IncompatibleStateError
 from ..io.results import read_result
 from ..io.tables import Column
-from ..metrics.directions import (ACCURACY_PATTERNS, ACCURACY_TOL, DIRECTIONS_ALLOWED, ERROR_TOL,
-                                  EXACT, HIGHER, INFO, INFO_TOL, LOWER, PATTERNS, Tolerance)
+from ..metrics.directions import (DEFAULT_KIND, DIRECTIONS_ALLOWED, EXACT, HIGHER, INFO,
+                                  KIND_EXACT, KIND_PATTERNS, KIND_TOLERANCES, LOWER, PATTERNS,
+                                  Tolerance)
 from ..schema import Result
 from .merging import SHARD_KEYS
 
@@ -41,13 +42,30 @@ def direction_of(name: str) -> str | None:
     return None
 
 
-def default_tolerance(name: str, direction: str) -> Tolerance:
-    """The default tolerance of a metric whose direction is known."""
-    if direction == INFO:
-        return INFO_TOL
-    if any(fnmatch.fnmatchcase(name, p) for p in ACCURACY_PATTERNS):
-        return ACCURACY_TOL
-    return ERROR_TOL
+def kind_of(name: str) -> str:
+    """``fraction`` / ``count`` / ``metres`` / ``pixels`` / ``degrees`` / ``ratio`` /
+    ``identifier`` for a metric name (metrics/directions.py); ``ratio`` when no table knows it."""
+    if name in KIND_EXACT:
+        return KIND_EXACT[name]
+    for pattern, kind in KIND_PATTERNS:
+        if fnmatch.fnmatchcase(name, pattern):
+            return kind
+    return DEFAULT_KIND
+
+
+def default_tolerance(name: str, level: str = "overall") -> Tolerance:
+    """The default tolerance of a metric at a level (overall / sequence / class): the one of
+    its kind (docs/compare.md, "Tolerances")."""
+    return KIND_TOLERANCES[kind_of(name)][level]
+
+
+def level_of(where: str) -> str:
+    """The level of a table row's ``where``: "overall", "seq NAME" or "class NAME"."""
+    if where.startswith("seq "):
+        return "sequence"
+    if where.startswith("class "):
+        return "class"
+    return "overall"
 
 
 def parse_tolerance(text: str) -> Tolerance | None:
@@ -109,12 +127,12 @@ class CompareConfig:
                 found = direction
         return found if found is not None else direction_of(metric)
 
-    def tolerance(self, metric: str, direction: str) -> Tolerance:
+    def tolerance(self, metric: str, level: str = "overall") -> Tolerance:
         found = None
         for pattern, tol in self.tolerances:
             if fnmatch.fnmatchcase(metric, pattern):
                 found = tol
-        return found if found is not None else default_tolerance(metric, direction)
+        return found if found is not None else default_tolerance(metric, level)
 
     def to_dict(self) -> dict:
         return {"tolerances": {p: {"abs": t.abs, "rel": t.rel} for p, t in self.tolerances},
@@ -188,8 +206,9 @@ def metric_groups(result: Result, levels: Sequence[str]) -> Iterator[tuple[str, 
                 yield f"class {_class_name(row, i)}", _values(row)
 
 
-def judge(metric: str, before, after, config: CompareConfig) -> dict:
-    """One row: before, after, change, tolerance, direction and status."""
+def judge(metric: str, before, after, config: CompareConfig, level: str = "overall") -> dict:
+    """One row: before, after, change, tolerance, direction and status (``level``: overall,
+    sequence or class, which sets the default tolerance of a fraction)."""
     direction = config.direction(metric)
     row = {"metric": metric, "before": before, "after": after, "change": None,
            "rel_change": None, "direction": direction, "tolerance": None}
@@ -199,7 +218,7 @@ def judge(metric: str, before, after, config: CompareConfig) -> dict:
     if direction is None:
         row["status"] = "unknown"
         return row
-    tol = config.tolerance(metric, direction)
+    tol = config.tolerance(metric, level)
     row["tolerance"] = tol.describe()
     if before is None and after is None:
         row["status"] = "ok"
@@ -233,7 +252,8 @@ def compare_pair(base: Result, new: Result, config: CompareConfig,
                 only_base.append(f"{file + ': ' if file else ''}{where} {metric}")
                 continue
             rows.append({"file": file, "where": where,
-                         **judge(metric, before, new_values[metric], config)})
+                         **judge(metric, before, new_values[metric], config,
+                                 level_of(where))})
         only_new += [f"{file + ': ' if file else ''}{where} {m}" for m in new_values
                      if m not in base_values]
     only_new += [f"{file + ': ' if file else ''}{w}" for w in new_groups if w not in base_groups]

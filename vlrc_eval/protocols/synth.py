@@ -19,7 +19,7 @@ import numpy as np
 
 from .._checks import check_finite
 from ..errors import ConfigError, ShapeError
-from ..geometry.transforms import invert_se3, is_rotation
+from ..geometry.transforms import invert_se3, is_rotation, matmul_fixed
 from ..io.kitti import KittiCalib
 from ..io.results import write_result
 from ..io.tables import Column
@@ -147,9 +147,9 @@ def run(job: SynthJob) -> Result:
     calib = KittiCalib(P=P, Tr=Tr, path=out / "sequences" / config.sequence / "calib.txt")
     T_cam0_cam2 = invert_se3(calib.T_cam_cam0("P2"))
     T_world_map = invert_se3(T_map_cam0[0])
-    T_world_cam0 = T_world_map @ T_map_cam0
+    T_world_cam0 = matmul_fixed(T_world_map, T_map_cam0)
     T_world_cam0[0] = np.eye(4)  # exactly, not to rounding
-    T_world_cam2 = T_world_cam0 @ T_cam0_cam2
+    T_world_cam2 = matmul_fixed(T_world_cam0, T_cam0_cam2)
     K2 = calib.K("P2")
 
     renderer = Renderer(mesh, sky_up=sky_up)
@@ -158,8 +158,9 @@ def run(job: SynthJob) -> Result:
     lidar_counts = np.zeros(256, dtype=np.int64)
     n_points = []
     for i in progress(range(config.frames), "synth", length=config.frames):
-        frame = renderer.render(K2, T_map_cam0[i] @ T_cam0_cam2, config.width, config.height)
-        sweep = lidar.scan(renderer, T_map_cam0[i] @ Tr, config.lidar_azimuth)
+        frame = renderer.render(K2, matmul_fixed(T_map_cam0[i], T_cam0_cam2), config.width,
+                                config.height)
+        sweep = lidar.scan(renderer, matmul_fixed(T_map_cam0[i], Tr), config.lidar_azimuth)
         out_writer.frame(i, frame.rgb, frame.labels, frame.depth, sweep.to_kitti_bin(),
                          sweep.to_semantic_kitti_label())
         pixel_counts += np.bincount(frame.labels.ravel(), minlength=256)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.transforms import matmul_fixed
 from .palette import surface_colours
 from .raycast import Renderer
 
@@ -93,17 +94,24 @@ def scan(renderer: Renderer, T_mesh_velo: np.ndarray, n_azimuth: int = 2048,
     frame to the mesh's frame; an affine map, applied as given)."""
     T = np.asarray(T_mesh_velo, dtype=np.float64)
     d_velo = beam_directions(n_azimuth)
-    d_mesh = d_velo @ T[:3, :3].T
-    hits = renderer.cast(T[:3, 3][None], d_mesh)
-    scale = np.linalg.norm(d_mesh, axis=1).astype(np.float32)  # 1 for a rigid T
-    keep = hits.hit & (hits.t * scale <= max_range)
-    t = hits.t[keep].astype(np.float64)
+    d_mesh = matmul_fixed(d_velo, T[:3, :3].T)
+    hits = renderer.cast(T[:3, 3][None], d_mesh, grid=(len(hdl64_elevations_deg()), n_azimuth),
+                         wrap_columns=True)
+    d_len = _length(d_mesh)  # 1 for a rigid T
+    keep = hits.hit & (hits.t64 * d_len <= max_range)
+    t = hits.t64[keep]
     points = (t[:, None] * d_velo[keep]).astype(np.float32)
-    n = hits.normals[keep].astype(np.float64)
-    d_unit = d_mesh[keep] / np.linalg.norm(d_mesh[keep], axis=1, keepdims=True)
-    incidence = np.abs(np.einsum("ij,ij->i", n, d_unit))
+    n = hits.normals64[keep]
+    d_unit = d_mesh[keep] / d_len[keep, None]
+    incidence = np.abs((n[:, 0] * d_unit[:, 0] + n[:, 1] * d_unit[:, 1]) + n[:, 2] * d_unit[:, 2])
     labels = hits.labels[keep]
     albedo = (surface_colours()[labels].mean(axis=1)
-              * renderer.mesh.texture.value(hits.points[keep], labels))
+              * renderer.mesh.texture.value(hits.points64[keep], labels, np.float64))
     intensity = np.clip(0.1 + 0.8 * incidence * albedo, 0.0, 1.0).astype(np.float32)
     return LidarScan(points=points, intensity=intensity, labels=labels)
+
+
+def _length(d: np.ndarray) -> np.ndarray:
+    """(N,) float64 lengths of (N, 3) vectors, summed left to right (the same bits on every
+    CPU)."""
+    return np.sqrt((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2])

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, ShapeError
+from ..geometry.transforms import matmul_fixed
 from .palette import ID, IGNORE, N_CLASSES
 from .trajectory import Centreline
 
@@ -50,15 +51,16 @@ class SurfaceTexture:
         return cls(omega=direction * freq[:, None], phase=rng.uniform(0, 2 * np.pi, n_waves),
                    amp=amp / amp.sum())
 
-    def value(self, points: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    def value(self, points: np.ndarray, labels: np.ndarray, dtype=np.float32) -> np.ndarray:
         """points: (N, 3) float, map frame, metres. labels: (N,) int trainIds.
-        Returns (N,) float32 in [0.7, 1.0]."""
-        points = np.asarray(points, dtype=np.float32)
-        arg = points @ self.omega.T.astype(np.float32)
-        arg += self.phase.astype(np.float32)
-        arg += (1.3 * np.asarray(labels, np.float32))[:, None]
+        Returns (N,) in [0.7, 1.0], float32, or float64 with ``dtype=np.float64`` (the
+        renderer's shading, which rounds once at the end). The products are summed in a fixed
+        order in float64 (no BLAS), so the value is the same on every CPU."""
+        arg = matmul_fixed(np.asarray(points, dtype=np.float64), self.omega.T)
+        arg += self.phase
+        arg += (1.3 * np.asarray(labels, np.float64))[:, None]
         np.sin(arg, out=arg)
-        return (0.85 + 0.15 * (arg @ self.amp.astype(np.float32))).astype(np.float32)
+        return (0.85 + 0.15 * matmul_fixed(arg, self.amp[:, None])[:, 0]).astype(dtype)
 
 
 @dataclass(frozen=True)
@@ -80,10 +82,10 @@ class SceneMesh:
         """The same mesh in another frame. T_new_map: (4, 4) float64 maps map points into it.
         The texture is re-expressed so that every surface point keeps its colour."""
         T = np.asarray(T_new_map, dtype=np.float64)
-        v = self.vertices.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+        v = matmul_fixed(self.vertices, T[:3, :3].T) + T[:3, 3]
         # value(x_map) with x_map = R^T (x_new - t): omega . x_map = (R omega) . x_new - omega.R^T t
-        omega = self.texture.omega @ T[:3, :3].T
-        phase = self.texture.phase - omega @ T[:3, 3]
+        omega = matmul_fixed(self.texture.omega, T[:3, :3].T)
+        phase = self.texture.phase - matmul_fixed(omega, T[:3, 3][:, None])[:, 0]
         tex = SurfaceTexture(omega=omega, phase=phase, amp=self.texture.amp)
         return SceneMesh(v.astype(np.float32), self.triangles, self.labels, tex)
 
@@ -147,7 +149,7 @@ def _place(part: tuple[np.ndarray, np.ndarray], line: Centreline, s: float, offs
     th = float(line.heading(s)) + yaw
     c, sn = np.cos(th), np.sin(th)
     R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-    return (v + np.asarray(local)) @ R.T + line.frame(s, offset, z), t
+    return matmul_fixed(v + np.asarray(local), R.T) + line.frame(s, offset, z), t
 
 
 def _strip(line: Centreline, s_min: float, s_max: float, offsets: tuple[float, float],

@@ -16,6 +16,8 @@ from functools import cached_property
 
 import numpy as np
 
+from ..geometry.transforms import matmul_fixed
+
 CAMERA_HEIGHT = 1.65  # metres above the road, KITTI's camera 0
 LANE_OFFSET = -1.75  # metres, right-hand lane (negative = right of the centre line)
 
@@ -90,12 +92,23 @@ def look_rotation(forward: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.n
     """R_map_cam (3, 3) float64 of an OpenCV camera looking along ``forward`` (3,) with the
     image's up direction as close to ``up`` (3,) as possible (columns: x right, y down, z fwd)."""
     z = np.asarray(forward, dtype=np.float64)
-    z = z / np.linalg.norm(z)
+    z = z / _length(z)
     up = np.asarray(up, dtype=np.float64)
-    x = np.cross(z, up)  # right = forward x up (z-up map)
-    x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
+    x = _cross(z, up)  # right = forward x up (z-up map)
+    x = x / _length(x)
+    y = _cross(z, x)
     return np.stack([x, y, z], axis=1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3,) float64 cross product, elementwise operations (the same bits on every CPU)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _length(a: np.ndarray) -> float:
+    """Euclidean length of a (3,) float64 vector, summed left to right (no BLAS dot)."""
+    return float(np.sqrt((a[0] * a[0] + a[1] * a[1]) + a[2] * a[2]))
 
 
 def camera_path(line: Centreline, n_frames: int, step: float, rng: np.random.Generator,
@@ -120,6 +133,6 @@ def camera_path(line: Centreline, n_frames: int, step: float, rng: np.random.Gen
         cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
         R_pitch = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])  # about camera x
         R_roll = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])  # about camera z
-        poses[i, :3, :3] = R @ R_pitch @ R_roll
+        poses[i, :3, :3] = matmul_fixed(matmul_fixed(R, R_pitch), R_roll)
         poses[i, :3, 3] = eye
     return poses

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry.transforms import matmul_fixed
 from ..io.atomic import atomic_path, write_bytes, write_text
 from ..io.trajectories import write_kitti_poses
 
@@ -66,7 +67,7 @@ def kitti_calibration(width: int = KITTI_WIDTH,
     P = {}
     for name, rows in KITTI_00_P.items():
         M = np.array(rows, dtype=np.float64)
-        P[name] = M if (width, height) == (KITTI_WIDTH, KITTI_HEIGHT) else A @ M
+        P[name] = M if (width, height) == (KITTI_WIDTH, KITTI_HEIGHT) else matmul_fixed(A, M)
     Tr = np.eye(4)
     Tr[:3] = np.array(KITTI_00_TR, dtype=np.float64)
     return P, Tr
