@@ -2,8 +2,9 @@
 # Rewrite ci/baseline/ from the results of `vlrc-eval demo`.
 #
 # tests/test_compare_ci_baseline.py runs the demo into a temporary folder and compares every
-# result under ci/baseline/ with the file of the same relative path there, with a tolerance of
-# max(1e-12, 1e-6 relative): a change to the toolkit that shifts any metric (either way) fails the suite.
+# result under ci/baseline/ with the file of the same relative path there, with compare's default
+# tolerance of each metric's kind (docs/compare.md): a change to the toolkit that shifts any
+# metric (either way) fails the suite.
 # When such a shift is intended (a fixed bug, a new demo), run this script, look at the diff
 # of ci/baseline/ and commit it with the change that caused it.
 #

@@ -29,7 +29,7 @@ from ._common import emit, model_runtime_options, note, output_options, renamed_
 @click.option("--text-encoder", type=click.Path(path_type=Path),
               help="ONNX text encoder (input_ids -> (1, D)); needs --tokenizer.")
 @click.option("--tokenizer", type=click.Path(path_type=Path),
-              help="HuggingFace tokenizer.json (pip install 'vlrc-eval[text]').")
+              help="HuggingFace tokenizer.json (pip install -e '.[text]' in a clone, or tokenizers).")
 @click.option("--frames", help="START:STOP dataset frames to lift (STOP exclusive; default all).")
 @click.option("--tau", type=float, default=0.5, show_default=True,
               help="Points with score > tau form the 3D mask.")

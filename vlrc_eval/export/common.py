@@ -43,8 +43,9 @@ def require_torch(weights: str | None = None):
     except ImportError:
         raise ConfigError(where="vlrc-eval export", expected="torch and transformers",
                           found="not installed",
-                          fix="pip install 'vlrc-eval[export]' (a CPU torch: pip install torch "
-                              "--index-url https://download.pytorch.org/whl/cpu)") from None
+                          fix="in a clone: pip install -e '.[export]' (a CPU torch first: pip "
+                              "install torch --index-url https://download.pytorch.org/whl/cpu)"
+                          ) from None
     torch.manual_seed(0)
     transformers.utils.logging.disable_progress_bar()
     return torch, transformers
