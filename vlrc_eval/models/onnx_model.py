@@ -46,20 +46,14 @@ def file_sha256(path: str | Path) -> str:
 def external_data_digests(path: str | Path) -> dict[str, str]:
     """{relative location: sha256} of the external-data files an ONNX model's tensors live in
     (onnxruntime loads them from beside the model); {} for a self-contained file. The model's
-    own digest does not cover them, so they enter the cache key."""
-    import onnx
-    from onnx.external_data_helper import uses_external_data
+    own digest does not cover them, so they enter the cache key. Read without importing onnx
+    (models/onnx_external.py)."""
+    from .onnx_external import MalformedProto, external_data_locations
 
     try:
-        proto = onnx.load_model(str(path), load_external_data=False)
-    except Exception:  # the session reports unreadable models with its own message
+        locations = external_data_locations(path)
+    except (MalformedProto, OSError):  # the session reports unreadable models itself
         return {}
-    locations = set()
-    for init in proto.graph.initializer:
-        if uses_external_data(init):
-            for entry in init.external_data:
-                if entry.key == "location":
-                    locations.add(entry.value)
     base = Path(path).parent
     out = {}
     for loc in sorted(locations):
