@@ -278,10 +278,12 @@ class Labeler(_Cached):
         self.order = class_order(model.sidecar.classes, list(classes), model.path)
 
     def _postprocess(self, out: np.ndarray, image_hw) -> np.ndarray:
-        from .tiling import resize_map
+        from .tiling import resize_hwc
 
-        up = resize_map(np.ascontiguousarray(out[self.order]), image_hw)  # trainId order
-        return np.argmax(up, axis=0).astype(np.uint8)
+        hwc = np.asarray(out, np.float32).transpose(1, 2, 0)  # cell-major, no copy after stitch
+        if not np.array_equal(self.order, np.arange(hwc.shape[2])):
+            hwc = hwc[:, :, self.order]  # trainId order
+        return np.argmax(resize_hwc(hwc, image_hw), axis=2).astype(np.uint8)
 
     def labels(self, image_path: str | Path) -> np.ndarray:
         """(H, W) uint8 trainIds at the image's size."""
