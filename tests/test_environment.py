@@ -45,3 +45,12 @@ def test_merge_keeps_each_distinct_environment_and_compare_ignores_it():
     new = Result(command="pose", metrics={"ate_rmse": 1.0}, stats={"environment": b})
     out = compare_results(base, new)
     assert [r["status"] for r in out.state["rows"]] == ["ok"]
+
+
+def test_printed_and_written_result_are_the_same(tmp_path):
+    """--format json prints to_json(); -o writes it: one environment, the same bytes."""
+    r = Result(command="pose", metrics={"ate_rmse": 0.5})
+    path = write_result(r, tmp_path / "r.json")
+    assert path.read_text() == r.to_json()
+    carried = Result(command="pose", stats={"environment": {"cpu": "other"}})
+    assert json.loads(carried.to_json())["stats"]["environment"] == {"cpu": "other"}

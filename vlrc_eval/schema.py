@@ -63,7 +63,8 @@ class Result:
     per_sequence: sequence name -> metrics of that sequence.
     per_class: one dict per class (kitti-seg), else empty.
     state: sums and counts from which ``merge`` recomputes everything exactly.
-    stats: timings and counts that do not affect the numbers.
+    stats: timings and counts that do not affect the numbers; its ``environment`` (software
+    and CPU) is this process's unless the result carries one (``to_dict``).
     per_frame: optional per-frame rows.
     partial: a merge of shards that does not cover every frame its ``inputs`` list
     (``merge --partial``); written as ``"partial": true`` only then.
@@ -100,13 +101,23 @@ class Result:
             "per_sequence": self.per_sequence,
             "per_class": self.per_class,
             "state": self.state,
-            "stats": self.stats,
+            "stats": self._stats_with_environment(),
         }
         if self.per_frame:
             out["per_frame"] = self.per_frame
         if self.partial:
             out["partial"] = True
         return to_jsonable(out)
+
+    def _stats_with_environment(self) -> dict:
+        """``stats`` with ``environment``: the one the result carries (read from a file, or a
+        merge's parts'), else this process's (vlrc_eval/environment.py), so that every result
+        that is printed or written records what computed it."""
+        if "environment" in self.stats:
+            return self.stats
+        from .environment import environment
+
+        return {**self.stats, "environment": environment()}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, allow_nan=False, indent=2) + "\n"

@@ -10,13 +10,8 @@ from .atomic import write_text
 
 
 def write_result(result: Result, path: str | Path) -> Path:
-    """Atomically write ``result`` as canonical JSON, with ``stats.environment`` (the software
-    and CPU it was computed on, vlrc_eval/environment.py) unless the result carries one (a
-    merge keeps its parts')."""
-    if "environment" not in result.stats:
-        from ..environment import environment
-
-        result = result.replace(stats={**result.stats, "environment": environment()})
+    """Atomically write ``result`` as canonical JSON (with its ``stats.environment``, see
+    :meth:`Result.to_dict`)."""
     return write_text(path, result.to_json())
 
 
