@@ -1,0 +1,143 @@
+"""The 3D segmentation benchmarks of ``protocols/seg3d.toml`` (``vlrc-eval seg3d`` / ``inst3d``):
+class lists, label ids and the conventions of each benchmark's official script.
+
+A benchmark maps the label ids its files hold to class indices 0..C-1 (predictions: C = a
+known id that is not evaluated, counted wrong; ground truth: -1 = not scored) and, for instance
+AP, the ids of the instance classes (all classes but ``instance_excluded``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import ConfigError, FileFormatError
+from .presets import load_presets
+
+PRESET_FILE = "seg3d"  # protocols/seg3d.toml, shared by seg3d and inst3d
+GROUPS = ("head", "common", "tail")
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    name: str
+    classes: tuple[str, ...]
+    ids: tuple[int, ...]
+    max_id: int
+    ignore_id: int
+    gt_unlisted: str
+    instance_excluded: tuple[str, ...]
+    mean: str
+    prompt: str
+    split: str
+    source: str
+    groups: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    @property
+    def group_map(self) -> dict[str, tuple[str, ...]]:
+        return dict(self.groups)
+
+    @property
+    def instance_classes(self) -> tuple[str, ...]:
+        return tuple(c for c in self.classes if c not in self.instance_excluded)
+
+    @property
+    def instance_ids(self) -> tuple[int, ...]:
+        return tuple(i for c, i in zip(self.classes, self.ids) if c not in self.instance_excluded)
+
+    def record(self) -> dict:
+        """What a result's config says about the benchmark (every convention used)."""
+        return {"benchmark": self.name, "classes": list(self.classes), "ids": list(self.ids),
+                "ignore_id": self.ignore_id, "gt_unlisted": self.gt_unlisted,
+                "max_id": self.max_id, "benchmark_source": self.source, "split": self.split}
+
+    def _lookup(self) -> np.ndarray:
+        table = np.full(self.max_id + 1, len(self.classes), dtype=np.int64)
+        table[list(self.ids)] = np.arange(len(self.classes))
+        return table
+
+    def pred_index(self, ids: np.ndarray, where) -> np.ndarray:
+        """(N,) label ids -> class index 0..C (C: a known id not evaluated); an id outside
+        0..max_id is an error naming it."""
+        ids = np.asarray(ids)
+        bad = (ids < 0) | (ids > self.max_id)
+        if bad.any():
+            v = int(ids[np.flatnonzero(bad)[0]])
+            raise FileFormatError(where=where, expected=f"{self.name} label ids in "
+                                  f"0..{self.max_id}", found=f"unknown label id {v}",
+                                  fix=f"write the benchmark's ids ({self.ids[0]}, "
+                                  f"{self.ids[1]}, ... for {self.classes[0]}, "
+                                  f"{self.classes[1]}, ...)")
+        return self._lookup()[ids.astype(np.int64)]
+
+    def gt_index(self, ids: np.ndarray, where) -> np.ndarray:
+        """(N,) ground-truth label ids -> class index, -1 where not scored."""
+        ids = np.asarray(ids).astype(np.int64)
+        listed = np.isin(ids, np.asarray(self.ids))
+        out = np.full(ids.shape, -1, dtype=np.int64)
+        if listed.any():
+            lut_ids = np.asarray(self.ids)
+            order = np.argsort(lut_ids)
+            out[listed] = order[np.searchsorted(lut_ids[order], ids[listed])]
+        if self.gt_unlisted == "error":
+            bad = ~listed & (ids != self.ignore_id)
+            if bad.any():
+                v = int(ids[np.flatnonzero(bad)[0]])
+                raise FileFormatError(where=where, expected=f"{self.name} ground-truth ids "
+                                      f"0..{len(self.ids) - 1} or {self.ignore_id} (ignore)",
+                                      found=f"unknown label id {v}",
+                                      fix="map the ground truth to the benchmark's ids")
+        elif (ids < 0).any():
+            raise FileFormatError(where=where, expected="non-negative label ids",
+                                  found=f"id {int(ids.min())}", fix="write ids >= 0")
+        return out
+
+
+@lru_cache(maxsize=None)
+def benchmark(name: str) -> Benchmark:
+    presets = load_presets(PRESET_FILE)
+    if name not in presets:
+        raise ConfigError(where="--benchmark", expected=f"one of {', '.join(presets)}",
+                          found=repr(name), fix="pick a listed benchmark")
+    p = presets[name]
+    groups = tuple((g, tuple(p[g])) for g in GROUPS if g in p)
+    return Benchmark(name=name, classes=tuple(p["classes"]), ids=tuple(int(i) for i in p["ids"]),
+                     max_id=int(p["max_id"]), ignore_id=int(p["ignore_id"]),
+                     gt_unlisted=p["gt_unlisted"],
+                     instance_excluded=tuple(p["instance_excluded"]), mean=p["mean"],
+                     prompt=p["prompt"], split=p["split"], source=p["source"], groups=groups)
+
+
+def benchmark_names() -> list[str]:
+    return list(load_presets(PRESET_FILE))
+
+
+def class_text(text_embeddings, classes: tuple[str, ...], prompt: str) -> np.ndarray:
+    """(C, D) float32 unit rows of the classes' prompts, matched by name (the prompt made from
+    each class name); a prompt in the file that names no class of the benchmark is an error."""
+    from ..models.text import class_prompts, load_text_embeddings, select_text_embeddings
+
+    wanted = class_prompts(classes, prompt)
+    stored, _ = load_text_embeddings(text_embeddings, None)
+    extra = [p for p in stored if p not in set(wanted)]
+    if extra:
+        raise ConfigError(where=text_embeddings, expected="prompts of the benchmark's classes "
+                          f"({prompt!r} with each class name)",
+                          found=f"{len(extra)} prompt(s) naming no class of it: "
+                          f"{', '.join(repr(p) for p in extra[:3])}",
+                          fix="embed the benchmark's class names (the preset's classes), or "
+                          "pass the --prompt the file was made with")
+    return select_text_embeddings(text_embeddings, wanted)
+
+
+def classify_features(features: np.ndarray, text: np.ndarray, where) -> np.ndarray:
+    """(N,) class index of the highest cosine of each feature row against ``text`` (C, D) unit
+    rows (ties to the lower class index)."""
+    from ..metrics.similarity import unit_rows
+
+    if features.shape[1] != text.shape[1]:
+        raise FileFormatError(where=where, expected=f"features of dimension {text.shape[1]} "
+                              "(the text embeddings')", found=f"{features.shape[1]}",
+                              fix="use text embeddings of the feature model")
+    return np.argmax(unit_rows(features) @ text.T, axis=1).astype(np.int64)
