@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "convert": ("vlrc_eval.cli.convert", "Convert VGGT / MonST3R / CUT3R / DUSt3R outputs to a dump."),
     "merge": ("vlrc_eval.cli.merge", "Merge shard results exactly from their state sums."),
     "export": ("vlrc_eval.cli.export", "Export CLIPSeg / SegFormer / CLIP checkpoints to ONNX + sidecar."),
+    "seg3d": ("vlrc_eval.cli.seg3d", "3D semantic segmentation benchmarks (ScanNet, Matterport3D, nuScenes)."),
+    "inst3d": ("vlrc_eval.cli.inst3d", "3D instance AP as ScanNet's evaluate_semantic_instance.py."),
 }
 
 

@@ -62,6 +62,8 @@ EXACT: dict[str, str] = {
     "kitti_r_err_deg_per_100m": LOWER,
     # kitti-seg
     "miou": HIGHER, "macc": HIGHER, "overall_acc": HIGHER, "iou": HIGHER, "acc": HIGHER,
+    # seg3d / inst3d (instance AP, ScanNet's evaluate_semantic_instance.py)
+    "ap": HIGHER, "ap50": HIGHER, "ap25": HIGHER,
     # consistency
     "vlrc": LOWER, "photometric": LOWER,
     # fitted quantities and counts: shown, never judged
@@ -73,10 +75,12 @@ EXACT: dict[str, str] = {
 # Then patterns, in order (fnmatch on the metric name).
 PATTERNS: tuple[tuple[str, str], ...] = (
     ("n_*", INFO), ("*_count", INFO), ("seconds*", INFO),
-    ("delta*", HIGHER), ("*iou*", HIGHER), ("*acc*", HIGHER),
+    ("delta*", HIGHER), ("*iou*", HIGHER), ("*acc*", HIGHER), ("*_ap", HIGHER),
+    ("*_ap50", HIGHER), ("*_ap25", HIGHER),
     ("ate_*", LOWER), ("rpe_*", LOWER), ("kitti_*_err*", LOWER), ("afe*", LOWER),
     ("rfe*", LOWER), ("*_err*", LOWER), ("*error*", LOWER), ("*rmse*", LOWER),
     ("*_deg", LOWER), ("vlrc*", LOWER), ("photometric*", LOWER),
 )
 
-ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*")
+ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*", "ap", "ap50", "ap25", "*_ap", "*_ap50",
+                     "*_ap25")

@@ -141,3 +141,13 @@ def classify_features(features: np.ndarray, text: np.ndarray, where) -> np.ndarr
                               "(the text embeddings')", found=f"{features.shape[1]}",
                               fix="use text embeddings of the feature model")
     return np.argmax(unit_rows(features) @ text.T, axis=1).astype(np.int64)
+
+
+def scenes_record(name: str, pairs) -> dict:
+    """``{"<name>_sha256": ...}``: the content fingerprints (io/fingerprints.py) of every
+    scene's file, ``pairs`` = [(scene, path)], the same in every shard. An instance text file
+    is fingerprinted by itself (its lines name the masks; the mask files are not hashed)."""
+    from ..io.depth_sources import list_digest
+    from ..io.fingerprints import files_fingerprint
+
+    return {f"{name}_sha256": list_digest([f"{s}:{files_fingerprint([p])}" for s, p in pairs])}

@@ -148,6 +148,8 @@ def evaluated_lists(command: str, state: dict) -> dict[str, list[str]]:
 
     if command in ("pose", "intrinsics"):
         return {"sequences": list(state.get("sequences", {}))}
+    if command in ("seg3d", "inst3d"):  # split by scene
+        return {"scenes": list(state.get("scenes", []))}
     if isinstance(state.get("frames"), dict):  # kitti-seg, label-agreement: seq -> frames
         return {"frames": [frame_name(s, int(f)) for s, fs in state["frames"].items()
                            for f in fs]}

@@ -14,6 +14,8 @@ PROTOCOLS = {
     "kitti-seg": "vlrc_eval.protocols.kitti_seg",
     "consistency": "vlrc_eval.protocols.consistency",
     "label-agreement": "vlrc_eval.protocols.label_agreement",
+    "seg3d": "vlrc_eval.protocols.seg3d",
+    "inst3d": "vlrc_eval.protocols.inst3d",
 }
 
 

@@ -1,0 +1,41 @@
+"""``vlrc-eval inst3d``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options
+
+
+@click.command("inst3d")
+@click.option("--benchmark", "bench", default="scannet20", show_default=True,
+              help="scannet20, scannet200, ... (protocols/seg3d.toml).")
+@click.option("--gt", "gt", required=True, type=click.Path(path_type=Path),
+              help="Folder of ground-truth instance ids <scene>.txt (label * 1000 + k a "
+                   "vertex) or .npy.")
+@click.option("--pred", "pred", required=True, type=click.Path(path_type=Path),
+              help="Folder of <scene>.txt (mask_path label_id confidence) or <scene>.npz "
+                   "(masks, scores, labels or features).")
+@click.option("--class-agnostic", is_flag=True,
+              help="Score every instance as one class (proposal quality).")
+@click.option("--min-region-size", default=100, show_default=True, type=int,
+              help="Smallest instance and prediction, in vertices.")
+@click.option("--text-embeddings", type=click.Path(dir_okay=False, path_type=Path),
+              help="Text embeddings .npz (prompts, embeddings) for masks given as features.")
+@click.option("--prompt", help="Prompt template of the embeddings ([CLASS]); default: the "
+                               "benchmark's.")
+@click.option("--shard", help="Evaluate shard I of N of the scenes (I/N).")
+@output_options
+def command(bench, gt, pred, class_agnostic, min_region_size, text_embeddings, prompt, shard,
+            fmt, output, quiet):
+    """3D instance AP, AP50, AP25 per class and averaged, exactly as ScanNet's
+    evaluate_semantic_instance.py (docs/benchmarks.md)."""
+    from ..protocols.inst3d import job_from_options, run, summary_table
+
+    result = run(job_from_options(gt=gt, pred=pred, benchmark=bench,
+                                  class_agnostic=class_agnostic,
+                                  min_region_size=min_region_size,
+                                  text_embeddings=text_embeddings, prompt=prompt, shard=shard))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)

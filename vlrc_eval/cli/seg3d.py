@@ -1,0 +1,37 @@
+"""``vlrc-eval seg3d``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options
+
+
+@click.command("seg3d")
+@click.option("--benchmark", "bench", default="scannet20", show_default=True,
+              help="scannet20, scannet200, matterport21/40/80/160, nuscenes16 "
+                   "(protocols/seg3d.toml).")
+@click.option("--gt", "gt", required=True, type=click.Path(path_type=Path),
+              help="Folder of ground-truth label files <scene>.txt (one id a vertex) or .npy.")
+@click.option("--pred", "pred", required=True, type=click.Path(path_type=Path),
+              help="Folder of <scene>.txt / .npy label ids, or .npy / .npz features (N, D).")
+@click.option("--mean", type=click.Choice(("present", "all")),
+              help="Mean over present classes (ScanNet) or sum / all classes (OpenScene); "
+                   "default: the benchmark's.")
+@click.option("--text-embeddings", type=click.Path(dir_okay=False, path_type=Path),
+              help="Text embeddings .npz (prompts, embeddings) to score features against.")
+@click.option("--prompt", help="Prompt template of the embeddings ([CLASS]); default: the "
+                               "benchmark's.")
+@click.option("--shard", help="Evaluate shard I of N of the scenes (I/N).")
+@output_options
+def command(bench, gt, pred, mean, text_embeddings, prompt, shard, fmt, output, quiet):
+    """Per-point 3D semantic segmentation: mIoU, mAcc, overall accuracy, per class IoU / acc
+    (and head / common / tail on ScanNet200), scored like the benchmark's script
+    (docs/benchmarks.md)."""
+    from ..protocols.seg3d import job_from_options, run, summary_table
+
+    result = run(job_from_options(gt=gt, pred=pred, benchmark=bench, mean=mean,
+                                  text_embeddings=text_embeddings, prompt=prompt, shard=shard))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)

@@ -1,0 +1,153 @@
+"""``vlrc-eval seg3d``: per-point 3D semantic segmentation on the benchmarks of
+``protocols/seg3d.toml`` (ScanNet20, ScanNet200, Matterport3D, nuScenes), scored like their
+official scripts (docs/benchmarks.md).
+
+Per scene: the ground-truth ids and the prediction (label ids, or features scored by cosine
+against the classes' text embeddings), one per vertex, counted into one (C + 1, C + 1)
+confusion matrix (metrics/seg3d.py). ``state`` holds that matrix and the scene names, so shards
+(``--shard I/N``, scenes are the unit) merge exactly.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import IncompatibleStateError, ShapeError
+from ..io.tables import Column
+from ..metrics.confusion import add_confusions
+from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
+from ..schema import Result
+from . import options
+from .bench3d import benchmark, class_text, classify_features, scenes_record
+from .merging import check_mergeable, merged_stats
+from .progress import progress
+from .provenance import list_record
+
+
+@dataclass(frozen=True)
+class Seg3dJob:
+    gt: Path
+    pred: Path
+    benchmark: str = "scannet20"
+    mean: str | None = None  # None: the preset's rule
+    text_embeddings: Path | None = None
+    prompt: str | None = None  # None: the preset's prompt
+    shard: tuple[int, int] = (0, 1)
+
+
+def job_from_options(*, gt, pred, benchmark="scannet20", mean=None, text_embeddings=None,
+                     prompt=None, shard=None) -> Seg3dJob:
+    """The Job of ``vlrc-eval seg3d`` from its options."""
+    from .bench3d import benchmark as load
+
+    load(benchmark)
+    return Seg3dJob(gt=Path(gt), pred=Path(pred), benchmark=benchmark,
+                    mean=options.check_choice("--mean", mean, MEAN_RULES),
+                    text_embeddings=options.as_path(text_embeddings), prompt=prompt,
+                    shard=options.parse_shard(shard))
+
+
+def config_dict(job: Seg3dJob) -> dict:
+    bench = benchmark(job.benchmark)
+    return {**bench.record(), "mean": job.mean or bench.mean,
+            "prompt": (job.prompt or bench.prompt) if job.text_embeddings else None,
+            "groups": {g: list(n) for g, n in bench.groups},
+            "shard": f"{job.shard[0]}/{job.shard[1]}"}
+
+
+def score_scene(bench, gt_ids: np.ndarray, pred, text: np.ndarray | None, scene: str
+                ) -> np.ndarray:
+    """(C + 1, C + 1) confusion of one scene. pred: an io.scannet3d.PointPrediction."""
+    n = len(gt_ids)
+    values = pred.labels if pred.labels is not None else pred.features
+    if values.shape[0] != n:
+        raise ShapeError(where=pred.path, expected=f"one prediction per vertex of scene "
+                         f"{scene} ({n}, the ground truth's count)", found=f"{values.shape[0]}",
+                         fix="predict over the vertices of <scene>_vh_clean_2.ply, in order")
+    if pred.labels is not None:
+        p = bench.pred_index(pred.labels, pred.path)
+    else:
+        if text is None:
+            raise ShapeError(where=pred.path, expected="label ids, or features with "
+                             "--text-embeddings", found=f"features {values.shape}",
+                             fix="pass --text-embeddings E.npz (prompts + embeddings)")
+        p = classify_features(pred.features, text, pred.path)
+    return semantic_confusion(bench.gt_index(gt_ids, scene), p, len(bench.classes))
+
+
+def run(job: Seg3dJob) -> Result:
+    from ..io.scannet3d import (LABEL_EXTS, POINT_PRED_EXTS, list_scenes, pair_scenes,
+                                read_ids, read_point_prediction)
+
+    t0 = time.perf_counter()
+    bench = benchmark(job.benchmark)
+    config = config_dict(job)
+    scenes = pair_scenes(list_scenes(job.gt, LABEL_EXTS, "ground-truth labels"),
+                         list_scenes(job.pred, POINT_PRED_EXTS, "predictions"), job.gt, job.pred)
+    text = (class_text(job.text_embeddings, bench.classes, config["prompt"])
+            if job.text_embeddings else None)
+    index, count = job.shard
+    chosen = [s for k, s in enumerate(scenes) if k % count == index]
+    C = len(bench.classes)
+    confusion = np.zeros((C + 1, C + 1), dtype=np.int64)
+    kinds = set()
+    for scene, gt_path, pred_path in progress(chosen, "seg3d", length=len(chosen)):
+        pred = read_point_prediction(pred_path)
+        kinds.add(pred.kind)
+        confusion += score_scene(bench, read_ids(gt_path), pred, text, scene)
+    inputs = {"gt": str(job.gt), "pred": str(job.pred),
+              **list_record("scenes", [s[0] for s in scenes]),
+              **scenes_record("gt", [(s[0], s[1]) for s in scenes]),
+              **scenes_record("pred", [(s[0], s[2]) for s in scenes])}
+    if job.text_embeddings:
+        from ..io.fingerprints import files_fingerprint
+
+        inputs["text_embeddings"] = str(job.text_embeddings)
+        inputs["text_sha256"] = files_fingerprint([job.text_embeddings])
+    state = {"confusion": confusion.tolist(), "scenes": [s[0] for s in chosen]}
+    stats = {"seconds": round(time.perf_counter() - t0, 3), "prediction_kinds": sorted(kinds)}
+    return finalize(config, inputs, state, stats)
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every number from ``state`` alone."""
+    metrics, rows = semantic_scores(np.asarray(state["confusion"], dtype=np.int64),
+                                    config["classes"], config["mean"], config.get("groups"))
+    metrics["n_scenes"] = len(state["scenes"])
+    return Result(command="seg3d", config=config, inputs=inputs, metrics=metrics,
+                  per_class=rows, state=state, stats=stats)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    check_mergeable(results, "seg3d")
+    seen: set = set()
+    for r in results:
+        twice = seen & set(r.state["scenes"])
+        if twice:
+            raise IncompatibleStateError(expected="disjoint shards",
+                                         found=f"scene {sorted(twice)[0]} twice",
+                                         fix="merge each shard once")
+        seen |= set(r.state["scenes"])
+    state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
+             "scenes": sorted(seen)}
+    return finalize(dict(results[0].config, shard="merged"), results[0].inputs, state,
+                    merged_stats(results))
+
+
+COLUMNS = [Column("class", "class", "str"), Column("iou", "IoU", digits=4),
+           Column("acc", "Acc", digits=4), Column("support", "points", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    m = result.metrics
+    rows = list(result.per_class)
+    rows.append({"class": "mean", "iou": m["miou"], "acc": m["macc"], "support": m["n_points"]})
+    for g in result.config.get("groups", {}):
+        rows.append({"class": g, "iou": m[f"{g}_miou"], "acc": m[f"{g}_macc"], "support": None})
+    title = (f"seg3d {result.config['benchmark']} (mean over {result.config['mean']} classes; "
+             f"overall acc {m['overall_acc'] if m['overall_acc'] is None else round(m['overall_acc'], 4)})")
+    return rows, COLUMNS, title
