@@ -129,29 +129,35 @@ def scene_matches(gt_ids: np.ndarray, instance_class_of_label: dict[int, int],
     ignored = (void_inter + (inter * small[None, :]).sum(axis=1)) / np.maximum(p_count, 1)
 
     out = [ClassMatches.empty(len(overlaps)) for _ in range(n_classes)]
+    targets: list[list[int]] = [[] for _ in range(n_classes)]
+    for j in np.flatnonzero(~small):
+        targets[int(g_cls[j])].append(int(j))
     for c in range(n_classes):
-        gts = np.flatnonzero((g_cls == c) & ~small)
-        preds = np.flatnonzero(p_cls == c)
-        out[c].has_gt = len(gts) > 0
-        out[c].has_pred = len(preds) > 0
-    # the candidates of each target: same-class predictions with a nonzero intersection,
-    # in prediction order
-    candidates = {int(j): np.flatnonzero(inter[:, j] > 0) for j in range(G) if not small[j]}
+        out[c].has_gt = len(targets[c]) > 0
+    for c in np.unique(p_cls):
+        out[int(c)].has_pred = True
+    # the candidates of each target: (prediction, IoU) of the same-class predictions with a
+    # nonzero intersection, in prediction order
+    tj, pk = np.nonzero(inter.T > 0)  # (target, prediction) pairs, by target then prediction
+    candidates: dict[int, list[tuple[int, float]]] = {}
+    for j, k, v in zip(tj.tolist(), pk.tolist(), iou[pk, tj].tolist()):
+        candidates.setdefault(j, []).append((k, v))
     best = iou.max(axis=1) if G else np.zeros(K)
+    scores = p_score.tolist()
     for oi, t in enumerate(overlaps):
-        taken = np.zeros(K, dtype=bool)
+        taken = [False] * K
         for c in range(n_classes):
             m = out[c]
-            gts = np.flatnonzero((g_cls == c) & ~small)
-            for j in gts:
+            sc, tr = m.scores[oi], m.trues[oi]
+            for j in targets[c]:
                 score = None
-                for k in candidates[int(j)]:
-                    if taken[k] or not iou[k, j] > t:
+                for k, v in candidates.get(j, ()):
+                    if taken[k] or not v > t:
                         continue
-                    conf = float(p_score[k])
+                    conf = scores[k]
                     if score is not None:
-                        m.scores[oi].append(min(score, conf))
-                        m.trues[oi].append(0)
+                        sc.append(min(score, conf))
+                        tr.append(0)
                         score = max(score, conf)
                     else:
                         score = conf
@@ -159,12 +165,11 @@ def scene_matches(gt_ids: np.ndarray, instance_class_of_label: dict[int, int],
                 if score is None:
                     m.hard_fn[oi] += 1
                 else:
-                    m.scores[oi].append(score)
-                    m.trues[oi].append(1)
-        unmatched = np.flatnonzero(~(best > t) & (ignored <= t))
-        for k in unmatched:
+                    sc.append(score)
+                    tr.append(1)
+        for k in np.flatnonzero(~(best > t) & (ignored <= t)).tolist():
             m = out[int(p_cls[k])]
-            m.scores[oi].append(float(p_score[k]))
+            m.scores[oi].append(scores[k])
             m.trues[oi].append(0)
     return out
 
