@@ -78,7 +78,18 @@ def gt_instances(gt_ids: np.ndarray, instance_class_of_label: dict[int, int]
     Returns ids (G,) ascending, class index (G,), vertex counts (G,), and per vertex the
     instance index (N,) int64 (-1 on void).
     """
-    ids, inverse, counts = np.unique(gt_ids, return_inverse=True, return_counts=True)
+    gt_ids = np.asarray(gt_ids, dtype=np.int64)
+    top = int(gt_ids.max()) if gt_ids.size else 0
+    if gt_ids.size and gt_ids.min() >= 0 and top < (1 << 24):
+        # ids are label * 1000 + k: a bincount over the id range is a sort-free np.unique
+        all_counts = np.bincount(gt_ids, minlength=top + 1)
+        ids = np.flatnonzero(all_counts)
+        counts = all_counts[ids]
+        lut = np.zeros(top + 1, dtype=np.int64)
+        lut[ids] = np.arange(len(ids))
+        inverse = lut[gt_ids]
+    else:
+        ids, inverse, counts = np.unique(gt_ids, return_inverse=True, return_counts=True)
     labels = ids // 1000
     cls = np.array([instance_class_of_label.get(int(lab), -1) for lab in labels],
                    dtype=np.int64)
@@ -101,25 +112,47 @@ def scene_matches(gt_ids: np.ndarray, instance_class_of_label: dict[int, int],
     index, -1 = not an instance class (dropped). pred_scores: (K,) float64 confidences.
     """
     g_ids, g_cls, g_count, vert_inst = gt_instances(gt_ids, instance_class_of_label)
-    G = len(g_ids)
-    void = vert_inst < 0
     sizes = np.array([len(v) for v in pred_vertices], dtype=np.int64)
     keep = np.flatnonzero((np.asarray(pred_class) >= 0) & (sizes >= min_region_size))
     p_cls = np.asarray(pred_class, dtype=np.int64)[keep]
     p_score = np.asarray(pred_scores, dtype=np.float64)[keep]
-    p_count = sizes[keep]
-    K = len(keep)
-    if K:
-        flat = np.concatenate([pred_vertices[k] for k in keep]).astype(np.int64)
-        owner = np.repeat(np.arange(K), p_count)
-        inst = vert_inst[flat]
-        on = inst >= 0
-        inter = np.bincount(owner[on] * G + inst[on], minlength=K * G).reshape(K, G) \
-            if G else np.zeros((K, 0), dtype=np.int64)
-        void_inter = np.bincount(owner[void[flat]], minlength=K)
-    else:
-        inter = np.zeros((0, G), dtype=np.int64)
-        void_inter = np.zeros(0, dtype=np.int64)
+    inter, void_inter = intersections(vert_inst, len(g_ids), [pred_vertices[k] for k in keep])
+    return match_scene(g_cls, g_count, p_cls, p_score, sizes[keep], inter, void_inter,
+                       n_classes, overlaps, min_region_size)
+
+
+def intersections(vert_inst: np.ndarray, n_instances: int, pred_vertices: Sequence[np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(K, G) int64 vertices each prediction shares with each instance, and (K,) int64 vertices
+    each has on void: one bincount over the concatenated vertex indices (a sparse product of
+    the masks with the instances' one-hot matrix).
+
+    vert_inst: (N,) int64 instance index per vertex, -1 = void. pred_vertices: K index arrays.
+    """
+    K, G = len(pred_vertices), n_instances
+    if not K:
+        return np.zeros((0, G), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    sizes = np.array([len(v) for v in pred_vertices], dtype=np.int64)
+    flat = np.concatenate(pred_vertices).astype(np.int64, copy=False)
+    owner = np.repeat(np.arange(K), sizes)
+    inst = vert_inst[flat]
+    on = inst >= 0
+    inter = np.bincount(owner[on] * G + inst[on], minlength=K * G).reshape(K, G) if G \
+        else np.zeros((K, 0), dtype=np.int64)
+    return inter, np.bincount(owner[~on], minlength=K)
+
+
+def match_scene(g_cls: np.ndarray, g_count: np.ndarray, p_cls: np.ndarray,
+                p_score: np.ndarray, p_count: np.ndarray, inter: np.ndarray,
+                void_inter: np.ndarray, n_classes: int, overlaps: Sequence[float] = OVERLAPS,
+                min_region_size: int = MIN_REGION_SIZE) -> list[ClassMatches]:
+    """The script's greedy matching of one scene from its intersections.
+
+    g_cls, g_count: (G,) class index and vertex count of each instance (ascending id order).
+    p_cls, p_score, p_count: (K,) of each kept prediction (file order). inter: (K, G) int64;
+    void_inter: (K,) int64 (:func:`intersections`).
+    """
+    G, K = len(g_cls), len(p_cls)
     same = p_cls[:, None] == g_cls[None, :]
     inter = np.where(same, inter, 0)
     union = p_count[:, None] + g_count[None, :] - inter

@@ -8,7 +8,7 @@ AP, the ids of the instance classes (all classes but ``instance_excluded``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -52,7 +52,9 @@ class Benchmark:
                 "ignore_id": self.ignore_id, "gt_unlisted": self.gt_unlisted,
                 "max_id": self.max_id, "benchmark_source": self.source, "split": self.split}
 
+    @cached_property
     def _lookup(self) -> np.ndarray:
+        """(max_id + 1,) int64: label id -> class index, C for a known id not evaluated."""
         table = np.full(self.max_id + 1, len(self.classes), dtype=np.int64)
         table[list(self.ids)] = np.arange(len(self.classes))
         return table
@@ -61,36 +63,34 @@ class Benchmark:
         """(N,) label ids -> class index 0..C (C: a known id not evaluated); an id outside
         0..max_id is an error naming it."""
         ids = np.asarray(ids)
-        bad = (ids < 0) | (ids > self.max_id)
-        if bad.any():
+        if ids.size and (ids.min() < 0 or ids.max() > self.max_id):
+            bad = (ids < 0) | (ids > self.max_id)
             v = int(ids[np.flatnonzero(bad)[0]])
             raise FileFormatError(where=where, expected=f"{self.name} label ids in "
                                   f"0..{self.max_id}", found=f"unknown label id {v}",
                                   fix=f"write the benchmark's ids ({self.ids[0]}, "
                                   f"{self.ids[1]}, ... for {self.classes[0]}, "
                                   f"{self.classes[1]}, ...)")
-        return self._lookup()[ids.astype(np.int64)]
+        return self._lookup[ids]
 
     def gt_index(self, ids: np.ndarray, where) -> np.ndarray:
         """(N,) ground-truth label ids -> class index, -1 where not scored."""
-        ids = np.asarray(ids).astype(np.int64)
-        listed = np.isin(ids, np.asarray(self.ids))
-        out = np.full(ids.shape, -1, dtype=np.int64)
-        if listed.any():
-            lut_ids = np.asarray(self.ids)
-            order = np.argsort(lut_ids)
-            out[listed] = order[np.searchsorted(lut_ids[order], ids[listed])]
+        ids = np.asarray(ids)
+        if ids.size and ids.min() < 0:
+            raise FileFormatError(where=where, expected="non-negative label ids",
+                                  found=f"id {int(ids.min())}", fix="write ids >= 0")
+        top = int(ids.max()) if ids.size else 0
+        table = np.full(max(top, self.max_id) + 1, -1, dtype=np.int64)
+        table[list(self.ids)] = np.arange(len(self.classes))
+        out = table[ids]
         if self.gt_unlisted == "error":
-            bad = ~listed & (ids != self.ignore_id)
+            bad = (out < 0) & (ids != self.ignore_id)
             if bad.any():
                 v = int(ids[np.flatnonzero(bad)[0]])
                 raise FileFormatError(where=where, expected=f"{self.name} ground-truth ids "
                                       f"0..{len(self.ids) - 1} or {self.ignore_id} (ignore)",
                                       found=f"unknown label id {v}",
                                       fix="map the ground truth to the benchmark's ids")
-        elif (ids < 0).any():
-            raise FileFormatError(where=where, expected="non-negative label ids",
-                                  found=f"id {int(ids.min())}", fix="write ids >= 0")
         return out
 
 
