@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("vlrc_eval.cli.export", "Export CLIPSeg / SegFormer / CLIP checkpoints to ONNX + sidecar."),
     "seg3d": ("vlrc_eval.cli.seg3d", "3D semantic segmentation benchmarks (ScanNet, Matterport3D, nuScenes)."),
     "inst3d": ("vlrc_eval.cli.inst3d", "3D instance AP as ScanNet's evaluate_semantic_instance.py."),
+    "make-gt": ("vlrc_eval.cli.make_gt", "Benchmark ground truth from raw ScanNet scenes."),
 }
 
 

@@ -30,9 +30,14 @@ from ._common import emit, output_options, renamed_option
 @click.option("--poses", type=click.Path(dir_okay=False, path_type=Path),
               help="Camera-0 poses in the --mesh frame (KITTI rows, camera-to-world, OpenCV "
                    "axes); default: the street's path (z up, from the origin along +x).")
+@click.option("--scene", type=click.Choice(("street", "room")), default="street",
+              show_default=True, help="The KITTI street, or ScanNet-layout indoor rooms "
+                                      "(seg3d / inst3d inputs; only --seed and --n-scenes).")
+@click.option("--n-scenes", default=2, show_default=True,
+              help="How many rooms --scene room writes.")
 @output_options
 def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, mesh, mesh_labels,
-            poses, fmt, output, quiet):
+            poses, scene, n_scenes, fmt, output, quiet):
     """Generate a ray-cast street in the KITTI Odometry layout into OUT.
 
     Writes sequences/SS (image_2, velodyne, calib.txt with KITTI 00's values, times.txt),
@@ -40,6 +45,8 @@ def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, m
     scene/mesh.ply and models/ (a small ONNX model that recognises the synthetic colours,
     not language). See docs/synth.md.
     """
+    if scene == "room":
+        return _room(out, seed, n_scenes, fmt, output, quiet)
     from ..protocols.synth import job_from_options, run, summary_table
 
     result = run(job_from_options(out, frames=n_frames, seed=seed, width=width, height=height,
@@ -50,3 +57,25 @@ def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, m
     if not quiet:
         click.echo(f"wrote {out} (KITTI root; labels in {out / 'labels'}, GT dump in "
                    f"{out / 'gt'}, models in {out / 'models'})", err=True)
+
+
+def _room(out, seed, n_scenes, fmt, output, quiet):
+    from click.core import ParameterSource
+
+    from ..errors import ConfigError
+    from ..protocols.synth_room import job_from_options, run, summary_table
+
+    ctx = click.get_current_context()
+    street = [p.opts[0] for p in ctx.command.params
+              if p.name not in ("out", "seed", "scene", "n_scenes", "fmt", "output", "quiet")
+              and ctx.get_parameter_source(p.name) not in (ParameterSource.DEFAULT, None)]
+    if street:
+        raise ConfigError(where=street[0], expected="only --seed and --n-scenes with --scene "
+                          "room", found=f"{', '.join(street)} given",
+                          fix="drop the street options")
+    result = run(job_from_options(out, n_scenes=n_scenes, seed=seed))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)
+    if not quiet:
+        click.echo(f"wrote {out} (ScanNet scans/, gt/ and pred/ for scannet20 and scannet200)",
+                   err=True)

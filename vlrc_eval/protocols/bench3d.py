@@ -150,4 +150,55 @@ def scenes_record(name: str, pairs) -> dict:
     from ..io.depth_sources import list_digest
     from ..io.fingerprints import files_fingerprint
 
-    return {f"{name}_sha256": list_digest([f"{s}:{files_fingerprint([p])}" for s, p in pairs])}
+    from ..io.scannet_scene import AGGREGATION, LABELS_PLY, SEGS
+
+    def files(scene, path):
+        if path.is_dir():  # a ScanNet scene folder: its annotation files
+            return [path / f"{scene}{x}" for x in (SEGS, AGGREGATION, LABELS_PLY)]
+        return [path]
+
+    return {f"{name}_sha256": list_digest([f"{s}:{files_fingerprint(files(s, p))}"
+                                           for s, p in pairs])}
+
+
+SCANNET_LABEL_COLUMN = {"scannet20": "nyu40id", "scannet200": "id"}
+
+
+def scannet_reader(scans, bench_name: str, kind: str):
+    """A reader ``scene folder -> (N,) int64 ids`` of raw ScanNet scenes for ``bench_name``
+    (scannet20 / scannet200); kind ``semantic`` or ``instance`` (docs/benchmarks.md "Ground
+    truth from ScanNet scenes"). ScanNet20's semantic ids come from ``_vh_clean_2.labels.ply``
+    when the scene has it."""
+    from ..io import scannet_scene as ss
+
+    if bench_name not in SCANNET_LABEL_COLUMN:
+        raise ConfigError(where="--gt", expected="a folder of <scene>.txt / .npy ground truth "
+                          f"for {bench_name} (ScanNet scene folders are read for scannet20 "
+                          "and scannet200)", found=f"ScanNet scene folders in {scans}",
+                          fix="pass the benchmark's ground-truth files")
+    tsv = ss.find_label_map(scans)
+    mapping = ss.read_label_map(tsv, SCANNET_LABEL_COLUMN[bench_name])
+
+    def read(scene_dir):
+        from pathlib import Path
+
+        scene_dir = Path(scene_dir)
+        ply = scene_dir / f"{scene_dir.name}{ss.LABELS_PLY}"
+        if kind == "semantic" and bench_name == "scannet20" and ply.is_file():
+            return ss.read_ply_labels(ply)
+        labels, instances = ss.scene_ids(scene_dir, mapping, tsv)
+        return labels if kind == "semantic" else instances
+
+    return read
+
+
+def ground_truth(gt, bench_name: str, kind: str):
+    """(scene -> path, reader path -> (N,) int64 ids) of ``--gt``: a folder of ``<scene>.txt``
+    / ``.npy`` files, or ScanNet's ``scans/`` folder read directly."""
+    from ..io.scannet3d import LABEL_EXTS, list_scenes, read_ids
+    from ..io.scannet_scene import is_scans_folder, list_scene_folders
+
+    if is_scans_folder(gt):
+        return list_scene_folders(gt), scannet_reader(gt, bench_name, kind)
+    what = "ground-truth labels" if kind == "semantic" else "ground-truth instance ids"
+    return list_scenes(gt, LABEL_EXTS, what), read_ids

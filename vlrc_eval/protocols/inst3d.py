@@ -22,7 +22,7 @@ from ..metrics.instance_ap import MIN_REGION_SIZE, OVERLAPS, ClassMatches, ap_su
     scene_matches
 from ..schema import Result
 from . import options
-from .bench3d import benchmark, class_text, classify_features, scenes_record
+from .bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
 from .merging import check_mergeable, merged_stats
 from .progress import progress
 from .provenance import list_record
@@ -104,15 +104,15 @@ def scene_evidence(bench, config: dict, gt_ids: np.ndarray, pred, text, scene: s
 
 
 def run(job: Inst3dJob) -> Result:
-    from ..io.scannet3d import (INSTANCE_PRED_EXTS, LABEL_EXTS, list_scenes, pair_scenes,
-                                read_ids, read_instance_prediction)
+    from ..io.scannet3d import (INSTANCE_PRED_EXTS, list_scenes, pair_scenes,
+                                read_instance_prediction)
 
     t0 = time.perf_counter()
     bench = benchmark(job.benchmark)
     config = config_dict(job)
-    scenes = pair_scenes(list_scenes(job.gt, LABEL_EXTS, "ground-truth instance ids"),
-                         list_scenes(job.pred, INSTANCE_PRED_EXTS, "instance predictions"),
-                         job.gt, job.pred)
+    gt_files, read_gt = ground_truth(job.gt, job.benchmark, "instance")
+    scenes = pair_scenes(gt_files, list_scenes(job.pred, INSTANCE_PRED_EXTS,
+                                               "instance predictions"), job.gt, job.pred)
     text = (class_text(job.text_embeddings, bench.classes, config["prompt"])
             if job.text_embeddings and not job.class_agnostic else None)
     index, count = job.shard
@@ -121,7 +121,7 @@ def run(job: Inst3dJob) -> Result:
     total = [ClassMatches.empty(len(OVERLAPS)) for _ in classes]
     n_pred = 0
     for scene, gt_path, pred_path in progress(chosen, "inst3d", length=len(chosen)):
-        gt_ids = read_ids(gt_path)
+        gt_ids = read_gt(gt_path)
         pred = read_instance_prediction(pred_path, job.pred, len(gt_ids))
         n_pred += len(pred.masks)
         for acc, m in zip(total, scene_evidence(bench, config, gt_ids, pred, text, scene)):

@@ -22,7 +22,7 @@ from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
 from ..schema import Result
 from . import options
-from .bench3d import benchmark, class_text, classify_features, scenes_record
+from .bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
 from .merging import check_mergeable, merged_stats
 from .progress import progress
 from .provenance import list_record
@@ -80,14 +80,14 @@ def score_scene(bench, gt_ids: np.ndarray, pred, text: np.ndarray | None, scene:
 
 
 def run(job: Seg3dJob) -> Result:
-    from ..io.scannet3d import (LABEL_EXTS, POINT_PRED_EXTS, list_scenes, pair_scenes,
-                                read_ids, read_point_prediction)
+    from ..io.scannet3d import POINT_PRED_EXTS, list_scenes, pair_scenes, read_point_prediction
 
     t0 = time.perf_counter()
     bench = benchmark(job.benchmark)
     config = config_dict(job)
-    scenes = pair_scenes(list_scenes(job.gt, LABEL_EXTS, "ground-truth labels"),
-                         list_scenes(job.pred, POINT_PRED_EXTS, "predictions"), job.gt, job.pred)
+    gt_files, read_gt = ground_truth(job.gt, job.benchmark, "semantic")
+    scenes = pair_scenes(gt_files, list_scenes(job.pred, POINT_PRED_EXTS, "predictions"),
+                         job.gt, job.pred)
     text = (class_text(job.text_embeddings, bench.classes, config["prompt"])
             if job.text_embeddings else None)
     index, count = job.shard
@@ -98,7 +98,7 @@ def run(job: Seg3dJob) -> Result:
     for scene, gt_path, pred_path in progress(chosen, "seg3d", length=len(chosen)):
         pred = read_point_prediction(pred_path)
         kinds.add(pred.kind)
-        confusion += score_scene(bench, read_ids(gt_path), pred, text, scene)
+        confusion += score_scene(bench, read_gt(gt_path), pred, text, scene)
     inputs = {"gt": str(job.gt), "pred": str(job.pred),
               **list_record("scenes", [s[0] for s in scenes]),
               **scenes_record("gt", [(s[0], s[1]) for s in scenes]),

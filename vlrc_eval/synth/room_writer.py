@@ -45,3 +45,77 @@ def write_instance_npz(folder: Path, scene: str, n_vertices: int, masks: Sequenc
     path = folder / f"{scene}.npz"
     np.savez(path, masks=m, scores=np.asarray(scores, dtype=np.float64), **extra)
     return path
+
+
+def _write_vertex_ply(path: Path, xyz: np.ndarray, extra: dict[str, tuple[str, np.ndarray]]
+                      ) -> Path:
+    """Binary little-endian PLY of vertices only (x, y, z float, red/green/blue/alpha uchar and
+    ``extra`` name -> (ply type, values)), as ScanNet's meshes store their vertices."""
+    from ..io.atomic import write_bytes
+
+    types = {"uchar": "u1", "ushort": "<u2", "float": "<f4"}
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"),
+              ("blue", "u1"), ("alpha", "u1")] + [(k, types[t]) for k, (t, _) in extra.items()]
+    data = np.zeros(len(xyz), dtype=fields)
+    data["x"], data["y"], data["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    data["red"] = data["green"] = data["blue"] = 128
+    data["alpha"] = 255
+    for k, (_, v) in extra.items():
+        data[k] = v
+    names = {"<f4": "float", "u1": "uchar", "<u2": "ushort"}
+    header = ["ply", "format binary_little_endian 1.0", "comment vlrc-eval synth --scene room",
+              f"element vertex {len(xyz)}"] + [f"property {names[t]} {n}" for n, t in fields]
+    header += ["element face 0", "property list uchar int vertex_indices", "end_header"]
+    return write_bytes(path, ("\n".join(header) + "\n").encode("ascii") + data.tobytes())
+
+
+def write_scannet_scene(scans: Path, scene: str, xyz: np.ndarray, labels: np.ndarray,
+                        instances: np.ndarray, category: dict[int, str],
+                        nyu40: dict[int, int], segment_size: int = 40) -> Path:
+    """``scans/<scene>/`` in ScanNet's layout: ``<scene>_vh_clean_2.ply``,
+    ``<scene>_vh_clean_2.labels.ply`` (NYU40 ``label`` per vertex), the segments json (each
+    object's vertices cut into segments of ``segment_size``) and the aggregation json (one
+    group per distinct ``instances`` value, in ascending order, ``objectId`` from 0, ``label``
+    the raw category ``category[label id]``).
+
+    labels: (N,) int64 ScanNet category ids (0 = unannotated). instances: (N,) int64, 0 =
+    unannotated. nyu40: category id -> NYU40 id.
+    """
+    import json
+
+    from ..io.atomic import write_text
+    from ..io.scannet_scene import AGGREGATION, LABELS_PLY, MESH_PLY, SEGS
+
+    folder = Path(scans) / scene
+    folder.mkdir(parents=True, exist_ok=True)
+    seg = np.zeros(len(labels), dtype=np.int64)
+    groups, next_seg = [], 0
+    for value in np.unique(instances):
+        verts = np.flatnonzero(instances == value)
+        chunks = [verts[i:i + segment_size] for i in range(0, len(verts), segment_size)]
+        ids = list(range(next_seg, next_seg + len(chunks)))
+        for s, c in zip(ids, chunks):
+            seg[c] = s
+        next_seg += len(chunks)
+        if value != 0:
+            lab = int(labels[verts[0]])
+            groups.append({"id": len(groups), "objectId": len(groups), "segments": ids,
+                           "label": category[lab]})
+    write_text(folder / f"{scene}{SEGS}",
+               json.dumps({"sceneId": scene, "segIndices": seg.tolist()}))
+    write_text(folder / f"{scene}{AGGREGATION}",
+               json.dumps({"sceneId": scene, "segGroups": groups}))
+    nyu = np.array([nyu40.get(int(v), 0) if v else 0 for v in labels], dtype=np.uint16)
+    _write_vertex_ply(folder / f"{scene}{MESH_PLY}", xyz, {})
+    _write_vertex_ply(folder / f"{scene}{LABELS_PLY}", xyz, {"label": ("ushort", nyu)})
+    return folder
+
+
+def write_label_map(path: Path, category: dict[int, str], nyu40: dict[int, int]) -> Path:
+    """A ``scannetv2-labels.combined.tsv`` with the columns the readers use (id,
+    raw_category, category, count, nyu40id)."""
+    from ..io.atomic import write_text
+
+    rows = ["id\traw_category\tcategory\tcount\tnyu40id"]
+    rows += [f"{i}\t{name}\t{name}\t1\t{nyu40.get(i, 0)}" for i, name in sorted(category.items())]
+    return write_text(path, "\n".join(rows) + "\n")
