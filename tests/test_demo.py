@@ -12,8 +12,8 @@ from vlrc_eval.errors import ConfigError
 from vlrc_eval.geometry.transforms import invert_se3, is_rotation
 from vlrc_eval.io.pointclouds import read_ply
 from vlrc_eval.io.results import read_result
-from vlrc_eval.protocols.demo import (DUMPS, DemoConfig, _generate, derive, link_or_copy,
-                                      rotation_about)
+from vlrc_eval.protocols.demo import (DUMPS, INDOOR, DemoConfig, _generate, derive,
+                                      link_or_copy, rotation_about)
 
 SMALL = ["--n-frames", "10", "--width", "320", "--height", "96"]
 
@@ -34,7 +34,18 @@ def demo(tmp_path_factory):
 
 
 def rows(out: Path) -> dict:
-    return read_result(out / "results" / "summary.json").per_sequence
+    """The street's rows (one per prediction dump; the indoor row apart)."""
+    return {k: v for k, v in read_result(out / "results" / "summary.json").per_sequence.items()
+            if k != INDOOR}
+
+
+def test_indoor_row(demo):
+    out, stdout, _ = demo
+    row = read_result(out / "results" / "summary.json").per_sequence[INDOOR]
+    assert 0.5 < row["miou"] < 1.0 and 0.0 < row["ap50"] <= 1.0
+    for command in ("seg3d", "inst3d"):
+        assert read_result(out / "results" / INDOOR / f"{command}.json").command == command
+    assert INDOOR in stdout
 
 
 def test_exact_geometry_scores_highest_and_world_to_camera_lowest(demo):

@@ -130,3 +130,20 @@ def test_scans_errors(room, tmp_path, capsys):
     assert code == 1 and "--width: expected only --seed and --n-scenes" in err
     with pytest.raises(ConfigError, match="--n-scenes"):
         job_from_options(tmp_path / "x", n_scenes=0)
+
+
+def test_every_metric_has_a_direction_and_compare_runs(room, tmp_path, capsys):
+    from vlrc_eval.api import evaluate
+    from vlrc_eval.protocols.compare import direction_of
+
+    pred = room / "pred" / "scannet200"
+    ev = evaluate("seg3d", gt=room / "scans", pred=pred / "semantic_noisy",
+                  benchmark="scannet200")
+    ei = evaluate("inst3d", gt=room / "scans", pred=pred / "instance", benchmark="scannet200")
+    names = set(ev.metrics) | set(ei.metrics)
+    names |= {k for r in ev.per_class + ei.per_class for k in r if k != "class"}
+    assert {n for n in names if direction_of(n) is None} == set()
+    assert direction_of("head_ap50") == "higher" and direction_of("tail_miou") == "higher"
+    ei.save(tmp_path / "a.json")
+    code, out, err = cli(capsys, "compare", tmp_path / "a.json", tmp_path / "a.json")
+    assert code == 0, err

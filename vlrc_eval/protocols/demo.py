@@ -273,6 +273,7 @@ def run(job: DemoJob) -> DemoOutcome:
         for command, result in results[dump.name].items():
             write_result(result, out / "results" / dump.name / f"{command}.json")
         rows.append(_row(dump, seg, depth, pose, intr))
+    rows.append(_indoor_row(out, config.seed, results))
     paths = _pictures(config, out, kitti, dumps)
     paths["ladder"] = _ladder_picture(out, results)
     paths.update(_exact_pictures(config, out, kitti, dumps["exact"], results["exact"]))
@@ -299,6 +300,35 @@ def _row(dump: DerivedDump, seg: Result, depth: Result, pose: Result, intr: Resu
             "rpe_rot_rmse_deg": p.get("rpe_rot_rmse_deg"), "afe_px": k.get("afe_px")}
 
 
+INDOOR = "indoor-room"
+
+
+def _indoor_row(out: Path, seed: int, results: dict) -> dict:
+    """One ScanNet-layout room (``synth --scene room``): seg3d on its ScanNet200 prediction with
+    20 % of the vertices relabelled, inst3d AP50 on its jittered masks (docs/benchmarks.md)."""
+    from ..io.results import write_result
+    from .inst3d import job_from_options as inst_job
+    from .inst3d import run as inst_run
+    from .seg3d import job_from_options as seg_job
+    from .seg3d import run as seg_run
+    from .synth_room import job_from_options as room_job
+    from .synth_room import run as room_run
+
+    room = out / "room"
+    room_run(room_job(room, n_scenes=1, seed=seed))
+    pred = room / "pred" / "scannet200"
+    seg = seg_run(seg_job(gt=room / "scans", pred=pred / "semantic_noisy",
+                          benchmark="scannet200"))
+    inst = inst_run(inst_job(gt=room / "scans", pred=pred / "instance", benchmark="scannet200"))
+    results[INDOOR] = {"seg3d": seg, "inst3d": inst}
+    for command, result in results[INDOOR].items():
+        write_result(result, out / "results" / INDOOR / f"{command}.json")
+    return {"dump": INDOOR, "what": "a ScanNet-layout room: seg3d scannet200 (20 % of the "
+            "vertices relabelled), inst3d AP50 of jittered masks",
+            "miou": seg.metrics["miou"], "macc": seg.metrics["macc"],
+            "ap50": inst.metrics["ap50"]}
+
+
 def summary_table(rows: list) -> tuple[list, list, str]:
     columns = [Column("dump", "dump", "str"), Column("miou", "mIoU", "pct", 3),
                Column("macc", "mAcc", "pct", 3),
@@ -306,8 +336,9 @@ def summary_table(rows: list) -> tuple[list, list, str]:
                Column("abs_rel", "AbsRel", "float", 4),
                Column("delta1", "d1", "pct", 3), Column("ate_rmse", "ATE m", "float", 3),
                Column("rpe_rot_rmse_deg", "RPE rot deg", "float", 3),
-               Column("afe_px", "AFE px", "float", 2)]
-    return rows, columns, "vlrc-eval demo: one synthetic street, one row per prediction dump"
+               Column("afe_px", "AFE px", "float", 2), Column("ap50", "AP50", "pct", 3)]
+    return rows, columns, ("vlrc-eval demo: one synthetic street, one row per prediction dump; "
+                           "one indoor room (seg3d / inst3d)")
 
 
 # --- pictures ------------------------------------------------------------------------------
@@ -315,7 +346,8 @@ def _ladder_picture(out: Path, results: dict) -> Path:
     """mIoU of every geometry rung for every dump: ``pictures/ladder.png``."""
     from ..io.seg_diagnostic_figures import save_ladder_png
 
-    groups = {name: r["kitti-seg"].metrics["ladder"] for name, r in results.items()}
+    groups = {name: r["kitti-seg"].metrics["ladder"] for name, r in results.items()
+              if "kitti-seg" in r}
     return save_ladder_png(out / "pictures" / "ladder.png", {}, None,
                            "kitti-seg geometry ladder per dump (same model outputs; geometry "
                            "loss = lidar - pred)", groups=groups)
