@@ -1660,6 +1660,89 @@ def _(b, d):
     return ["merge", shard, "-q"], "short.json"
 
 
+# ---- seg3d, inst3d, make-gt: a ScanNet-layout room (synth --scene room) -----------------------
+
+def _room(d: Path) -> Path:
+    from vlrc_eval.protocols.synth_room import job_from_options, run
+
+    run(job_from_options(d / "room ü", n_scenes=2, seed=0))
+    return d / "room ü"
+
+
+@case("seg3d", "vertex-count", "one prediction per vertex of scene scene0000_00")
+def _seg3d_count(b, d):
+    room = _room(d)
+    f = room / "pred" / "scannet20" / "semantic_noisy" / "scene0000_00.txt"
+    f.write_text("".join(f.read_text().splitlines(keepends=True)[:-1]))
+    return ["seg3d", "--gt", room / "scans", "--pred", f.parent], f.name
+
+
+@case("seg3d", "unknown-id", "unknown label id 41")
+def _seg3d_id(b, d):
+    room = _room(d)
+    f = room / "pred" / "scannet20" / "semantic_noisy" / "scene0001_00.txt"
+    f.write_text("41\n" + "".join(f.read_text().splitlines(keepends=True)[1:]))
+    return ["seg3d", "--gt", room / "scans", "--pred", f.parent], f.name
+
+
+@case("seg3d", "scene-missing", "1 scene(s) missing there: scene0001_00")
+def _seg3d_missing(b, d):
+    room = _room(d)
+    pred = room / "pred" / "scannet20" / "semantic_noisy"
+    (pred / "scene0001_00.txt").unlink()
+    return ["seg3d", "--gt", room / "gt" / "scannet20" / "semantic", "--pred", pred], str(pred)
+
+
+@case("seg3d", "features-without-text", "features with --text-embeddings")
+def _seg3d_features(b, d):
+    room = _room(d)
+    return ["seg3d", "--gt", room / "scans", "--pred", room / "pred" / "scannet20" /
+            "features"], "scene0000_00.npy"
+
+
+@case("seg3d", "text-names-another-class", "naming no class of it")
+def _seg3d_text(b, d):
+    room = _room(d)
+    text = room / "pred" / "scannet20" / "text.npz"
+    with np.load(text) as z:
+        prompts, emb = list(z["prompts"]), z["embeddings"]
+    np.savez(text, prompts=np.array(prompts + ["a lamp in a scene"]),
+             embeddings=np.vstack([emb, emb[:1]]))
+    return ["seg3d", "--gt", room / "scans", "--pred", text.parent / "features",
+            "--text-embeddings", text], text.name
+
+
+@case("inst3d", "mask-not-binary", "expected a 0/1 mask")
+def _inst3d_mask(b, d):
+    room = _room(d)
+    f = room / "pred" / "scannet20" / "instance" / "pred_mask" / "scene0000_00_0.txt"
+    f.write_text(f.read_text().replace("1\n", "2\n", 1))
+    return ["inst3d", "--gt", room / "scans", "--pred", f.parent.parent], f.name
+
+
+@case("inst3d", "bad-line", "expected 'mask_path label_id confidence'")
+def _inst3d_line(b, d):
+    room = _room(d)
+    f = room / "pred" / "scannet20" / "instance" / "scene0001_00.txt"
+    f.write_text("pred_mask/scene0001_00_0.txt 5\n")
+    return ["inst3d", "--gt", room / "scans", "--pred", f.parent], f.name
+
+
+@case("make-gt", "no-label-tsv", "scannetv2-labels.combined.tsv in this folder")
+def _make_gt_tsv(b, d):
+    room = _room(d)
+    (room / "scannetv2-labels.combined.tsv").unlink()
+    return ["make-gt", "scannet", "--scans", room / "scans", "--out-dir", d / "gt"], "scans"
+
+
+@case("make-gt", "damaged-aggregation", "expected JSON")
+def _make_gt_json(b, d):
+    room = _room(d)
+    f = room / "scans" / "scene0000_00" / "scene0000_00.aggregation.json"
+    f.write_text(f.read_text()[:40])
+    return ["make-gt", "scannet", "--scans", room / "scans", "--out-dir", d / "gt"], f.name
+
+
 # ---- the tests ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
