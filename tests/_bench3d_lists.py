@@ -119,3 +119,8 @@ MATTERPORT_160 = MATTERPORT_80 + (
 NUSCENES_16 = ('barrier', 'bicycle', 'bus', 'car', 'construction vehicle', 'motorcycle', 'person',
                'traffic cone', 'trailer', 'truck', 'drivable surface', 'other flat', 'sidewalk',
                'terrain', 'manmade', 'vegetation')
+
+# semantic-kitti-api config/semantic-kitti.yaml (PRBonn/semantic-kitti-api): learning_map_inv,
+# class index -> raw id (0 "unlabeled, and others ignored")
+SEMANTICKITTI_INV = {1: 10, 2: 11, 3: 15, 4: 18, 5: 20, 6: 30, 7: 31, 8: 32, 9: 40, 10: 44,
+                     11: 48, 12: 49, 13: 50, 14: 51, 15: 70, 16: 71, 17: 72, 18: 80, 19: 81}

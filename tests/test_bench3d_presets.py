@@ -15,7 +15,8 @@ from vlrc_eval.protocols.bench3d import benchmark, benchmark_names
 
 def test_every_preset_is_listed_here():
     assert benchmark_names() == ["scannet20", "scannet200", "matterport21", "matterport40",
-                                 "matterport80", "matterport160", "nuscenes16"]
+                                 "matterport80", "matterport160", "nuscenes16",
+                                 "semantickitti19"]
 
 
 def test_scannet20_against_scannet200_constants():
@@ -46,6 +47,41 @@ def test_openscene_lists(name, expected):
     assert b.ids == tuple(range(len(expected)))  # OpenScene: class i has id i
     assert b.ignore_id == 255 and b.mean == "all" and b.gt_unlisted == "error"
     assert set(b.instance_excluded) <= set(b.classes)
+
+
+def test_semantickitti19_against_learning_map_inv():
+    """Class i is learning_map_inv[i]'s label: its name in protocols/semantic_kitti.toml (the
+    ids / names of semantic-kitti.yaml's 'labels' list)."""
+    from vlrc_eval.protocols.presets import load_presets
+
+    names = {int(k): v["name"] for k, v in load_presets("semantic_kitti")["ids"].items()}
+    b = benchmark("semantickitti19")
+    assert b.ids == tuple(range(1, 20))
+    assert b.classes == tuple(names[L.SEMANTICKITTI_INV[i]] for i in range(1, 20))
+    assert b.instance_classes == b.classes[:8]  # the panoptic "things": car .. motorcyclist
+    assert b.mean == "all" and b.ignore_id == 0
+
+
+def test_semantickitti_mean_equals_np_ioueval():
+    """semantic-kitti-api auxiliary/np_ioueval.py, ported: rows prediction, columns ground
+    truth, ground-truth class 0 zeroed, IoU = tp / (tp + fp + fn + 1e-15), the mean over
+    classes 1..19 (absent ones 0)."""
+    from vlrc_eval.io.scannet3d import PointPrediction
+    from vlrc_eval.metrics.seg3d import semantic_scores
+    from vlrc_eval.protocols.seg3d import score_scene
+
+    rng = np.random.default_rng(2)
+    gt = rng.integers(0, 17, size=5000)  # classes 17..19 absent
+    pred = np.where(rng.random(5000) < 0.7, gt, rng.integers(0, 20, size=5000))
+    conf = np.zeros((20, 20), dtype=np.int64)
+    np.add.at(conf, (pred, gt), 1)
+    conf[:, 0] = 0
+    tp = np.diag(conf)
+    iou = tp / (tp + (conf.sum(axis=1) - tp) + (conf.sum(axis=0) - tp) + 1e-15)
+    b = benchmark("semantickitti19")
+    cm = score_scene(b, gt, PointPrediction(path="s", labels=pred), None, "s")
+    metrics, _ = semantic_scores(cm, b.classes, b.mean)
+    assert metrics["miou"] == pytest.approx(iou[1:].mean(), abs=1e-9)
 
 
 def test_id_maps():
