@@ -124,3 +124,17 @@ NUSCENES_16 = ('barrier', 'bicycle', 'bus', 'car', 'construction vehicle', 'moto
 # class index -> raw id (0 "unlabeled, and others ignored")
 SEMANTICKITTI_INV = {1: 10, 2: 11, 3: 15, 4: 18, 5: 20, 6: 30, 7: 31, 8: 32, 9: 40, 10: 44,
                      11: 48, 12: 49, 13: 50, 14: 51, 15: 70, 16: 71, 17: 72, 18: 80, 19: 81}
+
+# SOLE's Replica evaluation (CVRP-SOLE/replica_eval @ 450a194):
+# replica_instance_segmentation/replica_constants.py CLASS_LABELS_REPLICA /
+# VALID_CLASS_IDS_REPLICA (the same lists as its eval_semantic_instance_orig_replica.py)
+REPLICA_LABELS = (
+    "basket", "bed", "bench", "bin", "blanket", "blinds", "book", "bottle", "box", "bowl",
+    "camera", "cabinet", "candle", "chair", "clock", "cloth", "comforter", "cushion", "desk",
+    "desk-organizer", "door", "indoor-plant", "lamp", "monitor", "nightstand", "panel",
+    "picture", "pillar", "pillow", "pipe", "plant-stand", "plate", "pot", "sculpture", "shelf",
+    "sofa", "stool", "switch", "table", "tablet", "tissue-paper", "tv-screen", "tv-stand",
+    "vase", "vent", "wall-plug", "window", "rug")
+REPLICA_IDS = (3, 7, 8, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 22, 23, 26, 29, 34, 35, 37,
+               44, 47, 52, 54, 56, 59, 60, 61, 62, 63, 64, 65, 70, 71, 76, 78, 79, 80, 82, 83,
+               87, 88, 91, 92, 95, 97, 98)

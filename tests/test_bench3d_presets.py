@@ -2,7 +2,8 @@
 class and id by id. The lists are in tests/_bench3d_lists.py, copied from: ScanNet
 BenchmarkScripts ScanNet200/scannet200_constants.py and scannet200_splits.py,
 3d_evaluation/evaluate_semantic_instance.py (ScanNet/ScanNet), OpenScene
-dataset/label_constants.py (pengsongyou/openscene)."""
+dataset/label_constants.py (pengsongyou/openscene), semantic-kitti-api config/semantic-kitti.yaml
+(learning_map_inv), SOLE's replica_eval replica_constants.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -15,7 +16,7 @@ from vlrc_eval.protocols.bench3d import benchmark, benchmark_names
 
 def test_every_preset_is_listed_here():
     assert benchmark_names() == ["scannet20", "scannet200", "matterport21", "matterport40",
-                                 "matterport80", "matterport160", "nuscenes16",
+                                 "matterport80", "matterport160", "nuscenes16", "replica",
                                  "semantickitti19"]
 
 
@@ -47,6 +48,13 @@ def test_openscene_lists(name, expected):
     assert b.ids == tuple(range(len(expected)))  # OpenScene: class i has id i
     assert b.ignore_id == 255 and b.mean == "all" and b.gt_unlisted == "error"
     assert set(b.instance_excluded) <= set(b.classes)
+
+
+def test_replica_against_soles_replica_constants():
+    b = benchmark("replica")
+    assert b.classes == L.REPLICA_LABELS and b.ids == L.REPLICA_IDS
+    assert b.instance_classes == b.classes  # no stuff in the list (wall, floor: not scored)
+    assert b.max_id == 255 and b.gt_unlisted == "ignore"
 
 
 def test_semantickitti19_against_learning_map_inv():

@@ -10,7 +10,8 @@ from ._common import emit, output_options
 
 @click.command("seg3d")
 @click.option("--benchmark", "bench", default="scannet20", show_default=True,
-              help="scannet20, scannet200, matterport21/40/80/160, nuscenes16, semantickitti19 "
+              help="scannet20, scannet200, matterport21/40/80/160, nuscenes16, replica, "
+                   "semantickitti19 "
                    "(protocols/seg3d.toml).")
 @click.option("--gt", "gt", required=True, type=click.Path(path_type=Path),
               help="Folder of ground-truth label files <scene>.txt (one id a vertex) or .npy.")
