@@ -27,6 +27,8 @@ REQUIRED = {
     "synth": ["o"],
     "merge": ["a.json", "b.json"],
     "label-agreement": ["--kitti", "k", "--lidar-labels", "l"],
+    "seg3d": ["--gt", "g", "--pred", "p"],
+    "inst3d": ["--gt", "g", "--pred", "p"],
 }
 # options given above that are not required by the signature (a score to compute)
 GIVEN = {"consistency": {"photometric"}}
