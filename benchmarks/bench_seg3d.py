@@ -82,7 +82,8 @@ def main() -> None:
     rng = np.random.default_rng(1)
     pairs = [(room.labels, noisy_labels(rng, room.labels, bench.ids, 0.3))
              for room, _ in scannet_scenes(args.scenes, name=args.benchmark)]
-    print(f"{args.benchmark}: {args.scenes} scenes, {np.mean([len(g) for g, _ in pairs]):,.0f} vertices each")
+    n_v = np.mean([len(g) for g, _ in pairs])
+    print(f"{args.benchmark}: {args.scenes} scenes, {n_v:,.0f} vertices each")
     few = pairs[:args.plain_scenes]
     ours_t, vec_t, plain_t = [], [], []
     for _ in range(args.repeats):

@@ -10,7 +10,7 @@ import pytest
 
 import _rooms
 from vlrc_eval.cli.main import main
-from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
+from vlrc_eval.errors import ConfigError, FileFormatError
 from vlrc_eval.protocols import inst3d, seg3d
 from vlrc_eval.protocols.bench3d import benchmark
 from vlrc_eval.synth.room_writer import write_ids
@@ -72,7 +72,7 @@ def test_seg3d_features_with_text_embeddings(tmp_path, scenes, gt):
     r = seg3d.run(seg3d.job_from_options(gt=gt[0], pred=tmp_path / "feat",
                                          text_embeddings=tmp_path / "text.npz"))
     assert r.metrics["miou"] == 1.0 and r.config["prompt"] == "a [CLASS] in a scene"
-    with pytest.raises(ShapeError, match="features with --text-embeddings"):
+    with pytest.raises(ConfigError, match="features with --text-embeddings"):
         seg3d.run(seg3d.job_from_options(gt=gt[0], pred=tmp_path / "feat"))
     np.savez(tmp_path / "extra.npz", prompts=np.array(prompts + ["a lamp in a scene"]),
              embeddings=np.vstack([text, text[:1]]))

@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import IncompatibleStateError, ShapeError
+from ..errors import ConfigError, IncompatibleStateError, ShapeError
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
@@ -72,9 +72,9 @@ def score_scene(bench, gt_ids: np.ndarray, pred, text: np.ndarray | None, scene:
         p = bench.pred_index(pred.labels, pred.path)
     else:
         if text is None:
-            raise ShapeError(where=pred.path, expected="label ids, or features with "
-                             "--text-embeddings", found=f"features {values.shape}",
-                             fix="pass --text-embeddings E.npz (prompts + embeddings)")
+            raise ConfigError(where=pred.path, expected="label ids, or features with "
+                              "--text-embeddings", found=f"features {values.shape}",
+                              fix="pass --text-embeddings E.npz (prompts + embeddings)")
         p = classify_features(pred.features, text, pred.path)
     return semantic_confusion(bench.gt_index(gt_ids, scene), p, len(bench.classes))
 
@@ -148,6 +148,7 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
     rows.append({"class": "mean", "iou": m["miou"], "acc": m["macc"], "support": m["n_points"]})
     for g in result.config.get("groups", {}):
         rows.append({"class": g, "iou": m[f"{g}_miou"], "acc": m[f"{g}_macc"], "support": None})
+    oacc = m["overall_acc"]
     title = (f"seg3d {result.config['benchmark']} (mean over {result.config['mean']} classes; "
-             f"overall acc {m['overall_acc'] if m['overall_acc'] is None else round(m['overall_acc'], 4)})")
+             f"overall acc {'-' if oacc is None else f'{oacc:.4f}'})")
     return rows, COLUMNS, title
