@@ -15,8 +15,9 @@ from vlrc_eval.protocols.bench3d import benchmark  # noqa: E402
 from vlrc_eval.synth.room import instance_predictions, make_room  # noqa: E402
 
 
-def scannet_scenes(n_scenes: int, seed: int = 0, name: str = "scannet20"):
-    """[(room, (masks, labels, scores))] of ``n_scenes`` scenes."""
+def scannet_scenes(n_scenes: int, seed: int = 0, name: str = "scannet20", compact: bool = False):
+    """[(room, (masks, labels, scores))] of ``n_scenes`` scenes. compact: keep only the
+    instance ids (int32, no coordinates) and int32 masks, for ScanNet's 312 scenes in memory."""
     b = benchmark(name)
     ids = dict(zip(b.classes, b.ids))
     stuff = [("floor", ids["floor"]), ("wall", ids["wall"])]
@@ -29,5 +30,9 @@ def scannet_scenes(n_scenes: int, seed: int = 0, name: str = "scannet20"):
         gt = [int(i) for i in np.unique(room.instances) if i // 1000 in b.instance_ids]
         preds = instance_predictions(rng, room.instances, gt[:-4], jitter=0.15, n_false=25,
                                      n_duplicates=30)
+        if compact:
+            room = type(room)(np.zeros((0, 3), np.float32), room.labels.astype(np.int32),
+                              room.instances.astype(np.int32))
+            preds = ([m.astype(np.int32) for m in preds[0]], preds[1], preds[2])
         out.append((room, preds))
     return out

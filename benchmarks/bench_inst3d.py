@@ -103,7 +103,7 @@ def main() -> None:
     args = ap.parse_args()
     bench = benchmark("scannet20")
     t0 = time.perf_counter()
-    scenes = scannet_scenes(args.scenes)
+    scenes = scannet_scenes(args.scenes, compact=True)
     n_v = np.mean([len(r.instances) for r, _ in scenes])
     n_p = np.mean([len(p[0]) for _, p in scenes])
     print(f"{args.scenes} scenes, {n_v:,.0f} vertices and {n_p:.0f} predictions each "

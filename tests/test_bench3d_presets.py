@@ -98,6 +98,8 @@ def test_id_maps():
     assert b.gt_index(np.array([1, 39, 13, 0, 1191]), "x").tolist() == [0, 19, -1, -1, -1]
     with pytest.raises(FileFormatError, match="unknown label id 41"):
         b.pred_index(np.array([1, 41]), "scene0000_00.txt")
+    huge = np.array([1, 39, 2_000_000_000, 13])  # no 2e9-entry table: the sorted look-up
+    assert b.gt_index(huge, "x").tolist() == [0, 19, -1, -1]
     m = benchmark("matterport21")
     assert m.gt_index(np.array([0, 20, 255]), "x").tolist() == [0, 20, -1]
     with pytest.raises(FileFormatError, match="unknown label id 21"):

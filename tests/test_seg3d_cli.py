@@ -187,3 +187,35 @@ def test_inst3d_errors(tmp_path, capsys, scenes, gt):
         inst3d.run(inst3d.job_from_options(gt=gt[1], pred=folder))
     with pytest.raises(ConfigError, match="--min-region-size"):
         inst3d.job_from_options(gt=gt[1], pred=folder, min_region_size=0)
+
+
+def test_inst3d_features_and_float_masks(tmp_path, scenes, gt):
+    """Masks given features instead of labels score as the same labels (each mask's best
+    cosine over the benchmark's classes); a float mask that is not 0/1 is an error."""
+    b = benchmark("scannet20")
+    rng = np.random.default_rng(5)
+    text = rng.normal(size=(20, 8)).astype(np.float32)
+    prompts = [b.prompt.replace("[CLASS]", c) for c in b.classes]
+    np.savez(tmp_path / "text.npz", prompts=np.array(prompts), embeddings=text)
+    noisy = _rooms.instance_preds(scenes, jitter=0.2)
+    _rooms.write_instance_preds(tmp_path / "labels", scenes, noisy, "npz")
+    for s, (masks, labels, scores) in noisy.items():
+        n = len(scenes[s].instances)
+        m = np.zeros((n, len(masks)), dtype=np.float32)
+        for k, v in enumerate(masks):
+            m[v, k] = 1.0
+        feats = text[b.pred_index(labels, s)] + 1e-3
+        (tmp_path / "feat").mkdir(exist_ok=True)
+        np.savez(tmp_path / "feat" / f"{s}.npz", masks=m, scores=scores, features=feats)
+    a = inst3d.run(inst3d.job_from_options(gt=gt[1], pred=tmp_path / "labels"))
+    f = inst3d.run(inst3d.job_from_options(gt=gt[1], pred=tmp_path / "feat",
+                                           text_embeddings=tmp_path / "text.npz"))
+    assert f.metrics == a.metrics and f.config["prompt"] == b.prompt
+    s0 = next(iter(noisy))
+    with np.load(tmp_path / "feat" / f"{s0}.npz") as z:
+        parts = dict(z)
+    parts["masks"][0, 0] = 0.5
+    np.savez(tmp_path / "feat" / f"{s0}.npz", **parts)
+    with pytest.raises(FileFormatError, match="expected a 0/1 mask, found value 0.5"):
+        inst3d.run(inst3d.job_from_options(gt=gt[1], pred=tmp_path / "feat",
+                                           text_embeddings=tmp_path / "text.npz"))

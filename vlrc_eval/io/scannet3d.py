@@ -197,8 +197,10 @@ def read_instance_prediction(path: Path, pred_root: Path, n_vertices: int
         if masks.ndim != 2:
             raise ShapeError(where=path, expected="masks (N, K)", found=f"shape {masks.shape}",
                              fix="one column per instance")
-        masks = _check_mask(masks.astype(np.int64) if masks.dtype != bool else
-                            masks.astype(np.int8), n_vertices, path)
+        if masks.dtype.kind not in "biuf":
+            raise FileFormatError(where=path, expected="masks (N, K) bool or 0/1",
+                                  found=f"dtype {masks.dtype}", fix="save a bool array")
+        masks = _check_mask(masks, n_vertices, path).astype(bool)
         k = masks.shape[1]
         scores = _check_scores(scores, k, path)
         vertices = [np.flatnonzero(masks[:, j]) for j in range(k)]

@@ -80,9 +80,15 @@ class Benchmark:
             raise FileFormatError(where=where, expected="non-negative label ids",
                                   found=f"id {int(ids.min())}", fix="write ids >= 0")
         top = int(ids.max()) if ids.size else 0
-        table = np.full(max(top, self.max_id) + 1, -1, dtype=np.int64)
-        table[list(self.ids)] = np.arange(len(self.classes))
-        out = table[ids]
+        if top < (1 << 24):
+            table = np.full(max(top, self.max_id) + 1, -1, dtype=np.int64)
+            table[list(self.ids)] = np.arange(len(self.classes))
+            out = table[ids]
+        else:  # huge ids (not a label file?): no table that large
+            order = np.argsort(np.asarray(self.ids))
+            sorted_ids = np.asarray(self.ids)[order]
+            pos = np.clip(np.searchsorted(sorted_ids, ids), 0, len(sorted_ids) - 1)
+            out = np.where(sorted_ids[pos] == ids, order[pos], -1).astype(np.int64)
         if self.gt_unlisted == "error":
             bad = (out < 0) & (ids != self.ignore_id)
             if bad.any():
