@@ -84,7 +84,7 @@ def plain(scenes, bench):
             m = np.zeros(n, dtype=np.int64)
             m[v] = 1
             preds.append((m, int(lab), float(conf)))
-        data[f"scene{s:04d}"] = (room.instances, preds)
+        data[f"scene{s:04d}"] = (room.instances.astype(np.int64), preds)  # load_ids: int64
     avg, _ = ref.scannet_instance(data, list(bench.instance_ids), list(bench.instance_classes))
     return {"ap": avg["all_ap"], "ap50": avg["all_ap_50%"], "ap25": avg["all_ap_25%"]}
 
