@@ -60,7 +60,8 @@ def test_seg3d_features_with_text_embeddings(tmp_path, scenes, gt):
     b = benchmark("scannet20")
     rng = np.random.default_rng(3)
     text = rng.normal(size=(20, 16)).astype(np.float32)
-    prompts = [b.prompt.replace("[CLASS]", c) for c in b.classes]
+    prompts = [b.prompt.replace("[CLASS]", b.prompt_name(c)) for c in b.classes]
+    assert "a other in a scene" in prompts  # OpenScene's / OpenMask3D's name for otherfurniture
     order = rng.permutation(20)  # rows in another order: matched by prompt
     np.savez(tmp_path / "text.npz", prompts=np.array(prompts)[order], embeddings=text[order])
     (tmp_path / "feat").mkdir()
@@ -74,6 +75,11 @@ def test_seg3d_features_with_text_embeddings(tmp_path, scenes, gt):
     assert r.metrics["miou"] == 1.0 and r.config["prompt"] == "a [CLASS] in a scene"
     with pytest.raises(ConfigError, match="features with --text-embeddings"):
         seg3d.run(seg3d.job_from_options(gt=gt[0], pred=tmp_path / "feat"))
+    named = [p.replace("a other in", "a otherfurniture in") for p in prompts]
+    np.savez(tmp_path / "named.npz", prompts=np.array(named), embeddings=text)
+    with pytest.raises(ConfigError, match="naming no class of it: 'a otherfurniture in a scene'"):
+        seg3d.run(seg3d.job_from_options(gt=gt[0], pred=tmp_path / "feat",
+                                         text_embeddings=tmp_path / "named.npz"))
     np.savez(tmp_path / "extra.npz", prompts=np.array(prompts + ["a lamp in a scene"]),
              embeddings=np.vstack([text, text[:1]]))
     with pytest.raises(ConfigError, match="naming no class of it: 'a lamp in a scene'"):
@@ -195,7 +201,7 @@ def test_inst3d_features_and_float_masks(tmp_path, scenes, gt):
     b = benchmark("scannet20")
     rng = np.random.default_rng(5)
     text = rng.normal(size=(20, 8)).astype(np.float32)
-    prompts = [b.prompt.replace("[CLASS]", c) for c in b.classes]
+    prompts = [b.prompt.replace("[CLASS]", b.prompt_name(c)) for c in b.classes]
     np.savez(tmp_path / "text.npz", prompts=np.array(prompts), embeddings=text)
     noisy = _rooms.instance_preds(scenes, jitter=0.2)
     _rooms.write_instance_preds(tmp_path / "labels", scenes, noisy, "npz")
@@ -219,3 +225,35 @@ def test_inst3d_features_and_float_masks(tmp_path, scenes, gt):
     with pytest.raises(FileFormatError, match="expected a 0/1 mask, found value 0.5"):
         inst3d.run(inst3d.job_from_options(gt=gt[1], pred=tmp_path / "feat",
                                            text_embeddings=tmp_path / "text.npz"))
+
+
+def test_inst3d_zero_mask_feature_takes_the_first_class(tmp_path, scenes, gt):
+    """OpenMask3D's rule: an all-zero mask feature takes class 0 (wall): the mask is dropped,
+    so the result equals leaving that mask out."""
+    b = benchmark("scannet20")
+    rng = np.random.default_rng(6)
+    text = rng.normal(size=(20, 8)).astype(np.float32)
+    prompts = [b.prompt.replace("[CLASS]", b.prompt_name(c)) for c in b.classes]
+    np.savez(tmp_path / "text.npz", prompts=np.array(prompts), embeddings=text)
+    preds = _rooms.instance_preds(scenes, jitter=0.1, n_false=0, n_duplicates=0, drop=0)
+    for name, cut in (("zero", False), ("cut", True)):
+        (tmp_path / name).mkdir()
+        for s, (masks, labels, scores) in preds.items():
+            feats = text[b.pred_index(labels, s)].copy()
+            things = np.flatnonzero(labels > 2)
+            if cut:
+                keep = np.ones(len(masks), bool)
+                keep[things[0]] = False
+                masks = [m for m, k in zip(masks, keep) if k]
+                feats, scores = feats[keep], scores[keep]
+            else:
+                feats[things[0]] = 0.0
+            n = len(scenes[s].instances)
+            m = np.zeros((n, len(masks)), dtype=bool)
+            for k, v in enumerate(masks):
+                m[v, k] = True
+            np.savez(tmp_path / name / f"{s}.npz", masks=m, scores=scores, features=feats)
+    a, c = (inst3d.run(inst3d.job_from_options(gt=gt[1], pred=tmp_path / n,
+                                               text_embeddings=tmp_path / "text.npz"))
+            for n in ("zero", "cut"))
+    assert a.metrics == c.metrics and a.metrics["ap"] < 1.0

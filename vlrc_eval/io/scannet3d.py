@@ -106,7 +106,8 @@ class PointPrediction:
         return "labels" if self.labels is not None else "features"
 
 
-def _as_features(arr: np.ndarray, path: Path, rows: str) -> np.ndarray:
+def _as_features(arr: np.ndarray, path: Path, rows: str, allow_zero: bool = False
+                 ) -> np.ndarray:
     if arr.ndim != 2 or arr.dtype.kind != "f":
         raise FileFormatError(where=path, expected=f"features ({rows}, D) float",
                               found=f"shape {arr.shape}, dtype {arr.dtype}",
@@ -116,7 +117,7 @@ def _as_features(arr: np.ndarray, path: Path, rows: str) -> np.ndarray:
         raise ShapeError(where=path, expected="finite features", found="NaN or inf",
                          fix="recompute the features")
     zero = ~np.any(arr != 0, axis=1)
-    if zero.any():
+    if zero.any() and not allow_zero:
         raise ShapeError(where=path, expected="a feature for every row",
                          found=f"{int(zero.sum())} all-zero row(s) (the first: "
                          f"{int(np.flatnonzero(zero)[0])})",
@@ -211,7 +212,10 @@ def read_instance_prediction(path: Path, pred_root: Path, n_vertices: int
                                       fix="one label id per mask")
             return InstancePrediction(path, vertices, scores,
                                       labels=labels.reshape(-1).astype(np.int64))
-        feats = _as_features(feats, path, "mask")
+        # an all-zero mask feature (OpenMask3D writes one for a mask no view saw) is kept: its
+        # cosines are all 0 and it takes the first class, as OpenMask3D's evaluation does
+        # (NaN set to 0, then argmax)
+        feats = _as_features(feats, path, "mask", allow_zero=True)
         if feats.shape[0] != k:
             raise ShapeError(where=path, expected=f"features ({k}, D)",
                              found=f"{feats.shape[0]} rows", fix="one feature per mask")

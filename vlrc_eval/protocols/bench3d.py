@@ -33,6 +33,11 @@ class Benchmark:
     split: str
     source: str
     groups: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    prompt_names: tuple[tuple[str, str], ...] = ()
+
+    def prompt_name(self, cls: str) -> str:
+        """The name ``cls`` goes by in its prompt (``prompt_names``, else the class name)."""
+        return dict(self.prompt_names).get(cls, cls)
 
     @property
     def group_map(self) -> dict[str, tuple[str, ...]]:
@@ -50,7 +55,8 @@ class Benchmark:
         """What a result's config says about the benchmark (every convention used)."""
         return {"benchmark": self.name, "classes": list(self.classes), "ids": list(self.ids),
                 "ignore_id": self.ignore_id, "gt_unlisted": self.gt_unlisted,
-                "max_id": self.max_id, "benchmark_source": self.source, "split": self.split}
+                "max_id": self.max_id, "benchmark_source": self.source, "split": self.split,
+                "prompt_names": dict(self.prompt_names)}
 
     @cached_property
     def _lookup(self) -> np.ndarray:
@@ -112,19 +118,21 @@ def benchmark(name: str) -> Benchmark:
                      max_id=int(p["max_id"]), ignore_id=int(p["ignore_id"]),
                      gt_unlisted=p["gt_unlisted"],
                      instance_excluded=tuple(p["instance_excluded"]), mean=p["mean"],
-                     prompt=p["prompt"], split=p["split"], source=p["source"], groups=groups)
+                     prompt=p["prompt"], split=p["split"], source=p["source"], groups=groups,
+                     prompt_names=tuple(sorted(p.get("prompt_names", {}).items())))
 
 
 def benchmark_names() -> list[str]:
     return list(load_presets(PRESET_FILE))
 
 
-def class_text(text_embeddings, classes: tuple[str, ...], prompt: str) -> np.ndarray:
+def class_text(text_embeddings, bench: Benchmark, prompt: str) -> np.ndarray:
     """(C, D) float32 unit rows of the classes' prompts, matched by name (the prompt made from
-    each class name); a prompt in the file that names no class of the benchmark is an error."""
+    each class's prompt name); a prompt in the file that names no class of the benchmark is an
+    error."""
     from ..models.text import class_prompts, load_text_embeddings, select_text_embeddings
 
-    wanted = class_prompts(classes, prompt)
+    wanted = class_prompts([bench.prompt_name(c) for c in bench.classes], prompt)
     stored, _ = load_text_embeddings(text_embeddings, None)
     extra = [p for p in stored if p not in set(wanted)]
     if extra:

@@ -113,7 +113,7 @@ def run(job: Inst3dJob) -> Result:
     gt_files, read_gt = ground_truth(job.gt, job.benchmark, "instance")
     scenes = pair_scenes(gt_files, list_scenes(job.pred, INSTANCE_PRED_EXTS,
                                                "instance predictions"), job.gt, job.pred)
-    text = (class_text(job.text_embeddings, bench.classes, config["prompt"])
+    text = (class_text(job.text_embeddings, bench, config["prompt"])
             if job.text_embeddings and not job.class_agnostic else None)
     index, count = job.shard
     chosen = [s for k, s in enumerate(scenes) if k % count == index]

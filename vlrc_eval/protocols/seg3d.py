@@ -88,7 +88,7 @@ def run(job: Seg3dJob) -> Result:
     gt_files, read_gt = ground_truth(job.gt, job.benchmark, "semantic")
     scenes = pair_scenes(gt_files, list_scenes(job.pred, POINT_PRED_EXTS, "predictions"),
                          job.gt, job.pred)
-    text = (class_text(job.text_embeddings, bench.classes, config["prompt"])
+    text = (class_text(job.text_embeddings, bench, config["prompt"])
             if job.text_embeddings else None)
     index, count = job.shard
     chosen = [s for k, s in enumerate(scenes) if k % count == index]

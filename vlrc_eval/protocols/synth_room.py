@@ -109,7 +109,7 @@ def run(job: SynthRoomJob) -> Result:
                                labels=labels)
         if name == "scannet20":
             text = rng.normal(size=(len(bench.classes), 32)).astype(np.float32)
-            prompts = [bench.prompt.replace("[CLASS]", c) for c in bench.classes]
+            prompts = [bench.prompt.replace("[CLASS]", bench.prompt_name(c)) for c in bench.classes]
             (pred / "features").mkdir(parents=True, exist_ok=True)
             np.savez(pred / "text.npz", prompts=np.array(prompts), embeddings=text)
             for scene in per_scene:
