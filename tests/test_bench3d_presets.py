@@ -106,6 +106,13 @@ def test_id_maps():
         m.gt_index(np.array([0, 21]), "x")
 
 
+def test_the_config_records_the_preset_version():
+    rec = benchmark("scannet200").record()
+    assert len(rec["benchmark_sha256"]) == 64
+    assert rec["benchmark_sha256"] != benchmark("scannet20").record()["benchmark_sha256"]
+    assert benchmark("scannet20").record()["prompt_names"] == {"otherfurniture": "other"}
+
+
 def test_unknown_benchmark():
     with pytest.raises(ConfigError, match="--benchmark: expected one of scannet20"):
         benchmark("scannet21")

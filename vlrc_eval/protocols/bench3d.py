@@ -7,6 +7,8 @@ AP, the ids of the instance classes (all classes but ``instance_excluded``).
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -34,6 +36,7 @@ class Benchmark:
     source: str
     groups: tuple[tuple[str, tuple[str, ...]], ...] = ()
     prompt_names: tuple[tuple[str, str], ...] = ()
+    digest: str = ""  # sha256 of the preset's table (the benchmark's version)
 
     def prompt_name(self, cls: str) -> str:
         """The name ``cls`` goes by in its prompt (``prompt_names``, else the class name)."""
@@ -56,7 +59,7 @@ class Benchmark:
         return {"benchmark": self.name, "classes": list(self.classes), "ids": list(self.ids),
                 "ignore_id": self.ignore_id, "gt_unlisted": self.gt_unlisted,
                 "max_id": self.max_id, "benchmark_source": self.source, "split": self.split,
-                "prompt_names": dict(self.prompt_names)}
+                "prompt_names": dict(self.prompt_names), "benchmark_sha256": self.digest}
 
     @cached_property
     def _lookup(self) -> np.ndarray:
@@ -119,7 +122,8 @@ def benchmark(name: str) -> Benchmark:
                      gt_unlisted=p["gt_unlisted"],
                      instance_excluded=tuple(p["instance_excluded"]), mean=p["mean"],
                      prompt=p["prompt"], split=p["split"], source=p["source"], groups=groups,
-                     prompt_names=tuple(sorted(p.get("prompt_names", {}).items())))
+                     prompt_names=tuple(sorted(p.get("prompt_names", {}).items())),
+                     digest=hashlib.sha256(json.dumps(p, sort_keys=True).encode()).hexdigest())
 
 
 def benchmark_names() -> list[str]:
