@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "convert": ("vlrc_eval.cli.convert", "Convert VGGT / MonST3R / CUT3R / DUSt3R outputs to a dump."),
     "merge": ("vlrc_eval.cli.merge", "Merge shard results exactly from their state sums."),
     "export": ("vlrc_eval.cli.export", "Export CLIPSeg / SegFormer / CLIP checkpoints to ONNX + sidecar."),
+    "table": ("vlrc_eval.cli.table", "The paper table of results: one row per dump, best marked."),
+    "report": ("vlrc_eval.cli.report", "One self-contained HTML page of results and their pictures."),
 }
 
 

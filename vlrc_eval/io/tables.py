@@ -2,6 +2,11 @@
 
 A table is a list of row dicts and a list of :class:`Column`. Fractions are shown as
 percentages when the column says so (JSON always keeps plain fractions).
+
+A paper table (``vlrc-eval table``) also passes ``marks`` (row index, column key) -> "best" |
+"second" (bold / underlined in LaTeX, bold / italic in Markdown), a ``subheader`` (one cell per
+column, the unit and arrow: a second header row in LaTeX, appended to the header elsewhere) and
+``footnotes`` (lines under the table).
 """
 from __future__ import annotations
 
@@ -9,7 +14,7 @@ import csv
 import io
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 
 @dataclass(frozen=True)
@@ -38,15 +43,37 @@ def _grid(rows: Sequence[dict], columns: Sequence[Column]) -> list[list[str]]:
     return [[_cell(row.get(c.key), c) for c in columns] for row in rows]
 
 
-def _headers(columns: Sequence[Column]) -> list[str]:
+def _headers(columns: Sequence[Column], subheader: Sequence[str] | None = None) -> list[str]:
+    if subheader is not None:  # the subheader carries the unit
+        return [" ".join(f"{c.header} {s}".split()) for c, s in zip(columns, subheader)]
     return [c.header + (" %" if c.kind == "pct" else "") for c in columns]
 
 
+MARKUP = {"markdown": {"best": "**{}**", "second": "_{}_"},
+          "latex": {"best": r"\textbf{{{}}}", "second": r"\underline{{{}}}"}}
+
+
 def render_table(rows: Sequence[dict], columns: Sequence[Column], fmt: str = "table",
-                 title: str | None = None) -> str:
-    """Render rows as ``fmt`` in {"table", "csv", "markdown", "latex"}."""
-    headers = _headers(columns)
+                 title: str | None = None,
+                 marks: Mapping[tuple[int, str], str] | None = None,
+                 subheader: Sequence[str] | None = None,
+                 footnotes: Sequence[str] = ()) -> str:
+    """Render rows as ``fmt`` in {"table", "csv", "markdown", "latex"}.
+
+    marks: (row index, column key) -> "best" | "second", drawn in markdown and latex only.
+    subheader: one cell per column (unit and arrow); footnotes: lines under the table
+    (markdown, latex, table).
+    """
+    if fmt == "latex" and subheader is not None:
+        headers = [c.header for c in columns]
+    else:
+        headers = _headers(columns, subheader)
     grid = _grid(rows, columns)
+    markup = MARKUP.get(fmt)
+    if marks and markup:
+        for (i, key), mark in marks.items():
+            j = next(k for k, c in enumerate(columns) if c.key == key)
+            grid[i][j] = markup[mark].format(grid[i][j])
     if fmt == "csv":
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
@@ -58,18 +85,21 @@ def render_table(rows: Sequence[dict], columns: Sequence[Column], fmt: str = "ta
         lines = ["| " + " | ".join(headers) + " |",
                  "|" + "|".join(":---" if c.kind == "str" else "---:" for c in columns) + "|"]
         lines += ["| " + " | ".join(r) + " |" for r in grid]
+        lines += [""] + [f"{note}  " for note in footnotes] if footnotes else []
         return "\n".join(lines) + "\n"
     if fmt == "latex":
-        def esc(text: str) -> str:
-            for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"),
-                         ("#", r"\#"), ("$", r"\$")):
-                text = text.replace(a, b)
-            return text
         spec = "".join("l" if c.kind == "str" else "r" for c in columns)
         lines = [r"\begin{tabular}{" + spec + "}", r"\toprule",
-                 " & ".join(esc(h) for h in headers) + r" \\", r"\midrule"]
-        lines += [" & ".join(esc(x) for x in r) + r" \\" for r in grid]
+                 " & ".join(latex_escape(h) for h in headers) + r" \\"]
+        if subheader is not None:
+            lines.append(" & ".join(latex_escape(h) for h in subheader) + r" \\")
+        lines.append(r"\midrule")
+        marked = set(marks or {}) if markup else set()
+        keys = [c.key for c in columns]
+        lines += [" & ".join(x if (i, keys[j]) in marked else latex_escape(x)
+                             for j, x in enumerate(r)) + r" \\" for i, r in enumerate(grid)]
         lines += [r"\bottomrule", r"\end{tabular}"]
+        lines += [r"\par\footnotesize " + latex_escape(n) for n in footnotes]
         return "\n".join(lines) + "\n"
     widths = [max(len(h), *(len(r[i]) for r in grid)) if grid else len(h)
               for i, h in enumerate(headers)]
@@ -84,4 +114,15 @@ def render_table(rows: Sequence[dict], columns: Sequence[Column], fmt: str = "ta
     out.append(line(headers))
     out.append("  ".join("-" * w for w in widths))
     out += [line(r) for r in grid]
+    out += list(footnotes)
     return "\n".join(out) + "\n"
+
+
+LATEX_CHARS = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#",
+               "$": r"\$", "{": r"\{", "}": r"\}", "↑": r"$\uparrow$", "↓": r"$\downarrow$",
+               "δ": r"$\delta$"}
+
+
+def latex_escape(text: str) -> str:
+    """Text for a LaTeX cell: the special characters escaped, arrows and delta as math."""
+    return "".join(LATEX_CHARS.get(ch, ch) for ch in text)

@@ -1,0 +1,42 @@
+"""``vlrc-eval table``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+TABLE_FORMATS = ("table", "markdown", "latex", "csv", "json")
+
+
+@click.command("table")
+@click.argument("results", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--metrics", "metrics", multiple=True, metavar="NAME,...",
+              help="Columns: metric names of the results (COMMAND:NAME where two commands "
+                   "share a name), comma-separated or repeated. Default: mIoU, mAcc, AbsRel, "
+                   "delta1, ATE, RPE rot, AFE of the commands present.")
+@click.option("--names", "names", multiple=True, metavar="NAME,...",
+              help="Row names, one per dump in the order the rows first appear (default: the "
+                   "dump's folder name).")
+@click.option("--format", "fmt", type=click.Choice(TABLE_FORMATS), default="table",
+              show_default=True, help="What to print on stdout.")
+@click.option("--digits", default=3, show_default=True, type=int,
+              help="Decimals printed, percentages included (mIoU 0.2451 -> 24.51 with "
+                   "--digits 2); best and second are ranked on the printed values.")
+@click.option("--allow-mixed", is_flag=True,
+              help="Put results whose conventions differ in one column anyway, each difference "
+                   "footnoted.")
+def command(results, metrics, names, fmt, digits, allow_mixed):
+    """The paper table of RESULT files (or folders of them): one row per prediction dump,
+    one column per metric across commands; best of each column bold, second underlined
+    (LaTeX; bold and italic in Markdown), by compare's directions (docs/table.md).
+    """
+    from ..io.tables import render_table
+    from ..protocols.paper_table import build, collect
+
+    table = build(collect(results), metrics, names, digits=digits, allow_mixed=allow_mixed)
+    if fmt == "json":
+        click.echo(table.to_json(), nl=False)
+        return
+    click.echo(render_table(table.rows, table.columns, fmt, marks=table.marks,
+                            subheader=None if fmt == "csv" else table.subheader,
+                            footnotes=table.footnotes), nl=False)
