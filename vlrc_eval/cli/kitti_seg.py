@@ -5,6 +5,7 @@ from pathlib import Path
 
 import click
 
+from ..protocols.pictures import VIS_FRAMES_HELP
 from ._common import (batch_option, emit, model_runtime_options, note, output_options,
                       renamed_option)
 
@@ -55,9 +56,10 @@ P = click.Path(path_type=Path)
 @click.option("--save-clouds", type=click.Path(file_okay=False, path_type=Path),
               help="Write each target frame's lifted, labelled cloud as PLY here.")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
-              help="Write a picture per target frame (image, pseudo labels, fused prediction "
-                   "at the LiDAR points, depth), confusion.png, coverage.png and (with "
-                   "--ladder) ladder.png here.")
+              help="Write pictures here: a panel of each --vis-frames frame (image, the "
+                   "reference that was scored, fused prediction at the LiDAR points, depth), "
+                   "confusion.png, coverage.png, class_iou.png and (with --ladder) ladder.png.")
+@click.option("--vis-frames", metavar="N|LIST|all", help=VIS_FRAMES_HELP)
 @click.option("--lidar-labels", type=P, help="SemanticKITTI root (ROOT/sequences/SS/labels/"
               "%06d.label): score each LiDAR point on its own real label instead of the "
               "pseudo labels.")
@@ -78,7 +80,7 @@ P = click.Path(path_type=Path)
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
             frames, frame_stride, cache, shard, cache_dtype, device, batch, save_clouds,
-            save_vis, lidar_labels, geometry, ladder, exclude_target, unseen, fmt, output, quiet):
+            save_vis, vis_frames, lidar_labels, geometry, ladder, exclude_target, unseen, fmt, output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
@@ -95,7 +97,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
                            regions=regions, frames=frames, frame_stride=frame_stride, cache=cache,
                            shard=shard, device=device, batch=batch, save_clouds=save_clouds,
-                           save_vis=save_vis, lidar_labels=lidar_labels, geometry=geometry,
+                           save_vis=save_vis, vis_frames=vis_frames, lidar_labels=lidar_labels, geometry=geometry,
                            ladder=ladder, exclude_target=exclude_target, unseen=unseen,
                            cache_dtype=cache_dtype)
     tune_allocator()  # a process setting: the command's, never the library's

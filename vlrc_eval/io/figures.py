@@ -94,9 +94,14 @@ def _panel_figure(n_rows: int, image_hw: Sequence[int], width_in: float = 9.0,
 def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray | None,
                    uv: np.ndarray, pred_labels: np.ndarray, depth: np.ndarray,
                    gt_labels: np.ndarray | None = None, title: str = "",
-                   class_names: Sequence[str] = CLASSES, depth_max: float | None = None) -> Path:
-    """The ``kitti-seg --save-vis`` picture of one frame: input | pseudo labels | fused
-    prediction | depth, stacked top to bottom.
+                   class_names: Sequence[str] = CLASSES, depth_max: float | None = None,
+                   reference: str = "pseudo labels") -> Path:
+    """The ``kitti-seg --save-vis`` picture of one frame: input | the reference that was
+    scored | fused prediction | depth, stacked top to bottom.
+
+    reference: what ``gt_labels`` are, named in the second row's title and in the accuracy
+    ("pseudo labels", or "LiDAR labels", which are drawn at their points: pass
+    ``pseudo_labels=None``).
 
     rgb: (H, W, 3) uint8, image_2. pseudo_labels: (H, W) uint8 trainIds (255 = ignore), or None
     (then the scored points' labels ``gt_labels`` are drawn in that panel).
@@ -121,12 +126,14 @@ def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray 
     if pseudo_labels is not None:
         a1.imshow(label_picture(pseudo_labels, rgb), interpolation="nearest")
         shown1 = np.asarray(pseudo_labels)
-        a1.set_title("pseudo labels (dense, over the input)", fontsize=10)
+        a1.set_title(f"reference: {reference} (dense, over the input; grey: ignore)",
+                     fontsize=10)
     else:
         g = np.asarray(gt_labels).reshape(-1)
         a1.imshow(points_picture(rgb, uv, label_colours(g), radius=max(1, int(round(W / 600)))))
         shown1 = g
-        a1.set_title("pseudo labels at the scored LiDAR points", fontsize=10)
+        a1.set_title(f"reference: {reference} at the {len(g)} scored LiDAR points",
+                     fontsize=10)
     s1.set_axis_off()
     add_class_legend(s1, shown1, class_names)
     dot = max(1, int(round(W / 600)))  # 2 pixels at KITTI's 1241, 1 at 320
@@ -136,7 +143,8 @@ def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray 
         g = np.asarray(gt_labels).reshape(-1)
         keep = g != IGNORE
         if keep.any():
-            acc = f", accuracy {np.mean(pred_labels[keep] == g[keep]):.1%}"
+            acc = (f", accuracy {np.mean(pred_labels[keep] == g[keep]):.1%} against the "
+                   f"{reference}")
     a2.set_title(f"fused 3D prediction at {len(uv)} LiDAR points{acc}", fontsize=10)
     s2.set_axis_off()
     add_class_legend(s2, pred_labels, class_names)
@@ -156,18 +164,22 @@ def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray 
 def save_seg_vis(folder: str | Path, seq: str, frame: int, rgb: np.ndarray,
                  pseudo_labels: np.ndarray | None, uv: np.ndarray, gt_labels: np.ndarray,
                  pred_labels: np.ndarray, depth: np.ndarray,
-                 class_names: Sequence[str] = CLASSES) -> Path:
+                 class_names: Sequence[str] = CLASSES, lidar_labels: bool = False) -> Path:
     """The ``kitti-seg --save-vis DIR`` hook for one evaluated frame: writes
     ``DIR/<seq>/<frame:06d>.png`` (:func:`save_seg_panel`).
 
     rgb: (H, W, 3) uint8 image_2. pseudo_labels: (H, W) uint8 dense trainIds, or None (an
     evaluation set without the label images). uv: (N, 2) int/float LiDAR pixels scored;
     gt_labels, pred_labels: (N,) int their pseudo labels and fused predictions. depth: (h, w)
-    float metres, the dump's depth of the frame.
+    float metres, the dump's depth of the frame. lidar_labels: ``gt_labels`` are SemanticKITTI's
+    (then they, not the pseudo labels, are drawn: the reference that was scored).
     """
-    return save_seg_panel(Path(folder) / seq / f"{int(frame):06d}.png", rgb, pseudo_labels,
-                          uv, pred_labels, depth, gt_labels=gt_labels,
-                          title=f"{seq}/{int(frame):06d}", class_names=class_names)
+    return save_seg_panel(Path(folder) / seq / f"{int(frame):06d}.png", rgb,
+                          None if lidar_labels else pseudo_labels, uv, pred_labels, depth,
+                          gt_labels=gt_labels, title=f"sequence {seq}, frame {int(frame)}",
+                          class_names=class_names,
+                          reference="LiDAR labels (SemanticKITTI)" if lidar_labels
+                          else "pseudo labels")
 
 
 def save_seg_confusion(folder: str | Path, confusion: np.ndarray,

@@ -263,12 +263,59 @@ def add_colour_bar(fig, cax, cmap: str, vmin: float, vmax: float, label: str = "
     return bar
 
 
-def save_figure(fig, path: str | Path) -> Path:
-    """Write a matplotlib figure to ``path`` as PNG atomically and close it."""
+def figure_texts(fig) -> list[str]:
+    """Every title, axis label, colour-bar label and legend entry of ``fig``, in drawing
+    order: what a reader of the picture is told (kept in the PNG, see :func:`save_figure`)."""
+    out = []
+    if getattr(fig, "_suptitle", None) is not None and fig._suptitle.get_text():
+        out.append(fig._suptitle.get_text())
+    for ax in fig.axes:
+        for text in (ax.get_title(), ax.get_xlabel(), ax.get_ylabel()):
+            if text:
+                out.append(text)
+        legend = ax.get_legend()
+        if legend is not None:
+            if legend.get_title().get_text():
+                out.append(legend.get_title().get_text())
+            out += [t.get_text() for t in legend.get_texts()]
+    return out
+
+
+def save_figure(fig, path: str | Path, bbox_inches: str | None = None) -> Path:
+    """Write a matplotlib figure to ``path`` as PNG atomically and close it. The figure's
+    texts (:func:`figure_texts`, one a line) go into the PNG's ``Description`` text chunk, so
+    a test (or a person with an image viewer) can read what the picture says."""
     plt = pyplot()
     try:
         with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, format="png")
+            fig.savefig(tmp, format="png", bbox_inches=bbox_inches,
+                        metadata={"Description": "\n".join(figure_texts(fig)),
+                                  "Software": "vlrc-eval"})
     finally:
         plt.close(fig)
     return Path(path)
+
+
+def png_description(path: str | Path) -> str:
+    """The ``Description`` text chunk of a PNG written by :func:`save_figure` ("" if none)."""
+    import zlib
+
+    data = Path(path).read_bytes()
+    pos = 8
+    while pos + 8 <= len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        kind = data[pos + 4:pos + 8]
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"tEXt" and body.startswith(b"Description\0"):
+            return body[len(b"Description\0"):].decode("latin-1")
+        if kind == b"zTXt" and body.startswith(b"Description\0"):
+            return zlib.decompress(body[len(b"Description\0") + 1:]).decode("latin-1")
+        if kind == b"iTXt" and body.startswith(b"Description\0"):
+            rest = body[len(b"Description\0"):]
+            compressed = rest[0] == 1
+            rest = rest[2:]
+            rest = rest[rest.index(b"\0") + 1:]  # language tag
+            rest = rest[rest.index(b"\0") + 1:]  # translated keyword
+            return (zlib.decompress(rest) if compressed else rest).decode("utf-8")
+        pos += 12 + n
+    return ""

@@ -54,14 +54,29 @@ def save_ladder_png(path: str | Path, ladder: Mapping[str, dict],
     return save_figure(fig, path)
 
 
-def save_coverage_png(path: str | Path, coverage: dict, title: str = "") -> Path:
-    """Three panels: scored points per number of views that counted (0 = none), and mIoU
-    (%) per LiDAR-depth bin and per view-count bin, each bar labelled with its points.
+MIN_BIN_POINTS = 100  # coverage bins with fewer scored points are greyed out (too few to read)
+
+
+def bin_order(name: str) -> float:
+    """Sort key of a coverage bin name ("1", "2-4", "10+", "0-10 m", ">40 m"): its lower
+    bound, so that bins read in order even after a JSON file sorted their keys."""
+    import re
+
+    match = re.search(r"\d+(\.\d+)?", name)
+    return float(match.group(0)) if match else float("inf")
+
+
+def save_coverage_png(path: str | Path, coverage: dict, title: str = "",
+                      min_points: int = MIN_BIN_POINTS) -> Path:
+    """Three panels: scored points per number of views that counted (0 = none), and mIoU and
+    overall accuracy (%) per LiDAR-depth bin and per view-count bin, each bin labelled with its
+    points; a bin of fewer than ``min_points`` points is greyed out (its values are noise:
+    2 points can score 100 %).
 
     coverage: a result's ``metrics.coverage`` (views_histogram, by_range, by_views, ...).
     """
     plt = pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(11.0, 3.4), dpi=110)
+    fig, axes = plt.subplots(1, 3, figsize=(12.0, 3.8), dpi=110)
     hist = np.asarray(coverage["views_histogram"])
     axes[0].bar(np.arange(len(hist)), hist, color="#4c72b0")
     axes[0].set_xticks(np.arange(len(hist)))
@@ -73,19 +88,71 @@ def save_coverage_png(path: str | Path, coverage: dict, title: str = "") -> Path
                                                   "alone"), fontsize=9)
     for ax, key, label in ((axes[1], "by_range", "LiDAR depth in camera 2"),
                            (axes[2], "by_views", "views that counted")):
-        bins: Sequence[str] = list(coverage[key])
-        values = [_pct(coverage[key][b]["miou"]) for b in bins]
-        counts = [coverage[key][b]["n_points"] for b in bins]
-        bars = ax.bar(range(len(bins)), np.nan_to_num(values), color="#55a868")
-        for bar, v, n in zip(bars, values, counts):
-            ax.text(bar.get_x() + bar.get_width() / 2, (0 if np.isnan(v) else v) + 1,
-                    f"{'n/a' if np.isnan(v) else f'{v:.1f}'}\n{n} pts", ha="center",
-                    va="bottom", fontsize=7)
-        ax.set_xticks(range(len(bins)), bins, fontsize=8)
-        ax.set_xlabel(label)
-        ax.set_ylabel("mIoU (%)")
+        bins: Sequence[str] = sorted(coverage[key], key=bin_order)
+        xs = np.arange(len(bins))
+        counts = [int(coverage[key][b]["n_points"]) for b in bins]
+        few = [n < min_points for n in counts]
+        for offset, metric, colour, name in ((-0.2, "miou", "#55a868", "mIoU"),
+                                             (0.2, "overall_acc", "#8172b3", "overall acc.")):
+            values = [_pct(coverage[key][b].get(metric)) for b in bins]
+            ax.bar(xs + offset, np.nan_to_num(values), 0.38,
+                   color=["#c8c8c8" if f else colour for f in few], label=name)
+            for x, v in zip(xs + offset, values):
+                ax.text(x, (0 if np.isnan(v) else v) + 1, "n/a" if np.isnan(v) else f"{v:.0f}",
+                        ha="center", va="bottom", fontsize=6)
+        ax.set_xticks(xs, [f"{b}\n{n} pts{' (few)' if f else ''}"
+                           for b, n, f in zip(bins, counts, few)], fontsize=7)
+        ax.set_xlabel(label, fontsize=8)
+        ax.set_ylabel("%")
         ax.set_ylim(0, 115)
-        ax.set_title(f"mIoU by {label.split(' in ')[0]}", fontsize=9)
-    fig.suptitle(title or "kitti-seg coverage", fontsize=10)
+        ax.legend(fontsize=6, loc="upper right", ncol=2)
+        ax.set_title(f"mIoU and overall accuracy by {label.split(' in ')[0]}", fontsize=9)
+    fig.suptitle(f"{title or 'kitti-seg coverage'}\nbins under {min_points} points in grey "
+                 "(too few to read)", fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def class_iou(per_class: Sequence[Mapping]) -> dict[str, float | None]:
+    """class name -> IoU (fraction; None = undefined) from a result's ``per_class`` rows."""
+    out = {}
+    for row in per_class:
+        name = row.get("name", row.get("class"))
+        out[str(name)] = row.get("iou")
+    return out
+
+
+def save_class_iou_png(path: str | Path, groups: Mapping[str, Sequence[Mapping]],
+                       title: str = "") -> Path:
+    """Per-class IoU (%) as horizontal bars, one class a line (mmseg's per-class table drawn),
+    one bar per result side by side; a class whose IoU is undefined (no ground truth and no
+    prediction) says "n/a" instead of drawing 0.
+
+    groups: result name -> its ``per_class`` rows ({"name", "iou", ...}), classes matched by
+    name (the first result's order).
+    """
+    plt = pyplot()
+    tables = {name: class_iou(rows) for name, rows in groups.items()}
+    classes: list[str] = []
+    for t in tables.values():
+        classes += [c for c in t if c not in classes]
+    n, k = len(classes), max(len(tables), 1)
+    height = 0.8 / k
+    fig, ax = plt.subplots(figsize=(7.5, 0.28 * n * max(k, 1.5) + 1.2), dpi=110)
+    colours = plt.get_cmap("tab10")
+    for j, (name, t) in enumerate(tables.items()):
+        ys = np.arange(n) + (j - (k - 1) / 2) * height
+        values = [_pct(t.get(c)) for c in classes]
+        ax.barh(ys, np.nan_to_num(values), height * 0.92, color=colours(j % 10), label=name)
+        for y, v in zip(ys, values):
+            ax.text((0 if np.isnan(v) else v) + 0.8, y, "n/a" if np.isnan(v) else f"{v:.1f}",
+                    va="center", fontsize=6 if k > 1 else 7)
+    ax.set_yticks(range(n), classes, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 110)
+    ax.set_xlabel("IoU (%)  (n/a: undefined, no point of the class)")
+    if len(tables) > 1 or next(iter(tables), ""):
+        ax.legend(fontsize=7, loc="lower right")
+    ax.set_title(title or "per-class IoU", fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path)

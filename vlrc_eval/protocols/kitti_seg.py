@@ -144,6 +144,7 @@ class KittiSegJob:
     shard: tuple[int, int] = (0, 1)
     save_clouds: Path | None = None
     save_vis: Path | None = None
+    vis_frames: int | tuple[int, ...] | str = 5  # protocols/pictures.py: which frames to draw
     lidar_labels: Path | None = None  # a SemanticKITTI root: score on its per-point labels
     config: KittiSegConfig = field(default_factory=KittiSegConfig)
 
@@ -163,13 +164,14 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                      classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
                      visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
                      regions="none", frames=None, frame_stride=1, cache=None, shard=None,
-                     device="cpu", batch=1, save_clouds=None, save_vis=None, lidar_labels=None,
-                     geometry="pred", ladder=False, exclude_target=False,
+                     device="cpu", batch=1, save_clouds=None, save_vis=None, vis_frames=None,
+                     lidar_labels=None, geometry="pred", ladder=False, exclude_target=False,
                      unseen=None, cache_dtype="float16") -> KittiSegJob:
     """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
     "START:STOP", "I/N"); the protocol's settings are validated here."""
     from ..models.cache import CACHE_DTYPES
     from .options import as_path, check_choice, parse_sequences, parse_shard
+    from .pictures import parse_vis_frames
 
     if (text_encoder is None) != (tokenizer is None):
         raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
@@ -192,8 +194,8 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                        cache=as_path(cache), device=check_choice("--device", device, DEVICES),
                        batch=check_batch(batch), shard=parse_shard(shard),
                        save_clouds=as_path(save_clouds),
-                       save_vis=as_path(save_vis), lidar_labels=as_path(lidar_labels),
-                       config=config)
+                       save_vis=as_path(save_vis), vis_frames=parse_vis_frames(vis_frames),
+                       lidar_labels=as_path(lidar_labels), config=config)
 
 
 def check_batch(batch) -> int:
@@ -413,83 +415,91 @@ def run(job: KittiSegJob) -> Result:
     n_points = 0
     with_label_map = job.save_vis is not None and (labels_dir is not None
                                                    or labeler is not None)
-    for seq, targets in plan.items():
-        frames_state[seq] = targets
-        if not targets:
-            continue
-        t0 = time.perf_counter()
-        sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
-                            calib=job.evalset is None or len(rungs) > 1
-                            or config.geometry != "pred")
-        if job.evalset is not None:
-            from ..io.evalset import check_manifest
-            from ..io.kitti import dataset_fingerprint
+    from .pictures import PictureQueue, pick_frames
 
-            check_manifest(job.evalset, manifest, seq, sq.image_hw, targets,
-                           dataset_fingerprint(job.kitti, [seq]))
-        T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
-                               labels_dir, labeler)
-        K2 = sq.calib.K("P2") if T_gt is not None else None
-        timer.io += time.perf_counter() - t0
-        stack = FeatureStack(min(config.window, sq.n))
-        views: dict[int, ViewGeometry] = {}
-        _announce(scorer, labeler, sq, targets, config.window, labels_dir)
-        for t in targets:
-            next(bar, None)
-            lo, hi = window_range(t, sq.n, config.window)
+    pictures = PictureQueue()
+    with pictures:
+        for seq, targets in plan.items():
+            frames_state[seq] = targets
+            if not targets:
+                continue
+            drawn = set(pick_frames(targets, job.vis_frames))
             t0 = time.perf_counter()
-            pts = scored_points(sq, t, labels_dir, labeler, job.evalset, job.lidar_labels,
-                                with_label_map)
-            uv, gt = pts.uv, pts.labels
-            need_depth = config.visibility == "depth"
-            for f in list(views):
-                if not lo <= f < hi:
-                    del views[f]
-            for f in range(lo, hi):
-                has_depth = f in views and views[f].depth is not None
-                if f not in views or ((need_depth or f == t) and not has_depth):
-                    views[f] = sq.view(f, with_depth=need_depth or f == t)
-            net0 = scorer.seconds_network if scorer else 0.0
-            for f in range(lo, hi):
-                if f not in stack:
-                    stack.put(f, _oracle_map(labeler, labels_dir, sq, f, C) if oracle
-                              else _feature_map(scorer, config, sq, f, cache))
-            timer.io += time.perf_counter() - t0 - (
-                (scorer.seconds_network if scorer else 0.0) - net0)
-            t0, c0 = time.perf_counter(), time.process_time()
-            window_views = [views[f] for f in range(lo, hi)]
-            features = stack.window(range(lo, hi))
-            pred = None
-            for rung in rungs:  # every rung from the same feature maps (one network pass)
-                if seq in tally.rungs[rung].skipped:
-                    continue
-                points_cam = None
-                if rung == "pred":
-                    rung_views = window_views
-                elif rung == "gt-poses":
-                    rung_views = [gt_pose_view(views[f], T_gt[f], tally.depth_scale[seq])
-                                  for f in range(lo, hi)]
-                else:
-                    rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
-                    points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
-                res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
-                                    config.depth_ratio, config.fusion, points_cam=points_cam,
-                                    exclude_target=config.exclude_target,
-                                    keep_scores=oracle)  # the oracle's abstentions read them
-                tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
-                if rung == config.geometry:
-                    pred = res.labels
-            timer.lifting += time.perf_counter() - t0
-            timer.lifting_cpu += time.process_time() - c0
-            n_points += len(gt)
-            if job.save_clouds is not None:
-                _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
-            if job.save_vis is not None:
-                from ..io.figures import save_seg_vis
-                from ..io.images import read_rgb
+            sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
+                                calib=job.evalset is None or len(rungs) > 1
+                                or config.geometry != "pred")
+            if job.evalset is not None:
+                from ..io.evalset import check_manifest
+                from ..io.kitti import dataset_fingerprint
 
-                save_seg_vis(job.save_vis, seq, t, read_rgb(sq.image(t)), pts.label_map, uv,
-                             gt, pred, views[t].depth, config.classes)
+                check_manifest(job.evalset, manifest, seq, sq.image_hw, targets,
+                               dataset_fingerprint(job.kitti, [seq]))
+            T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
+                                   labels_dir, labeler)
+            K2 = sq.calib.K("P2") if T_gt is not None else None
+            timer.io += time.perf_counter() - t0
+            stack = FeatureStack(min(config.window, sq.n))
+            views: dict[int, ViewGeometry] = {}
+            _announce(scorer, labeler, sq, targets, config.window, labels_dir)
+            for t in targets:
+                next(bar, None)
+                lo, hi = window_range(t, sq.n, config.window)
+                t0 = time.perf_counter()
+                pts = scored_points(sq, t, labels_dir, labeler, job.evalset, job.lidar_labels,
+                                    with_label_map)
+                uv, gt = pts.uv, pts.labels
+                need_depth = config.visibility == "depth"
+                for f in list(views):
+                    if not lo <= f < hi:
+                        del views[f]
+                for f in range(lo, hi):
+                    has_depth = f in views and views[f].depth is not None
+                    if f not in views or ((need_depth or f == t) and not has_depth):
+                        views[f] = sq.view(f, with_depth=need_depth or f == t)
+                net0 = scorer.seconds_network if scorer else 0.0
+                for f in range(lo, hi):
+                    if f not in stack:
+                        stack.put(f, _oracle_map(labeler, labels_dir, sq, f, C) if oracle
+                                  else _feature_map(scorer, config, sq, f, cache))
+                timer.io += time.perf_counter() - t0 - (
+                    (scorer.seconds_network if scorer else 0.0) - net0)
+                t0, c0 = time.perf_counter(), time.process_time()
+                window_views = [views[f] for f in range(lo, hi)]
+                features = stack.window(range(lo, hi))
+                pred = None
+                for rung in rungs:  # every rung from the same feature maps (one network pass)
+                    if seq in tally.rungs[rung].skipped:
+                        continue
+                    points_cam = None
+                    if rung == "pred":
+                        rung_views = window_views
+                    elif rung == "gt-poses":
+                        rung_views = [gt_pose_view(views[f], T_gt[f], tally.depth_scale[seq])
+                                      for f in range(lo, hi)]
+                    else:
+                        rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
+                        points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
+                    res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
+                                        config.depth_ratio, config.fusion, points_cam=points_cam,
+                                        exclude_target=config.exclude_target,
+                                        keep_scores=oracle)  # the oracle's abstentions read them
+                    tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
+                    if rung == config.geometry:
+                        pred = res.labels
+                timer.lifting += time.perf_counter() - t0
+                timer.lifting_cpu += time.process_time() - c0
+                n_points += len(gt)
+                if job.save_clouds is not None:
+                    _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
+                if job.save_vis is not None and t in drawn:
+                    from ..io.figures import save_seg_vis
+                    from ..io.images import read_rgb
+
+                    # copies: the worker draws while the loop reuses its buffers
+                    pictures.submit(save_seg_vis, job.save_vis, seq, t, read_rgb(sq.image(t)),
+                                    pts.label_map, np.array(uv), np.array(gt), np.array(pred),
+                                    np.array(views[t].depth), config.classes,
+                                    job.lidar_labels is not None)
     for _ in bar:
         pass
     state = {**tally.state(list(plan)), "frames": frames_state}
@@ -503,6 +513,8 @@ def run(job: KittiSegJob) -> Result:
              "seconds_total": round(time.perf_counter() - t_start, 4),
              "cache_hits": cache.hits, "cache_misses": cache.misses,
              "cache_corrupt": cache.corrupt, "notes": notes}
+    if job.save_vis is not None:
+        stats.update(n_pictures=pictures.count, seconds_pictures=round(pictures.seconds, 4))
     from ..io.depth_sources import list_digest
     from ..io.kitti import dataset_fingerprint
     from .provenance import frames_record
@@ -597,21 +609,38 @@ def _oracle_map(labeler, labels_dir, sq: SequenceInputs, frame: int, C: int) -> 
 
 
 def _save_run_pictures(folder: Path, result: Result) -> None:
-    """``--save-vis``: the whole run's confusion, coverage and (with a ladder) the ladder."""
+    """``--save-vis``: the whole run's confusion, coverage, per-class IoU and (with a ladder)
+    the ladder, each titled with the reference it was scored against."""
     from ..io.figures import save_seg_confusion
-    from ..io.seg_diagnostic_figures import save_coverage_png, save_ladder_png
+    from ..io.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
+                                             save_ladder_png)
 
     m, c = result.metrics, result.config
+    frames = plural(m.get("n_frames"), "frame")
+    reference = reference_name(c)
     save_seg_confusion(folder, result.state["confusion"], c.get("classes") or CLASSES,
-                       f"kitti-seg confusion ({m.get('n_frames')} frames, "
+                       f"kitti-seg confusion against {reference} ({frames}, "
                        f"{result.stats.get('n_points')} points)")
-    what = (f"geometry {c.get('geometry')}, {'LiDAR' if c.get('lidar_labels') else 'pseudo'} "
-            f"labels{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}")
+    what = (f"geometry {c.get('geometry')}, {reference}"
+            f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}")
     save_coverage_png(Path(folder) / "coverage.png", m["coverage"],
-                      f"kitti-seg coverage ({what}, {m.get('n_frames')} frames)")
+                      f"kitti-seg coverage ({what}, {frames})")
+    miou = "" if m.get("miou") is None else f"; mIoU {100 * m['miou']:.1f} %"
+    save_class_iou_png(Path(folder) / "class_iou.png", {"": result.per_class},
+                       f"kitti-seg per-class IoU against {reference} ({frames}{miou})")
     if "ladder" in m:
         save_ladder_png(Path(folder) / "ladder.png", m["ladder"], m.get("geometry_loss"),
-                        f"kitti-seg geometry ladder ({m.get('n_frames')} frames)")
+                        f"kitti-seg geometry ladder ({frames})")
+
+
+def plural(n, word: str) -> str:
+    """"1 frame", "2 frames" (and "? frames" when unknown)."""
+    return f"{'?' if n is None else n} {word}{'' if n == 1 else 's'}"
+
+
+def reference_name(config: dict) -> str:
+    """What a kitti-seg result was scored against, in words."""
+    return "the LiDAR labels" if config.get("lidar_labels") else "the pseudo labels"
 
 
 def _announce(scorer, labeler, sq: SequenceInputs, targets: Sequence[int], window: int,
