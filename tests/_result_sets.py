@@ -24,7 +24,9 @@ def seg_result(root: Path, dump: str, miou: float, macc: float, per_class=None,
     return Result(command="kitti-seg", config={**SEG_CONFIG, **(config or {})},
                   inputs={**BENCH, "pred": str(root / "dumps" / dump), "sequences": ["00"],
                           **(inputs or {})},
-                  metrics={"miou": miou, "macc": macc, "overall_acc": 0.9, "n_points": 100},
+                  metrics={"miou": miou, "macc": macc, "overall_acc": 0.9, "n_points": 100,
+                           "coverage": COVERAGE,
+                           "ladder": {"pred": {"miou": miou}, "lidar": {"miou": 0.7}}},
                   per_sequence={"00": {"miou": miou}}, per_class=per_class)
 
 
@@ -44,6 +46,18 @@ def pose_result(root: Path, dump: str, ate: float, config=None) -> Result:
                   metrics={"ate_rmse": ate, "rpe_rot_rmse_deg": 0.1, "n_poses": 4},
                   per_sequence={"00": {"ate_rmse": ate}})
 
+
+def _bin(miou, n):
+    return {"miou": miou, "macc": miou, "overall_acc": 0.9, "n_points": n}
+
+
+# views 1 and 2-4 have few points (under the 100-point minimum of the coverage picture)
+COVERAGE = {"views_histogram": [0, 2, 3, 0, 0, 40, 30, 20, 10, 5, 90],
+            "target_only": 2, "target_only_share": 0.01, "unseen": 0,
+            "by_range": {"0-10 m": _bin(0.6, 120), "10-20 m": _bin(0.5, 50),
+                         "20-40 m": _bin(0.4, 20), ">40 m": _bin(None, 0)},
+            "by_views": {"1": _bin(1.0, 2), "10+": _bin(0.5, 90), "2-4": _bin(1.0, 3),
+                         "5-9": _bin(0.55, 105)}}
 
 # dump -> (miou, macc, abs_rel, delta1, ate_rmse)
 VALUES = {"exact": (0.60, 0.70, 0.0, 1.0, 0.0),

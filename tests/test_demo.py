@@ -84,6 +84,20 @@ def test_writes_every_result_a_cloud_and_pictures(demo):
     assert "vlrc-eval check" in stderr
 
 
+def test_writes_the_report_page_and_prints_its_path(demo):
+    import re
+
+    out, _, stderr = demo
+    page = out / "report.html"
+    assert f"{page}   the table, charts and pictures in one page" in stderr
+    html = page.read_text(encoding="utf-8")
+    assert page.stat().st_size < 5_000_000
+    assert html.count('<tr class="table-row">') == len(DUMPS)
+    assert html.count('<tr class="result-row">') == 4 * len(DUMPS)
+    srcs = re.findall(r'<img src="([^"]*)"', html)
+    assert len(srcs) > 10 and all(s.startswith("data:image/png;base64,") for s in srcs)
+
+
 def test_the_sequence_is_reused(demo):
     out, _, _ = demo
     config = DemoConfig(frames=10, width=320, height=96)

@@ -56,6 +56,8 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
         f"--kitti {p['kitti']}",
         "",
         "Open:",
+        f"  {p['report']}   the table, charts and pictures in one page "
+        f"({p['report_bytes'] / 1e6:.1f} MB, offline)",
         f"  {p['pictures']}/         frame, labels and the fused cloud of every dump (PNG)",
         f"  {p['pose_plots']}/    trajectories, top view, coloured by ATE",
         f"  {p['seg_pictures']}/     exact dump: input | labels | fused 3D prediction | depth, "

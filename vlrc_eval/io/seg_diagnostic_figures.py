@@ -124,12 +124,12 @@ def class_iou(per_class: Sequence[Mapping]) -> dict[str, float | None]:
 
 def save_class_iou_png(path: str | Path, groups: Mapping[str, Sequence[Mapping]],
                        title: str = "") -> Path:
-    """Per-class IoU (%) as horizontal bars, one class a line (mmseg's per-class table drawn),
-    one bar per result side by side; a class whose IoU is undefined (no ground truth and no
-    prediction) says "n/a" instead of drawing 0.
+    """Per-class IoU (%) bars (mmseg's per-class table drawn), one group of bars per class and
+    one bar per result side by side; a class whose IoU is undefined (no point of it in the
+    ground truth or the prediction) is marked "n/a" at its foot instead of drawn as 0.
 
-    groups: result name -> its ``per_class`` rows ({"name", "iou", ...}), classes matched by
-    name (the first result's order).
+    groups: result name -> its ``per_class`` rows ({"name", "iou", ...}); classes matched by
+    name, in the order they first appear.
     """
     plt = pyplot()
     tables = {name: class_iou(rows) for name, rows in groups.items()}
@@ -137,22 +137,26 @@ def save_class_iou_png(path: str | Path, groups: Mapping[str, Sequence[Mapping]]
     for t in tables.values():
         classes += [c for c in t if c not in classes]
     n, k = len(classes), max(len(tables), 1)
-    height = 0.8 / k
-    fig, ax = plt.subplots(figsize=(7.5, 0.28 * n * max(k, 1.5) + 1.2), dpi=110)
+    width = 0.84 / k
+    fig, ax = plt.subplots(figsize=(min(max(8.0, 0.12 * n * k + 3.0), 14.0), 4.2), dpi=110)
     colours = plt.get_cmap("tab10")
     for j, (name, t) in enumerate(tables.items()):
-        ys = np.arange(n) + (j - (k - 1) / 2) * height
+        xs = np.arange(n) + (j - (k - 1) / 2) * width
         values = [_pct(t.get(c)) for c in classes]
-        ax.barh(ys, np.nan_to_num(values), height * 0.92, color=colours(j % 10), label=name)
-        for y, v in zip(ys, values):
-            ax.text((0 if np.isnan(v) else v) + 0.8, y, "n/a" if np.isnan(v) else f"{v:.1f}",
-                    va="center", fontsize=6 if k > 1 else 7)
-    ax.set_yticks(range(n), classes, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlim(0, 110)
-    ax.set_xlabel("IoU (%)  (n/a: undefined, no point of the class)")
-    if len(tables) > 1 or next(iter(tables), ""):
-        ax.legend(fontsize=7, loc="lower right")
+        ax.bar(xs, np.nan_to_num(values), width * 0.92, color=colours(j % 10),
+               label=name or "IoU")
+        for x, v in zip(xs, values):
+            if np.isnan(v):
+                ax.text(x, 1, "n/a", rotation=90, ha="center", va="bottom", fontsize=6,
+                        color="0.35")
+            elif k <= 2 or v < 0.5:  # a zero is written: an empty slot would read as n/a
+                ax.text(x, v + 1, f"{v:.0f}", ha="center", va="bottom", fontsize=6)
+    ax.set_xticks(range(n), classes, rotation=45, ha="right", fontsize=8)
+    ax.set_xlim(-0.6, n - 0.4)
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("IoU (%)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0),
+              title="n/a: undefined (no point of the class)", title_fontsize=7)
     ax.set_title(title or "per-class IoU", fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path)

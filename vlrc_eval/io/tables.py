@@ -39,6 +39,11 @@ def _cell(value: Any, col: Column) -> str:
     return f"{float(value):.{col.digits}f}"
 
 
+def cell_text(value: Any, col: Column) -> str:
+    """One value as the tables print it ("-" for undefined)."""
+    return _cell(value, col)
+
+
 def _grid(rows: Sequence[dict], columns: Sequence[Column]) -> list[list[str]]:
     return [[_cell(row.get(c.key), c) for c in columns] for row in rows]
 

@@ -11,7 +11,8 @@
    ``intrinsics`` run on each dump; one row per dump gathers the headline numbers.
 4. Outputs: every result JSON (``DIR/results/<dump>/<command>.json`` and
    ``DIR/results/summary.json``), a labelled PLY of the lifted, fused cloud of one frame for
-   each dump (``DIR/clouds/<dump>/00/%06d.ply``) and PNG pictures (``DIR/pictures``).
+   each dump (``DIR/clouds/<dump>/00/%06d.ply``), PNG pictures (``DIR/pictures``) and the
+   report page of all of them (``DIR/report.html``, ``vlrc-eval report``).
 """
 from __future__ import annotations
 
@@ -284,6 +285,14 @@ def run(job: DemoJob) -> DemoOutcome:
                      stats={"seconds": round(time.perf_counter() - t0, 3),
                             "generated": generated})
     write_result(summary, out / "results" / "summary.json")
+    from .report import ReportJob
+    from .report import run as report_run
+
+    report = report_run(ReportJob(results=(out / "results",), output=out / "report.html",
+                                  pictures=(out / "pictures",),
+                                  title="vlrc-eval demo: one synthetic street, one row per "
+                                  "prediction dump"))
+    paths.update(report=report.path, report_bytes=report.n_bytes)
     paths.update(results=out / "results", summary=out / "results" / "summary.json",
                  kitti=kitti, dumps=out / "dumps", models=models,
                  cloud=out / "clouds" / "exact" / SEQ / f"{frame:06d}.ply")
