@@ -59,7 +59,8 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
         f"  {p['report']}   the table, charts and pictures in one page "
         f"({p['report_bytes'] / 1e6:.1f} MB, offline)",
         f"  {p['pictures']}/         frame, labels and the fused cloud of every dump (PNG)",
-        f"  {p['pose_plots']}/    trajectories, top view, coloured by ATE",
+        f"  {p['pose_plots']}/    trajectories (xz plane, coloured by APE), APE over time, "
+        "RPE per pair",
         f"  {p['seg_pictures']}/     exact dump: input | labels | fused 3D prediction | depth, "
         "and the confusion matrix",
         f"  {p['query']}/car/panel.png   \"car\" queried in 3D: frame, cloud, heat map, depth",

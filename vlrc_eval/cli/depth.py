@@ -5,6 +5,7 @@ from pathlib import Path
 
 import click
 
+from ..protocols.pictures import VIS_FRAMES_HELP
 from ._common import emit, sequence_options, output_options
 
 PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
@@ -34,12 +35,14 @@ PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
 @click.option("--pred-png-scale", type=float, help="Prediction PNG value per metre.")
 @click.option("--shard", help="Evaluate shard I of N (I/N); combine with 'vlrc-eval merge'.")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
-              help="Write a PNG per frame (prediction, GT, error map) into this folder.")
+              help="Write a PNG of each --vis-frames frame (prediction, GT, error map; "
+                   "invalid in grey) into this folder.")
+@click.option("--vis-frames", metavar="N|LIST|all", help=VIS_FRAMES_HELP)
 @sequence_options
 @output_options
 def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pred_is, average,
-            gt_png_scale, pred_png_scale, shard, save_vis, sequences, gt_for_all, fmt, output,
-            quiet):
+            gt_png_scale, pred_png_scale, shard, save_vis, vis_frames, sequences, gt_for_all,
+            fmt, output, quiet):
     """Depth metrics: abs_rel, sq_rel, rmse, rmse_log, log10, silog, delta1..3.
 
     Presets are the published protocols (docs/depth.md): kitti = monodepth2's Eigen-split
@@ -52,7 +55,7 @@ def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pr
                                   max_depth=max_depth, crop=crop, pred_is=pred_is,
                                   average=average, gt_png_scale=gt_png_scale,
                                   pred_png_scale=pred_png_scale, shard=shard,
-                                  save_vis=save_vis,
+                                  save_vis=save_vis, vis_frames=vis_frames,
                                   sequences=sequences, gt_for_all=gt_for_all))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

@@ -40,14 +40,18 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
               help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
-              help="Write a top-view PNG per sequence into this folder.")
+              help="Write per sequence SEQ.png (the trajectory coloured by APE), SEQ_ape.png "
+                   "(APE over time) and SEQ_rpe.png (RPE per pair) into this folder.")
+@click.option("--plot-plane", type=click.Choice(["xy", "xz", "yz"]), default="xz",
+              show_default=True, help="With --save-vis: the plane of the trajectory picture "
+              "(first axis horizontal, as evo's plot modes; xz = KITTI's ground plane).")
 @renamed_option("--plot", "--save-vis", "the folder for the pictures, as in depth and "
                 "kitti-seg")
 @sequence_options
 @output_options
 def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
             kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, save_vis,
-            sequences, gt_for_all, fmt, output, quiet):
+            plot_plane, sequences, gt_for_all, fmt, output, quiet):
     """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
 
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
@@ -60,7 +64,7 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
                                   max_time_diff=max_time_diff, kitti_segments=kitti_segments,
                                   match=match, gt_format=gt_format, pred_format=pred_format,
                                   calib=calib, dump_camera=dump_camera, shard=shard,
-                                  plot=save_vis, sequences=sequences,
+                                  plot=save_vis, plot_plane=plot_plane, sequences=sequences,
                                   gt_for_all=gt_for_all))
     for name, info in result.inputs.get("sequences", {}).items():
         if info.get("gt_camera"):

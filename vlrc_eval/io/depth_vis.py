@@ -1,26 +1,35 @@
-"""Per-frame depth pictures: prediction | ground truth | error map, with colour bars."""
+"""Per-frame depth pictures: prediction | ground truth | error map, with colour bars.
+
+Invalid is one colour everywhere (:data:`~vlrc_eval.io.render_png.INVALID_RGB`, light grey,
+named in the legend): predicted depth that is 0, negative or non-finite (sky in most dumps),
+ground truth outside the evaluated mask, and pixels with no error. It never reads as a depth.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
+from .render_png import INVALID_HEX, pyplot, save_figure
 
 
 def save_depth_vis(path: Path, gt: np.ndarray, pred: np.ndarray, scale: float, shift: float,
-                   mask: np.ndarray, min_depth: float, max_depth: float) -> Path:
+                   mask: np.ndarray, min_depth: float, max_depth: float,
+                   title: str = "", metrics: dict | None = None) -> Path:
     """Write a three-panel PNG.
 
-    gt: (H, W) metres; pred: (H, W) unaligned depth at the GT grid; mask: (H, W) bool, the
-    evaluated pixels. The error panel shows |pred - gt| / gt on evaluated pixels.
+    gt: (H, W) metres; pred: (H, W) unaligned depth at the GT grid (0, negative or
+    non-finite = invalid, drawn grey); mask: (H, W) bool, the evaluated pixels. The error
+    panel shows |pred - gt| / gt on evaluated pixels. title: e.g. "sequence 00, frame 12";
+    metrics: that frame's {"abs_rel", "delta1"} (fractions), added to the title.
     """
     import matplotlib
+    from matplotlib.patches import Patch
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    aligned = np.clip(pred * scale + shift, min_depth, max_depth)
+    plt = pyplot()
+    pred = np.asarray(pred, dtype=np.float64)
+    valid_pred = np.isfinite(pred) & (pred > 0)
+    aligned = np.where(valid_pred, np.clip(pred * scale + shift, min_depth, max_depth), np.nan)
     vmax = float(np.percentile(gt[mask], 95)) if mask.any() else max_depth
     err = np.full(gt.shape, np.nan)
     err[mask] = np.abs(aligned[mask] - gt[mask]) / gt[mask]
@@ -34,20 +43,29 @@ def save_depth_vis(path: Path, gt: np.ndarray, pred: np.ndarray, scale: float, s
                            np.nan)
         err = np.where(grown, cv2.dilate(np.nan_to_num(err).astype(np.float32), kernel), np.nan)
     h, w = gt.shape
-    fig, axes = plt.subplots(3, 1, figsize=(8, 3 * 8 * h / w + 1.2), dpi=100)
-    for ax, img, title, cmap, lim in (
-            (axes[0], aligned, f"prediction (aligned: x{scale:.3g} + {shift:.3g})", "magma_r",
-             (0, vmax)),
+    fig, axes = plt.subplots(3, 1, figsize=(8, 3 * 8 * h / w + 1.8), dpi=100)
+    n_invalid = int(np.count_nonzero(~valid_pred))
+    for ax, img, name, cmap, lim in (
+            (axes[0], aligned, f"prediction (aligned: x{scale:.3g} + {shift:.3g}; "
+             f"{n_invalid} invalid pixels)", "magma_r", (0, vmax)),
             (axes[1], gt_show, "ground truth (evaluated pixels)", "magma_r", (0, vmax)),
-            (axes[2], err, "abs rel error |pred - gt| / gt (grey: not evaluated)", "inferno", (0, 0.3))):
-        colours = matplotlib.colormaps[cmap].with_extremes(bad="#d9d9d9")  # not evaluated
+            (axes[2], err, "abs rel error |pred - gt| / gt", "inferno", (0, 0.3))):
+        colours = matplotlib.colormaps[cmap].with_extremes(bad=INVALID_HEX)
         im = ax.imshow(img, cmap=colours, vmin=lim[0], vmax=lim[1], interpolation="nearest")
-        ax.set_title(title, fontsize=9)
+        ax.set_title(name, fontsize=9)
         ax.axis("off")
         fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01,
-                     label="m" if cmap == "magma_r" else "")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+                     label="depth (m)" if cmap == "magma_r" else "abs rel")
+    numbers = []
+    if metrics:
+        if metrics.get("abs_rel") is not None:
+            numbers.append(f"AbsRel {metrics['abs_rel']:.4f}")
+        if metrics.get("delta1") is not None:
+            numbers.append(f"δ1 {100 * metrics['delta1']:.1f} %")
+    heading = ", ".join([t for t in (title,) if t] + numbers)
+    fig.suptitle(heading or "depth", fontsize=10)
+    fig.legend(handles=[Patch(facecolor=INVALID_HEX, edgecolor="0.5",
+                              label="invalid / not evaluated")],
+               loc="lower center", fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return save_figure(fig, path)

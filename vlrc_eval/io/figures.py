@@ -14,8 +14,8 @@ import numpy as np
 
 from ..cityscapes import CLASSES, IGNORE
 from ..errors import ShapeError
-from .render_png import (add_class_legend, add_colour_bar, colour_map, label_colours,
-                         pyplot, save_figure, value_range)
+from .render_png import (INVALID_HEX, add_class_legend, add_colour_bar, colour_map,
+                         label_colours, pyplot, save_figure, value_range)
 
 DEPTH_CMAP = "magma_r"  # near = bright, as monodepth2's pictures
 HEAT_CMAP = "turbo"
@@ -152,7 +152,7 @@ def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray 
     valid = np.isfinite(depth) & (depth > 0)
     vmax = depth_max if depth_max is not None else (
         float(np.percentile(depth[valid], 95)) if valid.any() else 1.0)
-    cmap = colour_map(DEPTH_CMAP).with_extremes(bad="#d9d9d9")
+    cmap = colour_map(DEPTH_CMAP).with_extremes(bad=INVALID_HEX)
     a3.imshow(np.where(valid, depth, np.nan), cmap=cmap, vmin=0.0, vmax=vmax,
               interpolation="nearest", extent=(-0.5, W - 0.5, H - 0.5, -0.5))
     a3.set_title(f"predicted depth ({depth.shape[1]}x{depth.shape[0]}; grey: invalid)",
@@ -208,7 +208,7 @@ def save_confusion_png(path: str | Path, confusion: np.ndarray,
         rows = np.where(support[:, None] > 0, cm / np.maximum(support[:, None], 1), np.nan)
     c = cm.shape[0]
     fig, ax = plt.subplots(figsize=(0.42 * c + 3.2, 0.42 * c + 2.2), dpi=110)
-    cmap = colour_map("Blues").with_extremes(bad="#d9d9d9")
+    cmap = colour_map("Blues").with_extremes(bad=INVALID_HEX)
     im = ax.imshow(rows, cmap=cmap, vmin=0.0, vmax=1.0, interpolation="nearest")
     ax.set_xticks(range(c), class_names, rotation=60, ha="right", fontsize=8)
     ax.set_yticks(range(c), [f"{n} ({s})" for n, s in zip(class_names, support)], fontsize=8)
@@ -317,7 +317,7 @@ def save_query_panel(path: str | Path, rgb: np.ndarray, cloud_picture: np.ndarra
     d = np.asarray(depth, dtype=np.float64)
     valid = np.isfinite(d) & (d > 0)
     dmax = float(np.percentile(d[valid], 95)) if valid.any() else 1.0
-    cmap = colour_map(DEPTH_CMAP).with_extremes(bad="#d9d9d9")
+    cmap = colour_map(DEPTH_CMAP).with_extremes(bad=INVALID_HEX)
     a_depth.imshow(np.where(valid, d, np.nan), cmap=cmap, vmin=0.0, vmax=dmax,
                    interpolation="nearest", extent=(-0.5, W - 0.5, H - 0.5, -0.5))
     a_depth.set_title("predicted depth (grey: invalid)", fontsize=10)

@@ -20,6 +20,8 @@ from ..geometry.render import (Render, VirtualCamera, auto_camera, frustum_segme
 from .atomic import atomic_path
 
 IGNORE_RGB = (160, 160, 160)  # points with label 255 (or NaN values) are drawn grey
+INVALID_HEX = "#d9d9d9"  # invalid depth / no value in every picture (named in its legend)
+INVALID_RGB = (217, 217, 217)
 FIRST_CAMERA_RGB = (220, 30, 30)
 CAMERA_RGB = (60, 60, 60)
 

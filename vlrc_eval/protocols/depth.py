@@ -27,6 +27,7 @@ from ..metrics import depth as dm
 from ..schema import Result
 from . import options, pairing
 from .merging import check_mergeable, merged_stats
+from .pictures import PictureQueue, parse_vis_frames, pick_frames
 from .presets import preset_settings
 from .progress import progress
 from .provenance import frame_name, list_record
@@ -108,12 +109,13 @@ class DepthJob:
     save_vis: Path | None = None
     sequences: tuple[str, ...] | None = None
     gt_for_all: bool = False
+    vis_frames: int | tuple[int, ...] | str = 5  # protocols/pictures.py: which frames to draw
 
 
 def job_from_options(*, gt, pred, preset="kitti", align=None, align_scope=None, min_depth=None,
                      max_depth=None, crop=None, pred_is=None, average=None, gt_png_scale=None,
                      pred_png_scale=None, shard=None, save_vis=None, sequences=None,
-                     gt_for_all=False) -> DepthJob:
+                     gt_for_all=False, vis_frames=None) -> DepthJob:
     """The Job of ``vlrc-eval depth`` from its options (plain values; None = the preset's)."""
     config = DepthConfig.from_preset(None if preset == "none" else preset, align=align,
                                      align_scope=align_scope, min_depth=min_depth,
@@ -122,7 +124,8 @@ def job_from_options(*, gt, pred, preset="kitti", align=None, align_scope=None, 
                                      pred_png_scale=pred_png_scale)
     return DepthJob(gt=Path(gt), pred=Path(pred), config=config,
                     shard=options.parse_shard(shard), save_vis=options.as_path(save_vis),
-                    sequences=options.parse_sequences(sequences), gt_for_all=bool(gt_for_all))
+                    sequences=options.parse_sequences(sequences), gt_for_all=bool(gt_for_all),
+                    vis_frames=parse_vis_frames(vis_frames))
 
 
 def prepare_prediction(pred: np.ndarray, shape: tuple[int, int], pred_is: str,
@@ -245,31 +248,10 @@ def run(job: DepthJob) -> Result:
     state: dict = {"sequences": {}}
     bar = progress(range(total), "depth", length=total)
     it = iter(bar)
-    for name, gt_seq, pred_seq, frames in plan:
-        seq_state: dict = {"frames": {}}
-        scale_shift = None
-        if config.align_scope == "sequence" and config.align != "none":
-            scale_shift = sequence_alignment(gt_seq, pred_seq, frames, config)
-            seq_state["scale"], seq_state["shift"] = scale_shift
-        def work(keys, gt_seq=gt_seq, pred_seq=pred_seq, scale_shift=scale_shift):
-            gt, pred = _load_pair(gt_seq, pred_seq, keys[0], keys[1], config)
-            out = frame_sums(gt, pred, config, scale_shift)
-            if out is not None:
-                check_finite_sums(out, config, f"{pred_seq.where} (frame {keys[1]})")
-            return (keys[0], out) + ((gt, pred) if job.save_vis is not None else ())
-
-        for g_key, out, *images in ordered_map(work, frames):
-            next(it, None)
-            entry = {"n": 0.0} if out is None else {**out[0], "scale": out[1], "shift": out[2]}
-            seq_state["frames"][str(g_key)] = entry
-            if images and out is not None:
-                from ..io.depth_vis import save_depth_vis
-
-                gt, pred = images
-                save_depth_vis(job.save_vis / name / _png_name(g_key), gt, pred, out[1], out[2],
-                               _valid_mask(gt, config, pred), config.min_depth,
-                               config.depth_cap)
-        state["sequences"][name] = seq_state
+    pictures = PictureQueue()
+    with pictures:
+        for name, gt_seq, pred_seq, frames in plan:
+            _sequence_frames(job, config, name, gt_seq, pred_seq, frames, state, it, pictures)
     for _ in it:
         pass
     if plan and all(f["n"] == 0 for s in state["sequences"].values() for f in s["frames"].values()):
@@ -284,7 +266,42 @@ def run(job: DepthJob) -> Result:
               "pred_sha256": sources_fingerprint([p[2] for p in pairs]),
               **({"unscored": unscored} if unscored else {})}
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
+    if job.save_vis is not None:
+        stats.update(n_pictures=pictures.count, seconds_pictures=round(pictures.seconds, 4))
     return finalize(config_dict(config, job.shard), inputs, state, stats)
+
+
+def _sequence_frames(job: DepthJob, config: DepthConfig, name: str, gt_seq, pred_seq, frames,
+                     state: dict, it, pictures: PictureQueue) -> None:
+    """Score one sequence's frames into ``state``; queue the pictures of the --vis-frames."""
+    seq_state: dict = {"frames": {}}
+    scale_shift = None
+    if config.align_scope == "sequence" and config.align != "none":
+        scale_shift = sequence_alignment(gt_seq, pred_seq, frames, config)
+        seq_state["scale"], seq_state["shift"] = scale_shift
+    drawn = (set(pick_frames([k[0] for k in frames], job.vis_frames))
+             if job.save_vis is not None else set())
+
+    def work(keys):
+        gt, pred = _load_pair(gt_seq, pred_seq, keys[0], keys[1], config)
+        out = frame_sums(gt, pred, config, scale_shift)
+        if out is not None:
+            check_finite_sums(out, config, f"{pred_seq.where} (frame {keys[1]})")
+        return (keys[0], out) + ((gt, pred) if keys[0] in drawn else ())
+
+    for g_key, out, *images in ordered_map(work, frames):
+        next(it, None)
+        entry = {"n": 0.0} if out is None else {**out[0], "scale": out[1], "shift": out[2]}
+        seq_state["frames"][str(g_key)] = entry
+        if images and out is not None:
+            from ..io.depth_vis import save_depth_vis
+
+            gt, pred = images
+            pictures.submit(save_depth_vis, job.save_vis / name / _png_name(g_key), gt, pred,
+                            out[1], out[2], _valid_mask(gt, config, pred), config.min_depth,
+                            config.depth_cap, title=f"sequence {name}, frame {g_key}",
+                            metrics=dm.metrics_from_sums(out[0]))
+    state["sequences"][name] = seq_state
 
 
 def _png_name(key) -> str:

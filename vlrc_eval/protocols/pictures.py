@@ -58,7 +58,7 @@ def pick_frames(targets: Sequence[int], spec) -> list[int]:
         return targets
     if isinstance(spec, tuple):
         wanted = set(spec)
-        return [t for t in targets if t in wanted]
+        return [t for t in targets if _number(t) in wanted]
     n = int(spec)
     if n >= len(targets):
         return targets
@@ -66,6 +66,14 @@ def pick_frames(targets: Sequence[int], spec) -> list[int]:
         return [targets[len(targets) // 2]]
     idx = sorted({round(i * (len(targets) - 1) / (n - 1)) for i in range(n)})
     return [targets[i] for i in idx]
+
+
+def _number(frame) -> int | None:
+    """A frame key as its number (an int, or a name such as "000012"); None otherwise."""
+    try:
+        return int(frame)
+    except (TypeError, ValueError):
+        return None
 
 
 class PictureQueue:

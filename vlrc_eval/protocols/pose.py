@@ -95,12 +95,14 @@ class PoseJob:
     plot: Path | None = None
     sequences: tuple[str, ...] | None = None
     gt_for_all: bool = False
+    plot_plane: str = "xz"  # io/trajectory_plots.py: the plane of the trajectory picture
 
 
 def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
                      all_pairs=None, max_time_diff=None, kitti_segments=None, match=None,
                      gt_format=None, pred_format=None, calib=None, dump_camera=None,
-                     shard=None, plot=None, sequences=None, gt_for_all=False) -> PoseJob:
+                     shard=None, plot=None, sequences=None, gt_for_all=False,
+                     plot_plane="xz") -> PoseJob:
     """The Job of ``vlrc-eval pose`` from its options (plain values; None = the preset's)."""
     from ..io.trajectories import TRAJECTORY_FORMATS
 
@@ -114,7 +116,9 @@ def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_u
                                                     TRAJECTORY_FORMATS),
                    calib=options.as_path(calib), shard=options.parse_shard(shard),
                    plot=options.as_path(plot), sequences=options.parse_sequences(sequences),
-                   gt_for_all=bool(gt_for_all))
+                   gt_for_all=bool(gt_for_all),
+                   plot_plane=options.check_choice("--plot-plane", plot_plane,
+                                                   ("xy", "xz", "yz")))
 
 
 # --- pairing -------------------------------------------------------------------------------
@@ -184,6 +188,27 @@ def _kitti_calib_for(job: PoseJob, name: str, gt_path: Path):
     return read_calib(found)
 
 
+def _save_plots(job: PoseJob, config: PoseConfig, name: str, T_ref: np.ndarray, entry: dict,
+                extra: dict, stamps: np.ndarray | None) -> None:
+    """``--save-vis``: the trajectory on ``--plot-plane``, APE over time and the RPE (evo's
+    three pictures) of one sequence."""
+    from ..io.trajectory_plots import save_error_plot, save_rpe_plot, save_trajectory_plot
+
+    m = metrics_of(entry, config_dict(config))
+    x = None if stamps is None else stamps - stamps[0]
+    x_label = "index" if x is None else "t (s)"
+    head = f"sequence {name}, align {config.align}"
+    save_trajectory_plot(job.plot / f"{name}.png", T_ref, extra["T_al"], extra["ate"],
+                         title=f"{head}: APE RMSE {m['ate_rmse']:.4g} m",
+                         plane=job.plot_plane)
+    save_error_plot(job.plot / f"{name}_ape.png", extra["ate"], "APE", "m",
+                    f"{head}: APE (translation) over {'time' if x is not None else 'poses'}",
+                    x=x, x_label=x_label)
+    save_rpe_plot(job.plot / f"{name}_rpe.png", extra["rpe_trans"], extra["rpe_rot_deg"],
+                  extra["pairs"][:, 0], f"{head}: RPE over {len(extra['pairs'])} pairs "
+                  f"(delta {config.delta:g} {config.delta_unit})", x=x, x_label=x_label)
+
+
 # --- evaluation ----------------------------------------------------------------------------
 def evaluate_sequence(T_gt_all: np.ndarray, T_ref: np.ndarray, T_est: np.ndarray,
                       ig: np.ndarray, config: PoseConfig, where: str) -> tuple[dict, dict]:
@@ -215,7 +240,8 @@ def evaluate_sequence(T_gt_all: np.ndarray, T_ref: np.ndarray, T_est: np.ndarray
         entry["kitti"] = {"n_segments": int(seg["t_err"].size),
                           "sum_t_err": float(seg["t_err"].sum()),
                           "sum_r_err": float(seg["r_err"].sum())}
-    return entry, {"T_al": T_al, "ate": ate}
+    return entry, {"T_al": T_al, "ate": ate, "rpe_trans": rpe_t, "rpe_rot_deg": rpe_r,
+                   "pairs": pairs}
 
 
 def run(job: PoseJob) -> Result:
@@ -254,12 +280,8 @@ def run(job: PoseJob) -> Result:
         state["sequences"][name] = entry
         inputs["sequences"][name] = info
         if job.plot is not None:
-            from ..io.trajectory_plots import save_trajectory_plot
-
-            m = metrics_of(entry, config_dict(config))
-            save_trajectory_plot(job.plot / f"{name}.png", T_ref, extra["T_al"],
-                                 extra["ate"], title=f"{name}: ATE RMSE {m['ate_rmse']:.4g} m "
-                                 f"(align {config.align})")
+            _save_plots(job, config, name, T_ref, entry, extra,
+                        None if gt.stamps is None else np.asarray(gt.stamps)[ig])
     stats = {"seconds": round(time.perf_counter() - t0, 3)}
     return finalize(config_dict(config, job.shard), inputs, state, stats)
 
