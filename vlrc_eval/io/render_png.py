@@ -24,6 +24,8 @@ INVALID_HEX = "#d9d9d9"  # invalid depth / no value in every picture (named in i
 INVALID_RGB = (217, 217, 217)
 FIRST_CAMERA_RGB = (220, 30, 30)
 CAMERA_RGB = (60, 60, 60)
+RIGHT_RGB = (40, 170, 70)  # right / wrong overlay of scored points (mmseg / OpenScene style)
+WRONG_RGB = (225, 40, 40)
 
 
 def pyplot():
@@ -148,7 +150,8 @@ def save_cloud_png(path: str | Path, points_world: np.ndarray, *,
                    camera: VirtualCamera | None = None, poses: np.ndarray | None = None,
                    K: np.ndarray | None = None, frame_hw: Sequence[int] | None = None,
                    picture_hw: Sequence[int] = (540, 960), radius: int = 1,
-                   class_names: Sequence[str] = CLASSES) -> VirtualCamera:
+                   class_names: Sequence[str] = CLASSES, correct: np.ndarray | None = None,
+                   first_frame: int | None = 0) -> VirtualCamera:
     """Write a PNG of a point cloud with a title and a colour bar or a class legend.
 
     points_world: (N, 3) float, metres. Exactly one of:
@@ -156,6 +159,9 @@ def save_cloud_png(path: str | Path, points_world: np.ndarray, *,
         the 2nd..98th percentiles; ``tau`` is marked on the bar);
     labels: (N,) int Cityscapes trainIds (legend with the names of the classes shown);
     colours: (N, 3) uint8 RGB (no bar, no legend).
+    correct: with ``labels``, (N,) int (1 right, 0 wrong, else no reference): the same view
+    coloured right / wrong is drawn under the labels. first_frame: the frame of ``poses[0]``
+    (named in the legend beside its red frustum).
     The other arguments are :func:`render_cloud`'s. Returns the camera used (so several
     pictures can share one viewpoint).
     """
@@ -181,15 +187,35 @@ def save_cloud_png(path: str | Path, points_world: np.ndarray, *,
     image, camera, render = render_cloud(points_world, colours, camera=camera, poses=poses,
                                          K=K, frame_hw=frame_hw, picture_hw=picture_hw,
                                          radius=radius)
+    if correct is not None:
+        correct = np.asarray(correct).reshape(-1)
+        if labels is None or correct.shape[0] != n:
+            raise ShapeError(where="save_cloud_png", expected=f"labels and {n} right/wrong "
+                             "flags (one per point)", found=f"{correct.shape[0]} flags",
+                             fix="give one flag per labelled point")
+        right, _, _ = render_cloud(points_world, correctness_colours(correct), camera=camera,
+                                   poses=poses, K=K, frame_hw=frame_hw,
+                                   picture_hw=picture_hw, radius=radius)
+        gap = np.full((12, image.shape[1], 3), 255, np.uint8)
+        image = np.concatenate([image, gap, right], axis=0)  # labels above, right / wrong below
+    cameras = camera_legend_handles(first_frame) if poses is not None and K is not None \
+        and frame_hw is not None else []
     fig, ax, side = picture_figure(image.shape[:2], side="bar" if norm is not None else
-                                   "legend" if labels is not None else None)
+                                   "legend" if labels is not None or cameras else None)
     ax.imshow(image, interpolation="nearest")
     ax.set_title(title, fontsize=11)
     if norm is not None:
         add_colour_bar(fig, side, cmap, norm[0], norm[1], value_label, tau)
+        if cameras:
+            ax.legend(handles=cameras, loc="lower left", fontsize=8)
     elif labels is not None:
         shown = labels[render.index[render.covered]] if render.covered.any() else labels[:0]
         add_class_legend(side, shown, class_names)
+        extra = cameras + (correctness_legend_handles() if correct is not None else [])
+        if extra:
+            ax.legend(handles=extra, loc="lower right", fontsize=8, framealpha=0.9)
+    elif cameras:
+        side.legend(handles=cameras, loc="upper left", fontsize=8, frameon=False)
     save_figure(fig, path)
     return camera
 
@@ -231,10 +257,39 @@ def picture_figure(image_hw: Sequence[int], side: str | None = None, width_in: f
     return fig, ax, side_ax
 
 
+def camera_legend_handles(first_frame: int | None = 0) -> list:
+    """Legend lines for the frusta :func:`draw_cameras` draws (the first camera in red)."""
+    from matplotlib.lines import Line2D
+
+    first = "first camera" + ("" if first_frame is None else f" (frame {first_frame})")
+    return [Line2D([], [], color=np.array(FIRST_CAMERA_RGB) / 255, linewidth=2, label=first),
+            Line2D([], [], color=np.array(CAMERA_RGB) / 255, linewidth=1,
+                   label="other cameras")]
+
+
+def correctness_colours(correct: np.ndarray) -> np.ndarray:
+    """correct: (N,) int, 1 right, 0 wrong, anything else no reference -> (N, 3) uint8 RGB
+    (green, red, grey)."""
+    correct = np.asarray(correct).reshape(-1)
+    out = np.tile(np.array(IGNORE_RGB, np.uint8), (len(correct), 1))
+    out[correct == 1] = RIGHT_RGB
+    out[correct == 0] = WRONG_RGB
+    return out
+
+
+def correctness_legend_handles() -> list:
+    from matplotlib.patches import Patch
+
+    return [Patch(color=np.array(RIGHT_RGB) / 255, label="right"),
+            Patch(color=np.array(WRONG_RGB) / 255, label="wrong"),
+            Patch(color=np.array(IGNORE_RGB) / 255, label="no reference")]
+
+
 def add_class_legend(ax, labels: np.ndarray, names: Sequence[str] = CLASSES,
-                     title: str = "class") -> None:
-    """A legend in ``ax`` naming the classes present in ``labels`` (..., int trainIds)."""
-    handles = class_legend_handles(labels, names)
+                     title: str = "class", extra: Sequence = ()) -> None:
+    """A legend in ``ax`` naming the classes present in ``labels`` (..., int trainIds), then
+    the ``extra`` handles (cameras, right / wrong)."""
+    handles = class_legend_handles(labels, names) + list(extra)
     if not handles:
         return
     # as many columns as it takes to fit the axis' height (about 0.2 inch an entry at 8 pt)

@@ -351,6 +351,31 @@ def _exact_pictures(config: DemoConfig, out: Path, kitti: Path, pred: Path,
     return {"seg_pictures": out / "pictures" / "seg", "query": out / "query"}
 
 
+def cloud_correctness(dump, frame: int, labels: np.ndarray, fused: np.ndarray,
+                      where: Path) -> np.ndarray:
+    """Right (1) / wrong (0) / no reference (-1) of each point of a ``--save-clouds`` PLY of
+    ``frame``: its fused label against the label image at the pixel it was lifted from.
+
+    kitti-seg writes the valid pixels of the frame's depth grid in row-major order; the demo's
+    depth grid is the image grid, so point k is the k-th valid depth pixel. dump: the
+    PredictionDump the cloud was lifted from. labels: (H, W) uint8 trainIds of the frame.
+    fused: (N,) int, the PLY's labels.
+    """
+    from ..errors import ShapeError
+
+    depth = np.asarray(dump.depth(list(dump.frames).index(frame)), dtype=np.float64)
+    if depth.shape != labels.shape:
+        raise ShapeError(where=where, expected=f"a depth grid of the image's size {labels.shape}",
+                         found=f"{depth.shape}", fix="the demo draws right / wrong on the "
+                         "image grid only")
+    ys, xs = np.nonzero(np.isfinite(depth) & (depth > 0))  # row-major, as kitti-seg lifts
+    if len(ys) != len(fused):
+        raise ShapeError(where=where, expected=f"{len(ys)} points (the frame's valid depth "
+                         "pixels)", found=f"{len(fused)}", fix="rerun the demo")
+    ref = labels[ys, xs].astype(np.int64)
+    return np.where(ref == 255, -1, (np.asarray(fused) == ref).astype(np.int64))
+
+
 def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
     """input frame, GT labels and the fused cloud of every dump (one shared viewpoint)."""
     import cv2
@@ -375,9 +400,16 @@ def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
         cloud = out / "clouds" / dump.name / SEQ / f"{frame:06d}.ply"
         data = read_ply(cloud)
         points = np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
-        camera = save_cloud_png(pictures / f"cloud_{dump.name}.png", points,
-                                labels=np.asarray(data["label"]),
+        fused = np.asarray(data["label"])
+        correct = cloud_correctness(PredictionDump.open(dumps[dump.name] / SEQ, SEQ), frame,
+                                    labels, fused, cloud)
+        scored = correct >= 0
+        accuracy = float(np.mean(correct[scored] == 1)) if scored.any() else float("nan")
+        camera = save_cloud_png(pictures / f"cloud_{dump.name}.png", points, labels=fused,
+                                correct=correct,
                                 title=f"{dump.name}: frame {frame} lifted and fused "
-                                f"({dump.what})", camera=camera, poses=gt.poses,
-                                K=gt.intrinsics, frame_hw=gt.depth_shape)
+                                f"({dump.what})\ntop: fused labels; bottom: right / wrong "
+                                f"against the frame's labels ({accuracy:.1%} right)",
+                                camera=camera, poses=gt.poses, K=gt.intrinsics,
+                                frame_hw=gt.depth_shape, first_frame=int(gt.frames[0]))
     return {"pictures": pictures, "pose_plots": pictures / "pose"}
