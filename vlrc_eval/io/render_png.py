@@ -326,15 +326,17 @@ def figure_texts(fig) -> list[str]:
     out = []
     if getattr(fig, "_suptitle", None) is not None and fig._suptitle.get_text():
         out.append(fig._suptitle.get_text())
-    for ax in fig.axes:
+    legends = [ax.get_legend() for ax in fig.axes]
+    for ax, legend in zip(fig.axes, legends):
         for text in (ax.get_title(), ax.get_xlabel(), ax.get_ylabel()):
             if text:
                 out.append(text)
-        legend = ax.get_legend()
         if legend is not None:
             if legend.get_title().get_text():
                 out.append(legend.get_title().get_text())
             out += [t.get_text() for t in legend.get_texts()]
+    for legend in fig.legends:  # figure-level legends (fig.legend)
+        out += [t.get_text() for t in legend.get_texts()]
     return out
 
 
