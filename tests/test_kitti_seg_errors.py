@@ -142,7 +142,7 @@ def test_option_errors(scene, capsys):
     for cfg, match in ((KittiSegConfig(window=0), "--window"),
                        (KittiSegConfig(frames="5:2"), "--frames"),
                        (KittiSegConfig(frames="a:b"), "START:STOP"),
-                       (KittiSegConfig(stride=0), "--frame-stride"),
+                       (KittiSegConfig(frame_stride=0), "--frame-stride"),
                        (KittiSegConfig(depth_ratio=0), "--depth-ratio"),
                        (KittiSegConfig(classes=("a",)), "19 class names"),
                        (KittiSegConfig(fusion="max"), "--fusion"),

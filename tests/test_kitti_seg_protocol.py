@@ -122,7 +122,7 @@ def test_shard_merge_equals_single_run(scene, blurry_model, tmp_path):
 
 
 def test_frames_and_stride_select_targets(scene, tmp_path):
-    r = run(_job(scene, tmp_path, config=KittiSegConfig(frames="2:9", stride=3)))
+    r = run(_job(scene, tmp_path, config=KittiSegConfig(frames="2:9", frame_stride=3)))
     assert r.state["frames"] == {"00": [2, 5, 8]}
     assert r.stats["n_points"] == sum(len(scene.uv[i]) for i in (2, 5, 8))
 

@@ -162,6 +162,22 @@ def test_a_shorter_rerun_leaves_one_consistent_sequence(tmp_path):
     assert len(list((tmp_path / "s" / "sequences" / "00" / "velodyne").iterdir())) == 2
 
 
+def test_a_second_sequence_into_one_root_is_refused(tmp_path, capsys):
+    from _bad_inputs import run_cli
+
+    run(SynthJob(tmp_path / "s", SynthConfig(frames=2, **TINY)))
+    manifest = (tmp_path / "s" / "synth.json").read_bytes()
+    with pytest.raises(ConfigError, match="expected a root for sequence 01 alone.*found "
+                       "sequence 00 generated there already.*--sequence 00 to regenerate"):
+        run(SynthJob(tmp_path / "s", SynthConfig(frames=2, sequence="01", **TINY)))
+    assert (tmp_path / "s" / "synth.json").read_bytes() == manifest  # untouched
+    assert not (tmp_path / "s" / "sequences" / "01").exists()
+    code, _, err = run_cli(["synth", tmp_path / "s", "--sequence", "01", "--n-frames", "2"],
+                           capsys)
+    assert code == 1 and err.count("\n") == 1 and "sequence 00 generated there" in err
+    run(SynthJob(tmp_path / "s", SynthConfig(frames=2, **TINY)))  # regenerating 00 is fine
+
+
 def test_an_unfinished_generation_is_not_reused(tmp_path, monkeypatch):
     import vlrc_eval.synth.lidar as lidar
 

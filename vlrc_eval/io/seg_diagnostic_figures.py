@@ -9,6 +9,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .render_png import pyplot, save_figure
+from .tables import signed_points
 
 RUNG_COLOURS = {"pred": "#4c72b0", "gt-poses": "#dd8452", "lidar": "#55a868"}
 
@@ -48,7 +49,8 @@ def save_ladder_png(path: str | Path, ladder: Mapping[str, dict],
     ax.legend(title="geometry", fontsize=8, title_fontsize=8, loc="upper left",
               bbox_to_anchor=(1.0, 1.0))
     loss = ("" if geometry_loss is None or n_groups > 1
-            else f"\ngeometry loss = mIoU(lidar) - mIoU(pred) = {100 * geometry_loss:.1f} points")
+            else f"\ngeometry loss = mIoU(lidar) - mIoU(pred) = {signed_points(geometry_loss)} "
+            "points")
     ax.set_title(f"{title or 'kitti-seg geometry ladder'}{loss}", fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path)

@@ -23,6 +23,21 @@ class Column:
     header: str
     kind: str = "float"  # "float" | "pct" | "int" | "str"
     digits: int = 3
+    wrap: int = 0  # terminal table: wrap longer text onto lines of this many characters
+
+
+def signed_points(fraction: float, digits: int = 1) -> str:
+    """A difference of fractions in percentage points with its sign, as printed: "+1.2",
+    "-3.0", and "0.0" (never "-0.0" or "+0.0") when it rounds to zero."""
+    value = round(100.0 * fraction, digits)
+    if value == 0:
+        return f"{0.0:.{digits}f}"
+    return f"{value:+.{digits}f}"
+
+
+def _unsigned_zero(text: str) -> str:
+    """"-0.00" -> "0.00": a value that rounds to zero is printed without a sign."""
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
 
 
 def _cell(value: Any, col: Column) -> str:
@@ -35,8 +50,8 @@ def _cell(value: Any, col: Column) -> str:
     if col.kind == "int":
         return str(int(value))
     if col.kind == "pct":
-        return f"{100.0 * float(value):.{max(col.digits - 2, 1)}f}"
-    return f"{float(value):.{col.digits}f}"
+        return _unsigned_zero(f"{100.0 * float(value):.{max(col.digits - 2, 1)}f}")
+    return _unsigned_zero(f"{float(value):.{col.digits}f}")
 
 
 def cell_text(value: Any, col: Column) -> str:
@@ -106,6 +121,13 @@ def render_table(rows: Sequence[dict], columns: Sequence[Column], fmt: str = "ta
         lines += [r"\bottomrule", r"\end{tabular}"]
         lines += [r"\par\footnotesize " + latex_escape(n) for n in footnotes]
         return "\n".join(lines) + "\n"
+    if any(c.wrap for c in columns):  # one table row may take several lines
+        import textwrap
+
+        lines_of = [[textwrap.wrap(x, c.wrap) or [""] if c.wrap else [x]
+                     for x, c in zip(r, columns)] for r in grid]
+        grid = [[cell[k] if k < len(cell) else "" for cell in row]
+                for row in lines_of for k in range(max(len(cell) for cell in row))]
     widths = [max(len(h), *(len(r[i]) for r in grid)) if grid else len(h)
               for i, h in enumerate(headers)]
 

@@ -26,6 +26,7 @@ from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack,
                                 window_range)
 from ..geometry.pinhole import GridMap
 from ..io.kitti_frames import SequenceInputs
+from ..io import tables
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, segmentation_scores
 from ..schema import Result
@@ -53,7 +54,7 @@ class KittiSegConfig:
     prompt: str = DEFAULT_PROMPT
     frames: str | None = None  # START:STOP
     cache_dtype: str = "float16"  # how the dense model's logits are cached (docs/kitti-seg.md)
-    stride: int = 1
+    frame_stride: int = 1  # --frame-stride: every k-th target frame
     geometry: str = "pred"  # pred | gt-poses | lidar (docs/kitti-seg.md, the geometry ladder)
     ladder: bool = False  # every rung in one run
     exclude_target: bool = False  # the other views alone
@@ -82,9 +83,9 @@ class KittiSegConfig:
         if not (self.depth_ratio > 0 and np.isfinite(self.depth_ratio)):
             raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
                               found=str(self.depth_ratio), fix="use the protocol's 0.25")
-        if self.stride < 1:
+        if self.frame_stride < 1:
             raise ConfigError(where="--frame-stride", expected="a stride >= 1",
-                              found=str(self.stride),
+                              found=str(self.frame_stride),
                               fix="pass --frame-stride 1 to evaluate every frame")
         if len(self.classes) != NUM_CLASSES:
             raise ConfigError(where="--classes", expected=f"{NUM_CLASSES} class names (the "
@@ -181,7 +182,8 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                           found=repr(regions), fix="check the folder path")
     config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
                             fusion=fusion, regions=str(regions), classes=classes_option(classes),
-                            prompt=prompt, frames=frames, stride=frame_stride, geometry=geometry,
+                            prompt=prompt, frames=frames, frame_stride=frame_stride,
+                            geometry=geometry,
                             ladder=bool(ladder), exclude_target=bool(exclude_target),
                             unseen=unseen,
                             cache_dtype=check_choice("--cache-dtype", cache_dtype, CACHE_DTYPES))
@@ -306,7 +308,7 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
 
 def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
     """Target frames per sequence after --frames, --frame-stride and --shard."""
-    return plan_frames(lengths, job.config.frames, job.config.stride, job.shard)
+    return plan_frames(lengths, job.config.frames, job.config.frame_stride, job.shard)
 
 
 def _open_dumps(job: KittiSegJob) -> tuple[dict, dict, list]:
@@ -761,7 +763,11 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
         for seq, s in result.per_sequence.items():
             rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
                          "support": s.get("n_points")})
-    for rung, s in m.get("ladder", {}).items():
+    from .seg_scoring import ladder_order
+
+    ladder = m.get("ladder", {})
+    for rung in ladder_order(ladder):  # pred, gt-poses, lidar (a JSON file sorts its keys)
+        s = ladder[rung]
         rows.append({"name": f"geometry {rung}" + (" (skipped: " + ", ".join(
             s["skipped_sequences"]) + ")" if s.get("skipped_sequences") else ""),
             "iou": s.get("miou"), "acc": s.get("macc"), "support": s.get("n_points")})
@@ -773,7 +779,7 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
              f"{', LiDAR labels' if c.get('lidar_labels') else ''}"
              f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}"
              f"{', target excluded' if c.get('exclude_target') else ''}): "
-             f"{m.get('n_frames')} frames, overall acc "
+             f"{plural(m.get('n_frames'), 'frame')}, overall acc "
              f"{'-' if oa is None else f'{100 * oa:.1f}'} %")
     cov = m.get("coverage")
     if cov and cov.get("target_only_share") is not None:
@@ -784,5 +790,7 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
     if "ladder" in m:
         loss = m.get("geometry_loss")
         title += ("\ngeometry loss = mIoU(lidar) - mIoU(pred) = "
-                  + ("n/a" if loss is None else f"{100 * loss:+.1f} points"))
+                  + ("n/a" if loss is None else f"{tables.signed_points(loss)} points"))
     return rows, COLUMNS, title
+
+

@@ -361,7 +361,7 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
     if c.get("kitti_segments"):
         columns += [Column("kitti_t_err_pct", "t_err %", digits=3),
                     Column("kitti_r_err_deg_per_100m", "r_err deg/100m", digits=3)]
-    if c.get("align") in ("sim3", "scale") and len(result.per_sequence) == 1:
+    if c.get("align") in ("sim3", "scale"):  # each sequence's fitted scale; the mean row: "-"
         columns.append(Column("sim3_scale", "scale", digits=4))
     columns.append(Column("n_poses", "poses", "int"))
     title = (f"pose ({c.get('preset') or 'custom'}: align {c.get('align')}, RPE delta "

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import IncompatibleStateError
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
+from .seg_ladder import RUNGS
 from ..metrics.coverage import (add_counts, coverage_jsonable, coverage_metrics, empty_coverage,
                                 merge_coverage)
 
@@ -28,6 +29,12 @@ def no_label(res, oracle: bool) -> np.ndarray:
     if oracle:
         out |= ~np.any(res.scores != 0, axis=1)
     return out
+
+
+def ladder_order(rungs) -> list:
+    """The rungs in the ladder's order (RUNGS: pred, gt-poses, lidar), whatever order a JSON
+    file (sorted keys) or a merge gave them."""
+    return sorted(rungs, key=lambda r: RUNGS.index(r) if r in RUNGS else len(RUNGS))
 
 
 @dataclass
@@ -136,7 +143,8 @@ def diagnostics_metrics(state: dict, config: dict, scored) -> dict:
     if "unseen" in state:
         out["n_unseen"] = int(np.sum(state["unseen"]))
     if "ladder" in state:
-        ladder = {r: rung_scores(s, unseen_mode, scored) for r, s in state["ladder"].items()}
+        ladder = {r: rung_scores(state["ladder"][r], unseen_mode, scored)
+                  for r in ladder_order(state["ladder"])}
         out["ladder"] = ladder
         lid, pre = ladder.get("lidar", {}), ladder.get("pred", {})
         comparable = (lid.get("miou") is not None and pre.get("miou") is not None
@@ -166,7 +174,7 @@ def merge_diagnostics(states: Sequence[dict]) -> dict:
         out["coverage"] = merge_coverage([s["coverage"] for s in states])
     if all("ladder" in s for s in states):
         ladder = {}
-        for rung in states[0]["ladder"]:
+        for rung in ladder_order(states[0]["ladder"]):
             parts = [s["ladder"][rung] for s in states]
             seqs = sorted({k for p in parts for k in p["per_sequence"]})
             ladder[rung] = {

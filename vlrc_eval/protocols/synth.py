@@ -216,6 +216,7 @@ def prepare_folder(out: Path, config: SynthConfig) -> None:
                               found="a folder with other files",
                               fix="pass a new folder (synth never writes over other data)")
         seq = config.sequence
+        _refuse_other_sequence(out, seq)
         for folder in (out / "sequences" / seq, out / "labels" / seq, out / "gt" / seq):
             if not folder.is_dir():
                 continue
@@ -225,6 +226,26 @@ def prepare_folder(out: Path, config: SynthConfig) -> None:
                     path.unlink()
     write_result(Result(command="synth", config=asdict(config), stats={"complete": False}),
                  manifest)
+
+
+def _refuse_other_sequence(out: Path, seq: str) -> None:
+    """One synth root holds one sequence: its ``synth.json`` and ``scene/`` describe that one,
+    so writing another sequence there would describe it wrongly (refused, not merged)."""
+    from ..errors import InputError
+    from ..io.results import read_result
+
+    try:
+        previous = read_result(out / MANIFEST).config.get("sequence")
+    except InputError:
+        previous = None
+    others = sorted(p.name for p in (out / "sequences").glob("*") if p.is_dir() and p.name != seq)
+    if previous not in (None, seq) or others:
+        held = previous if previous not in (None, seq) else others[0]
+        raise ConfigError(where=out, expected=f"a root for sequence {seq} alone (synth.json and "
+                          "scene/ describe one generated sequence)",
+                          found=f"sequence {held} generated there already",
+                          fix=f"pass a new folder for sequence {seq}, or --sequence {held} to "
+                          "regenerate that one")
 
 
 def _sha256(path) -> str:
