@@ -46,8 +46,12 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
     if quiet:
         return
     p = outcome.paths
+    stats = outcome.summary.stats
     lines = [
         "",
+        f"demo: {stats['seconds']:.1f} s ("
+        f"{'sequence generated' if stats['generated'] else 'sequence reused'}, every command "
+        "and picture included)",
         "What the rows are: " + "; ".join(f"{r['dump']} = {r['what']}" for r in outcome.rows)
         + ".",
         "Better geometry fuses the views better: exact scores the highest mIoU, the "

@@ -25,9 +25,11 @@ P = click.Path(path_type=Path)
               "embeddings) for an embeddings model.")
 @click.option("--text-encoder", type=P, help="ONNX text encoder (with --tokenizer).")
 @click.option("--tokenizer", type=P, help="tokenizer.json of the text encoder.")
-@click.option("--labels", type=P, help="Pseudo-label folder LABELS/SS/%06d.png (trainIds).")
-@click.option("--labeler", type=P, help="Labeler ONNX (SegFormer style); makes the label "
-              "folder once.")
+@click.option("--labels", type=P, help="Pseudo labels to read: a folder LABELS/SS/%06d.png of trainIds (or use "
+              "--labeler to make them; docs/index.md 'Labels: four names').")
+@click.option("--labeler", type=P, help="Pseudo labeler ONNX (SegFormer style): labels each image once, kept in "
+              "the cache (--cache), keyed by the labeler's and the image's content (instead of "
+              "--labels).")
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
               "(instead of velodyne + labels).")
 @click.option("--classes", default="cityscapes", show_default=True,
@@ -62,7 +64,8 @@ P = click.Path(path_type=Path)
 @click.option("--vis-frames", metavar="N|LIST|all", help=VIS_FRAMES_HELP)
 @click.option("--lidar-labels", type=P, help="SemanticKITTI root (ROOT/sequences/SS/labels/"
               "%06d.label): score each LiDAR point on its own real label instead of the "
-              "pseudo labels.")
+              "pseudo labels (the reference scored; the pseudo labels still feed --model "
+              "labels).")
 @click.option("--geometry", type=click.Choice(["pred", "gt-poses", "lidar"]), default="pred",
               show_default=True, help="pred: the dump (the protocol); gt-poses: dump depth "
               "and K with the dataset's poses; lidar: the LiDAR points with the dataset's "
