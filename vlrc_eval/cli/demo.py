@@ -18,7 +18,7 @@ from ._common import FORMATS, renamed_option
 @renamed_option("--frames", "--n-frames", "the number of frames to generate; --frames is a "
                 "START:STOP range")
 @click.option("--width", default=620, show_default=True,
-              help="image_2 width (half KITTI's 1241, to stay under a minute).")
+              help="image_2 width (half KITTI's 1241, to keep the demo short).")
 @click.option("--height", default=188, show_default=True, help="image_2 height.")
 @click.option("--seed", default=0, show_default=True, help="Street layout and noise.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True)

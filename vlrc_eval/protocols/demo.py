@@ -60,7 +60,7 @@ class DemoConfig:
     """What the demo generates and evaluates.
 
     frames, width, height, seed: the generated sequence (half KITTI's size by default, so the
-    whole demo stays under a minute on 2 cores). window: the kitti-seg window (docs/design.md
+    whole demo stays short on 2 cores). window: the kitti-seg window (docs/design.md
     section 5: 10).
     lidar_azimuth: LiDAR columns (1024: half a KITTI scan, ~10,000 scored points a frame).
     picture_frame: the frame drawn and written as a cloud (default: the middle one).
