@@ -216,6 +216,7 @@ def test_cli(tmp_path, capsys):
         main(["check", str(tmp_path / "bad"), "-q", "-o", str(out_json)])
     out = capsys.readouterr().out
     assert exc.value.code == 1 and "NOT usable" in out and "transpose every 4x4 pose" in out
+    assert max(len(line) for line in out.splitlines()) < 150  # long findings wrap
     data = json.loads(out_json.read_text())
     assert data["schema"] == "vlrc-eval/check" and data["metrics"]["n_errors"] >= 1
     with pytest.raises(SystemExit) as exc:

@@ -109,3 +109,26 @@ def test_bad_requests(tmp_path, capsys):
         build(collect([results, tmp_path / "second.json"]))
     code, _, err = run_cli(["table", tmp_path / "missing.json"], capsys)
     assert code == 1 and "missing.json" in err and err.count("\n") == 1
+
+
+def test_table_pieces_wrap_signs_and_orders():
+    from vlrc_eval.io.tables import Column, render_table, signed_points
+    from vlrc_eval.protocols.kitti_seg import plural, summary_table
+    from vlrc_eval.protocols.seg_scoring import ladder_order
+    from vlrc_eval.schema import Result
+
+    cols = [Column("a", "a", "str"), Column("b", "b", "str", wrap=10)]
+    text = render_table([{"a": "x", "b": "one two three four five"}], cols)
+    assert text.splitlines()[2:] == ["x  one two", "   three four", "   five"]
+    assert signed_points(-0.0004) == "0.0" and signed_points(0.0004) == "0.0"
+    assert signed_points(0.012) == "+1.2" and signed_points(-0.03) == "-3.0"
+    assert render_table([{"v": -1e-9}], [Column("v", "v")]).splitlines()[-1] == "0.000"
+    assert plural(1, "frame") == "1 frame" and plural(40, "frame") == "40 frames"
+    assert ladder_order(["gt-poses", "lidar", "pred"]) == ["pred", "gt-poses", "lidar"]
+    # a merged or re-read result holds its ladder in sorted-key order; the table does not
+    ladder = {r: {"miou": 0.5, "macc": 0.5, "n_points": 1} for r in ("gt-poses", "lidar", "pred")}
+    rows, _, title = summary_table(Result(command="kitti-seg", metrics={
+        "miou": 0.5, "n_frames": 1, "ladder": ladder, "geometry_loss": -0.0001}))
+    assert [r["name"] for r in rows if r["name"].startswith("geometry")] == [
+        "geometry pred", "geometry gt-poses", "geometry lidar"]
+    assert "1 frame," in title and "= 0.0 points" in title

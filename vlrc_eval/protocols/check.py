@@ -200,8 +200,8 @@ def findings_of(result: Result) -> list[Finding]:
 
 
 COLUMNS = [Column("sequence", "sequence", "str"), Column("severity", "severity", "str"),
-           Column("code", "check", "str"), Column("message", "finding", "str", wrap=64),
-           Column("fix", "fix", "str", wrap=48)]  # a terminal row stays under 150 characters
+           Column("code", "check", "str"), Column("message", "finding", "str", wrap=58),
+           Column("fix", "fix", "str", wrap=44)]  # a terminal row stays under 150 characters
 
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
