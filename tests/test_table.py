@@ -132,3 +132,17 @@ def test_table_pieces_wrap_signs_and_orders():
     assert [r["name"] for r in rows if r["name"].startswith("geometry")] == [
         "geometry pred", "geometry gt-poses", "geometry lidar"]
     assert "1 frame," in title and "= 0.0 points" in title
+
+
+def test_pose_table_keeps_its_scale_column_with_several_sequences():
+    from vlrc_eval.protocols.pose import summary_table
+    from vlrc_eval.schema import Result
+
+    for n in (1, 2):
+        per = {f"0{i}": {"ate_rmse": 0.1, "sim3_scale": 1.0 + i, "n_poses": 5} for i in range(n)}
+        rows, columns, _ = summary_table(Result(command="pose", config={
+            "align": "sim3", "delta": 1.0, "delta_unit": "frames"}, per_sequence=per,
+            metrics={"ate_rmse": 0.1}))
+        assert "sim3_scale" in [c.key for c in columns], n
+        if n == 2:  # each sequence its fitted scale; no mean of scales
+            assert [r.get("sim3_scale") for r in rows] == [1.0, 2.0, None]
