@@ -77,6 +77,8 @@ def save_coverage_png(path: str | Path, coverage: dict, title: str = "",
 
     coverage: a result's ``metrics.coverage`` (views_histogram, by_range, by_views, ...).
     """
+    from matplotlib.patches import Patch
+
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(12.0, 3.8), dpi=110)
     hist = np.asarray(coverage["views_histogram"])
@@ -98,7 +100,7 @@ def save_coverage_png(path: str | Path, coverage: dict, title: str = "",
                                              (0.2, "overall_acc", "#8172b3", "overall acc.")):
             values = [_pct(coverage[key][b].get(metric)) for b in bins]
             ax.bar(xs + offset, np.nan_to_num(values), 0.38,
-                   color=["#c8c8c8" if f else colour for f in few], label=name)
+                   color=["#c8c8c8" if f else colour for f in few])
             for x, v in zip(xs + offset, values):
                 ax.text(x, (0 if np.isnan(v) else v) + 1, "n/a" if np.isnan(v) else f"{v:.0f}",
                         ha="center", va="bottom", fontsize=6)
@@ -106,8 +108,11 @@ def save_coverage_png(path: str | Path, coverage: dict, title: str = "",
                            for b, n, f in zip(bins, counts, few)], fontsize=7)
         ax.set_xlabel(label, fontsize=8)
         ax.set_ylabel("%")
-        ax.set_ylim(0, 115)
-        ax.legend(fontsize=6, loc="upper right", ncol=2)
+        ax.set_ylim(0, 130)
+        ax.legend(handles=[Patch(color="#55a868", label="mIoU"),  # not the first bar's grey
+                           Patch(color="#8172b3", label="overall acc."),
+                           Patch(color="#c8c8c8", label=f"< {min_points} points")],
+                  fontsize=6, loc="upper center", ncol=3)
         ax.set_title(f"mIoU and overall accuracy by {label.split(' in ')[0]}", fontsize=9)
     fig.suptitle(f"{title or 'kitti-seg coverage'}\nbins under {min_points} points in grey "
                  "(too few to read)", fontsize=9)
