@@ -18,8 +18,10 @@ P = click.Path(path_type=Path)
               help="Evaluation-set folder: OUT_DIR/SS/%06d.npz + OUT_DIR/manifest.json.")
 @renamed_option("--out", "--out-dir", "the evaluation-set folder; -o/--output is the result "
                 "JSON")
-@click.option("--labels", type=P, help="Pseudo-label folder LABELS/SS/%06d.png.")
-@click.option("--labeler", type=P, help="ONNX labeler (labels made once, cached).")
+@click.option("--labels", type=P, help="Pseudo labels to read: a folder LABELS/SS/%06d.png of "
+              "trainIds (docs/index.md 'Labels: four names').")
+@click.option("--labeler", type=P, help="Pseudo labeler ONNX (SegFormer style): labels each "
+              "image once, kept in the cache (--cache), keyed by content (instead of --labels).")
 @click.option("--sequences", help="Comma-separated sequences (default: all).")
 @click.option("--frames", help="Frames START:STOP (STOP exclusive).")
 @output_options

@@ -14,7 +14,8 @@ P = click.Path(path_type=Path)
 @click.command("make-labels")
 @click.option("--kitti", required=True, type=P, help="KITTI Odometry root.")
 @click.option("--labeler", required=True, type=P, help="SegFormer-style ONNX labeler "
-              "(logits (1, 19, h, w)) + optional sidecar.")
+              "(logits (1, 19, h, w)) + optional sidecar; its labels live in the cache, this "
+              "command exports them as a --labels folder (docs/index.md 'Labels: four names').")
 @click.option("--out-dir", "out", required=True,
               type=click.Path(file_okay=False, path_type=Path),
               help="Label folder to write (an export, never read back): OUT_DIR/SS/%06d.png "
