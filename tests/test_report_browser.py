@@ -54,10 +54,14 @@ window.addEventListener('load', function () {
 </script>"""
 
 
+NAMES = ("chromium", "chromium-browser")
+FALLBACK = Path("/usr/bin/chromium")
+
+
 def chromium() -> str:
-    found = shutil.which("chromium") or shutil.which("chromium-browser")
-    if found is None and Path("/usr/bin/chromium").exists():
-        found = "/usr/bin/chromium"
+    found = next((shutil.which(n) for n in NAMES if shutil.which(n)), None)
+    if found is None and FALLBACK.exists():
+        found = str(FALLBACK)
     if found is None:
         reason = ("headless Chromium is not installed (Debian: apt-get install -y chromium); "
                   "the report page was not rendered in a browser")
@@ -71,6 +75,20 @@ def browse(binary: str, profile: Path, *args: str) -> subprocess.CompletedProces
     profile.mkdir(parents=True, exist_ok=True)
     return subprocess.run([binary, *FLAGS, f"--user-data-dir={profile}", *args],
                           capture_output=True, text=True, timeout=120)
+
+
+def test_without_chromium_skip_says_why_unless_required(monkeypatch, tmp_path):
+    import sys
+
+    module = sys.modules[__name__]
+    monkeypatch.setattr(module, "NAMES", ("no-such-browser-here",))
+    monkeypatch.setattr(module, "FALLBACK", tmp_path / "none")
+    monkeypatch.delenv("VLRC_REQUIRE_BROWSER", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="apt-get install -y chromium"):
+        chromium()
+    monkeypatch.setenv("VLRC_REQUIRE_BROWSER", "1")
+    with pytest.raises(pytest.fail.Exception, match="VLRC_REQUIRE_BROWSER=1 but headless"):
+        chromium()
 
 
 def load_probe(binary: str, profile: Path, page: Path) -> tuple[dict, str]:
