@@ -27,8 +27,8 @@ def test_killed_depth_run_leaves_nothing(tmp_path, sig):
     out.parent.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "vlrc_eval", "depth", "--gt", str(gt),
                              "--pred", str(pred), "--save-vis", str(tmp_path / "vis"),
-                             "--vis-frames", "all", "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                             "--vis-frames", "all", "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline and not any((tmp_path / "vis").rglob("*.png")):
         time.sleep(0.05)

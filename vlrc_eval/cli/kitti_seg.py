@@ -25,11 +25,12 @@ P = click.Path(path_type=Path)
               "embeddings) for an embeddings model.")
 @click.option("--text-encoder", type=P, help="ONNX text encoder (with --tokenizer).")
 @click.option("--tokenizer", type=P, help="tokenizer.json of the text encoder.")
-@click.option("--labels", type=P, help="Pseudo labels to read: a folder LABELS/SS/%06d.png of trainIds (or use "
-              "--labeler to make them; docs/index.md 'Labels: four names').")
-@click.option("--labeler", type=P, help="Pseudo labeler ONNX (SegFormer style): labels each image once, kept in "
-              "the cache (--cache), keyed by the labeler's and the image's content (instead of "
-              "--labels).")
+@click.option("--labels", type=P, help="Pseudo labels to read: a folder "
+              "LABELS/SS/%06d.png of trainIds (or use --labeler to make them; docs/index.md "
+              "'Labels: four names').")
+@click.option("--labeler", type=P, help="Pseudo labeler ONNX (SegFormer style): "
+              "labels each image once, kept in the cache (--cache), keyed by the labeler's and "
+              "the image's content (instead of --labels).")
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
               "(instead of velodyne + labels).")
 @click.option("--classes", default="cityscapes", show_default=True,
@@ -83,7 +84,8 @@ P = click.Path(path_type=Path)
 def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokenizer, labels,
             labeler, evalset, classes, prompt, window, visibility, depth_ratio, fusion, regions,
             frames, frame_stride, cache, shard, cache_dtype, device, batch, save_clouds,
-            save_vis, vis_frames, lidar_labels, geometry, ladder, exclude_target, unseen, fmt, output, quiet):
+            save_vis, vis_frames, lidar_labels, geometry, ladder, exclude_target, unseen, fmt,
+            output, quiet):
     """KITTI zero-shot open-vocabulary 3D segmentation (docs/design.md section 5): mIoU, mAcc.
 
     Lifts the LiDAR pixels of each target frame with the dump's depth and poses, fuses the
@@ -100,7 +102,8 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
                            visibility=visibility, depth_ratio=depth_ratio, fusion=fusion,
                            regions=regions, frames=frames, frame_stride=frame_stride, cache=cache,
                            shard=shard, device=device, batch=batch, save_clouds=save_clouds,
-                           save_vis=save_vis, vis_frames=vis_frames, lidar_labels=lidar_labels, geometry=geometry,
+                           save_vis=save_vis, vis_frames=vis_frames, lidar_labels=lidar_labels,
+                           geometry=geometry,
                            ladder=ladder, exclude_target=exclude_target, unseen=unseen,
                            cache_dtype=cache_dtype)
     tune_allocator()  # a process setting: the command's, never the library's
