@@ -18,7 +18,7 @@ from ._common import FORMATS, renamed_option
 @renamed_option("--frames", "--n-frames", "the number of frames to generate; --frames is a "
                 "START:STOP range")
 @click.option("--width", default=620, show_default=True,
-              help="image_2 width (half KITTI's 1241, to stay under a minute).")
+              help="image_2 width (half KITTI's 1241, to keep the demo short).")
 @click.option("--height", default=188, show_default=True, help="image_2 height.")
 @click.option("--seed", default=0, show_default=True, help="Street layout and noise.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True)
@@ -46,8 +46,12 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
     if quiet:
         return
     p = outcome.paths
+    stats = outcome.summary.stats
     lines = [
         "",
+        f"demo: {stats['seconds']:.1f} s ("
+        f"{'sequence generated' if stats['generated'] else 'sequence reused'}, every command "
+        "and picture included)",
         "What the rows are: " + "; ".join(f"{r['dump']} = {r['what']}" for r in outcome.rows)
         + ".",
         "Better geometry fuses the views better: exact scores the highest mIoU, the "
@@ -56,8 +60,11 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
         f"--kitti {p['kitti']}",
         "",
         "Open:",
+        f"  {p['report']}   the table, charts and pictures in one page "
+        f"({p['report_bytes'] / 1e6:.1f} MB, offline)",
         f"  {p['pictures']}/         frame, labels and the fused cloud of every dump (PNG)",
-        f"  {p['pose_plots']}/    trajectories, top view, coloured by ATE",
+        f"  {p['pose_plots']}/    trajectories (xz plane, coloured by APE), APE over time, "
+        "RPE per pair",
         f"  {p['seg_pictures']}/     exact dump: input | labels | fused 3D prediction | depth, "
         "and the confusion matrix",
         f"  {p['query']}/car/panel.png   \"car\" queried in 3D: frame, cloud, heat map, depth",

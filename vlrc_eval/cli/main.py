@@ -34,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "seg3d": ("vlrc_eval.cli.seg3d", "3D semantic segmentation benchmarks (ScanNet, Matterport3D, nuScenes)."),
     "inst3d": ("vlrc_eval.cli.inst3d", "3D instance AP as ScanNet's evaluate_semantic_instance.py."),
     "make-gt": ("vlrc_eval.cli.make_gt", "Benchmark ground truth from raw ScanNet scenes."),
+    "table": ("vlrc_eval.cli.table", "The paper table of results: one row per dump, best marked."),
+    "report": ("vlrc_eval.cli.report", "One self-contained HTML page of results and their pictures."),
 }
 
 

@@ -20,8 +20,12 @@ from ..geometry.render import (Render, VirtualCamera, auto_camera, frustum_segme
 from .atomic import atomic_path
 
 IGNORE_RGB = (160, 160, 160)  # points with label 255 (or NaN values) are drawn grey
+INVALID_HEX = "#d9d9d9"  # invalid depth / no value in every picture (named in its legend)
+INVALID_RGB = (217, 217, 217)
 FIRST_CAMERA_RGB = (220, 30, 30)
 CAMERA_RGB = (60, 60, 60)
+RIGHT_RGB = (40, 170, 70)  # right / wrong overlay of scored points (mmseg / OpenScene style)
+WRONG_RGB = (225, 40, 40)
 
 
 def pyplot():
@@ -146,7 +150,8 @@ def save_cloud_png(path: str | Path, points_world: np.ndarray, *,
                    camera: VirtualCamera | None = None, poses: np.ndarray | None = None,
                    K: np.ndarray | None = None, frame_hw: Sequence[int] | None = None,
                    picture_hw: Sequence[int] = (540, 960), radius: int = 1,
-                   class_names: Sequence[str] = CLASSES) -> VirtualCamera:
+                   class_names: Sequence[str] = CLASSES, correct: np.ndarray | None = None,
+                   first_frame: int | None = 0) -> VirtualCamera:
     """Write a PNG of a point cloud with a title and a colour bar or a class legend.
 
     points_world: (N, 3) float, metres. Exactly one of:
@@ -154,6 +159,9 @@ def save_cloud_png(path: str | Path, points_world: np.ndarray, *,
         the 2nd..98th percentiles; ``tau`` is marked on the bar);
     labels: (N,) int Cityscapes trainIds (legend with the names of the classes shown);
     colours: (N, 3) uint8 RGB (no bar, no legend).
+    correct: with ``labels``, (N,) int (1 right, 0 wrong, else no reference): the same view
+    coloured right / wrong is drawn under the labels. first_frame: the frame of ``poses[0]``
+    (named in the legend beside its red frustum).
     The other arguments are :func:`render_cloud`'s. Returns the camera used (so several
     pictures can share one viewpoint).
     """
@@ -179,15 +187,35 @@ def save_cloud_png(path: str | Path, points_world: np.ndarray, *,
     image, camera, render = render_cloud(points_world, colours, camera=camera, poses=poses,
                                          K=K, frame_hw=frame_hw, picture_hw=picture_hw,
                                          radius=radius)
+    if correct is not None:
+        correct = np.asarray(correct).reshape(-1)
+        if labels is None or correct.shape[0] != n:
+            raise ShapeError(where="save_cloud_png", expected=f"labels and {n} right/wrong "
+                             "flags (one per point)", found=f"{correct.shape[0]} flags",
+                             fix="give one flag per labelled point")
+        right, _, _ = render_cloud(points_world, correctness_colours(correct), camera=camera,
+                                   poses=poses, K=K, frame_hw=frame_hw,
+                                   picture_hw=picture_hw, radius=radius)
+        gap = np.full((12, image.shape[1], 3), 255, np.uint8)
+        image = np.concatenate([image, gap, right], axis=0)  # labels above, right / wrong below
+    cameras = camera_legend_handles(first_frame) if poses is not None and K is not None \
+        and frame_hw is not None else []
     fig, ax, side = picture_figure(image.shape[:2], side="bar" if norm is not None else
-                                   "legend" if labels is not None else None)
+                                   "legend" if labels is not None or cameras else None)
     ax.imshow(image, interpolation="nearest")
     ax.set_title(title, fontsize=11)
     if norm is not None:
         add_colour_bar(fig, side, cmap, norm[0], norm[1], value_label, tau)
+        if cameras:
+            ax.legend(handles=cameras, loc="lower left", fontsize=8)
     elif labels is not None:
         shown = labels[render.index[render.covered]] if render.covered.any() else labels[:0]
         add_class_legend(side, shown, class_names)
+        extra = cameras + (correctness_legend_handles() if correct is not None else [])
+        if extra:
+            ax.legend(handles=extra, loc="lower right", fontsize=8, framealpha=0.9)
+    elif cameras:
+        side.legend(handles=cameras, loc="upper left", fontsize=8, frameon=False)
     save_figure(fig, path)
     return camera
 
@@ -229,10 +257,39 @@ def picture_figure(image_hw: Sequence[int], side: str | None = None, width_in: f
     return fig, ax, side_ax
 
 
+def camera_legend_handles(first_frame: int | None = 0) -> list:
+    """Legend lines for the frusta :func:`draw_cameras` draws (the first camera in red)."""
+    from matplotlib.lines import Line2D
+
+    first = "first camera" + ("" if first_frame is None else f" (frame {first_frame})")
+    return [Line2D([], [], color=np.array(FIRST_CAMERA_RGB) / 255, linewidth=2, label=first),
+            Line2D([], [], color=np.array(CAMERA_RGB) / 255, linewidth=1,
+                   label="other cameras")]
+
+
+def correctness_colours(correct: np.ndarray) -> np.ndarray:
+    """correct: (N,) int, 1 right, 0 wrong, anything else no reference -> (N, 3) uint8 RGB
+    (green, red, grey)."""
+    correct = np.asarray(correct).reshape(-1)
+    out = np.tile(np.array(IGNORE_RGB, np.uint8), (len(correct), 1))
+    out[correct == 1] = RIGHT_RGB
+    out[correct == 0] = WRONG_RGB
+    return out
+
+
+def correctness_legend_handles() -> list:
+    from matplotlib.patches import Patch
+
+    return [Patch(color=np.array(RIGHT_RGB) / 255, label="right"),
+            Patch(color=np.array(WRONG_RGB) / 255, label="wrong"),
+            Patch(color=np.array(IGNORE_RGB) / 255, label="no reference")]
+
+
 def add_class_legend(ax, labels: np.ndarray, names: Sequence[str] = CLASSES,
-                     title: str = "class") -> None:
-    """A legend in ``ax`` naming the classes present in ``labels`` (..., int trainIds)."""
-    handles = class_legend_handles(labels, names)
+                     title: str = "class", extra: Sequence = ()) -> None:
+    """A legend in ``ax`` naming the classes present in ``labels`` (..., int trainIds), then
+    the ``extra`` handles (cameras, right / wrong)."""
+    handles = class_legend_handles(labels, names) + list(extra)
     if not handles:
         return
     # as many columns as it takes to fit the axis' height (about 0.2 inch an entry at 8 pt)
@@ -263,12 +320,61 @@ def add_colour_bar(fig, cax, cmap: str, vmin: float, vmax: float, label: str = "
     return bar
 
 
-def save_figure(fig, path: str | Path) -> Path:
-    """Write a matplotlib figure to ``path`` as PNG atomically and close it."""
+def figure_texts(fig) -> list[str]:
+    """Every title, axis label, colour-bar label and legend entry of ``fig``, in drawing
+    order: what a reader of the picture is told (kept in the PNG, see :func:`save_figure`)."""
+    out = []
+    if getattr(fig, "_suptitle", None) is not None and fig._suptitle.get_text():
+        out.append(fig._suptitle.get_text())
+    legends = [ax.get_legend() for ax in fig.axes]
+    for ax, legend in zip(fig.axes, legends):
+        for text in (ax.get_title(), ax.get_xlabel(), ax.get_ylabel()):
+            if text:
+                out.append(text)
+        if legend is not None:
+            if legend.get_title().get_text():
+                out.append(legend.get_title().get_text())
+            out += [t.get_text() for t in legend.get_texts()]
+    for legend in fig.legends:  # figure-level legends (fig.legend)
+        out += [t.get_text() for t in legend.get_texts()]
+    return out
+
+
+def save_figure(fig, path: str | Path, bbox_inches: str | None = None) -> Path:
+    """Write a matplotlib figure to ``path`` as PNG atomically and close it. The figure's
+    texts (:func:`figure_texts`, one a line) go into the PNG's ``Description`` text chunk, so
+    a test (or a person with an image viewer) can read what the picture says."""
     plt = pyplot()
     try:
         with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, format="png")
+            fig.savefig(tmp, format="png", bbox_inches=bbox_inches,
+                        metadata={"Description": "\n".join(figure_texts(fig)),
+                                  "Software": "vlrc-eval"})
     finally:
         plt.close(fig)
     return Path(path)
+
+
+def png_description(path: str | Path) -> str:
+    """The ``Description`` text chunk of a PNG written by :func:`save_figure` ("" if none)."""
+    import zlib
+
+    data = Path(path).read_bytes()
+    pos = 8
+    while pos + 8 <= len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        kind = data[pos + 4:pos + 8]
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"tEXt" and body.startswith(b"Description\0"):
+            return body[len(b"Description\0"):].decode("latin-1")
+        if kind == b"zTXt" and body.startswith(b"Description\0"):
+            return zlib.decompress(body[len(b"Description\0") + 1:]).decode("latin-1")
+        if kind == b"iTXt" and body.startswith(b"Description\0"):
+            rest = body[len(b"Description\0"):]
+            compressed = rest[0] == 1
+            rest = rest[2:]
+            rest = rest[rest.index(b"\0") + 1:]  # language tag
+            rest = rest[rest.index(b"\0") + 1:]  # translated keyword
+            return (zlib.decompress(rest) if compressed else rest).decode("utf-8")
+        pos += 12 + n
+    return ""

@@ -11,7 +11,8 @@
    ``intrinsics`` run on each dump; one row per dump gathers the headline numbers.
 4. Outputs: every result JSON (``DIR/results/<dump>/<command>.json`` and
    ``DIR/results/summary.json``), a labelled PLY of the lifted, fused cloud of one frame for
-   each dump (``DIR/clouds/<dump>/00/%06d.ply``) and PNG pictures (``DIR/pictures``).
+   each dump (``DIR/clouds/<dump>/00/%06d.ply``), PNG pictures (``DIR/pictures``) and the
+   report page of all of them (``DIR/report.html``, ``vlrc-eval report``).
 """
 from __future__ import annotations
 
@@ -59,7 +60,7 @@ class DemoConfig:
     """What the demo generates and evaluates.
 
     frames, width, height, seed: the generated sequence (half KITTI's size by default, so the
-    whole demo stays under a minute on 2 cores). window: the kitti-seg window (docs/design.md
+    whole demo stays short on 2 cores). window: the kitti-seg window (docs/design.md
     section 5: 10).
     lidar_azimuth: LiDAR columns (1024: half a KITTI scan, ~10,000 scored points a frame).
     picture_frame: the frame drawn and written as a cloud (default: the middle one).
@@ -285,6 +286,14 @@ def run(job: DemoJob) -> DemoOutcome:
                      stats={"seconds": round(time.perf_counter() - t0, 3),
                             "generated": generated})
     write_result(summary, out / "results" / "summary.json")
+    from .report import ReportJob
+    from .report import run as report_run
+
+    report = report_run(ReportJob(results=(out / "results",), output=out / "report.html",
+                                  pictures=(out / "pictures",),
+                                  title="vlrc-eval demo: one synthetic street, one row per "
+                                  "prediction dump"))
+    paths.update(report=report.path, report_bytes=report.n_bytes)
     paths.update(results=out / "results", summary=out / "results" / "summary.json",
                  kitti=kitti, dumps=out / "dumps", models=models,
                  cloud=out / "clouds" / "exact" / SEQ / f"{frame:06d}.ply")
@@ -374,6 +383,31 @@ def _exact_pictures(config: DemoConfig, out: Path, kitti: Path, pred: Path,
     return {"seg_pictures": out / "pictures" / "seg", "query": out / "query"}
 
 
+def cloud_correctness(dump, frame: int, labels: np.ndarray, fused: np.ndarray,
+                      where: Path) -> np.ndarray:
+    """Right (1) / wrong (0) / no reference (-1) of each point of a ``--save-clouds`` PLY of
+    ``frame``: its fused label against the label image at the pixel it was lifted from.
+
+    kitti-seg writes the valid pixels of the frame's depth grid in row-major order; the demo's
+    depth grid is the image grid, so point k is the k-th valid depth pixel. dump: the
+    PredictionDump the cloud was lifted from. labels: (H, W) uint8 trainIds of the frame.
+    fused: (N,) int, the PLY's labels.
+    """
+    from ..errors import ShapeError
+
+    depth = np.asarray(dump.depth(list(dump.frames).index(frame)), dtype=np.float64)
+    if depth.shape != labels.shape:
+        raise ShapeError(where=where, expected=f"a depth grid of the image's size {labels.shape}",
+                         found=f"{depth.shape}", fix="the demo draws right / wrong on the "
+                         "image grid only")
+    ys, xs = np.nonzero(np.isfinite(depth) & (depth > 0))  # row-major, as kitti-seg lifts
+    if len(ys) != len(fused):
+        raise ShapeError(where=where, expected=f"{len(ys)} points (the frame's valid depth "
+                         "pixels)", found=f"{len(fused)}", fix="rerun the demo")
+    ref = labels[ys, xs].astype(np.int64)
+    return np.where(ref == 255, -1, (np.asarray(fused) == ref).astype(np.int64))
+
+
 def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
     """input frame, GT labels and the fused cloud of every dump (one shared viewpoint)."""
     import cv2
@@ -398,9 +432,16 @@ def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
         cloud = out / "clouds" / dump.name / SEQ / f"{frame:06d}.ply"
         data = read_ply(cloud)
         points = np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
-        camera = save_cloud_png(pictures / f"cloud_{dump.name}.png", points,
-                                labels=np.asarray(data["label"]),
+        fused = np.asarray(data["label"])
+        correct = cloud_correctness(PredictionDump.open(dumps[dump.name] / SEQ, SEQ), frame,
+                                    labels, fused, cloud)
+        scored = correct >= 0
+        accuracy = float(np.mean(correct[scored] == 1)) if scored.any() else float("nan")
+        camera = save_cloud_png(pictures / f"cloud_{dump.name}.png", points, labels=fused,
+                                correct=correct,
                                 title=f"{dump.name}: frame {frame} lifted and fused "
-                                f"({dump.what})", camera=camera, poses=gt.poses,
-                                K=gt.intrinsics, frame_hw=gt.depth_shape)
+                                f"({dump.what})\ntop: fused labels; bottom: right / wrong "
+                                f"against the frame's labels ({accuracy:.1%} right)",
+                                camera=camera, poses=gt.poses, K=gt.intrinsics,
+                                frame_hw=gt.depth_shape, first_frame=int(gt.frames[0]))
     return {"pictures": pictures, "pose_plots": pictures / "pose"}

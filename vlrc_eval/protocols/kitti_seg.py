@@ -26,6 +26,7 @@ from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack,
                                 window_range)
 from ..geometry.pinhole import GridMap
 from ..io.kitti_frames import SequenceInputs
+from ..io import tables
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, segmentation_scores
 from ..schema import Result
@@ -53,7 +54,7 @@ class KittiSegConfig:
     prompt: str = DEFAULT_PROMPT
     frames: str | None = None  # START:STOP
     cache_dtype: str = "float16"  # how the dense model's logits are cached (docs/kitti-seg.md)
-    stride: int = 1
+    frame_stride: int = 1  # --frame-stride: every k-th target frame
     geometry: str = "pred"  # pred | gt-poses | lidar (docs/kitti-seg.md, the geometry ladder)
     ladder: bool = False  # every rung in one run
     exclude_target: bool = False  # the other views alone
@@ -82,9 +83,9 @@ class KittiSegConfig:
         if not (self.depth_ratio > 0 and np.isfinite(self.depth_ratio)):
             raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
                               found=str(self.depth_ratio), fix="use the protocol's 0.25")
-        if self.stride < 1:
+        if self.frame_stride < 1:
             raise ConfigError(where="--frame-stride", expected="a stride >= 1",
-                              found=str(self.stride),
+                              found=str(self.frame_stride),
                               fix="pass --frame-stride 1 to evaluate every frame")
         if len(self.classes) != NUM_CLASSES:
             raise ConfigError(where="--classes", expected=f"{NUM_CLASSES} class names (the "
@@ -144,6 +145,7 @@ class KittiSegJob:
     shard: tuple[int, int] = (0, 1)
     save_clouds: Path | None = None
     save_vis: Path | None = None
+    vis_frames: int | tuple[int, ...] | str = 5  # protocols/pictures.py: which frames to draw
     lidar_labels: Path | None = None  # a SemanticKITTI root: score on its per-point labels
     config: KittiSegConfig = field(default_factory=KittiSegConfig)
 
@@ -163,13 +165,14 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                      classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
                      visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
                      regions="none", frames=None, frame_stride=1, cache=None, shard=None,
-                     device="cpu", batch=1, save_clouds=None, save_vis=None, lidar_labels=None,
-                     geometry="pred", ladder=False, exclude_target=False,
+                     device="cpu", batch=1, save_clouds=None, save_vis=None, vis_frames=None,
+                     lidar_labels=None, geometry="pred", ladder=False, exclude_target=False,
                      unseen=None, cache_dtype="float16") -> KittiSegJob:
     """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
     "START:STOP", "I/N"); the protocol's settings are validated here."""
     from ..models.cache import CACHE_DTYPES
     from .options import as_path, check_choice, parse_sequences, parse_shard
+    from .pictures import parse_vis_frames
 
     if (text_encoder is None) != (tokenizer is None):
         raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
@@ -179,7 +182,8 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                           found=repr(regions), fix="check the folder path")
     config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
                             fusion=fusion, regions=str(regions), classes=classes_option(classes),
-                            prompt=prompt, frames=frames, stride=frame_stride, geometry=geometry,
+                            prompt=prompt, frames=frames, frame_stride=frame_stride,
+                            geometry=geometry,
                             ladder=bool(ladder), exclude_target=bool(exclude_target),
                             unseen=unseen,
                             cache_dtype=check_choice("--cache-dtype", cache_dtype, CACHE_DTYPES))
@@ -192,8 +196,8 @@ def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None
                        cache=as_path(cache), device=check_choice("--device", device, DEVICES),
                        batch=check_batch(batch), shard=parse_shard(shard),
                        save_clouds=as_path(save_clouds),
-                       save_vis=as_path(save_vis), lidar_labels=as_path(lidar_labels),
-                       config=config)
+                       save_vis=as_path(save_vis), vis_frames=parse_vis_frames(vis_frames),
+                       lidar_labels=as_path(lidar_labels), config=config)
 
 
 def check_batch(batch) -> int:
@@ -304,7 +308,7 @@ def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
 
 def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
     """Target frames per sequence after --frames, --frame-stride and --shard."""
-    return plan_frames(lengths, job.config.frames, job.config.stride, job.shard)
+    return plan_frames(lengths, job.config.frames, job.config.frame_stride, job.shard)
 
 
 def _open_dumps(job: KittiSegJob) -> tuple[dict, dict, list]:
@@ -413,83 +417,91 @@ def run(job: KittiSegJob) -> Result:
     n_points = 0
     with_label_map = job.save_vis is not None and (labels_dir is not None
                                                    or labeler is not None)
-    for seq, targets in plan.items():
-        frames_state[seq] = targets
-        if not targets:
-            continue
-        t0 = time.perf_counter()
-        sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
-                            calib=job.evalset is None or len(rungs) > 1
-                            or config.geometry != "pred")
-        if job.evalset is not None:
-            from ..io.evalset import check_manifest
-            from ..io.kitti import dataset_fingerprint
+    from .pictures import PictureQueue, pick_frames
 
-            check_manifest(job.evalset, manifest, seq, sq.image_hw, targets,
-                           dataset_fingerprint(job.kitti, [seq]))
-        T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
-                               labels_dir, labeler)
-        K2 = sq.calib.K("P2") if T_gt is not None else None
-        timer.io += time.perf_counter() - t0
-        stack = FeatureStack(min(config.window, sq.n))
-        views: dict[int, ViewGeometry] = {}
-        _announce(scorer, labeler, sq, targets, config.window, labels_dir)
-        for t in targets:
-            next(bar, None)
-            lo, hi = window_range(t, sq.n, config.window)
+    pictures = PictureQueue()
+    with pictures:
+        for seq, targets in plan.items():
+            frames_state[seq] = targets
+            if not targets:
+                continue
+            drawn = set(pick_frames(targets, job.vis_frames))
             t0 = time.perf_counter()
-            pts = scored_points(sq, t, labels_dir, labeler, job.evalset, job.lidar_labels,
-                                with_label_map)
-            uv, gt = pts.uv, pts.labels
-            need_depth = config.visibility == "depth"
-            for f in list(views):
-                if not lo <= f < hi:
-                    del views[f]
-            for f in range(lo, hi):
-                has_depth = f in views and views[f].depth is not None
-                if f not in views or ((need_depth or f == t) and not has_depth):
-                    views[f] = sq.view(f, with_depth=need_depth or f == t)
-            net0 = scorer.seconds_network if scorer else 0.0
-            for f in range(lo, hi):
-                if f not in stack:
-                    stack.put(f, _oracle_map(labeler, labels_dir, sq, f, C) if oracle
-                              else _feature_map(scorer, config, sq, f, cache))
-            timer.io += time.perf_counter() - t0 - (
-                (scorer.seconds_network if scorer else 0.0) - net0)
-            t0, c0 = time.perf_counter(), time.process_time()
-            window_views = [views[f] for f in range(lo, hi)]
-            features = stack.window(range(lo, hi))
-            pred = None
-            for rung in rungs:  # every rung from the same feature maps (one network pass)
-                if seq in tally.rungs[rung].skipped:
-                    continue
-                points_cam = None
-                if rung == "pred":
-                    rung_views = window_views
-                elif rung == "gt-poses":
-                    rung_views = [gt_pose_view(views[f], T_gt[f], tally.depth_scale[seq])
-                                  for f in range(lo, hi)]
-                else:
-                    rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
-                    points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
-                res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
-                                    config.depth_ratio, config.fusion, points_cam=points_cam,
-                                    exclude_target=config.exclude_target,
-                                    keep_scores=oracle)  # the oracle's abstentions read them
-                tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
-                if rung == config.geometry:
-                    pred = res.labels
-            timer.lifting += time.perf_counter() - t0
-            timer.lifting_cpu += time.process_time() - c0
-            n_points += len(gt)
-            if job.save_clouds is not None:
-                _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
-            if job.save_vis is not None:
-                from ..io.figures import save_seg_vis
-                from ..io.images import read_rgb
+            sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
+                                calib=job.evalset is None or len(rungs) > 1
+                                or config.geometry != "pred")
+            if job.evalset is not None:
+                from ..io.evalset import check_manifest
+                from ..io.kitti import dataset_fingerprint
 
-                save_seg_vis(job.save_vis, seq, t, read_rgb(sq.image(t)), pts.label_map, uv,
-                             gt, pred, views[t].depth, config.classes)
+                check_manifest(job.evalset, manifest, seq, sq.image_hw, targets,
+                               dataset_fingerprint(job.kitti, [seq]))
+            T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
+                                   labels_dir, labeler)
+            K2 = sq.calib.K("P2") if T_gt is not None else None
+            timer.io += time.perf_counter() - t0
+            stack = FeatureStack(min(config.window, sq.n))
+            views: dict[int, ViewGeometry] = {}
+            _announce(scorer, labeler, sq, targets, config.window, labels_dir)
+            for t in targets:
+                next(bar, None)
+                lo, hi = window_range(t, sq.n, config.window)
+                t0 = time.perf_counter()
+                pts = scored_points(sq, t, labels_dir, labeler, job.evalset, job.lidar_labels,
+                                    with_label_map)
+                uv, gt = pts.uv, pts.labels
+                need_depth = config.visibility == "depth"
+                for f in list(views):
+                    if not lo <= f < hi:
+                        del views[f]
+                for f in range(lo, hi):
+                    has_depth = f in views and views[f].depth is not None
+                    if f not in views or ((need_depth or f == t) and not has_depth):
+                        views[f] = sq.view(f, with_depth=need_depth or f == t)
+                net0 = scorer.seconds_network if scorer else 0.0
+                for f in range(lo, hi):
+                    if f not in stack:
+                        stack.put(f, _oracle_map(labeler, labels_dir, sq, f, C) if oracle
+                                  else _feature_map(scorer, config, sq, f, cache))
+                timer.io += time.perf_counter() - t0 - (
+                    (scorer.seconds_network if scorer else 0.0) - net0)
+                t0, c0 = time.perf_counter(), time.process_time()
+                window_views = [views[f] for f in range(lo, hi)]
+                features = stack.window(range(lo, hi))
+                pred = None
+                for rung in rungs:  # every rung from the same feature maps (one network pass)
+                    if seq in tally.rungs[rung].skipped:
+                        continue
+                    points_cam = None
+                    if rung == "pred":
+                        rung_views = window_views
+                    elif rung == "gt-poses":
+                        rung_views = [gt_pose_view(views[f], T_gt[f], tally.depth_scale[seq])
+                                      for f in range(lo, hi)]
+                    else:
+                        rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
+                        points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
+                    res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
+                                        config.depth_ratio, config.fusion, points_cam=points_cam,
+                                        exclude_target=config.exclude_target,
+                                        keep_scores=oracle)  # the oracle's abstentions read them
+                    tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
+                    if rung == config.geometry:
+                        pred = res.labels
+                timer.lifting += time.perf_counter() - t0
+                timer.lifting_cpu += time.process_time() - c0
+                n_points += len(gt)
+                if job.save_clouds is not None:
+                    _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
+                if job.save_vis is not None and t in drawn:
+                    from ..io.figures import save_seg_vis
+                    from ..io.images import read_rgb
+
+                    # copies: the worker draws while the loop reuses its buffers
+                    pictures.submit(save_seg_vis, job.save_vis, seq, t, read_rgb(sq.image(t)),
+                                    pts.label_map, np.array(uv), np.array(gt), np.array(pred),
+                                    np.array(views[t].depth), config.classes,
+                                    job.lidar_labels is not None)
     for _ in bar:
         pass
     state = {**tally.state(list(plan)), "frames": frames_state}
@@ -503,6 +515,8 @@ def run(job: KittiSegJob) -> Result:
              "seconds_total": round(time.perf_counter() - t_start, 4),
              "cache_hits": cache.hits, "cache_misses": cache.misses,
              "cache_corrupt": cache.corrupt, "notes": notes}
+    if job.save_vis is not None:
+        stats.update(n_pictures=pictures.count, seconds_pictures=round(pictures.seconds, 4))
     from ..io.depth_sources import list_digest
     from ..io.kitti import dataset_fingerprint
     from .provenance import frames_record
@@ -597,21 +611,38 @@ def _oracle_map(labeler, labels_dir, sq: SequenceInputs, frame: int, C: int) -> 
 
 
 def _save_run_pictures(folder: Path, result: Result) -> None:
-    """``--save-vis``: the whole run's confusion, coverage and (with a ladder) the ladder."""
+    """``--save-vis``: the whole run's confusion, coverage, per-class IoU and (with a ladder)
+    the ladder, each titled with the reference it was scored against."""
     from ..io.figures import save_seg_confusion
-    from ..io.seg_diagnostic_figures import save_coverage_png, save_ladder_png
+    from ..io.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
+                                             save_ladder_png)
 
     m, c = result.metrics, result.config
+    frames = plural(m.get("n_frames"), "frame")
+    reference = reference_name(c)
     save_seg_confusion(folder, result.state["confusion"], c.get("classes") or CLASSES,
-                       f"kitti-seg confusion ({m.get('n_frames')} frames, "
+                       f"kitti-seg confusion against {reference} ({frames}, "
                        f"{result.stats.get('n_points')} points)")
-    what = (f"geometry {c.get('geometry')}, {'LiDAR' if c.get('lidar_labels') else 'pseudo'} "
-            f"labels{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}")
+    what = (f"geometry {c.get('geometry')}, {reference}"
+            f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}")
     save_coverage_png(Path(folder) / "coverage.png", m["coverage"],
-                      f"kitti-seg coverage ({what}, {m.get('n_frames')} frames)")
+                      f"kitti-seg coverage ({what}, {frames})")
+    miou = "" if m.get("miou") is None else f"; mIoU {100 * m['miou']:.1f} %"
+    save_class_iou_png(Path(folder) / "class_iou.png", {"": result.per_class},
+                       f"kitti-seg per-class IoU against {reference} ({frames}{miou})")
     if "ladder" in m:
         save_ladder_png(Path(folder) / "ladder.png", m["ladder"], m.get("geometry_loss"),
-                        f"kitti-seg geometry ladder ({m.get('n_frames')} frames)")
+                        f"kitti-seg geometry ladder ({frames})")
+
+
+def plural(n, word: str) -> str:
+    """"1 frame", "2 frames" (and "? frames" when unknown)."""
+    return f"{'?' if n is None else n} {word}{'' if n == 1 else 's'}"
+
+
+def reference_name(config: dict) -> str:
+    """What a kitti-seg result was scored against, in words."""
+    return "the LiDAR labels" if config.get("lidar_labels") else "the pseudo labels"
 
 
 def _announce(scorer, labeler, sq: SequenceInputs, targets: Sequence[int], window: int,
@@ -732,7 +763,11 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
         for seq, s in result.per_sequence.items():
             rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
                          "support": s.get("n_points")})
-    for rung, s in m.get("ladder", {}).items():
+    from .seg_scoring import ladder_order
+
+    ladder = m.get("ladder", {})
+    for rung in ladder_order(ladder):  # pred, gt-poses, lidar (a JSON file sorts its keys)
+        s = ladder[rung]
         rows.append({"name": f"geometry {rung}" + (" (skipped: " + ", ".join(
             s["skipped_sequences"]) + ")" if s.get("skipped_sequences") else ""),
             "iou": s.get("miou"), "acc": s.get("macc"), "support": s.get("n_points")})
@@ -744,7 +779,7 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
              f"{', LiDAR labels' if c.get('lidar_labels') else ''}"
              f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}"
              f"{', target excluded' if c.get('exclude_target') else ''}): "
-             f"{m.get('n_frames')} frames, overall acc "
+             f"{plural(m.get('n_frames'), 'frame')}, overall acc "
              f"{'-' if oa is None else f'{100 * oa:.1f}'} %")
     cov = m.get("coverage")
     if cov and cov.get("target_only_share") is not None:
@@ -755,5 +790,7 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
     if "ladder" in m:
         loss = m.get("geometry_loss")
         title += ("\ngeometry loss = mIoU(lidar) - mIoU(pred) = "
-                  + ("n/a" if loss is None else f"{100 * loss:+.1f} points"))
+                  + ("n/a" if loss is None else f"{tables.signed_points(loss)} points"))
     return rows, COLUMNS, title
+
+
