@@ -7,7 +7,7 @@ import click
 
 from ._common import emit, note, output_options, renamed_option, sequence_options
 
-PRESETS = ("none", "monst3r", "kitti-odometry")
+PRESETS = ("none", "monst3r", "kitti-odometry", "vggt-co3d")
 FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
 
 
@@ -38,6 +38,19 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
               help="KITTI calib.txt (or KITTI ROOT) to move camera-0 GT to camera 2 for dumps.")
 @click.option("--dump-camera", type=click.Choice(["P2", "P0"]),
               help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
+@click.option("--auc/--no-auc", "auc", default=None,
+              help="Also the relative pose accuracy: RRA / RTA @3/5/15/30 and AUC@30/15/5/3 "
+                   "over frame pairs (VGGT's CO3D evaluation).")
+@click.option("--auc-fold/--no-auc-fold", "auc_fold", default=None,
+              help="Fold the translation direction ambiguity, min(theta, 180 - theta) "
+                   "(VGGT; default), or not.")
+@click.option("--max-gap", type=int, help="AUC pairs at most this many frames apart "
+              "(default: every pair).")
+@click.option("--frames", help="AUC frames: the range START:STOP of frame indices (STOP "
+              "exclusive).")
+@click.option("--sample-frames", type=int, help="AUC frames: draw N at random (VGGT: 10), "
+              "with --seed.")
+@click.option("--seed", type=int, help="Seed of --sample-frames (default 0).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write a top-view PNG per sequence into this folder.")
@@ -46,12 +59,14 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
 @sequence_options
 @output_options
 def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
-            kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, save_vis,
-            sequences, gt_for_all, fmt, output, quiet):
+            kitti_segments, match, gt_format, pred_format, calib, dump_camera, auc, auc_fold,
+            max_gap, frames, sample_frames, seed, shard, save_vis, sequences, gt_for_all, fmt,
+            output, quiet):
     """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
 
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
-    all pairs, RMSE, mean over sequences); kitti-odometry = KITTI devkit segments.
+    all pairs, RMSE, mean over sequences); kitti-odometry = KITTI devkit segments; vggt-co3d =
+    VGGT's relative pose accuracy (AUC@30) over every pair of 10 frames drawn per sequence.
     """
     from ..protocols.pose import job_from_options, run, summary_table
 
@@ -61,7 +76,9 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
                                   match=match, gt_format=gt_format, pred_format=pred_format,
                                   calib=calib, dump_camera=dump_camera, shard=shard,
                                   plot=save_vis, sequences=sequences,
-                                  gt_for_all=gt_for_all))
+                                  gt_for_all=gt_for_all, auc=auc, auc_fold=auc_fold,
+                                  max_gap=max_gap, frames=frames, sample_frames=sample_frames,
+                                  seed=seed))
     for name, info in result.inputs.get("sequences", {}).items():
         if info.get("gt_camera"):
             note(f"{name}: ground truth moved to {info['gt_camera']}", quiet)

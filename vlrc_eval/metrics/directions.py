@@ -66,6 +66,11 @@ EXACT: dict[str, str] = {
     "vlrc": LOWER, "photometric": LOWER,
     # fitted quantities and counts: shown, never judged
     "scale": INFO, "shift": INFO, "sim3_scale": INFO, "support": INFO, "coverage": INFO,
+    # pointmap (issue 27: DUSt3R / CUT3R / VGGT mv_recon): distances lower, agreement higher;
+    # exact names, since "accuracy_*" would otherwise match "*acc*"
+    "accuracy_mean": LOWER, "accuracy_median": LOWER, "completeness_mean": LOWER,
+    "completeness_median": LOWER, "chamfer": LOWER, "normal_consistency_mean": HIGHER,
+    "normal_consistency_median": HIGHER, "completion_ratio": HIGHER,
     # synth's description of the generated scene
     "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
 }
@@ -74,9 +79,10 @@ EXACT: dict[str, str] = {
 PATTERNS: tuple[tuple[str, str], ...] = (
     ("n_*", INFO), ("*_count", INFO), ("seconds*", INFO),
     ("delta*", HIGHER), ("*iou*", HIGHER), ("*acc*", HIGHER),
+    ("auc_*", HIGHER), ("rra_*", HIGHER), ("rta_*", HIGHER),  # issue 27 (VGGT's AUC@30)
     ("ate_*", LOWER), ("rpe_*", LOWER), ("kitti_*_err*", LOWER), ("afe*", LOWER),
     ("rfe*", LOWER), ("*_err*", LOWER), ("*error*", LOWER), ("*rmse*", LOWER),
     ("*_deg", LOWER), ("vlrc*", LOWER), ("photometric*", LOWER),
 )
 
-ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*")
+ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*", "auc_*", "rra_*", "rta_*")

@@ -25,6 +25,7 @@ from ..geometry.transforms import invert_se3
 from ..io.tables import Column
 from ..io.trajectories import (Trajectory, associate_stamps, find_kitti_calib,
                                list_trajectories, read_trajectory)
+from ..metrics import camera_auc as ca
 from ..metrics import trajectory as tm
 from ..schema import Result
 from . import options, pairing
@@ -55,6 +56,13 @@ class PoseConfig:
     kitti_segments: bool = False
     match: str = "time"
     dump_camera: str = "P2"
+    # relative pose accuracy (VGGT's RRA / RTA / AUC; docs/pose.md "Relative pose accuracy")
+    auc: bool = False
+    auc_fold: bool = True
+    max_gap: int | None = None
+    frames: str | None = None
+    sample_frames: int | None = None
+    seed: int = 0
 
     @classmethod
     def from_preset(cls, preset: str | None, **overrides) -> "PoseConfig":
@@ -78,6 +86,25 @@ class PoseConfig:
         if self.delta_unit == "frames" and float(self.delta) != int(self.delta):
             raise ConfigError(where="--delta", expected="a whole number of frames",
                               found=repr(self.delta), fix="use an integer, or --delta-unit m")
+        if self.max_gap is not None and (int(self.max_gap) != self.max_gap or self.max_gap < 1):
+            raise ConfigError(where="--max-gap", expected="a whole number of frames >= 1",
+                              found=repr(self.max_gap), fix="e.g. --max-gap 5 (leave it out "
+                              "for every pair)")
+        if self.sample_frames is not None and (int(self.sample_frames) != self.sample_frames
+                                               or self.sample_frames < 2):
+            raise ConfigError(where="--sample-frames", expected="at least 2 frames (a pair)",
+                              found=repr(self.sample_frames), fix="e.g. --sample-frames 10 "
+                              "(VGGT's CO3D setting)")
+        if (self.max_gap is not None or self.sample_frames is not None
+                or self.frames is not None or not self.auc_fold) and not self.auc:
+            raise ConfigError(where="--max-gap / --sample-frames / --frames / --no-auc-fold",
+                              expected="--auc (they choose the frames and pairs of the "
+                              "relative pose accuracy)", found="no --auc",
+                              fix="add --auc, or leave these options out")
+        if self.frames is not None:
+            from .frame_range import parse_frames
+
+            parse_frames(self.frames)
         if not (self.max_time_diff >= 0 and math.isfinite(self.max_time_diff)):
             raise ConfigError(where="--max-time-diff", expected="a non-negative number of "
                               "seconds", found=repr(self.max_time_diff), fix="e.g. 0.01")
@@ -100,14 +127,18 @@ class PoseJob:
 def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
                      all_pairs=None, max_time_diff=None, kitti_segments=None, match=None,
                      gt_format=None, pred_format=None, calib=None, dump_camera=None,
-                     shard=None, plot=None, sequences=None, gt_for_all=False) -> PoseJob:
+                     shard=None, plot=None, sequences=None, gt_for_all=False, auc=None,
+                     auc_fold=None, max_gap=None, frames=None, sample_frames=None,
+                     seed=None) -> PoseJob:
     """The Job of ``vlrc-eval pose`` from its options (plain values; None = the preset's)."""
     from ..io.trajectories import TRAJECTORY_FORMATS
 
     config = PoseConfig.from_preset(preset, align=align, delta=delta, delta_unit=delta_unit,
                                     all_pairs=all_pairs, max_time_diff=max_time_diff,
                                     kitti_segments=kitti_segments, match=match,
-                                    dump_camera=dump_camera)
+                                    dump_camera=dump_camera, auc=auc, auc_fold=auc_fold,
+                                    max_gap=max_gap, frames=frames,
+                                    sample_frames=sample_frames, seed=seed)
     return PoseJob(gt=Path(gt), pred=Path(pred), config=config,
                    gt_format=options.check_choice("--gt-format", gt_format, TRAJECTORY_FORMATS),
                    pred_format=options.check_choice("--pred-format", pred_format,
@@ -185,8 +216,64 @@ def _kitti_calib_for(job: PoseJob, name: str, gt_path: Path):
 
 
 # --- evaluation ----------------------------------------------------------------------------
+def auc_frames(ids: np.ndarray, config: PoseConfig, where: str) -> np.ndarray:
+    """Rows of the paired poses whose pairs the relative pose accuracy scores.
+
+    ids: (M,) int64, the frame id of each paired pose (the ground truth's dataset frame index,
+    else the row). ``--frames START:STOP`` keeps the ids in the range; ``--sample-frames N``
+    then draws N of them without replacement with ``numpy.random.RandomState(seed).choice``
+    (VGGT's ``np.random.choice`` after ``np.random.seed(seed)``), kept in the drawn order.
+    Returns (F,) int64 rows, F >= 2.
+    """
+    from .frame_range import parse_frames
+
+    rows = np.arange(len(ids), dtype=np.int64)
+    start, stop = parse_frames(config.frames)
+    if start is not None:
+        rows = rows[ids[rows] >= start]
+    if stop is not None:
+        rows = rows[ids[rows] < stop]
+    if config.sample_frames is not None:
+        if config.sample_frames > len(rows):
+            raise ShapeError(where=where, expected=f"at least --sample-frames "
+                             f"{config.sample_frames} paired frames to draw from",
+                             found=f"{len(rows)}", fix="lower --sample-frames")
+        pick = np.random.RandomState(config.seed).choice(len(rows), config.sample_frames,
+                                                          replace=False)
+        rows = rows[pick]
+    if len(rows) < 2:
+        raise ShapeError(where=where, expected="at least two frames for the relative pose "
+                         "accuracy (AUC, RRA, RTA need a pair)", found=f"{len(rows)} frame(s)"
+                         f"{' in --frames ' + config.frames if config.frames else ''}",
+                         fix="widen --frames, or evaluate a longer trajectory")
+    return rows
+
+
+def auc_entry(T_ref: np.ndarray, T_est: np.ndarray, ids: np.ndarray, config: PoseConfig,
+              where: str) -> dict:
+    """The relative pose accuracy's counts of one sequence (metrics/camera_auc.py).
+
+    T_ref, T_est: (M, 4, 4) float64 T_world_cam, paired; ids: (M,) int64 frame ids.
+    """
+    rows = auc_frames(ids, config, where)
+    i, j = np.triu_indices(len(rows), k=1)
+    if config.max_gap is not None:
+        keep = np.abs(ids[rows[j]] - ids[rows[i]]) <= config.max_gap
+        i, j = i[keep], j[keep]
+    if len(i) == 0:
+        raise ShapeError(where=where, expected=f"frame pairs at most --max-gap "
+                         f"{config.max_gap} frames apart", found="none",
+                         fix="raise --max-gap")
+    rot, trans, n_zero = ca.relative_pose_errors(T_ref[rows], T_est[rows], i, j,
+                                                 fold=config.auc_fold)
+    entry = ca.auc_state(rot, trans, n_zero)
+    entry["n_frames"] = int(len(rows))
+    return entry
+
+
 def evaluate_sequence(T_gt_all: np.ndarray, T_ref: np.ndarray, T_est: np.ndarray,
-                      ig: np.ndarray, config: PoseConfig, where: str) -> tuple[dict, dict]:
+                      ig: np.ndarray, config: PoseConfig, where: str,
+                      ids: np.ndarray | None = None) -> tuple[dict, dict]:
     """One sequence's state entry and its aligned estimate / ATE errors (for plots).
 
     T_gt_all: (A, 4, 4) float64, every ground-truth pose (KITTI segments use the whole path).
@@ -215,6 +302,9 @@ def evaluate_sequence(T_gt_all: np.ndarray, T_ref: np.ndarray, T_est: np.ndarray
         entry["kitti"] = {"n_segments": int(seg["t_err"].size),
                           "sum_t_err": float(seg["t_err"].sum()),
                           "sum_r_err": float(seg["r_err"].sum())}
+    if config.auc:  # on the poses as given: every number is invariant to a global Sim(3)
+        entry["auc"] = auc_entry(T_ref, T_est, np.arange(len(T_ref)) if ids is None else ids,
+                                 config, where)
     return entry, {"T_al": T_al, "ate": ate}
 
 
@@ -249,8 +339,10 @@ def run(job: PoseJob) -> Result:
         T_ref = T_gt_all[ig]
         if how != "frame index":  # KITTI segments over the paired poses (TUM: 30 Hz, not GT's)
             T_gt_all, ig = T_ref, np.arange(len(ig))
+        ids = (np.asarray(gt.frames, dtype=np.int64)[ig] if gt.frames is not None
+               else np.arange(len(ig), dtype=np.int64))
         entry, extra = evaluate_sequence(T_gt_all, T_ref, pred.poses[ip], ig, config,
-                                         where=str(pred_path))
+                                         where=str(pred_path), ids=ids)
         state["sequences"][name] = entry
         inputs["sequences"][name] = info
         if job.plot is not None:
@@ -282,6 +374,8 @@ def metrics_of(entry: dict, config: dict) -> dict:
         k = entry["kitti"]
         out.update(tm.kitti_summary(k["n_segments"], k["sum_t_err"], k["sum_r_err"]))
         out["kitti_n_segments"] = k["n_segments"]
+    if "auc" in entry:
+        out.update(ca.auc_metrics(entry["auc"]))
     out.update(n_poses=entry["n_poses"], n_pairs=entry["n_pairs"])
     return out
 
@@ -310,6 +404,10 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
         overall["kitti_n_segments"] = sum(s["n_segments"] for s in segs)
         for key in ("kitti_t_err_pct", "kitti_r_err_deg_per_100m"):
             overall.setdefault(key, None)
+    if config.get("auc"):
+        # pooled over the pairs of every sequence, as VGGT pools a CO3D category's sequences
+        overall.update(ca.auc_metrics(ca.add_states(state["sequences"][n]["auc"]
+                                                    for n in names)))
     overall.update(n_sequences=len(names),
                    n_poses=sum(state["sequences"][n]["n_poses"] for n in names))
     return Result(command="pose", config=config, inputs=inputs, metrics=overall,
@@ -341,8 +439,12 @@ def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
                     Column("kitti_r_err_deg_per_100m", "r_err deg/100m", digits=3)]
     if c.get("align") in ("sim3", "scale") and len(result.per_sequence) == 1:
         columns.append(Column("sim3_scale", "scale", digits=4))
+    if c.get("auc"):
+        columns += [Column("auc_30", "AUC@30", digits=4), Column("rra_30", "RRA@30", digits=4),
+                    Column("rta_30", "RTA@30", digits=4)]
     columns.append(Column("n_poses", "poses", "int"))
     title = (f"pose ({c.get('preset') or 'custom'}: align {c.get('align')}, RPE delta "
              f"{c.get('delta'):g} {c.get('delta_unit')}"
-             f"{', all pairs' if c.get('all_pairs') else ''}; mean over sequences)")
+             f"{', all pairs' if c.get('all_pairs') else ''}; mean over sequences"
+             f"{'; AUC / RRA / RTA pooled over every pair' if c.get('auc') else ''})")
     return rows, columns, title
