@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "convert": ("vlrc_eval.cli.convert", "Convert VGGT / MonST3R / CUT3R / DUSt3R outputs to a dump."),
     "merge": ("vlrc_eval.cli.merge", "Merge shard results exactly from their state sums."),
     "export": ("vlrc_eval.cli.export", "Export CLIPSeg / SegFormer / CLIP checkpoints to ONNX + sidecar."),
+    "make-gt": ("vlrc_eval.cli.make_gt", "Write ground truth from a dataset's sensors (KITTI LiDAR depth)."),
 }
 
 

@@ -85,4 +85,6 @@ PATTERNS: tuple[tuple[str, str], ...] = (
     ("*_deg", LOWER), ("vlrc*", LOWER), ("photometric*", LOWER),
 )
 
-ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*", "auc_*", "rra_*", "rta_*")
+ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*", "auc_*", "rra_*", "rta_*", "completion_ratio",
+                     "normal_consistency_*")  # (higher-is-better names only: accuracy_mean
+# is pointmap's distance, judged with the error tolerance)

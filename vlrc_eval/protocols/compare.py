@@ -45,7 +45,7 @@ def default_tolerance(name: str, direction: str) -> Tolerance:
     """The default tolerance of a metric whose direction is known."""
     if direction == INFO:
         return INFO_TOL
-    if any(fnmatch.fnmatchcase(name, p) for p in ACCURACY_PATTERNS):
+    if direction == HIGHER and any(fnmatch.fnmatchcase(name, p) for p in ACCURACY_PATTERNS):
         return ACCURACY_TOL
     return ERROR_TOL
 

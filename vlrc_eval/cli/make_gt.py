@@ -1,0 +1,40 @@
+"""``vlrc-eval make-gt``: ground truth made from a dataset's own sensors.
+
+A click group, one subcommand per dataset (``kitti-depth`` here; others are added beside it).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, output_options
+
+
+@click.group("make-gt")
+def command():
+    """Write ground truth the evaluation commands read, from a dataset's raw sensors."""
+
+
+@command.command("kitti-depth")
+@click.option("--kitti", required=True, type=click.Path(path_type=Path),
+              help="KITTI Odometry root (ROOT/sequences/SS/{velodyne,image_2,calib.txt}).")
+@click.option("--out-dir", "out", required=True,
+              type=click.Path(file_okay=False, path_type=Path),
+              help="Folder to fill: OUT_DIR/SS/%06d.npy, float32 metres, 0 = no depth "
+                   "(depth --gt OUT_DIR reads it).")
+@click.option("--sequences", help="Comma-separated sequences (default: every one).")
+@click.option("--frames", help="Frames START:STOP (STOP exclusive).")
+@click.option("--projection", type=click.Choice(["vlrc", "monodepth2"]), default="vlrc",
+              show_default=True, help="Projection rule: docs/design.md section 3, or "
+              "monodepth2's generate_depth_map exactly (docs/make-gt.md).")
+@output_options
+def kitti_depth(kitti, out, sequences, frames, projection, fmt, output, quiet):
+    """Sparse depth of every frame from its Velodyne scan projected into camera 2 (image_2)."""
+    from ..protocols.make_gt import KittiDepthJob, run, summary_table
+    from ..protocols.options import parse_sequences
+
+    result = run(KittiDepthJob(kitti=kitti, out=out, sequences=parse_sequences(sequences),
+                               frames=frames, projection=projection))
+    rows, columns, title = summary_table(result)
+    emit(result, rows, columns, fmt, output, title, quiet)
