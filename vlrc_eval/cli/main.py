@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "depth": ("vlrc_eval.cli.depth", "Depth metrics (AbsRel, delta1, ...) under published protocols."),
     "pose": ("vlrc_eval.cli.pose", "Camera motion: ATE, RPE, KITTI t_err / r_err (evo-exact)."),
     "intrinsics": ("vlrc_eval.cli.intrinsics", "Focal-length error: AFE (px) and RFE."),
+    "pointmap": ("vlrc_eval.cli.pointmap", "Point-map reconstruction: accuracy, completeness, normal consistency."),
     "kitti-seg": ("vlrc_eval.cli.kitti_seg", "KITTI zero-shot open-vocabulary 3D segmentation (mIoU, mAcc)."),
     "label-agreement": ("vlrc_eval.cli.label_agreement", "Pseudo labels vs SemanticKITTI LiDAR labels (IoU per class)."),
     "make-labels": ("vlrc_eval.cli.make_labels", "Write SegFormer-style pseudo-label folders with an ONNX labeler."),

@@ -346,6 +346,39 @@ class PredictionDump:
             return int(size[1]), int(size[0])
         return tuple(self.depth(0).shape)
 
+    # --- the model's own point map (optional) ----------------------------------------
+    @property
+    def has_world_points(self) -> bool:
+        """Whether the dump holds a world point map: npz member ``world_points`` or a folder's
+        ``world_points.npy`` (N, H, W, 3), world frame of the poses (VGGT's point head)."""
+        if self.is_npz:
+            return "world_points" in self.members
+        return (self.path / "world_points.npy").is_file()
+
+    @cached_property
+    def _world_points(self) -> np.ndarray:
+        found = self._array("world_points", "(N, H, W, 3)", "add the point map")
+        if found is None:
+            raise FileFormatError(where=self.path / "world_points.npy", expected="a (N, H, W, "
+                                  "3) point map", found="no such file", fix="write it, or "
+                                  "let depth, K and poses make the points")
+        points, where = found
+        if points.ndim != 4 or points.shape[-1] != 3 or points.dtype.kind != "f":
+            raise ShapeError(where=where, expected="world_points of shape (N, H, W, 3), float",
+                             found=f"shape {tuple(points.shape)}, dtype {points.dtype}",
+                             fix="write one (H, W, 3) map per frame")
+        return points
+
+    def world_points(self, i: int) -> np.ndarray:
+        """Entry ``i``'s point map: (H, W, 3) float64, the world frame of :attr:`poses`, the
+        dump's unit (memory-mapped until read)."""
+        points = self._world_points
+        if not 0 <= i < points.shape[0]:
+            raise FileFormatError(where=self.path, expected=f"world_points entry {i}",
+                                  found=f"{points.shape[0]} entries",
+                                  fix="write one point map per frame")
+        return np.asarray(points[i], dtype=np.float64)
+
     # --- poses and intrinsics ---------------------------------------------------------
     def _array(self, key: str, shape: str, fix: str) -> tuple[np.ndarray, Path] | None:
         """``key`` from the npz, or from ``<key>.npy`` in a folder; None when the folder has

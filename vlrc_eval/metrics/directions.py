@@ -70,7 +70,8 @@ EXACT: dict[str, str] = {
     # exact names, since "accuracy_*" would otherwise match "*acc*"
     "accuracy_mean": LOWER, "accuracy_median": LOWER, "completeness_mean": LOWER,
     "completeness_median": LOWER, "chamfer": LOWER, "normal_consistency_mean": HIGHER,
-    "normal_consistency_median": HIGHER, "completion_ratio": HIGHER,
+    "normal_consistency_median": HIGHER, "completion_ratio": HIGHER, "nc_acc_mean": HIGHER,
+    "nc_comp_mean": HIGHER,
     # synth's description of the generated scene
     "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
 }

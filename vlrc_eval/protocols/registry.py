@@ -14,6 +14,7 @@ PROTOCOLS = {
     "kitti-seg": "vlrc_eval.protocols.kitti_seg",
     "consistency": "vlrc_eval.protocols.consistency",
     "label-agreement": "vlrc_eval.protocols.label_agreement",
+    "pointmap": "vlrc_eval.protocols.pointmap",
 }
 
 
