@@ -8,7 +8,7 @@ import click
 from ._common import emit, note, output_options, renamed_option, sequence_options
 
 PRESETS = ("none", "monst3r", "kitti-odometry", "vggt-co3d")
-FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
+FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump", "co3d")
 
 
 @click.command("pose")

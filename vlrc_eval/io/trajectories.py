@@ -22,8 +22,9 @@ from .numeric_rows import (check_rigid_poses, read_kitti_poses,  # noqa: F401 (r
 #   kitti-indexed  frame_idx + 12 values a row   (kitti-odom-eval's form; may skip frames)
 #   npy            (T, 4, 4) or (T, 3, 4) array  (T_world_cam, frame = entry)
 #   dump           a prediction dump (docs/design.md section 2): poses + frames, camera of image_2
+#   co3d           CO3D-style R / T per frame (PyTorch3D convention; io/co3d.py), .npz or .json
 
-TRAJECTORY_FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
+TRAJECTORY_FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump", "co3d")
 
 
 class Trajectory:
@@ -58,7 +59,11 @@ class Trajectory:
 def detect_trajectory_format(path: str | Path) -> str:
     """The format of ``path`` from its content (suffix for binary files, width of the first
     data row for text): tum (8), kitti (12), kitti-indexed (13), npy, dump."""
+    from .co3d import is_co3d_npz
+
     path = Path(path)
+    if path.suffix == ".json" or is_co3d_npz(path):
+        return "co3d"
     if path.is_dir() or path.suffix == ".npz":
         return "dump"
     if path.suffix == ".npy":
@@ -128,6 +133,10 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
             raise FileFormatError(where=path, expected=f"as many frames as poses "
                                   f"({len(poses)})", found=f"{len(frames)} frames",
                                   fix="write one frame index per pose")
+    elif fmt == "co3d":
+        from .co3d import read_co3d_extrinsics
+
+        poses, frames = read_co3d_extrinsics(path)
     elif fmt == "npy":
         raw = load_npy(path, "an .npy of (N, 4, 4) poses")
         arr = poses_from_3x4(raw) if raw.ndim == 3 and raw.shape[1:] == (3, 4) else raw
@@ -183,7 +192,7 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
     return Trajectory(poses, stamps, frames, fmt, path, lines)
 
 
-TRAJECTORY_SUFFIXES = (".txt", ".npy", ".npz", ".csv", ".tum")
+TRAJECTORY_SUFFIXES = (".txt", ".npy", ".npz", ".csv", ".tum", ".json")
 
 
 def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
