@@ -27,6 +27,7 @@ REQUIRED = {
     "synth": ["o"],
     "merge": ["a.json", "b.json"],
     "label-agreement": ["--kitti", "k", "--lidar-labels", "l"],
+    "pointmap": ["--gt", "g", "--pred", "p"],
 }
 # options given above that are not required by the signature (a score to compute)
 GIVEN = {"consistency": {"photometric"}}
