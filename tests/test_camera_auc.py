@@ -230,3 +230,18 @@ def test_errors_are_one_line(tmp_path, capsys, files):
     assert code == 1 and err.count("\n") == 1 and "at least two frames" in err
     with pytest.raises(ShapeError, match="at least one frame pair"):
         ca.auc_state(np.zeros(0), np.zeros(0))
+
+
+def test_compare_knows_the_new_metrics():
+    from vlrc_eval.metrics.directions import ACCURACY_TOL, ERROR_TOL
+    from vlrc_eval.protocols.compare import default_tolerance, direction_of
+
+    for name in ("auc_30", "auc_3", "rra_5", "rta_30", "completion_ratio",
+                 "normal_consistency_mean", "nc_acc_mean"):
+        assert direction_of(name) == "higher", name
+    for name in ("accuracy_mean", "accuracy_median", "completeness_mean", "chamfer"):
+        assert direction_of(name) == "lower", name
+        assert default_tolerance(name, "lower") == ERROR_TOL  # a distance, not a share
+    assert default_tolerance("auc_30", "higher") == ACCURACY_TOL
+    for name in ("auc_n_pairs", "icp_fitness", "n_pred_points", "n_zero_translation"):
+        assert direction_of(name) == "info", name

@@ -71,7 +71,7 @@ EXACT: dict[str, str] = {
     "accuracy_mean": LOWER, "accuracy_median": LOWER, "completeness_mean": LOWER,
     "completeness_median": LOWER, "chamfer": LOWER, "normal_consistency_mean": HIGHER,
     "normal_consistency_median": HIGHER, "completion_ratio": HIGHER, "nc_acc_mean": HIGHER,
-    "nc_comp_mean": HIGHER,
+    "nc_comp_mean": HIGHER, "icp_fitness": INFO, "auc_n_pairs": INFO,
     # synth's description of the generated scene
     "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
 }
