@@ -53,6 +53,7 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=1000)
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
+    print(f"load average at start: {open('/proc/loadavg').read().split()[0]}")
     from test_camera_auc import _noisy
 
     gt, pred = _noisy(np.random.default_rng(0), args.frames)
