@@ -1660,6 +1660,40 @@ def _(b, d):
     return ["merge", shard, "-q"], "short.json"
 
 
+# ---- pose --auc, pointmap, make-gt (issue 27) -------------------------------------------------
+
+@case("pose", "auc-one-frame", "at least two frames")
+def _(b, d):
+    pred = _kitti_rows(b, d)
+    return _pose_args(b.kitti / "poses" / "00.txt", pred, "--auc", "--frames", "2:3"), "pred.txt"
+
+
+@case("pointmap", "unreadable-mesh", "mesh")
+def _(b, d):
+    mesh = d / "gt mesh.ply"
+    mesh.parent.mkdir(parents=True)
+    mesh.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\nend_header\n1\n")
+    return ["pointmap", "--gt", mesh, "--pred", b.npz_dumps / "00.npz", "--align", "none",
+            "-q"], "gt mesh.ply"
+
+
+@case("pointmap", "no-depth-where-gt-valid", "valid predicted depth")
+def _(b, d):
+    depth = _arrays(b)["depth"].copy()
+    depth[1] = 0.0
+    pred = _npz_dump(b, d, depth=depth)
+    return ["pointmap", "--gt", b.gt_dump, "--pred", pred, "-q"], "00.npz"
+
+
+@case("make-gt", "truncated-scan", "multiple of 16")
+def _(b, d):
+    root = _kitti_copy(b, d)
+    scan = root / "sequences" / "00" / "velodyne" / "000001.bin"
+    scan.write_bytes(scan.read_bytes()[:-6])
+    return ["make-gt", "kitti-depth", "--kitti", root, "--out-dir", d / "gt out", "-q"], \
+        "000001.bin"
+
+
 # ---- the tests ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
