@@ -359,6 +359,14 @@ def run(job: PoseJob) -> Result:
 def config_dict(config: PoseConfig, shard: tuple[int, int] = (0, 1)) -> dict:
     out = asdict(config)
     out["shard"] = f"{shard[0]}/{shard[1]}"
+    if config.auc:  # the conventions of the relative pose accuracy (docs/pose.md)
+        out["auc_convention"] = (
+            "pairs i < j of the chosen frames (drawn order); relative pose T_i^-1 T_j of "
+            "camera-to-world poses (VGGT's E_i E_j^-1 of world-to-camera extrinsics); rotation "
+            "angle of R_gt^T R_pred; translation direction angle, "
+            + ("folded min(theta, 180 - theta)" if config.auc_fold else "not folded")
+            + "; AUC = mean(cumsum(histogram(max(rot, trans), 1-degree bins) / pairs)); "
+            "poses as given (before --align)")
     return out
 
 
