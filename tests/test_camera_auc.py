@@ -245,3 +245,13 @@ def test_compare_knows_the_new_metrics():
     assert default_tolerance("auc_30", "higher") == ACCURACY_TOL
     for name in ("auc_n_pairs", "icp_fitness", "n_pred_points", "n_zero_translation"):
         assert direction_of(name) == "info", name
+
+
+def test_results_without_auc_keep_their_config_keys(files):
+    """A pose run without --auc writes the config keys results always had (so it compares
+    and merges with results written before the AUC existed)."""
+    gt_path, est_path, *_ = files
+    plain = run(PoseJob(gt=gt_path, pred=est_path))
+    assert not {"auc", "auc_fold", "max_gap", "frames", "sample_frames", "seed"} & set(
+        plain.config)
+    assert "auc_30" not in plain.metrics

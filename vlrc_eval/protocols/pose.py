@@ -41,6 +41,7 @@ METRIC_KEYS = ("ate_rmse", "ate_mean", "ate_median", "ate_std", "ate_min", "ate_
                "rpe_trans_rmse", "rpe_trans_mean", "rpe_rot_rmse_deg", "rpe_rot_mean_deg",
                "sim3_scale", "kitti_t_err_pct", "kitti_r_err_deg_per_100m")
 MIN_POSES = 3
+AUC_CONFIG_KEYS = ("auc", "auc_fold", "max_gap", "frames", "sample_frames", "seed")
 
 
 @dataclass(frozen=True)
@@ -359,7 +360,10 @@ def run(job: PoseJob) -> Result:
 def config_dict(config: PoseConfig, shard: tuple[int, int] = (0, 1)) -> dict:
     out = asdict(config)
     out["shard"] = f"{shard[0]}/{shard[1]}"
-    if config.auc:  # the conventions of the relative pose accuracy (docs/pose.md)
+    if not config.auc:  # results without the AUC keep the keys results always had
+        for key in AUC_CONFIG_KEYS:
+            out.pop(key)
+    else:  # the conventions of the relative pose accuracy (docs/pose.md)
         out["auc_convention"] = (
             "pairs i < j of the chosen frames (drawn order); relative pose T_i^-1 T_j of "
             "camera-to-world poses (VGGT's E_i E_j^-1 of world-to-camera extrinsics); rotation "
