@@ -51,7 +51,6 @@ def test_normals_are_plain_pca_of_the_k_nearest():
     rng = np.random.default_rng(1)
     pts = rng.normal(size=(200, 3)) * [1.0, 1.0, 0.2]
     normals = estimate_normals(pts, 10)
-    _, _ = brute_nearest(pts, pts)
     d = ((pts[:, None] - pts[None]) ** 2).sum(-1)
     for i in range(0, 200, 17):
         nb = pts[np.argsort(d[i], kind="stable")[:10]]
