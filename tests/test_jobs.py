@@ -29,6 +29,7 @@ REQUIRED = {
     "label-agreement": ["--kitti", "k", "--lidar-labels", "l"],
     "seg3d": ["--gt", "g", "--pred", "p"],
     "inst3d": ["--gt", "g", "--pred", "p"],
+    "pointmap": ["--gt", "g", "--pred", "p"],
 }
 # options given above that are not required by the signature (a score to compute)
 GIVEN = {"consistency": {"photometric"}}

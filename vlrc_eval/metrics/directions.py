@@ -66,6 +66,13 @@ DEFAULT_KIND = RATIO  # a name no table knows: 0.1 % of the baseline, as for err
 
 KIND_EXACT: dict[str, str] = {
     "id": IDENTIFIER,
+    # pointmap (distances in the dump's unit; agreement shares) and instance AP, named exactly
+    # since "accuracy_*" and "auc_n_pairs" would otherwise match "*acc*" and "auc*"
+    "accuracy_mean": METRES, "accuracy_median": METRES, "completeness_mean": METRES,
+    "completeness_median": METRES, "chamfer": METRES, "normal_consistency_mean": FRACTION,
+    "normal_consistency_median": FRACTION, "completion_ratio": FRACTION,
+    "nc_acc_mean": FRACTION, "nc_comp_mean": FRACTION, "icp_fitness": FRACTION,
+    "auc_n_pairs": COUNT, "ap": FRACTION, "ap50": FRACTION, "ap25": FRACTION,
     "miou": FRACTION, "macc": FRACTION, "overall_acc": FRACTION, "iou": FRACTION,
     "acc": FRACTION, "geometry_loss": FRACTION, "coverage": FRACTION,
     "support": COUNT, "pixels": COUNT, "lidar_points": COUNT,
@@ -78,6 +85,7 @@ KIND_PATTERNS: tuple[tuple[str, str], ...] = (
     ("seconds*", RATIO),
     ("delta*", FRACTION), ("*iou*", FRACTION), ("*acc*", FRACTION), ("*_share*", FRACTION),
     ("*_frac*", FRACTION), ("auc*", FRACTION), ("rra*", FRACTION), ("rta*", FRACTION),
+    ("*_ap", FRACTION), ("*_ap50", FRACTION), ("*_ap25", FRACTION),
     ("*_px", PIXELS), ("afe*", PIXELS), ("*_deg", DEGREES), ("*_deg_*", DEGREES),
     ("ate_*", METRES), ("rpe_trans*", METRES), ("*_m", METRES),
     ("rfe*", RATIO), ("vlrc*", RATIO), ("photometric*", RATIO), ("*scale*", RATIO),
@@ -104,6 +112,12 @@ EXACT: dict[str, str] = {
     "vlrc": LOWER, "photometric": LOWER,
     # fitted quantities and counts: shown, never judged
     "scale": INFO, "shift": INFO, "sim3_scale": INFO, "support": INFO, "coverage": INFO,
+    # pointmap (issue 27: DUSt3R / CUT3R / VGGT mv_recon): distances lower, agreement higher;
+    # exact names, since "accuracy_*" would otherwise match "*acc*"
+    "accuracy_mean": LOWER, "accuracy_median": LOWER, "completeness_mean": LOWER,
+    "completeness_median": LOWER, "chamfer": LOWER, "normal_consistency_mean": HIGHER,
+    "normal_consistency_median": HIGHER, "completion_ratio": HIGHER, "nc_acc_mean": HIGHER,
+    "nc_comp_mean": HIGHER, "icp_fitness": INFO, "auc_n_pairs": INFO,
     # synth's description of the generated scene
     "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
 }
@@ -113,10 +127,9 @@ PATTERNS: tuple[tuple[str, str], ...] = (
     ("n_*", INFO), ("*_count", INFO), ("seconds*", INFO),
     ("delta*", HIGHER), ("*iou*", HIGHER), ("*acc*", HIGHER), ("*_ap", HIGHER),
     ("*_ap50", HIGHER), ("*_ap25", HIGHER),
+    ("auc_*", HIGHER), ("rra_*", HIGHER), ("rta_*", HIGHER),  # VGGT's relative pose accuracy
     ("ate_*", LOWER), ("rpe_*", LOWER), ("kitti_*_err*", LOWER), ("afe*", LOWER),
     ("rfe*", LOWER), ("*_err*", LOWER), ("*error*", LOWER), ("*rmse*", LOWER),
     ("*_deg", LOWER), ("vlrc*", LOWER), ("photometric*", LOWER),
 )
 
-ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*", "ap", "ap50", "ap25", "*_ap", "*_ap50",
-                     "*_ap25")

@@ -16,6 +16,7 @@ PROTOCOLS = {
     "label-agreement": "vlrc_eval.protocols.label_agreement",
     "seg3d": "vlrc_eval.protocols.seg3d",
     "inst3d": "vlrc_eval.protocols.inst3d",
+    "pointmap": "vlrc_eval.protocols.pointmap",
 }
 
 

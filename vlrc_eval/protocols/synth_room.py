@@ -64,7 +64,7 @@ def run(job: SynthRoomJob) -> Result:
     from ..synth.room_writer import (write_ids, write_instance_npz, write_instance_txt,
                                      write_label_map, write_scannet_scene)
     from .bench3d import benchmark
-    from .make_gt import MakeGtJob, run as make_gt
+    from .make_gt_scannet import MakeGtJob, run as make_gt
 
     rng = np.random.default_rng(job.seed)
     names, nyu40 = categories()
