@@ -28,6 +28,9 @@ PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
               help="Evaluation crop.")
 @click.option("--pred-is", type=click.Choice(["depth", "disparity", "inverse-depth"]),
               help="What the prediction files hold (default depth).")
+@click.option("--align-space", type=click.Choice(["depth", "disparity"]),
+              help="Fit a least-squares scale/shift to depth or to disparity (default: the "
+                   "prediction's own space, --pred-is).")
 @click.option("--average", type=click.Choice(["image", "pixel"]),
               help="Mean of per-image metrics, or pixels pooled per sequence.")
 @click.option("--gt-png-scale", type=float, help="GT PNG value per metre (KITTI 256).")
@@ -37,8 +40,8 @@ PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
               help="Write a PNG per frame (prediction, GT, error map) into this folder.")
 @sequence_options
 @output_options
-def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pred_is, average,
-            gt_png_scale, pred_png_scale, shard, save_vis, sequences, gt_for_all, fmt, output,
+def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pred_is,
+            align_space, average, gt_png_scale, pred_png_scale, shard, save_vis, sequences, gt_for_all, fmt, output,
             quiet):
     """Depth metrics: abs_rel, sq_rel, rmse, rmse_log, log10, silog, delta1..3.
 
@@ -50,6 +53,7 @@ def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pr
     result = run(job_from_options(gt=gt, pred=pred, preset=preset, align=align,
                                   align_scope=align_scope, min_depth=min_depth,
                                   max_depth=max_depth, crop=crop, pred_is=pred_is,
+                                  align_space=align_space,
                                   average=average, gt_png_scale=gt_png_scale,
                                   pred_png_scale=pred_png_scale, shard=shard,
                                   save_vis=save_vis,

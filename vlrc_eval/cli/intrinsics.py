@@ -23,10 +23,15 @@ FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
 @click.option("--gt-size", help="GT image size WxH (default: from the files; Sintel 1024x436).")
 @click.option("--pred-size", help="Size WxH the predicted K is for (default: a dump's depth "
                                   "grid; text/npy: required, never assumed).")
+@click.option("--preprocess", type=click.Choice(["vggt-crop", "vggt-pad", "dust3r-512",
+                                                 "dust3r-224", "none"]),
+              help="How the model's loader cut the --pred-size grid from the image (as "
+                   "convert --preprocess); required when the aspect ratios differ by > 3 %.")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
 @sequence_options
 @output_options
-def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard, sequences,
+def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, preprocess, shard,
+            sequences,
             gt_for_all, fmt, output, quiet):
     """Focal-length error: AFE (px; fx, fy and their mean) and RFE = AFE / f_gt.
 
@@ -37,7 +42,7 @@ def command(gt, pred, gt_format, pred_format, camera, gt_size, pred_size, shard,
 
     result = run(job_from_options(gt=gt, pred=pred, gt_format=gt_format,
                                   pred_format=pred_format, camera=camera, gt_size=gt_size,
-                                  pred_size=pred_size, shard=shard,
+                                  pred_size=pred_size, preprocess=preprocess, shard=shard,
                                   sequences=sequences, gt_for_all=gt_for_all))
     for name, info in result.inputs.get("sequences", {}).items():
         note(f"{name}: {info['scaling']}", quiet)

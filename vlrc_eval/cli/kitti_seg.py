@@ -30,10 +30,12 @@ P = click.Path(path_type=Path)
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
               "(instead of velodyne + labels).")
 @click.option("--classes", default="cityscapes", show_default=True,
-              help="'cityscapes' or a file of 19 lines (trainId order) for the prompts; a "
-                   "line may list comma-separated synonyms (class logit = their maximum).")
-@click.option("--prompt", default="a photo of a [CLASS].", show_default=True,
-              help="Prompt template for text embeddings.")
+              help="'cityscapes' or a file of 19 lines for the prompts, matched to trainIds "
+                   "by their Cityscapes names (else in trainId order); a line may list "
+                   "comma-separated synonyms (class logit = their maximum).")
+@click.option("--prompt", default=None,
+              help="Prompt template for an embeddings model's text side (default 'a photo of "
+                   "a [CLASS].'); refused for a logits model (its prompts are baked in).")
 @click.option("--window", default=10, show_default=True, type=int, help="Window size W.")
 @click.option("--visibility", type=click.Choice(["bounds", "depth"]), default="bounds",
               show_default=True)

@@ -38,6 +38,9 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
               help="KITTI calib.txt (or KITTI ROOT) to move camera-0 GT to camera 2 for dumps.")
 @click.option("--dump-camera", type=click.Choice(["P2", "P0"]),
               help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
+@click.option("--quat-order", type=click.Choice(["wxyz", "xyzw"]),
+              help="Quaternion order of the prediction's 8-value rows (default: TUM's xyzw; "
+                   "the monst3r preset: wxyz, MonST3R/CUT3R's pred_traj.txt).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write a top-view PNG per sequence into this folder.")
@@ -46,8 +49,8 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
 @sequence_options
 @output_options
 def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
-            kitti_segments, match, gt_format, pred_format, calib, dump_camera, shard, save_vis,
-            sequences, gt_for_all, fmt, output, quiet):
+            kitti_segments, match, gt_format, pred_format, calib, dump_camera, quat_order,
+            shard, save_vis, sequences, gt_for_all, fmt, output, quiet):
     """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
 
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
@@ -59,7 +62,8 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
                                   delta_unit=delta_unit, all_pairs=all_pairs,
                                   max_time_diff=max_time_diff, kitti_segments=kitti_segments,
                                   match=match, gt_format=gt_format, pred_format=pred_format,
-                                  calib=calib, dump_camera=dump_camera, shard=shard,
+                                  calib=calib, dump_camera=dump_camera,
+                                  quat_order=quat_order, shard=shard,
                                   plot=save_vis, sequences=sequences,
                                   gt_for_all=gt_for_all))
     for name, info in result.inputs.get("sequences", {}).items():

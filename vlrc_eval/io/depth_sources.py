@@ -154,7 +154,9 @@ def open_depth_source(path: str | Path, png_scale: float | None,
     ``depth_scale`` wins; both given and different is an error); None: a PNG is an error whose
     fix is ``scale_fix``.
     """
-    path = Path(path)
+    from .dumps import resolve_dump_path
+
+    path = resolve_dump_path(Path(path))
     if not path.exists():
         raise FileFormatError(where=path, expected="a depth folder or .npz", found="no such path",
                               fix="check the path")
@@ -180,19 +182,33 @@ def open_depth_source(path: str | Path, png_scale: float | None,
 
 
 def pair_frames(gt: DepthSequence, pred: DepthSequence) -> tuple[list[tuple], str]:
-    """Match frames: by key when the prediction has every GT frame, else by order when the
-    counts agree. Returns ([(gt_key, pred_key)], "key" | "order")."""
+    """Match frames by name: every GT frame needs the prediction of the same name. Only when
+    *no* name matches and the counts agree are the frames paired in sorted order (e.g. GT
+    named by dataset index, predictions 0..N-1), which the result records as
+    ``matched_by: order``. Names that partly match are an error listing the names without a
+    partner (pairing them by order would score frame i against frame i + 1).
+    Returns ([(gt_key, pred_key)], "key" | "order")."""
     pred_keys = set(pred.keys)
     if all(k in pred_keys for k in gt.keys):
         return [(k, k) for k in gt.keys], "key"
-    if len(gt.keys) == len(pred.keys):
-        return list(zip(gt.keys, pred.keys)), "order"
     lacking = [str(k) for k in gt.keys if k not in pred_keys]
+    shared = len(gt.keys) - len(lacking)
+    if shared == 0 and len(gt.keys) == len(pred.keys):
+        return list(zip(gt.keys, pred.keys)), "order"
+    gt_keys = set(gt.keys)
+    extra = [str(k) for k in pred.keys if k not in gt_keys]
+    found = (f"{len(pred.keys)} frames, {shared} named like GT frames; GT frames without a "
+             f"prediction: {_few(lacking)}")
+    if extra:
+        found += f"; predictions without a GT frame: {_few(extra)}"
     raise FileFormatError(where=pred.where, expected=f"a prediction for each of the "
-                          f"{len(gt.keys)} GT frames of {gt.where}",
-                          found=f"{len(pred.keys)} frames, lacking {', '.join(lacking[:3])}"
-                          f"{' ...' if len(lacking) > 3 else ''}",
+                          f"{len(gt.keys)} GT frames of {gt.where}, named like the GT files",
+                          found=found,
                           fix="dump every GT frame, named like the GT files")
+
+
+def _few(names: list[str], n: int = 4) -> str:
+    return ", ".join(names[:n]) + (f" ... ({len(names)} in all)" if len(names) > n else "")
 
 
 def list_digest(items: list[str]) -> str:

@@ -64,6 +64,24 @@ def list_sequences(root: str | Path) -> dict[str, Path]:
     return out
 
 
+def resolve_dump_path(path: Path) -> Path:
+    """``PRED/<seq>`` names the dump ``PRED/<seq>.npz`` when no such folder exists (a sequence
+    is either, docs/design.md section 2); any other path is returned as given."""
+    path = Path(path)
+    if not path.exists() and path.suffix != ".npz":
+        npz = path.with_name(path.name + ".npz")
+        if npz.is_file():
+            return npz
+    return path
+
+
+def is_dump_member(path: Path) -> bool:
+    """True when ``path`` is a dump folder's own poses file (``poses.txt`` / ``poses.npy``
+    inside a sequence's dump folder): it describes the dump's camera, as the folder does."""
+    path = Path(path)
+    return path.name in ("poses.txt", "poses.npy") and is_sequence_folder(path.parent)
+
+
 def is_sequence_folder(path: Path) -> bool:
     """True when ``path`` is one sequence's dump folder (depth/, poses or intrinsics)."""
     return (path / "depth").is_dir() or any(
@@ -113,7 +131,7 @@ class PredictionDump:
     @classmethod
     def open(cls, path: str | Path, name: str | None = None,
              png_scale: float | None = None) -> "PredictionDump":
-        path = Path(path)
+        path = resolve_dump_path(Path(path))
         if not path.exists():
             raise FileFormatError(where=path, expected="a prediction dump", found="no such path",
                                   fix="check the --pred path")

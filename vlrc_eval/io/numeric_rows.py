@@ -83,7 +83,7 @@ def write_kitti_poses(path: str | Path, poses: np.ndarray) -> None:
     from .atomic import write_text
 
     poses = np.asarray(poses, dtype=np.float64)
-    lines = [" ".join(f"{v:.9e}" for v in p[:3, :4].reshape(-1)) for p in poses]
+    lines = [" ".join(f"{v:.16e}" for v in p[:3, :4].reshape(-1)) for p in poses]
     write_text(path, "\n".join(lines) + "\n")
 
 

@@ -24,6 +24,10 @@ from .numeric_rows import (check_rigid_poses, read_kitti_poses,  # noqa: F401 (r
 #   dump           a prediction dump (docs/design.md section 2): poses + frames, camera of image_2
 
 TRAJECTORY_FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
+# quaternion order of 8-value rows: TUM's qx qy qz qw (xyzw), or MonST3R / CUT3R's
+# pred_traj.txt, t x y z qw qx qy qz (wxyz: c2w_to_tumpose puts the scalar first)
+QUAT_ORDERS = ("xyzw", "wxyz")
+MONST3R_TRAJ = "pred_traj.txt"
 
 
 class Trajectory:
@@ -105,8 +109,12 @@ def _check_stamps(stamps: np.ndarray, path: Path, lines: np.ndarray,
 
 
 def read_trajectory(path: str | Path, fmt: str | None = None,
-                    allow_duplicate_stamps: bool = False) -> Trajectory:
+                    allow_duplicate_stamps: bool = False, quat_order: str = "xyzw"
+                    ) -> Trajectory:
     """Read a trajectory in any TRAJECTORY_FORMATS (``fmt`` None: detected from the content).
+
+    quat_order: of 8-value rows, ``xyzw`` (TUM: t tx ty tz qx qy qz qw) or ``wxyz``
+    (MonST3R / CUT3R ``pred_traj.txt``: t x y z qw qx qy qz).
 
     Checks every pose: finite, rotation orthonormal with det +1 (ConventionError otherwise),
     TUM timestamps strictly increasing (non-decreasing with ``allow_duplicate_stamps``: the
@@ -149,13 +157,21 @@ def read_trajectory(path: str | Path, fmt: str | None = None,
                 bad = int(np.argmax(~np.isfinite(rows).all(axis=1)))
                 check_finite(rows, "TUM values", where=f"{path}:{lines[bad]}",
                              fix="remove or repair the NaN/inf row")
+            if quat_order not in QUAT_ORDERS:
+                raise ConfigError(where="--quat-order", expected="xyzw (TUM) or wxyz "
+                                  "(MonST3R / CUT3R pred_traj.txt)", found=repr(quat_order),
+                                  fix="pick one")
+            if quat_order == "wxyz":
+                rows = np.concatenate([rows[:, :4], rows[:, 5:8], rows[:, 4:5]], axis=1)
             norms = np.linalg.norm(rows[:, 4:8], axis=1)
             if np.any(np.abs(norms - 1.0) > 1e-2):
                 bad = int(np.argmax(np.abs(norms - 1.0) > 1e-2))
+                order = "qx qy qz qw" if quat_order == "xyzw" else "qw qx qy qz"
                 raise ConventionError(where=path, line=int(lines[bad]), expected="a unit "
-                                      "quaternion qx qy qz qw (|q| = 1)",
+                                      f"quaternion {order} (|q| = 1)",
                                       found=f"|q| = {norms[bad]:.4g}",
-                                      fix="write normalised quaternions, scalar last")
+                                      fix="write normalised quaternions (--quat-order says "
+                                      "where the scalar is)")
             stamps = rows[:, 0].copy()
             _check_stamps(stamps, path, lines, allow_duplicate_stamps)
             poses = poses_from_tum(rows[:, 1:4], rows[:, 4:8])
@@ -192,7 +208,9 @@ def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
     ``root`` may be one file (name = its stem), one dump folder, a KITTI odometry ROOT (its
     ``poses/`` folder is used), or a folder of trajectory files / dumps named by sequence.
     """
-    root = Path(root)
+    from .dumps import resolve_dump_path
+
+    root = resolve_dump_path(Path(root))
     if not root.exists():
         raise FileFormatError(where=root, expected="a trajectory file or folder",
                               found="no such path", fix="check the path")

@@ -112,7 +112,8 @@ def run(job: ConvertJob) -> Result:
         elif meta is not None:
             notes.append(f"depth and K stay on the {size[0]}x{size[1]} grid; meta.json "
                          f"records the {recipe} crop/resize")
-    out = write_dump(job.out, conv.n, depth, conv.poses, K, conv.frames, meta, job.overwrite)
+    out = write_dump(job.out, conv.n, depth, conv.poses, K, conv.frames, meta, job.overwrite,
+                     src=job.src)
     config = {"from": job.fmt, "preprocess": recipe, "resolution": resolution,
               "image_size": list(job.image_size) if job.image_size else None,
               "quat_order": job.quat_order if job.fmt in ("monst3r", "cut3r") else None,

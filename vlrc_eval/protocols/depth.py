@@ -35,6 +35,7 @@ ALIGNS = ("median", "scale", "scale-shift", "none")
 SCOPES = ("image", "sequence")
 CROPS = ("garg", "eigen", "nyu", "none")
 PRED_KINDS = ("depth", "disparity", "inverse-depth")
+ALIGN_SPACES = ("depth", "disparity")
 AVERAGES = ("image", "pixel")
 
 
@@ -54,6 +55,10 @@ class DepthConfig:
     # read without one is an error, never a guess
     gt_png_scale: float | None = 256.0
     pred_png_scale: float | None = None
+    # where a least-squares scale (and shift) is fitted: depth (p * s + t ~ g) or disparity
+    # (s / p + t ~ 1 / g, MiDaS / Depth Anything / MonST3R's disp_input); None: the
+    # prediction's own space (from_preset resolves it, so config records what was applied)
+    align_space: str | None = None
 
     @classmethod
     def from_preset(cls, preset: str | None, **overrides) -> "DepthConfig":
@@ -63,6 +68,9 @@ class DepthConfig:
         settings = dict(preset_settings("depth", preset)) if preset != "none" else dict(
             NONE_PRESET)
         settings.update({k: v for k, v in overrides.items() if v is not None})
+        if settings.get("align_space") is None:
+            pred_is = settings.get("pred_is", "depth")
+            settings["align_space"] = "depth" if pred_is == "depth" else "disparity"
         config = cls(preset=preset, **settings)
         config.validate()
         return config
@@ -72,7 +80,9 @@ class DepthConfig:
                                      ("align-scope", self.align_scope, SCOPES),
                                      ("crop", self.crop, CROPS), ("pred-is", self.pred_is,
                                                                   PRED_KINDS),
-                                     ("average", self.average, AVERAGES)):
+                                     ("average", self.average, AVERAGES),
+                                     ("align-space", self.align_space or "depth",
+                                      ALIGN_SPACES)):
             if value not in allowed:
                 raise ConfigError(where=f"--{name}", expected=f"one of {', '.join(allowed)}",
                                   found=repr(value), fix="pick a listed value")
@@ -113,13 +123,13 @@ class DepthJob:
 def job_from_options(*, gt, pred, preset="kitti", align=None, align_scope=None, min_depth=None,
                      max_depth=None, crop=None, pred_is=None, average=None, gt_png_scale=None,
                      pred_png_scale=None, shard=None, save_vis=None, sequences=None,
-                     gt_for_all=False) -> DepthJob:
+                     gt_for_all=False, align_space=None) -> DepthJob:
     """The Job of ``vlrc-eval depth`` from its options (plain values; None = the preset's)."""
     config = DepthConfig.from_preset(None if preset == "none" else preset, align=align,
                                      align_scope=align_scope, min_depth=min_depth,
                                      max_depth=max_depth, crop=crop, pred_is=pred_is,
                                      average=average, gt_png_scale=gt_png_scale,
-                                     pred_png_scale=pred_png_scale)
+                                     pred_png_scale=pred_png_scale, align_space=align_space)
     return DepthJob(gt=Path(gt), pred=Path(pred), config=config,
                     shard=options.parse_shard(shard), save_vis=options.as_path(save_vis),
                     sequences=options.parse_sequences(sequences), gt_for_all=bool(gt_for_all))
@@ -183,11 +193,12 @@ def frame_sums(gt: np.ndarray, pred: np.ndarray, config: DepthConfig,
     elif config.align == "median":
         scale, shift = dm.median_scale(g, p), 0.0
     elif config.align in ("scale", "scale-shift"):
-        scale, shift = dm.lsq_solve(dm.lsq_scale_stats(g, _finite(p)),
+        scale, shift = dm.lsq_solve(_fit_stats(g, p, config),
                                     shift=config.align == "scale-shift")
     else:
         scale, shift = 1.0, 0.0
-    aligned = np.clip(p * scale + shift, config.min_depth, config.depth_cap)
+    aligned = np.clip(apply_alignment(p, scale, shift, config), config.min_depth,
+                      config.depth_cap)
     with np.errstate(divide="ignore", invalid="ignore"):  # non-finite sums: check_finite_sums
         return dm.error_sums(g, aligned), scale, shift
 
@@ -212,6 +223,31 @@ def check_finite_sums(out: tuple[dict, float, float], config: DepthConfig, where
 
 def _finite(p: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(p), p, 0.0)
+
+
+def _in_disparity(config: DepthConfig) -> bool:
+    return config.align_space == "disparity" and config.align in ("scale", "scale-shift")
+
+
+def _fit_stats(g: np.ndarray, p: np.ndarray, config: DepthConfig) -> dict[str, float]:
+    """Least-squares sums in the fit space: depth (g, p) or disparity (1 / g, 1 / p; a depth
+    of inf, i.e. disparity 0, is disparity 0)."""
+    if _in_disparity(config):
+        with np.errstate(divide="ignore"):
+            return dm.lsq_scale_stats(1.0 / g, _finite(1.0 / p))
+    return dm.lsq_scale_stats(g, _finite(p))
+
+
+def apply_alignment(p: np.ndarray, scale: float, shift: float, config: DepthConfig
+                    ) -> np.ndarray:
+    """The aligned depth before clipping. Disparity space: ``1 / max(scale / p + shift,
+    1 / max_depth)`` (MiDaS' eval: the aligned disparity is capped at 1 / max depth, then
+    inverted)."""
+    if not _in_disparity(config):
+        return p * scale + shift
+    with np.errstate(divide="ignore"):
+        disp = scale * (1.0 / p) + shift
+        return 1.0 / np.maximum(disp, 1.0 / config.depth_cap)
 
 
 def run(job: DepthJob) -> Result:
@@ -335,7 +371,7 @@ def sequence_alignment(gt_seq, pred_seq, frames, config: DepthConfig) -> tuple[f
         gt, pred = _load_pair(gt_seq, pred_seq, g_key, p_key, config)
         mask = _valid_mask(gt, config, pred)
         g, p = gt[mask].astype(np.float64), pred[mask]
-        for k, v in dm.lsq_scale_stats(g, _finite(p)).items():
+        for k, v in _fit_stats(g, p, config).items():
             stats[k] += v
     return dm.lsq_solve(stats, shift=config.align == "scale-shift")
 

@@ -36,6 +36,10 @@ class IntrinsicsConfig:
     camera: str = "P2"
     gt_size: tuple[int, int] | None = None
     pred_size: tuple[int, int] | None = None
+    # how the model's loader cut its grid from the image (io/converters/preprocess.py RECIPES,
+    # the recipes of convert --preprocess); None: not stated (a grid whose aspect ratio is off
+    # the image's by more than ASPECT_TOLERANCE is then refused)
+    preprocess: str | None = None
 
     def validate(self) -> None:
         if self.camera not in ("P0", "P1", "P2", "P3"):
@@ -45,6 +49,14 @@ class IntrinsicsConfig:
             if size is not None and (len(size) != 2 or min(size) <= 0):
                 raise ConfigError(where=name, expected="WxH with positive integers",
                                   found=repr(size), fix="e.g. 1024x436")
+        from ..io.converters.preprocess import RECIPES
+
+        options.check_choice("--preprocess", self.preprocess, RECIPES)
+
+
+# a grid whose aspect ratio differs from the image's by more than this was cut, not only
+# resized (the rule of `vlrc-eval check`'s resolution-aspect finding)
+ASPECT_TOLERANCE = 0.03
 
 
 @dataclass(frozen=True)
@@ -61,12 +73,13 @@ class IntrinsicsJob:
 
 def job_from_options(*, gt, pred, gt_format=None, pred_format=None, camera="P2", gt_size=None,
                      pred_size=None, shard=None, sequences=None,
-                     gt_for_all=False) -> IntrinsicsJob:
+                     gt_for_all=False, preprocess=None) -> IntrinsicsJob:
     """The Job of ``vlrc-eval intrinsics`` from its options (sizes as "WxH")."""
     from ..io.intrinsics_files import INTRINSICS_FORMATS
 
     config = IntrinsicsConfig(camera=camera, gt_size=options.parse_size(gt_size, "--gt-size"),
-                              pred_size=options.parse_size(pred_size, "--pred-size"))
+                              pred_size=options.parse_size(pred_size, "--pred-size"),
+                              preprocess=preprocess)
     config.validate()
     return IntrinsicsJob(
         gt=Path(gt), pred=Path(pred), config=config,
@@ -115,6 +128,11 @@ def to_gt_resolution(gt: IntrinsicsSeries, pred: IntrinsicsSeries,
     """The predicted K (N, 3, 3) at the ground-truth image size, and what was done."""
     image = config.gt_size or gt.size
     grid = config.pred_size or pred.size
+    if pred.crop is not None and config.preprocess is not None:
+        raise ConfigError(where="--preprocess", expected="no --preprocess for a dump whose "
+                          "meta.json states its crop", found=f"--preprocess {config.preprocess}"
+                          f" and the crop {list(pred.crop)} of {pred.path}",
+                          fix="drop --preprocess")
     if pred.crop is not None:
         if grid is None:
             raise ConfigError(where=pred.path, expected="the grid size of a dump with a crop",
@@ -132,8 +150,25 @@ def to_gt_resolution(gt: IntrinsicsSeries, pred: IntrinsicsSeries,
         raise ConfigError(where=gt.path, expected="the ground-truth image size to scale the "
                           f"prediction's {grid[0]}x{grid[1]} K to", found="none known",
                           fix="pass --gt-size WxH (e.g. 1241x376 for KITTI 00)")
+    if config.preprocess not in (None, "none"):
+        from ..io.converters.preprocess import preprocess_for
+
+        pre = preprocess_for(config.preprocess, image, grid, pred.path)
+        K = im.rescale_intrinsics(pred.K, grid, image, pre.crop)
+        return K, (f"pred K of the {grid[0]}x{grid[1]} grid ({config.preprocess} of the "
+                   f"{image[0]}x{image[1]} image, crop {[round(c, 3) for c in pre.crop]}) "
+                   "moved to the image")
     if tuple(grid) == tuple(image):
         return pred.K, f"same resolution ({image[0]}x{image[1]}), not scaled"
+    off = abs((grid[0] / grid[1]) / (image[0] / image[1]) - 1)
+    if off > ASPECT_TOLERANCE and config.preprocess is None:
+        raise ConfigError(where=pred.path, expected=f"a {grid[0]}x{grid[1]} grid with the "
+                          f"aspect ratio of the {image[0]}x{image[1]} image, or a statement "
+                          "of how it was cut", found=f"aspect {grid[0] / grid[1]:.3f} vs "
+                          f"{image[0] / image[1]:.3f} ({off:.1%} off: the grid was cropped or "
+                          "padded, so x and y do not scale alike)",
+                          fix="pass --preprocess dust3r-512|dust3r-224|vggt-crop|vggt-pad (the "
+                          "model's loader), or --preprocess none if the image was stretched")
     K = im.rescale_intrinsics(pred.K, grid, image)
     return K, (f"pred K scaled from {grid[0]}x{grid[1]} to the GT's {image[0]}x{image[1]} "
                f"(x{image[0] / grid[0]:.4g}, y{image[1] / grid[1]:.4g})")

@@ -50,7 +50,9 @@ class KittiSegConfig:
     fusion: str = "mean-logits"
     regions: str = "none"  # none | slic | a folder of mask PNGs (its path)
     classes: tuple[str, ...] = CLASSES
-    prompt: str = DEFAULT_PROMPT
+    # the prompt template applied (embeddings models); None when no prompt applies (a logits
+    # model's prompts are baked in at export: its sidecar classes go to inputs)
+    prompt: str | None = None
     frames: str | None = None  # START:STOP
     cache_dtype: str = "float16"  # how the dense model's logits are cached (docs/kitti-seg.md)
     stride: int = 1
@@ -121,6 +123,48 @@ def classes_option(value: str | None) -> tuple[str, ...]:
         raise ConfigError(where=path, expected=f"{NUM_CLASSES} class names (the trainIds "
                               f"0..{NUM_CLASSES - 1} of the pseudo labels)",
                               found=f"{len(names)}", fix="list one name per trainId, one a line")
+    return order_by_name(names, path)
+
+
+def order_by_name(names: tuple[str, ...], where) -> tuple[str, ...]:
+    """A class list in trainId order, matched by name where the names say which class a line
+    is: a line naming a Cityscapes class (any of its synonyms, case-insensitive) belongs to
+    that class's trainId. All 19 lines named so: the list is reordered to trainId order (the
+    file's order does not matter). Lines without a Cityscapes name (free prompts such as
+    "asphalt") keep their position, and then every named line must sit at its own trainId,
+    else the file is refused: never a silent relabel."""
+    known = {name: i for i, name in enumerate(CLASSES)}
+    owner: list[int | None] = []
+    for pos, line in enumerate(names):
+        ids = {known[n.strip().lower()] for n in line.split(",") if n.strip().lower() in known}
+        if len(ids) > 1:
+            raise ConfigError(where=where, expected="one Cityscapes class per line",
+                              found=f"line {pos + 1} names "
+                              f"{' and '.join(CLASSES[i] for i in sorted(ids))}",
+                              fix="keep one class per line (synonyms of that class only)")
+        owner.append(next(iter(ids)) if ids else None)
+    if all(o is None for o in owner):
+        return names
+    if sorted(o for o in owner if o is not None) != sorted(set(o for o in owner
+                                                                if o is not None)):
+        dup = next(o for o in owner if o is not None and owner.count(o) > 1)
+        raise ConfigError(where=where, expected="each Cityscapes class on one line",
+                          found=f"{CLASSES[dup]!r} on {owner.count(dup)} lines",
+                          fix="name each class once")
+    if all(o is not None for o in owner):
+        ordered = [""] * NUM_CLASSES
+        for line, o in zip(names, owner):
+            ordered[o] = line
+        return tuple(ordered)
+    misplaced = [(pos, o) for pos, o in enumerate(owner) if o is not None and o != pos]
+    if misplaced:
+        pos, o = misplaced[0]
+        raise ConfigError(where=where, expected="class lines in trainId order (a line that "
+                          "names a Cityscapes class sits at that class's trainId)",
+                          found=f"line {pos + 1} names {CLASSES[o]!r} (trainId {o}) but line "
+                          f"{pos + 1} is trainId {pos} ({CLASSES[pos]!r})",
+                          fix="put the lines in trainId order, or name all 19 classes (then "
+                          "they are matched by name)")
     return names
 
 
@@ -160,7 +204,7 @@ DEVICES = ("cpu", "cuda")
 
 def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None,
                      text_encoder=None, tokenizer=None, labels=None, labeler=None, evalset=None,
-                     classes="cityscapes", prompt=DEFAULT_PROMPT, window=10,
+                     classes="cityscapes", prompt=None, window=10,
                      visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
                      regions="none", frames=None, frame_stride=1, cache=None, shard=None,
                      device="cpu", batch=1, save_clouds=None, save_vis=None, lidar_labels=None,
@@ -225,15 +269,31 @@ def _open_models(job: KittiSegJob, cache):
         # the labeler's outputs are cached by content like the dense model's (uint8 labels)
         labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
                           CLASSES, cache, batch=job.batch)
+    text_given = [o for o, v in (("--text-embeddings", job.text_embeddings),
+                                 ("--text-encoder", job.text_encoder),
+                                 ("--prompt", config.prompt)) if v is not None]
     if is_label_oracle(job.model):
+        if text_given:
+            raise ConfigError(where=text_given[0], expected="no text side with --model labels "
+                              "(the oracle's logits are the pseudo labels)",
+                              found=" and ".join(text_given), fix=f"drop {text_given[0]}")
         return None, labeler, {}
     model = DenseModel.open(job.model, job.device)
     text, text_info = None, {}
+    if model.output == "logits" and text_given:
+        raise ConfigError(where=text_given[0], expected="no text side for a logits model (its "
+                          "classes, and the prompts they came from, are baked in at export: "
+                          "the sidecar's classes)", found=f"{' and '.join(text_given)} with "
+                          f"{job.model.name} (output logits)",
+                          fix=f"drop {text_given[0]}, or re-export the model with that prompt")
+    if model.output == "logits":
+        text_info["model_classes"] = list(model.sidecar.classes)
     names = flat_names(config.classes)
     if len(names) > len(config.classes):
         text_info["class_synonyms"] = "class logit = max over the class's names (SCLIP)"
     if model.output == "embeddings":
-        prompts = class_prompts(names, config.prompt)
+        prompts = class_prompts(names, config.prompt or DEFAULT_PROMPT)
+        text_info["applied_prompt"] = config.prompt or DEFAULT_PROMPT
         if job.text_embeddings is not None:
             text = select_text_embeddings(job.text_embeddings, prompts)
             text_info.update({"text_embeddings": str(job.text_embeddings), "prompts": prompts,
@@ -388,6 +448,8 @@ def run(job: KittiSegJob) -> Result:
     cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
     cache = OutputCache(cache_root / "outputs", config.cache_dtype)
     scorer, labeler, text_info = _open_models(job, cache)
+    # config records the prompt applied: None for a logits model or the label oracle
+    config = replace(config, prompt=text_info.pop("applied_prompt", None))
     timer = _Timer()
     t0 = time.perf_counter()
     dumps, lengths, unscored = _open_dumps(job)

@@ -23,8 +23,8 @@ from ..errors import ConfigError, FileFormatError, ShapeError
 from ..geometry.alignment import ALIGNMENTS, align_poses
 from ..geometry.transforms import invert_se3
 from ..io.tables import Column
-from ..io.trajectories import (Trajectory, associate_stamps, find_kitti_calib,
-                               list_trajectories, read_trajectory)
+from ..io.trajectories import (MONST3R_TRAJ, QUAT_ORDERS, Trajectory, associate_stamps,
+                               find_kitti_calib, list_trajectories, read_trajectory)
 from ..metrics import trajectory as tm
 from ..schema import Result
 from . import options, pairing
@@ -55,6 +55,10 @@ class PoseConfig:
     kitti_segments: bool = False
     match: str = "time"
     dump_camera: str = "P2"
+    # quaternion order of the prediction's 8-value rows: xyzw (TUM) or wxyz (MonST3R / CUT3R
+    # pred_traj.txt, the monst3r preset's); None: not stated (TUM's xyzw, and a file named
+    # pred_traj.txt is refused: it is MonST3R's scalar-first format)
+    quat_order: str | None = None
 
     @classmethod
     def from_preset(cls, preset: str | None, **overrides) -> "PoseConfig":
@@ -68,7 +72,9 @@ class PoseConfig:
         for name, value, allowed in (("align", self.align, ALIGNMENTS),
                                      ("delta-unit", self.delta_unit, DELTA_UNITS),
                                      ("match", self.match, MATCHES),
-                                     ("dump-camera", self.dump_camera, DUMP_CAMERAS)):
+                                     ("dump-camera", self.dump_camera, DUMP_CAMERAS),
+                                     ("quat-order", self.quat_order or "xyzw",
+                                      QUAT_ORDERS)):
             if value not in allowed:
                 raise ConfigError(where=f"--{name}", expected=f"one of {', '.join(allowed)}",
                                   found=repr(value), fix="pick a listed value")
@@ -85,8 +91,10 @@ class PoseConfig:
 
 @dataclass(frozen=True)
 class PoseJob:
-    gt: Path
-    pred: Path
+    """gt, pred: paths, or (N, 4, 4) T_world_cam arrays (the Python API: one sequence)."""
+
+    gt: Path | np.ndarray
+    pred: Path | np.ndarray
     config: PoseConfig = field(default_factory=PoseConfig)
     gt_format: str | None = None
     pred_format: str | None = None
@@ -95,26 +103,108 @@ class PoseJob:
     plot: Path | None = None
     sequences: tuple[str, ...] | None = None
     gt_for_all: bool = False
+    quat_order_stated: bool = False  # --quat-order given (not only the preset's)
 
 
 def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
                      all_pairs=None, max_time_diff=None, kitti_segments=None, match=None,
                      gt_format=None, pred_format=None, calib=None, dump_camera=None,
-                     shard=None, plot=None, sequences=None, gt_for_all=False) -> PoseJob:
+                     shard=None, plot=None, sequences=None, gt_for_all=False,
+                     quat_order=None) -> PoseJob:
     """The Job of ``vlrc-eval pose`` from its options (plain values; None = the preset's)."""
     from ..io.trajectories import TRAJECTORY_FORMATS
 
     config = PoseConfig.from_preset(preset, align=align, delta=delta, delta_unit=delta_unit,
                                     all_pairs=all_pairs, max_time_diff=max_time_diff,
                                     kitti_segments=kitti_segments, match=match,
-                                    dump_camera=dump_camera)
-    return PoseJob(gt=Path(gt), pred=Path(pred), config=config,
+                                    dump_camera=dump_camera, quat_order=quat_order)
+    return PoseJob(gt=_source(gt, "gt"), pred=_source(pred, "pred"), config=config,
                    gt_format=options.check_choice("--gt-format", gt_format, TRAJECTORY_FORMATS),
                    pred_format=options.check_choice("--pred-format", pred_format,
                                                     TRAJECTORY_FORMATS),
                    calib=options.as_path(calib), shard=options.parse_shard(shard),
                    plot=options.as_path(plot), sequences=options.parse_sequences(sequences),
-                   gt_for_all=bool(gt_for_all))
+                   gt_for_all=bool(gt_for_all), quat_order_stated=quat_order is not None)
+
+
+def _source(value, name: str) -> Path | np.ndarray:
+    """A path (str / Path), or an array of poses (N, 4, 4) / (N, 3, 4) T_world_cam."""
+    if isinstance(value, (str, Path)):
+        return Path(value)
+    if hasattr(value, "detach"):  # a torch tensor
+        value = value.detach().cpu().numpy()
+    if isinstance(value, (np.ndarray, list, tuple)):
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.ndim == 3 and arr.shape[1:] in ((4, 4), (3, 4)):
+            from ..geometry.transforms import poses_from_3x4
+
+            return poses_from_3x4(arr) if arr.shape[1:] == (3, 4) else arr
+        raise ShapeError(where=name, expected="poses T_world_cam of shape (N, 4, 4) or "
+                         "(N, 3, 4)", found=f"shape {tuple(arr.shape)}",
+                         fix="pass camera-to-world poses, one per frame, or a trajectory file")
+    raise ConfigError(where=name, expected="a trajectory path, or an (N, 4, 4) array of "
+                      "T_world_cam poses", found=type(value).__name__,
+                      fix="pass a path or a numpy array")
+
+
+def _array_trajectory(poses: np.ndarray, name: str) -> Trajectory:
+    from ..io.numeric_rows import check_rigid_poses
+
+    check_rigid_poses(poses, Path(name), None)
+    return Trajectory(poses, None, np.arange(len(poses), dtype=np.int64), "npy", Path(name))
+
+
+def _pred_quat_order(pred_path: Path, fmt: str, config: PoseConfig) -> str:
+    """The quaternion order the prediction's rows are read in; a MonST3R pred_traj.txt whose
+    order was not stated is refused (read as TUM it gives other rotations, silently)."""
+    if config.quat_order is not None:
+        return config.quat_order
+    if fmt == "tum" and pred_path.name == MONST3R_TRAJ:
+        from ..errors import ConventionError
+
+        raise ConventionError(where=pred_path, expected="a stated quaternion order for "
+                              f"{MONST3R_TRAJ} (MonST3R / CUT3R write t x y z qw qx qy qz, "
+                              "scalar first; TUM is qx qy qz qw)", found="none stated",
+                              fix="pass --preset monst3r or --quat-order wxyz (--quat-order "
+                              "xyzw if the file really holds TUM rows)")
+    return "xyzw"
+
+
+def check_quat_order(T_ref: np.ndarray, pred_path: Path, fmt: str, ip: np.ndarray,
+                     quat_order: str, used: np.ndarray) -> None:
+    """ConventionError when the prediction's rotations match the ground truth's far better
+    read in the other quaternion order (a MonST3R file read as TUM, or the reverse).
+
+    Relative rotations of consecutive paired poses do not depend on any alignment, and a
+    swapped order keeps every relative rotation *angle* (a permutation of the quaternion keeps
+    inner products), so only the comparison with the ground truth shows it.
+    T_ref: (M, 4, 4) paired GT; used: (M, 4, 4) paired prediction as read.
+    """
+    if len(T_ref) < 2:
+        return
+    other = "wxyz" if quat_order == "xyzw" else "xyzw"
+    swapped = read_trajectory(pred_path, fmt, quat_order=other).poses[ip]
+    pairs = np.stack([np.arange(len(T_ref) - 1), np.arange(1, len(T_ref))], axis=1)
+    rot_used = float(np.sqrt(np.mean(tm.rpe_errors(T_ref, used, pairs)[1] ** 2)))
+    rot_other = float(np.sqrt(np.mean(tm.rpe_errors(T_ref, swapped, pairs)[1] ** 2)))
+    if rot_used > 0.01 and rot_other < 0.1 * rot_used:
+        from ..errors import ConventionError
+
+        raise ConventionError(where=pred_path, expected=f"quaternions in the order read "
+                              f"({quat_order})", found=f"rotations that match the ground truth"
+                              f" read as {other} (RPE rot {rot_other:.3g} deg) and not as "
+                              f"{quat_order} ({rot_used:.3g} deg)",
+                              fix=f"pass --quat-order {other} (MonST3R / CUT3R pred_traj.txt: "
+                              "wxyz; TUM: xyzw)")
+
+
+def _model_camera(pred_path: Path, fmt: str) -> bool:
+    """True when the prediction is a model's output for the dataset's images (the camera of
+    image_2 on KITTI, docs/design.md section 2): a dump, a dump folder's own poses file, or
+    MonST3R / CUT3R's pred_traj.txt."""
+    from ..io.dumps import is_dump_member
+
+    return fmt == "dump" or is_dump_member(pred_path) or pred_path.name == MONST3R_TRAJ
 
 
 # --- pairing -------------------------------------------------------------------------------
@@ -222,31 +312,55 @@ def run(job: PoseJob) -> Result:
     """Evaluate ``job``; raises InputError subclasses on bad input."""
     config = job.config
     t0 = time.perf_counter()
-    seqs, unscored = pair_sequences(job.gt, job.pred, job.sequences, job.gt_for_all)
+    arrays = isinstance(job.gt, np.ndarray) or isinstance(job.pred, np.ndarray)
+    if arrays and not (isinstance(job.gt, np.ndarray) and isinstance(job.pred, np.ndarray)):
+        raise ConfigError(where="evaluate_pose(gt, pred)", expected="two paths or two arrays",
+                          found=f"{type(job.gt).__name__} and {type(job.pred).__name__}",
+                          fix="pass both as paths or both as (N, 4, 4) arrays")
+    if arrays:
+        seqs, unscored = [("seq", job.gt, job.pred)], []
+    else:
+        seqs, unscored = pair_sequences(job.gt, job.pred, job.sequences, job.gt_for_all)
     index, count = job.shard
     chosen = [s for k, s in enumerate(seqs) if k % count == index]
     state: dict = {"sequences": {}}
-    inputs: dict = {"gt": str(job.gt), "pred": str(job.pred), "sequences": {},
+    inputs: dict = {"gt": "arrays" if arrays else str(job.gt),
+                    "pred": "arrays" if arrays else str(job.pred), "sequences": {},
                     **list_record("sequences", [s[0] for s in seqs]),
-                    **paths_record("gt", [(s[0], s[1]) for s in seqs]),
-                    **paths_record("pred", [(s[0], s[2]) for s in seqs]),
+                    **({} if arrays else paths_record("gt", [(s[0], s[1]) for s in seqs])),
+                    **({} if arrays else paths_record("pred", [(s[0], s[2]) for s in seqs])),
                     **({"unscored": unscored} if unscored else {})}
     for name, gt_path, pred_path in progress(chosen, "pose", length=len(chosen)):
-        gt = read_trajectory(gt_path, job.gt_format, allow_duplicate_stamps=True)
-        pred = read_trajectory(pred_path, job.pred_format)
+        if arrays:
+            gt, pred = _array_trajectory(gt_path, "gt"), _array_trajectory(pred_path, "pred")
+            gt_path, pred_path = gt.path, pred.path
+            quat_order = None
+        else:
+            gt = read_trajectory(gt_path, job.gt_format, allow_duplicate_stamps=True)
+            pred_fmt = job.pred_format
+            if pred_fmt is None:
+                from ..io.trajectories import detect_trajectory_format
+
+                pred_fmt = detect_trajectory_format(pred_path)
+            quat_order = _pred_quat_order(pred_path, pred_fmt, config)
+            pred = read_trajectory(pred_path, pred_fmt, quat_order=quat_order)
         info = {"gt": str(gt_path), "pred": str(pred_path), "gt_format": gt.fmt,
                 "pred_format": pred.fmt, "n_gt": len(gt), "n_pred": len(pred)}
+        if pred.fmt == "tum":
+            info["pred_quat_order"] = quat_order
         if gt.stamps is not None and len(gt) > 1 and np.any(np.diff(gt.stamps) == 0):
             info["gt_duplicate_stamps"] = int(np.sum(np.diff(gt.stamps) == 0))
         T_gt_all = gt.poses
-        if pred.fmt == "dump" and gt.fmt in ("kitti", "kitti-indexed") and \
-                config.dump_camera == "P2":
+        if not arrays and _model_camera(pred.path, pred.fmt) and \
+                gt.fmt in ("kitti", "kitti-indexed") and config.dump_camera == "P2":
             calib = _kitti_calib_for(job, name, gt_path)
             T_gt_all = gt.poses @ invert_se3(calib.T_cam_cam0("P2"))
             info["gt_camera"] = f"camera 2 (camera 0 moved by P2 of {calib.path})"
         ig, ip, how = pair_poses(gt, pred, config)
         info["matched_by"] = how
         T_ref = T_gt_all[ig]
+        if pred.fmt == "tum" and not job.quat_order_stated:
+            check_quat_order(T_ref, pred.path, pred.fmt, ip, quat_order, pred.poses[ip])
         if how != "frame index":  # KITTI segments over the paired poses (TUM: 30 Hz, not GT's)
             T_gt_all, ig = T_ref, np.arange(len(ig))
         entry, extra = evaluate_sequence(T_gt_all, T_ref, pred.poses[ip], ig, config,

@@ -35,26 +35,50 @@ def _check_map(depth: np.ndarray, shape: tuple[int, int], i: int) -> np.ndarray:
     return depth
 
 
-def _prepare_target(out: Path, overwrite: bool) -> None:
+# what a dump folder written by write_dump holds (docs/design.md section 2): --overwrite
+# replaces a folder holding only these, never anything else
+DUMP_ENTRIES = ("depth", "poses.npy", "poses.txt", "intrinsics.npy", "intrinsics.txt",
+                "frames.txt", "meta.json")
+
+
+def _prepare_target(out: Path, overwrite: bool, src: Path | None = None) -> None:
     if out.exists() and not overwrite:
         raise FileFormatError(where=out, expected="a new output path", found="it exists",
-                              fix="pass --overwrite or another OUT")
+                              fix="pass --overwrite to replace this dump, or another OUT")
     if out.exists() and out.is_dir() != (out.suffix != ".npz"):
         raise FileFormatError(where=out, expected="a folder (or a .npz file) as OUT",
                               found="the other kind already there", fix="pick another OUT")
+    if src is not None:
+        o, s = out.resolve(), Path(src).resolve()
+        if o == s or o in s.parents:
+            raise FileFormatError(where=out, expected="an OUT apart from SRC",
+                                  found=f"OUT {'is' if o == s else 'contains'} SRC {src}",
+                                  fix="write the dump to another path (e.g. PRED/<seq>)")
+    if out.exists() and out.is_dir():
+        other = sorted(p.name for p in out.iterdir() if p.name not in DUMP_ENTRIES)
+        if other:
+            raise FileFormatError(where=out, expected="a dump folder to overwrite (depth/, "
+                                  "poses, intrinsics, frames.txt, meta.json)",
+                                  found=f"other entries: {', '.join(other[:4])}"
+                                  f"{' ...' if len(other) > 4 else ''}",
+                                  fix="OUT is one sequence's dump: pass PRED/<seq> (--overwrite "
+                                  "replaces only that dump), or move those files away")
 
 
 def write_dump(out: str | Path, n: int, depth: Callable[[int], np.ndarray],
                poses: np.ndarray, intrinsics: np.ndarray, frames: np.ndarray,
-               meta: dict | None = None, overwrite: bool = False) -> Path:
+               meta: dict | None = None, overwrite: bool = False,
+               src: str | Path | None = None) -> Path:
     """Write the dump; ``out`` ending in ``.npz`` gives one archive, else a folder.
 
     depth: i -> (H, W) float32 z-depth of entry i (all of one size).
     poses: T_world_cam (N, 4, 4) float64. intrinsics: (N, 3, 3) float64, pixels of the depth
     grid. frames: (N,) int64. meta: docs/design.md section 2 meta.json content or None.
+    src: what the dump is converted from: an ``out`` that is or holds it is refused, and
+    ``overwrite`` replaces only a folder holding nothing but a dump's entries.
     """
     out = Path(out)
-    _prepare_target(out, overwrite)
+    _prepare_target(out, overwrite, src)
     if out.suffix == ".npz":
         _write_npz(out, n, depth, poses, intrinsics, frames, meta)
         return out
