@@ -109,7 +109,9 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
 
     camera: the KITTI projection whose K is used for a calib.txt (P2 = image_2).
     """
-    path = Path(path)
+    from .dumps import resolve_dump_path
+
+    path = resolve_dump_path(Path(path))
     if not path.exists():
         raise FileFormatError(where=path, expected="an intrinsics file or folder",
                               found="no such path", fix="check the path")
@@ -167,7 +169,9 @@ def list_intrinsics(root: str | Path) -> tuple[dict[str, Path], bool]:
     ``root``: one file or sequence folder (Sintel folder of .cam, KITTI sequence folder with
     calib.txt, dump), a KITTI ROOT (``sequences/SS/calib.txt``), or a folder of those.
     """
-    root = Path(root)
+    from .dumps import resolve_dump_path
+
+    root = resolve_dump_path(Path(root))
     if not root.exists():
         raise FileFormatError(where=root, expected="an intrinsics file or folder",
                               found="no such path", fix="check the path")
