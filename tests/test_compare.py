@@ -241,9 +241,14 @@ def test_pose_schema():
 
 
 def test_pose_sequence_missing_is_reported():
+    """A dropped sequence covers less: a regression (issue 23, defect 5), unless the subset
+    is allowed; then only what both cover is compared."""
     out = compare_results(pose_result(), pose_result(seqs=("00",)))
     assert "seq 01" in out.state["only_base"]
-    assert not out.metrics["regressed"]
+    assert out.metrics["regressed"] and out.metrics["covers_less"]
+    allowed = compare_results(pose_result(), pose_result(seqs=("00",)),
+                              CompareConfig(allow_subset=True))
+    assert not allowed.metrics["regressed"]
 
 
 def test_kitti_seg_schema_per_class():

@@ -152,8 +152,8 @@ def _as_result(value, name: str) -> Result:
 
 def compare(base, new, tol: Mapping[str, float | str] | None = None,
             higher_is_better: Iterable[str] = (), lower_is_better: Iterable[str] = (),
-            force: bool = False, levels: Sequence[str] = ("overall", "sequence", "class")
-            ) -> Comparison:
+            force: bool = False, levels: Sequence[str] = ("overall", "sequence", "class"),
+            allow_subset: bool = False) -> Comparison:
     """Compare ``new`` with baseline ``base`` as ``vlrc-eval compare`` does.
 
     base, new: Evaluation, Result or path of a result JSON.
@@ -161,6 +161,8 @@ def compare(base, new, tol: Mapping[str, float | str] | None = None,
         relative (``{"abs_rel": 0.002, "ate_*": "1%"}``).
     higher_is_better / lower_is_better: names or patterns whose direction you state.
     force: compare results of different commands or configurations anyway.
+    allow_subset: ``new`` may cover less than ``base`` (then only what both cover is
+        compared); without it, covering less is a regression.
     """
     from .protocols.compare import CompareConfig, compare_results, parse_tolerance_options
 
@@ -168,7 +170,8 @@ def compare(base, new, tol: Mapping[str, float | str] | None = None,
     directions = tuple((k, "higher") for k in higher_is_better) + tuple(
         (k, "lower") for k in lower_is_better)
     config = CompareConfig(tolerances=parse_tolerance_options(tol_items),
-                           directions=directions, force=force, levels=tuple(levels))
+                           directions=directions, force=force, levels=tuple(levels),
+                           allow_subset=allow_subset)
     return Comparison(compare_results(_as_result(base, "base"), _as_result(new, "new"),
                                       config))
 

@@ -22,6 +22,9 @@ from ._common import FORMATS
 @click.option("--force", is_flag=True,
               help="Compare results of different commands or configurations anyway "
                    "(their shared metrics).")
+@click.option("--allow-subset", is_flag=True,
+              help="NEW may cover less than BASE (fewer sequences, frames, poses, points or "
+                   "pixels); then only what both cover is compared. Without it, that fails.")
 @click.option("--levels", default="overall,sequence,class", show_default=True,
               help="Which metrics to compare: overall, sequence, class (comma-separated).")
 @click.option("--only-changes", is_flag=True, help="Print only the rows that are not ok.")
@@ -30,8 +33,8 @@ from ._common import FORMATS
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the comparison JSON here (atomically).")
 @click.option("--quiet", "-q", is_flag=True, help="No notes on stderr.")
-def command(base, new, tols, higher, lower, force, levels, only_changes, fmt, output,
-            quiet):
+def command(base, new, tols, higher, lower, force, allow_subset, levels, only_changes, fmt,
+            output, quiet):
     """Compare result NEW with baseline BASE; exit 1 when a metric regressed.
 
     BASE and NEW are two result JSON files, or two folders: then every result under BASE is
@@ -47,7 +50,7 @@ def command(base, new, tols, higher, lower, force, levels, only_changes, fmt, ou
 
     directions = tuple((k, "higher") for k in higher) + tuple((k, "lower") for k in lower)
     config = CompareConfig(tolerances=parse_tolerance_options(tols), directions=directions,
-                           force=force,
+                           force=force, allow_subset=allow_subset,
                            levels=tuple(x.strip() for x in levels.split(",") if x.strip()))
     result = compare_paths(base, new, config)
     if output is not None:
@@ -69,9 +72,18 @@ def command(base, new, tols, higher, lower, force, levels, only_changes, fmt, ou
     if unknown:
         note(f"direction unknown for {', '.join(unknown[:6])}: shown, not judged; name it with "
              "--higher-is-better KEY or --lower-is-better KEY", quiet)
+    lost = result.state.get("coverage_lost", [])
+    if lost and allow_subset:
+        note(f"NEW covers less than BASE ({'; '.join(lost[:4])}"
+             f"{' ...' if len(lost) > 4 else ''}): only what both cover was compared", quiet)
     if regressed(result):
         n = result.metrics["n_regressed"]
-        click.echo(f"regressed: {n} metric(s) got worse beyond tolerance", err=True)
+        if result.metrics.get("covers_less"):
+            click.echo(f"regressed: NEW covers less than BASE ({'; '.join(lost[:4])}"
+                       f"{' ...' if len(lost) > 4 else ''}); pass --allow-subset to compare "
+                       "only what both cover", err=True)
+        if n:
+            click.echo(f"regressed: {n} metric(s) got worse beyond tolerance", err=True)
         # SystemExit, not ctx.exit: with standalone_mode=False (our entry point, the Python
         # API, tests) click returns ctx.exit's code instead of raising it; SystemExit ends
         # the command with status 1 however it was called.

@@ -68,6 +68,16 @@ EXACT: dict[str, str] = {
     "scale": INFO, "shift": INFO, "sim3_scale": INFO, "support": INFO, "coverage": INFO,
     # synth's description of the generated scene
     "id": INFO, "pixels": INFO, "lidar_points": INFO, "path_length_m": INFO,
+    # issue 23: every metric a command writes has a direction (kitti-seg's geometry loss
+    # mIoU(lidar) - mIoU(pred) shrinks as geometry improves; coverage counts are info)
+    "geometry_loss": LOWER, "kitti_n_segments": INFO, "target_only": INFO,
+    "target_only_share": INFO, "unseen": INFO,
+    # query's per-query rows (a text query's 3D mask against its class's points)
+    "recall": HIGHER, "precision": HIGHER, "target_points": INFO, "score_min": INFO,
+    "score_mean": INFO, "score_max": INFO, "selected_fraction": INFO,
+    # label-agreement's abstentions; convert's sizes
+    "pseudo_ignore": INFO, "pseudo_ignore_share": INFO, "width": INFO, "height": INFO,
+    "grid_width": INFO, "grid_height": INFO,
 }
 
 # Then patterns, in order (fnmatch on the metric name).
@@ -77,6 +87,8 @@ PATTERNS: tuple[tuple[str, str], ...] = (
     ("ate_*", LOWER), ("rpe_*", LOWER), ("kitti_*_err*", LOWER), ("afe*", LOWER),
     ("rfe*", LOWER), ("*_err*", LOWER), ("*error*", LOWER), ("*rmse*", LOWER),
     ("*_deg", LOWER), ("vlrc*", LOWER), ("photometric*", LOWER),
+    # nested tables of shares per class (query): shown, never judged
+    ("*.selected_share_by_class.*", INFO),
 )
 
 ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*")

@@ -26,6 +26,11 @@ from ..schema import Result
 from .merging import SHARD_KEYS
 
 LEVELS = ("overall", "sequence", "class")
+# counts that say how much a result covers: NEW with less of any (or without a sequence of
+# BASE) covers less, and a gate fails unless --allow-subset (then only what both cover is
+# compared)
+COVERAGE_KEYS = ("n_sequences", "n_frames", "n_poses", "n_pairs", "n_points", "n_pixels",
+                 "kitti_n_segments")
 STATUSES = ("ok", "better", "regressed", "changed", "unknown")
 CLASS_NAME_KEYS = ("name", "class", "label")
 
@@ -89,6 +94,7 @@ class CompareConfig:
     directions: tuple[tuple[str, str], ...] = ()
     force: bool = False
     levels: tuple[str, ...] = LEVELS
+    allow_subset: bool = False
 
     def __post_init__(self) -> None:
         for pattern, direction in self.directions:
@@ -107,19 +113,24 @@ class CompareConfig:
         for pattern, direction in self.directions:
             if fnmatch.fnmatchcase(metric, pattern):
                 found = direction
-        return found if found is not None else direction_of(metric)
+        if found is None:
+            found = direction_of(metric)
+        if found is None and "." in metric:  # a nested metric: its own name decides
+            found = direction_of(metric.rsplit(".", 1)[1])
+        return found
 
     def tolerance(self, metric: str, direction: str) -> Tolerance:
         found = None
         for pattern, tol in self.tolerances:
             if fnmatch.fnmatchcase(metric, pattern):
                 found = tol
-        return found if found is not None else default_tolerance(metric, direction)
+        return found if found is not None else default_tolerance(metric.rsplit(".", 1)[-1],
+                                                                 direction)
 
     def to_dict(self) -> dict:
         return {"tolerances": {p: {"abs": t.abs, "rel": t.rel} for p, t in self.tolerances},
                 "directions": dict(self.directions), "force": self.force,
-                "levels": list(self.levels)}
+                "levels": list(self.levels), "allow_subset": self.allow_subset}
 
 
 def parse_tolerance_options(items: Sequence[str]) -> tuple[tuple[str, Tolerance], ...]:
@@ -163,8 +174,16 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _values(d: dict) -> dict:
-    return {k: v for k, v in d.items() if v is None or _is_number(v)}
+def _values(d: dict, prefix: str = "") -> dict:
+    """The numbers of ``d``; nested tables (kitti-seg's coverage and ladder rungs) as dotted
+    names (``coverage.by_range.0-10 m.miou``), judged by their own last name."""
+    out = {}
+    for k, v in d.items():
+        if v is None or _is_number(v):
+            out[prefix + k] = v
+        elif isinstance(v, dict):
+            out.update(_values(v, f"{prefix}{k}."))
+    return out
 
 
 def _class_name(row: dict, index: int) -> str:
@@ -217,16 +236,41 @@ def judge(metric: str, before, after, config: CompareConfig) -> dict:
     return row
 
 
+def coverage_lost(base: Result, new: Result, file: str = "") -> dict[str, list[str]]:
+    """Where NEW covers less than BASE: a sequence of BASE missing from NEW, or a coverage
+    count (COVERAGE_KEYS) smaller (results of one command only). Returns group ("overall",
+    "seq NAME") -> reasons."""
+    label = f"{file}: " if file else ""
+    lost: dict[str, list[str]] = {}
+    if base.command != new.command:  # compared with --force: their coverage does not compare
+        return lost
+    groups = [("overall", base.metrics, new.metrics)] + [
+        (f"seq {n}", base.per_sequence[n], new.per_sequence.get(n))
+        for n in sorted(base.per_sequence) if isinstance(base.per_sequence[n], dict)]
+    for where, b, n in groups:
+        if n is None:
+            lost.setdefault(where, []).append(f"{label}{where} is not in NEW")
+            continue
+        for key in COVERAGE_KEYS:
+            if _is_number(b.get(key)) and _is_number(n.get(key)) and n[key] < b[key]:
+                lost.setdefault(where, []).append(f"{label}{where} {key} {b[key]} -> {n[key]}")
+    return lost
+
+
 def compare_pair(base: Result, new: Result, config: CompareConfig,
                  file: str = "") -> tuple[list[dict], list[str], list[str]]:
-    """Rows for the metrics both share, and the (where/metric) present in only one."""
+    """Rows for the metrics both share, and the (where/metric) present in only one. With
+    ``config.allow_subset`` a group where NEW covers less is left out (listed as only in
+    BASE): only what both cover is compared."""
     base_groups = dict(metric_groups(base, config.levels))
     new_groups = dict(metric_groups(new, config.levels))
+    skip = coverage_lost(base, new, file) if config.allow_subset else {}
     rows, only_base, only_new = [], [], []
     for where, base_values in base_groups.items():
         new_values = new_groups.get(where)
-        if new_values is None:
-            only_base.append(f"{file + ': ' if file else ''}{where}")
+        if new_values is None or where in skip:
+            only_base.append(f"{file + ': ' if file else ''}{where}"
+                             + (" (NEW covers less: --allow-subset)" if new_values else ""))
             continue
         for metric, before in base_values.items():
             if metric not in new_values:
@@ -245,10 +289,11 @@ def compare_results(base: Result, new: Result, config: CompareConfig = CompareCo
     """Compare two results in memory (the Python API and the CLI share this)."""
     warnings = check_comparable(base, new, config.force)
     rows, only_base, only_new = compare_pair(base, new, config)
+    lost = [r for rs in coverage_lost(base, new).values() for r in rs]
     return finalize(config.to_dict(), inputs or {"base_command": base.command,
                                                  "new_command": new.command},
-                    {"rows": rows, "only_base": only_base, "only_new": only_new},
-                    {"warnings": warnings})
+                    {"rows": rows, "only_base": only_base, "only_new": only_new,
+                     "coverage_lost": lost}, {"warnings": warnings})
 
 
 def _result_files(folder: Path) -> list[Path]:
@@ -282,7 +327,7 @@ def compare_paths(base: str | Path, new: str | Path,
             pairs.append((rel.as_posix(), f, new / rel))
     else:
         pairs = [("", base, new)]
-    rows, only_base, only_new, warnings = [], [], [], []
+    rows, only_base, only_new, warnings, lost = [], [], [], [], []
     for label, b_path, n_path in pairs:
         b, n = read_result(b_path), read_result(n_path)
         warnings += check_comparable(b, n, config.force, where=label or str(n_path))
@@ -290,10 +335,11 @@ def compare_paths(base: str | Path, new: str | Path,
         rows += r
         only_base += ob
         only_new += on
+        lost += [x for xs in coverage_lost(b, n, label).values() for x in xs]
     inputs = {"base": str(base), "new": str(new), "files": [p[0] or p[1].name for p in pairs]}
     return finalize(config.to_dict(), inputs,
-                    {"rows": rows, "only_base": only_base, "only_new": only_new},
-                    {"warnings": warnings})
+                    {"rows": rows, "only_base": only_base, "only_new": only_new,
+                     "coverage_lost": lost}, {"warnings": warnings})
 
 
 def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
@@ -303,7 +349,11 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
         counts[row["status"]] += 1
     metrics = {f"n_{s}": n for s, n in counts.items()}
     metrics["n_compared"] = sum(counts[s] for s in ("ok", "better", "regressed"))
-    metrics["regressed"] = counts["regressed"] > 0
+    lost = state.get("coverage_lost", [])
+    metrics["n_coverage_lost"] = len(lost)
+    # NEW covering less than BASE fails the gate unless --allow-subset said it may
+    metrics["covers_less"] = bool(lost) and not config.get("allow_subset", False)
+    metrics["regressed"] = counts["regressed"] > 0 or metrics["covers_less"]
     return Result(command="compare", config=config, inputs=inputs, metrics=metrics,
                   state=state, stats=stats)
 
