@@ -389,13 +389,61 @@ def _open_dumps(job: KittiSegJob) -> tuple[dict, dict, list]:
     for seq, _, path in pairs:
         n = sequence_length(job.kitti, seq)
         dump = PredictionDump.open(path, seq)
-        if job.config.frames is None and len(dump) < n:
-            raise FileFormatError(where=dump.path, expected=f"{n} frames (sequence {seq} has "
-                                  f"{n})", found=f"{len(dump)} frames",
-                                  fix="dump the whole sequence, or restrict --frames to what "
-                                  "the dump covers")
+        check_dump_covers_windows(dump, seq, n, job)
         dumps[seq], lengths[seq] = dump, n
     return dumps, lengths, unscored
+
+
+def workable_targets(have: set[int], n: int, window: int) -> list[tuple[int, int]]:
+    """The [start, stop) ranges of target frames whose whole window (docs/design.md section 5
+    step 1) lies in the dumped frames ``have`` of a sequence of ``n`` frames."""
+    from ..geometry.lifting import window_range
+
+    good = []
+    for t in range(n):
+        lo, hi = window_range(t, n, window)
+        good.append(all(f in have for f in range(lo, hi)))
+    ranges, start = [], None
+    for t, g in enumerate(good + [False]):
+        if g and start is None:
+            start = t
+        elif not g and start is not None:
+            ranges.append((start, t))
+            start = None
+    return ranges
+
+
+def check_dump_covers_windows(dump, seq: str, n: int, job: KittiSegJob) -> None:
+    """FileFormatError unless every planned target's window is in the dump; the message names
+    the target frames that work (a dump of frames 0..11 of 16 with W = 10: ``--frames 0:8``,
+    since target 8's window is 3..12)."""
+    have = {int(f) for f in dump.frames}
+    targets = plan_frames({seq: n}, job.config.frames, job.config.stride, (0, 1))[seq]
+    window = min(job.config.window, n)
+    from ..geometry.lifting import window_range
+
+    lacking = []
+    for t in targets:
+        lo, hi = window_range(t, n, window)
+        lacking += [(t, f) for f in range(lo, hi) if f not in have]
+        if lacking:
+            break
+    if not lacking:
+        return
+    t, f = lacking[0]
+    ranges = workable_targets(have, n, window)
+    if ranges:
+        best = max(ranges, key=lambda r: r[1] - r[0])
+        lo, hi = window_range(best[1] - 1, n, window)
+        fix = (f"pass --frames {best[0]}:{best[1]} (the targets whose {window}-frame window "
+               f"lies in the dump: the last, {best[1] - 1}, reads frames {lo}..{hi - 1}), or "
+               "dump the whole sequence")
+    else:
+        fix = f"dump at least {window} consecutive frames (one window), or the whole sequence"
+    raise FileFormatError(where=dump.path, expected=f"every frame of each target's "
+                          f"{window}-frame window (sequence {seq} has {n} frames; the dump "
+                          f"{len(have)})", found=f"target {t} needs frame {f}, which the dump "
+                          "lacks", fix=fix)
 
 
 def _resolve(job: KittiSegJob) -> KittiSegConfig:
