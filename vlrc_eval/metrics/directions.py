@@ -78,6 +78,8 @@ EXACT: dict[str, str] = {
     # label-agreement's abstentions; convert's sizes
     "pseudo_ignore": INFO, "pseudo_ignore_share": INFO, "width": INFO, "height": INFO,
     "grid_width": INFO, "grid_height": INFO,
+    # check's per-sequence findings: the frame stride it read the dump at
+    "stride": INFO,
 }
 
 # Then patterns, in order (fnmatch on the metric name).
@@ -89,6 +91,8 @@ PATTERNS: tuple[tuple[str, str], ...] = (
     ("*_deg", LOWER), ("vlrc*", LOWER), ("photometric*", LOWER),
     # nested tables of shares per class (query): shown, never judged
     ("*.selected_share_by_class.*", INFO),
+    # check's convention hypotheses (each one's fit objective): diagnostics, never judged
+    ("hypotheses.*", INFO),
 )
 
 ACCURACY_PATTERNS = ("delta*", "*iou*", "*acc*")
