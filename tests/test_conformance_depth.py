@@ -6,6 +6,7 @@ the same transformation has exactly its expected error.
 from __future__ import annotations
 
 import json
+import struct
 
 import cv2
 import numpy as np
@@ -24,12 +25,25 @@ def root(tmp_path_factory):
 
 
 def write_folder(folder, depth, suffix=".npy", scale=None):
+    """One file per frame in the format's own layout, written plainly here: .npy; .npz with
+    member ``depth``; 16-bit .png of round(depth * scale); .pfm (``Pf``, little-endian scale
+    -1, rows bottom to top); Sintel .dpt (tag 202021.25, int32 width, height, float32)."""
     folder.mkdir(parents=True, exist_ok=True)
     for i, d in enumerate(depth):
+        f = folder / f"{i:06d}{suffix}"
+        d32 = np.ascontiguousarray(d, dtype="<f4")
         if suffix == ".npy":
-            np.save(folder / f"{i:06d}.npy", d.astype(np.float32))
+            np.save(f, d32)
+        elif suffix == ".npz":
+            np.savez(f, depth=d32)
+        elif suffix == ".pfm":
+            h, w = d32.shape
+            f.write_bytes(f"Pf\n{w} {h}\n-1\n".encode() + np.flipud(d32).tobytes())
+        elif suffix == ".dpt":
+            h, w = d32.shape
+            f.write_bytes(struct.pack("<fii", 202021.25, w, h) + d32.tobytes())
         else:
-            cv2.imwrite(str(folder / f"{i:06d}.png"), np.round(d * scale).astype(np.uint16))
+            cv2.imwrite(str(f), np.round(d * scale).astype(np.uint16))
     return folder
 
 
@@ -43,6 +57,9 @@ def forms(root, tmp_path_factory):
     gt = root / "gt" / "00"
     f = {"npy-folder": (gt, write_folder(out / "npy" / "00", depth), []),
          "gt-dump-folder": (gt, gt, [])}
+    for suffix in (".npz", ".pfm", ".dpt"):
+        f[f"{suffix[1:]}-folder"] = (gt, write_folder(out / suffix[1:] / "00", depth, suffix),
+                                     [])
     quant = np.round(depth * 256) / 256  # the values a 16-bit PNG / 256 holds
     f["png16"] = (write_folder(out / "gtpng" / "00", quant, ".png", 256),
                   write_folder(out / "png" / "00", quant, ".png", 256),
@@ -93,7 +110,7 @@ def bilinear_up(m, shape):
     return (top * (1 - fy) + bottom * fy).astype(np.float32)
 
 
-FORMS = ["npy-folder", "gt-dump-folder", "png16", "dump-npz", "dump-meta-crop",
+FORMS = ["npy-folder", "npz-folder", "pfm-folder", "dpt-folder", "gt-dump-folder", "png16", "dump-npz", "dump-meta-crop",
          *[f"convert-{f}-{lay}" for f in CONVERT_FORMATS for lay in ("folder", "npz")],
          "half-resolution", "inverse-depth", "disparity"]
 

@@ -125,6 +125,25 @@ def test_stretched_grid_stated_as_none_scales_each_axis(root, tmp_path, capsys):
     assert m["afe_px"] <= ZERO
 
 
+def test_sintel_cam_ground_truth(root, tmp_path, capsys):
+    """A Sintel .cam (tag 202021.25, M 3x3 and N 3x4 float64) holding the street's K as the
+    ground truth, the same K as text for Sintel's 1024x436 images: AFE 0."""
+    import struct
+
+    K = gt_arrays(root)[2]
+    cams = tmp_path / "cam" / "00"
+    cams.mkdir(parents=True)
+    for i in range(3):
+        (cams / f"frame_{i + 1:04d}.cam").write_bytes(
+            struct.pack("<f", 202021.25) + K.astype("<f8").tobytes()
+            + np.hstack([np.eye(3), np.zeros((3, 1))]).astype("<f8").tobytes())
+    (tmp_path / "K.txt").write_text(" ".join(f"{v:.17g}" for v in
+                                             (K[0, 0], K[1, 1], K[0, 2], K[1, 2])) + "\n")
+    m = ok(["intrinsics", "--gt", cams, "--pred", tmp_path / "K.txt", "--pred-size",
+            "1024x436"], capsys)["metrics"]
+    assert m["afe_px"] <= ZERO and m["n_frames"] == 3
+
+
 def test_known_focal_error(root, tmp_path, capsys):
     """fx off by +3 px and fy by -2 px: AFE fx 3, fy 2, mean 2.5 exactly."""
     K = gt_arrays(root)[2]
