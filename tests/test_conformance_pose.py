@@ -45,6 +45,9 @@ def pred_forms(root, out):
     forms["tum"] = (write_tum(out / "tum.txt", T_cam0), [])
     write_kitti_poses(out / "kitti.txt", T_cam0)
     forms["kitti"] = (out / "kitti.txt", [])
+    rows = np.hstack([np.arange(len(T_cam0))[:, None], T_cam0[:, :3, :4].reshape(-1, 12)])
+    np.savetxt(out / "indexed.txt", rows, fmt="%.17g")  # kitti-odom-eval: frame + 12 values
+    forms["kitti-indexed"] = (out / "indexed.txt", [])
     np.save(out / "cam0.npy", T_cam0)
     forms["npy"] = (out / "cam0.npy", [])
     forms["dump-folder"] = (root / "gt" / "00", [])
@@ -74,7 +77,7 @@ def forms(root, tmp_path_factory):
 
 
 @pytest.mark.parametrize("preset", PRESETS)
-@pytest.mark.parametrize("form", ["tum", "kitti", "npy", "dump-folder", "dump-poses.txt",
+@pytest.mark.parametrize("form", ["tum", "kitti", "kitti-indexed", "npy", "dump-folder", "dump-poses.txt",
                                   "dump-npz", "dump-poses.npy", "monst3r-pred_traj",
                                   "dump-camera0"])
 def test_exact_trajectory_scores_zero(root, forms, form, preset, capsys):
