@@ -82,8 +82,6 @@ def forms(root, tmp_path_factory):
                                   "dump-camera0"])
 def test_exact_trajectory_scores_zero(root, forms, form, preset, capsys):
     pred, extra = forms[form]
-    if form == "tum" and preset == "monst3r":
-        extra = ["--quat-order", "xyzw"]  # the preset reads MonST3R's wxyz
     r = ok(["pose", "--gt", root / "poses" / "00.txt", "--pred", pred, "--preset", preset,
             *extra], capsys)
     m = r["metrics"]
@@ -139,7 +137,7 @@ def test_defect2_monst3r_preset_reads_pred_traj_scalar_first(root, forms, capsys
            capsys)
     assert r["metrics"]["rpe_trans_rmse"] <= ZERO and r["metrics"]["rpe_rot_rmse_deg"] <= ZERO
     assert r["inputs"]["sequences"]["00"]["pred_quat_order"] == "wxyz"
-    assert r["config"]["quat_order"] == "wxyz"
+    assert r["config"]["quat_order"] is None  # not stated: the preset's rule for its file
 
 
 def test_defect2_pred_traj_without_a_stated_order_is_refused(root, forms, capsys):
@@ -153,10 +151,14 @@ def test_defect2_pred_traj_without_a_stated_order_is_refused(root, forms, capsys
 
 
 def test_wrong_quaternion_order_is_refused(root, forms, capsys):
-    """A TUM (xyzw) file under the monst3r preset (wxyz) and MonST3R's file renamed and read
-    as TUM: refused with the order that fits; stated explicitly, the user's order is read."""
-    refused(["pose", "--preset", "monst3r", "--gt", root / "poses" / "00.txt", "--pred",
-             forms["tum"][0]], capsys, "--quat-order xyzw")
+    """A TUM (xyzw) file named pred_traj.txt under the monst3r preset (read wxyz), and
+    MonST3R's file renamed and read as TUM: refused with the order that fits; stated
+    explicitly, the user's order is read."""
+    tum = forms["tum"][0].parent / "tum_named" / "pred_traj.txt"
+    tum.parent.mkdir(exist_ok=True)
+    tum.write_bytes(forms["tum"][0].read_bytes())
+    refused(["pose", "--preset", "monst3r", "--gt", root / "poses" / "00.txt", "--pred", tum],
+            capsys, "--quat-order xyzw")
     pred, _ = forms["monst3r-pred_traj"]
     renamed = pred.parent / "traj.txt"
     renamed.write_bytes(pred.read_bytes())

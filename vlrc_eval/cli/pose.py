@@ -40,7 +40,7 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump")
               help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
 @click.option("--quat-order", type=click.Choice(["wxyz", "xyzw"]),
               help="Quaternion order of the prediction's 8-value rows (default: TUM's xyzw; "
-                   "the monst3r preset: wxyz, MonST3R/CUT3R's pred_traj.txt).")
+                   "MonST3R/CUT3R's own pred_traj.txt: wxyz with --preset monst3r).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write a top-view PNG per sequence into this folder.")

@@ -55,9 +55,9 @@ class PoseConfig:
     kitti_segments: bool = False
     match: str = "time"
     dump_camera: str = "P2"
-    # quaternion order of the prediction's 8-value rows: xyzw (TUM) or wxyz (MonST3R / CUT3R
-    # pred_traj.txt, the monst3r preset's); None: not stated (TUM's xyzw, and a file named
-    # pred_traj.txt is refused: it is MonST3R's scalar-first format)
+    # quaternion order of the prediction's 8-value rows as stated by --quat-order: xyzw (TUM)
+    # or wxyz (MonST3R / CUT3R pred_traj.txt); None: not stated (TUM's xyzw, except
+    # MonST3R's own pred_traj.txt: wxyz with the monst3r preset, refused without it)
     quat_order: str | None = None
 
     @classmethod
@@ -103,7 +103,6 @@ class PoseJob:
     plot: Path | None = None
     sequences: tuple[str, ...] | None = None
     gt_for_all: bool = False
-    quat_order_stated: bool = False  # --quat-order given (not only the preset's)
 
 
 def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
@@ -124,7 +123,7 @@ def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_u
                                                     TRAJECTORY_FORMATS),
                    calib=options.as_path(calib), shard=options.parse_shard(shard),
                    plot=options.as_path(plot), sequences=options.parse_sequences(sequences),
-                   gt_for_all=bool(gt_for_all), quat_order_stated=quat_order is not None)
+                   gt_for_all=bool(gt_for_all))
 
 
 def _source(value, name: str) -> Path | np.ndarray:
@@ -155,10 +154,14 @@ def _array_trajectory(poses: np.ndarray, name: str) -> Trajectory:
 
 
 def _pred_quat_order(pred_path: Path, fmt: str, config: PoseConfig) -> str:
-    """The quaternion order the prediction's rows are read in; a MonST3R pred_traj.txt whose
-    order was not stated is refused (read as TUM it gives other rotations, silently)."""
+    """The quaternion order the prediction's rows are read in: --quat-order, else MonST3R's
+    scalar-first order for its own pred_traj.txt under the monst3r preset, else TUM's. A
+    pred_traj.txt without either is refused (read as TUM it gives other rotations,
+    silently)."""
     if config.quat_order is not None:
         return config.quat_order
+    if fmt == "tum" and pred_path.name == MONST3R_TRAJ and config.preset == "monst3r":
+        return "wxyz"
     if fmt == "tum" and pred_path.name == MONST3R_TRAJ:
         from ..errors import ConventionError
 
@@ -359,7 +362,7 @@ def run(job: PoseJob) -> Result:
         ig, ip, how = pair_poses(gt, pred, config)
         info["matched_by"] = how
         T_ref = T_gt_all[ig]
-        if pred.fmt == "tum" and not job.quat_order_stated:
+        if pred.fmt == "tum" and config.quat_order is None:
             check_quat_order(T_ref, pred.path, pred.fmt, ip, quat_order, pred.poses[ip])
         if how != "frame index":  # KITTI segments over the paired poses (TUM: 30 Hz, not GT's)
             T_gt_all, ig = T_ref, np.arange(len(ig))
