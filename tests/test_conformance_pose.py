@@ -176,6 +176,13 @@ def test_defect12_dump_named_without_npz_suffix(root, forms, tmp_path, capsys):
     assert r["metrics"]["ate_rmse"] <= ZERO
     d = ok(["depth", "--gt", root / "gt" / "00", "--pred", bare, "--preset", "none"], capsys)
     assert d["metrics"]["abs_rel"] <= 1e-6
+    k = ok(["intrinsics", "--gt", root / "sequences" / "00" / "calib.txt", "--pred", bare],
+           capsys)
+    assert k["metrics"]["afe_px"] <= ZERO
+    from vlrc_eval.io.dumps import PredictionDump, list_sequences
+
+    assert list_sequences(bare) == {"00": pred}  # kitti-seg, consistency, query, check
+    assert PredictionDump.open(bare).path == pred
 
 
 def test_defect12_evaluate_pose_takes_arrays(root):

@@ -55,7 +55,7 @@ def test_missing_frame_in_dump(scene, capsys):
     with np.load(scene.pred / "00.npz") as d:
         _rewrite_dump(scene, depth=d["depth"][keep], poses=d["poses"][keep],
                       frames=np.array(keep))
-    with pytest.raises(FileFormatError, match="a prediction for frame 2"):
+    with pytest.raises(FileFormatError, match="target 3 needs frame 2"):
         run(_job(scene, config=KittiSegConfig(window=4, frames="3:4")))
     code, _, err = _cli(scene, capsys, "--frames", "3:4")
     _assert_one_line(code, err, "00.npz", "frame 2", "Fix:")
@@ -64,10 +64,10 @@ def test_missing_frame_in_dump(scene, capsys):
 def test_dump_with_fewer_frames_than_the_sequence(scene, capsys):
     with np.load(scene.pred / "00.npz") as d:
         _rewrite_dump(scene, depth=d["depth"][:4], poses=d["poses"][:4])
-    with pytest.raises(FileFormatError, match=r"expected 6 frames \(sequence 00 has 6\)"):
+    with pytest.raises(FileFormatError, match=r"sequence 00 has 6 frames; the dump 4"):
         run(_job(scene))
     code, _, err = _cli(scene, capsys)
-    _assert_one_line(code, err, "found 4 frames", "Fix:")
+    _assert_one_line(code, err, "needs frame 4", "Fix:")
 
 
 def test_velodyne_size_not_multiple_of_16(scene, capsys):

@@ -41,9 +41,10 @@ META_KEYS = {"crop", "resize", "depth_scale"}
 def list_sequences(root: str | Path) -> dict[str, Path]:
     """Sequence name -> dump path (``.npz`` file or folder) under ``root``.
 
-    ``root`` may itself be one sequence's npz or folder (name = its stem).
+    ``root`` may itself be one sequence's npz or folder (name = its stem); ``PRED/<seq>``
+    names ``PRED/<seq>.npz`` when no such folder exists.
     """
-    root = Path(root)
+    root = resolve_dump_path(Path(root))
     if not root.exists():
         raise FileFormatError(where=root, expected="a prediction dump (folder or .npz)",
                               found="no such path", fix="check the --pred path")

@@ -190,8 +190,8 @@ def run(job: IntrinsicsJob) -> Result:
     for name, gt_path, pred_path in progress(chosen, "intrinsics", length=len(chosen)):
         gt = read_intrinsics(gt_path, job.gt_format, config.camera)
         pred = read_intrinsics(pred_path, job.pred_format, config.camera)
-        K_pred, how = to_gt_resolution(gt, pred, config)
         ig, ip = pair_frames(gt, pred)
+        K_pred, how = to_gt_resolution(gt, pred, config)
         errs = im.focal_errors(gt.K[ig], K_pred[ip])
         state["sequences"][name] = {"n": int(len(ig)),
                                     "sums": {k: float(v.sum()) for k, v in errs.items()}}
