@@ -291,7 +291,7 @@ def _(b, d):
     return _depth_args(b.gt_dump / "00", pred), "000002.npy"
 
 
-@case("depth", "missing-frame", "lacking 3")
+@case("depth", "missing-frame", "without a prediction: 3")
 def _(b, d):
     pred = _gt_folder(b, d)
     (pred / "depth" / "000003.npy").unlink()
@@ -737,7 +737,7 @@ def _(b, d):
     return _seg_args(b, d, pred=pred), "00.npz"
 
 
-@case("kitti-seg", "dump-frames-out-of-range", "prediction for frame 0")
+@case("kitti-seg", "dump-frames-out-of-range", "needs frame 0")
 def _(b, d):
     pred = _npz_dump(b, d, frames=np.arange(N) + 100)
     return _seg_args(b, d, pred=pred), "00.npz"

@@ -30,9 +30,11 @@ def street(tmp_path_factory):
 def _job(street, tmp, dump="exact", model=None, **cfg):
     root, dumps = street
     kw = {k: cfg.pop(k) for k in ("lidar_labels", "shard", "save_vis") if k in cfg}
+    oracle = model is not None and str(model) == "labels"  # the oracle takes no text side
     return KittiSegJob(kitti=root, pred=dumps[dump],
                        model=model or root / "models" / "synth_clip.onnx",
-                       text_embeddings=root / "models" / "synth_clip_text.npz",
+                       text_embeddings=None if oracle else
+                       root / "models" / "synth_clip_text.npz",
                        labels=root / "labels", cache=tmp / "cache",
                        config=KittiSegConfig(**cfg), **kw)
 

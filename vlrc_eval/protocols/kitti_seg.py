@@ -413,6 +413,10 @@ def workable_targets(have: set[int], n: int, window: int) -> list[tuple[int, int
     return ranges
 
 
+def _span(frames: set[int]) -> str:
+    return f", frames {min(frames)}..{max(frames)}" if frames else ""
+
+
 def check_dump_covers_windows(dump, seq: str, n: int, job: KittiSegJob) -> None:
     """FileFormatError unless every planned target's window is in the dump; the message names
     the target frames that work (a dump of frames 0..11 of 16 with W = 10: ``--frames 0:8``,
@@ -442,7 +446,7 @@ def check_dump_covers_windows(dump, seq: str, n: int, job: KittiSegJob) -> None:
         fix = f"dump at least {window} consecutive frames (one window), or the whole sequence"
     raise FileFormatError(where=dump.path, expected=f"every frame of each target's "
                           f"{window}-frame window (sequence {seq} has {n} frames; the dump "
-                          f"{len(have)})", found=f"target {t} needs frame {f}, which the dump "
+                          f"{len(have)}{_span(have)})", found=f"target {t} needs frame {f}, which the dump "
                           "lacks", fix=fix)
 
 
