@@ -5,14 +5,12 @@ MonST3R ``pred_traj.txt`` whose quaternion order is not stated is refused, never
 """
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from _conformance import gt_arrays, ok, refused, street
-from _convert_scene import tum_rows, world_to_camera
+from _convert_scene import tum_rows
 from vlrc_eval.errors import ConventionError
 from vlrc_eval.io.trajectories import write_kitti_poses
 
