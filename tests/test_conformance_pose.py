@@ -196,3 +196,34 @@ def test_defect12_evaluate_pose_takes_arrays(root):
         vlrc_eval.evaluate_pose(gt=root / "poses" / "00.txt", pred=T)
     with pytest.raises(ConfigError, match="T_world_cam"):
         vlrc_eval.evaluate_pose(gt=T, pred=object())
+
+
+@pytest.fixture(scope="module")
+def converted(root, tmp_path_factory):
+    """convert --from FMT output (folder and .npz) of the exact camera-2 geometry."""
+    from _conformance import CONVERT_FORMATS, model_files
+    from vlrc_eval.cli.main import main
+
+    out = tmp_path_factory.mktemp("pose_convert")
+    depth, T, K = gt_arrays(root)
+    dumps = {}
+    for fmt in CONVERT_FORMATS:
+        src = model_files(fmt, out / "raw" / fmt, depth[:, ::4, ::4], T, K)
+        for layout, name in (("folder", "00"), ("npz", "00.npz")):
+            dump = out / f"{fmt}-{layout}" / name
+            with pytest.raises(SystemExit) as exc:
+                main(["convert", "--from", fmt, str(src), str(dump), "-q"])
+            assert exc.value.code == 0
+            dumps[f"{fmt}-{layout}"] = dump
+    return dumps
+
+
+@pytest.mark.parametrize("layout", ["folder", "npz"])
+@pytest.mark.parametrize("fmt", ["vggt", "monst3r", "cut3r", "dust3r", "mast3r", "npy"])
+def test_every_convert_output_scores_zero(root, converted, fmt, layout, capsys):
+    """VGGT's world-to-camera extrinsics, MonST3R / CUT3R's scalar-first pred_traj.txt,
+    DUSt3R's cams2world, plain npy: each converted dump of the exact trajectory, against
+    camera-0 KITTI ground truth (moved to camera 2), unaligned."""
+    m = ok(["pose", "--gt", root / "poses" / "00.txt", "--pred", converted[f"{fmt}-{layout}"],
+            "--align", "none"], capsys)["metrics"]
+    assert m["ate_rmse"] <= ZERO and m["rpe_rot_rmse_deg"] <= 1e-6, (fmt, layout, m)
