@@ -228,3 +228,7 @@ def test_defect1_no_matching_name_pairs_by_order_and_says_so(root, tmp_path, cap
         np.save(pred / f"{i:06d}.npy", depth[i])
     r = ok(["depth", "--gt", gt, "--pred", pred, "--preset", "none"], capsys)
     assert r["inputs"]["matched_by"] == {"00": "order"} and r["metrics"]["abs_rel"] == 0
+    from _conformance import cli
+
+    code, _, err = cli(["depth", "--gt", gt, "--pred", pred, "--preset", "none"], capsys)
+    assert code == 0 and "paired in sorted order" in err

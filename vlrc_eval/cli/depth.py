@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, sequence_options, output_options
+from ._common import emit, note, sequence_options, output_options
 
 PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
 
@@ -58,5 +58,9 @@ def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pr
                                   pred_png_scale=pred_png_scale, shard=shard,
                                   save_vis=save_vis,
                                   sequences=sequences, gt_for_all=gt_for_all))
+    for name, how in result.inputs.get("matched_by", {}).items():
+        if how == "order":
+            note(f"{name}: no frame name matches the ground truth's; frames paired in sorted "
+                 "order (inputs.matched_by)", quiet)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
