@@ -6,7 +6,7 @@ from pathlib import Path
 import click
 
 from ..protocols.pictures import VIS_FRAMES_HELP
-from ._common import emit, sequence_options, output_options
+from ._common import emit, note, sequence_options, output_options
 
 PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
 
@@ -29,6 +29,9 @@ PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
               help="Evaluation crop.")
 @click.option("--pred-is", type=click.Choice(["depth", "disparity", "inverse-depth"]),
               help="What the prediction files hold (default depth).")
+@click.option("--align-space", type=click.Choice(["depth", "disparity"]),
+              help="Fit a least-squares scale/shift to depth or to disparity (default: the "
+                   "prediction's own space, --pred-is).")
 @click.option("--average", type=click.Choice(["image", "pixel"]),
               help="Mean of per-image metrics, or pixels pooled per sequence.")
 @click.option("--gt-png-scale", type=float, help="GT PNG value per metre (KITTI 256).")
@@ -40,9 +43,9 @@ PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")
 @click.option("--vis-frames", metavar="N|LIST|all", help=VIS_FRAMES_HELP)
 @sequence_options
 @output_options
-def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pred_is, average,
-            gt_png_scale, pred_png_scale, shard, save_vis, vis_frames, sequences, gt_for_all,
-            fmt, output, quiet):
+def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pred_is,
+            align_space, average, gt_png_scale, pred_png_scale, shard, save_vis, vis_frames,
+            sequences, gt_for_all, fmt, output, quiet):
     """Depth metrics: abs_rel, sq_rel, rmse, rmse_log, log10, silog, delta1..3.
 
     Presets are the published protocols (docs/depth.md): kitti = monodepth2's Eigen-split
@@ -53,9 +56,14 @@ def command(pred, gt, preset, align, align_scope, min_depth, max_depth, crop, pr
     result = run(job_from_options(gt=gt, pred=pred, preset=preset, align=align,
                                   align_scope=align_scope, min_depth=min_depth,
                                   max_depth=max_depth, crop=crop, pred_is=pred_is,
+                                  align_space=align_space,
                                   average=average, gt_png_scale=gt_png_scale,
                                   pred_png_scale=pred_png_scale, shard=shard,
                                   save_vis=save_vis, vis_frames=vis_frames,
                                   sequences=sequences, gt_for_all=gt_for_all))
+    for name, how in result.inputs.get("matched_by", {}).items():
+        if how == "order":
+            note(f"{name}: no frame name matches the ground truth's; frames paired in sorted "
+                 "order (inputs.matched_by)", quiet)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

@@ -51,6 +51,9 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump", "co3d")
 @click.option("--sample-frames", type=int, help="AUC frames: draw N at random (VGGT: 10), "
               "with --seed.")
 @click.option("--seed", type=int, help="Seed of --sample-frames (default 0).")
+@click.option("--quat-order", type=click.Choice(["wxyz", "xyzw"]),
+              help="Quaternion order of the prediction's 8-value rows (default: TUM's xyzw; "
+                   "MonST3R/CUT3R's own pred_traj.txt: wxyz with --preset monst3r).")
 @click.option("--shard", help="Evaluate shard I of N of the sequences (I/N).")
 @click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
               help="Write per sequence SEQ.png (the trajectory coloured by APE), SEQ_ape.png "
@@ -63,9 +66,9 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump", "co3d")
 @sequence_options
 @output_options
 def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff,
-            kitti_segments, match, gt_format, pred_format, calib, dump_camera, auc, auc_fold,
-            max_gap, frames, sample_frames, seed, shard, save_vis, plot_plane, sequences,
-            gt_for_all, fmt, output, quiet):
+            kitti_segments, match, gt_format, pred_format, calib, dump_camera, quat_order, auc,
+            auc_fold, max_gap, frames, sample_frames, seed, shard, save_vis, plot_plane,
+            sequences, gt_for_all, fmt, output, quiet):
     """Camera motion: ATE, RPE (evo's definitions) and KITTI t_err / r_err.
 
     Presets (docs/pose.md): monst3r = MonST3R / CUT3R's evo-based pose table (Sim(3), delta 1,
@@ -78,7 +81,8 @@ def command(gt, pred, preset, align, delta, delta_unit, all_pairs, max_time_diff
                                   delta_unit=delta_unit, all_pairs=all_pairs,
                                   max_time_diff=max_time_diff, kitti_segments=kitti_segments,
                                   match=match, gt_format=gt_format, pred_format=pred_format,
-                                  calib=calib, dump_camera=dump_camera, shard=shard,
+                                  calib=calib, dump_camera=dump_camera,
+                                  quat_order=quat_order, shard=shard,
                                   plot=save_vis, plot_plane=plot_plane, sequences=sequences,
                                   gt_for_all=gt_for_all, auc=auc, auc_fold=auc_fold,
                                   max_gap=max_gap, frames=frames, sample_frames=sample_frames,

@@ -41,9 +41,10 @@ META_KEYS = {"crop", "resize", "depth_scale"}
 def list_sequences(root: str | Path) -> dict[str, Path]:
     """Sequence name -> dump path (``.npz`` file or folder) under ``root``.
 
-    ``root`` may itself be one sequence's npz or folder (name = its stem).
+    ``root`` may itself be one sequence's npz or folder (name = its stem); ``PRED/<seq>``
+    names ``PRED/<seq>.npz`` when no such folder exists.
     """
-    root = Path(root)
+    root = resolve_dump_path(Path(root))
     if not root.exists():
         raise FileFormatError(where=root, expected="a prediction dump (folder or .npz)",
                               found="no such path", fix="check the --pred path")
@@ -62,6 +63,24 @@ def list_sequences(root: str | Path) -> dict[str, Path]:
                               "depth/, poses and intrinsics", found="none",
                               fix="write the dump as in docs/design.md section 2")
     return out
+
+
+def resolve_dump_path(path: Path) -> Path:
+    """``PRED/<seq>`` names the dump ``PRED/<seq>.npz`` when no such folder exists (a sequence
+    is either, docs/design.md section 2); any other path is returned as given."""
+    path = Path(path)
+    if not path.exists() and path.suffix != ".npz":
+        npz = path.with_name(path.name + ".npz")
+        if npz.is_file():
+            return npz
+    return path
+
+
+def is_dump_member(path: Path) -> bool:
+    """True when ``path`` is a dump folder's own poses file (``poses.txt`` / ``poses.npy``
+    inside a sequence's dump folder): it describes the dump's camera, as the folder does."""
+    path = Path(path)
+    return path.name in ("poses.txt", "poses.npy") and is_sequence_folder(path.parent)
 
 
 def is_sequence_folder(path: Path) -> bool:
@@ -113,7 +132,7 @@ class PredictionDump:
     @classmethod
     def open(cls, path: str | Path, name: str | None = None,
              png_scale: float | None = None) -> "PredictionDump":
-        path = Path(path)
+        path = resolve_dump_path(Path(path))
         if not path.exists():
             raise FileFormatError(where=path, expected="a prediction dump", found="no such path",
                                   fix="check the --pred path")

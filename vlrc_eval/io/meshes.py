@@ -1,6 +1,6 @@
 """Ground-truth meshes and point clouds as one (M, 3) cloud, read with Open3D (imported lazily).
 
-A mesh (``.ply`` with faces, ``.obj``, ``.stl``, ``.off``, ``.gltf``, ``.glb``) gives its
+A mesh (``.ply`` with faces, ``.obj``, ``.stl``, ``.off``, ``.gltf``) gives its
 vertices; a point cloud (``.ply`` without faces, ``.pcd``, ``.xyz``, ``.xyzn``, ``.pts``) its
 points. A file Open3D cannot read, one without points, or one with a NaN / inf point is a
 FileFormatError.
@@ -13,9 +13,12 @@ import numpy as np
 
 from ..errors import FileFormatError
 
-MESH_SUFFIXES = (".obj", ".stl", ".off", ".gltf", ".glb")
+# not .glb: Open3D 0.20 cannot read back the .glb it writes ("Buffer view ... out of range",
+# tests/test_conformance_bench3d.py), so a reading of it is not checked; convert it to .gltf
+MESH_SUFFIXES = (".obj", ".stl", ".off", ".gltf")
 CLOUD_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
-SUFFIXES = (".ply",) + MESH_SUFFIXES + CLOUD_SUFFIXES
+REFUSED_SUFFIXES = (".glb",)
+SUFFIXES = (".ply",) + MESH_SUFFIXES + CLOUD_SUFFIXES + REFUSED_SUFFIXES
 
 
 def is_cloud_file(path: Path) -> bool:
@@ -33,6 +36,11 @@ def read_cloud_file(path: str | Path) -> tuple[np.ndarray, str]:
         raise FileFormatError(where=path, expected="a ground-truth mesh or point cloud",
                               found="no such file", fix=fix)
     suffix = path.suffix.lower()
+    if suffix in REFUSED_SUFFIXES:
+        raise FileFormatError(where=path, expected="a mesh or point cloud whose reading is "
+                              "checked (.ply, .obj, .stl, .off, .gltf, .pcd, ...)",
+                              found="a .glb file (Open3D cannot read back its own)",
+                              fix="convert it to .gltf or .ply")
     if suffix not in SUFFIXES:
         raise FileFormatError(where=path, expected=f"one of {', '.join(SUFFIXES)}",
                               found=f"a {suffix or 'plain'} file", fix=fix)
