@@ -426,7 +426,7 @@ def check_dump_covers_windows(dump, seq: str, n: int, job: KittiSegJob) -> None:
     the target frames that work (a dump of frames 0..11 of 16 with W = 10: ``--frames 0:8``,
     since target 8's window is 3..12)."""
     have = {int(f) for f in dump.frames}
-    targets = plan_frames({seq: n}, job.config.frames, job.config.stride, (0, 1))[seq]
+    targets = plan_frames({seq: n}, job.config.frames, job.config.frame_stride, (0, 1))[seq]
     window = min(job.config.window, n)
     from ..geometry.lifting import window_range
 
