@@ -1158,6 +1158,18 @@ def _(b, d):
 
 # ---- compare and merge --------------------------------------------------------------------
 
+@case("table", "truncated-json", "JSON")
+def _(b, d):
+    r = truncate(_result(b, d, "r.json"), 0.5)
+    return ["table", r], "r.json"
+
+
+@case("report", "truncated-json", "JSON")
+def _(b, d):
+    r = truncate(_result(b, d, "r.json"), 0.5)
+    return ["report", r, "-o", d / "report.html"], "r.json"
+
+
 @case("compare", "schema-version", "schema_version")
 def _(b, d):
     new = _result(b, d, "new.json", schema_version=2)

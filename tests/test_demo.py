@@ -104,7 +104,9 @@ def test_writes_the_report_page_and_prints_its_path(demo):
     html = page.read_text(encoding="utf-8")
     assert page.stat().st_size < 5_000_000
     assert html.count('<tr class="table-row">') == len(DUMPS)
-    assert html.count('<tr class="result-row">') == 4 * len(DUMPS)
+    # a result row each: kitti-seg, depth, pose, intrinsics of every dump, seg3d and inst3d of
+    # the indoor row
+    assert html.count('<tr class="result-row">') == 4 * len(DUMPS) + 2
     srcs = re.findall(r'<img src="([^"]*)"', html)
     assert len(srcs) > 10 and all(s.startswith("data:image/png;base64,") for s in srcs)
 

@@ -209,7 +209,7 @@ def test_missing_prediction_frame(tmp_path):
     gts, preds = make_frames(n=3, seed=7)
     write_npy(tmp_path / "gt", gts)
     write_npy(tmp_path / "pred", preds[:2])
-    with pytest.raises(FileFormatError, match="lacking 2"):
+    with pytest.raises(FileFormatError, match="GT frames without a prediction: 2"):
         run(DepthJob(tmp_path / "gt", tmp_path / "pred"))
 
 

@@ -16,14 +16,14 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ConfigError, IncompatibleStateError
+from ..errors import ConfigError
 from ..io.tables import Column
 from ..metrics.instance_ap import MIN_REGION_SIZE, OVERLAPS, ClassMatches, ap_summary, \
     scene_matches
 from ..schema import Result
 from . import options
 from .bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
-from .merging import check_mergeable, merged_stats
+from .merging import check_mergeable, merged_scenes, merged_stats
 from .progress import progress
 from .provenance import list_record
 
@@ -154,21 +154,14 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 
 def merge_results(results: Sequence[Result]) -> Result:
     check_mergeable(results, "inst3d")
-    seen: set = set()
+    scenes = merged_scenes(results)
     config = results[0].config
     classes = scored_classes(config)
     total = [ClassMatches.empty(len(config["overlaps"])) for _ in classes]
     for r in results:
-        twice = seen & set(r.state["scenes"])
-        if twice:
-            raise IncompatibleStateError(expected="disjoint shards",
-                                         found=f"scene {sorted(twice)[0]} twice",
-                                         fix="merge each shard once")
-        seen |= set(r.state["scenes"])
         for acc, c in zip(total, classes):
             acc.add(ClassMatches.from_dict(r.state["classes"][c]))
-    state = {"classes": {c: m.to_dict() for c, m in zip(classes, total)},
-             "scenes": sorted(seen)}
+    state = {"classes": {c: m.to_dict() for c, m in zip(classes, total)}, "scenes": scenes}
     return finalize(dict(config, shard="merged"), results[0].inputs, state,
                     merged_stats(results))
 

@@ -130,8 +130,7 @@ def run(job: KittiDepthJob) -> Result:
             target = Path(job.out) / seq / f"{f:06d}.npy"
             target.parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(target) as tmp:
-                with open(tmp, "wb") as handle:
-                    np.save(handle, depth)
+                np.save(tmp, depth, allow_pickle=False)
         per_sequence[seq] = {"n_frames": len(frames), "n_valid_pixels": valid}
     return Result(command="make-gt",
                   config={"dataset": "kitti-depth", "frames": job.frames,

@@ -97,6 +97,20 @@ def merged_stats(results: Sequence[Result]) -> dict:
             **environment_stats(results)}
 
 
+def merged_scenes(results: Sequence[Result]) -> list[str]:
+    """The sorted ``state.scenes`` of shards split by scene (seg3d, inst3d); a scene in two
+    shards is refused."""
+    seen: set = set()
+    for r in results:
+        twice = seen & set(r.state["scenes"])
+        if twice:
+            raise IncompatibleStateError(expected="disjoint shards",
+                                         found=f"scene {sorted(twice)[0]} twice",
+                                         fix="merge each shard once")
+        seen |= set(r.state["scenes"])
+    return sorted(seen)
+
+
 def environment_stats(results: Sequence[Result]) -> dict:
     """``{"environment": ...}`` of a merge (the one its parts share, or the list of distinct
     ones), or {} when no part recorded one."""

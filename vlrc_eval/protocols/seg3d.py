@@ -16,14 +16,14 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ConfigError, IncompatibleStateError, ShapeError
+from ..errors import ConfigError, ShapeError
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
 from ..schema import Result
 from . import options
 from .bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
-from .merging import check_mergeable, merged_stats
+from .merging import check_mergeable, merged_scenes, merged_stats
 from .progress import progress
 from .provenance import list_record
 
@@ -124,16 +124,8 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 
 def merge_results(results: Sequence[Result]) -> Result:
     check_mergeable(results, "seg3d")
-    seen: set = set()
-    for r in results:
-        twice = seen & set(r.state["scenes"])
-        if twice:
-            raise IncompatibleStateError(expected="disjoint shards",
-                                         found=f"scene {sorted(twice)[0]} twice",
-                                         fix="merge each shard once")
-        seen |= set(r.state["scenes"])
     state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
-             "scenes": sorted(seen)}
+             "scenes": merged_scenes(results)}
     return finalize(dict(results[0].config, shard="merged"), results[0].inputs, state,
                     merged_stats(results))
 

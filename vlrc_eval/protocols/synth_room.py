@@ -65,6 +65,7 @@ def run(job: SynthRoomJob) -> Result:
                                      write_label_map, write_scannet_scene)
     from .bench3d import benchmark
     from .make_gt_scannet import MakeGtJob, run as make_gt
+    from ..synth.writer import write_npy, write_npz
 
     rng = np.random.default_rng(job.seed)
     names, nyu40 = categories()
@@ -111,12 +112,12 @@ def run(job: SynthRoomJob) -> Result:
             text = rng.normal(size=(len(bench.classes), 32)).astype(np.float32)
             prompts = [bench.prompt.replace("[CLASS]", bench.prompt_name(c)) for c in bench.classes]
             (pred / "features").mkdir(parents=True, exist_ok=True)
-            np.savez(pred / "text.npz", prompts=np.array(prompts), embeddings=text)
+            write_npz(pred / "text.npz", {"prompts": np.array(prompts), "embeddings": text})
             for scene in per_scene:
                 idx = bench.pred_index(read_ids(gt / "semantic" / f"{scene}.txt"), scene)
                 idx = np.where(idx == len(bench.classes), 0, idx)  # not scored: any class
                 feats = text[idx] + rng.normal(scale=0.01, size=(len(idx), text.shape[1]))
-                np.save(pred / "features" / f"{scene}.npy", feats.astype(np.float16))
+                write_npy(pred / "features" / f"{scene}.npy", feats.astype(np.float16))
     return Result(command="synth", config={"scene": "room", "n_scenes": job.n_scenes,
                                            "seed": job.seed},
                   inputs={"out": str(job.out)}, metrics={"n_scenes": job.n_scenes},

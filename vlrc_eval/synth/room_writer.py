@@ -9,6 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from ..io.atomic import write_text
+from .writer import write_npz
 
 
 def write_ids(path: Path, ids: np.ndarray) -> Path:
@@ -43,7 +44,7 @@ def write_instance_npz(folder: Path, scene: str, n_vertices: int, masks: Sequenc
         m[v, k] = True
     extra = {"labels": labels} if labels is not None else {"features": features}
     path = folder / f"{scene}.npz"
-    np.savez(path, masks=m, scores=np.asarray(scores, dtype=np.float64), **extra)
+    write_npz(path, {"masks": m, "scores": np.asarray(scores, dtype=np.float64), **extra})
     return path
 
 
