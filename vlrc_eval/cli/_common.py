@@ -92,6 +92,18 @@ def renamed_option(old: str, new: str, meaning: str, is_flag: bool = False) -> C
                         help=f"Renamed: {new}.")
 
 
+def pseudo_label_options(func: Callable) -> Callable:
+    """``--labels`` and ``--labeler``, one wording for every command that scores against pseudo
+    labels (docs/index.md 'Labels: four names')."""
+    path = click.Path(path_type=Path)
+    func = click.option("--labeler", type=path, help="Pseudo labeler ONNX (SegFormer style): "
+                        "labels each image once, kept in the cache (--cache), keyed by the "
+                        "labeler's and the image's content (instead of --labels).")(func)
+    return click.option("--labels", type=path, help="Pseudo labels to read: a folder "
+                        "LABELS/SS/%06d.png of trainIds (or use --labeler to make them; "
+                        "docs/index.md 'Labels: four names').")(func)
+
+
 def batch_option(func: Callable) -> Callable:
     """--batch: images per network call (where the model's batch axis is dynamic)."""
     return click.option("--batch", default=1, show_default=True, type=click.IntRange(min=1),

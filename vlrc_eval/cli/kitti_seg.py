@@ -7,7 +7,7 @@ import click
 
 from ..protocols.pictures import VIS_FRAMES_HELP
 from ._common import (batch_option, emit, model_runtime_options, note, output_options,
-                      renamed_option)
+                      pseudo_label_options, renamed_option)
 
 P = click.Path(path_type=Path)
 
@@ -25,12 +25,7 @@ P = click.Path(path_type=Path)
               "embeddings) for an embeddings model.")
 @click.option("--text-encoder", type=P, help="ONNX text encoder (with --tokenizer).")
 @click.option("--tokenizer", type=P, help="tokenizer.json of the text encoder.")
-@click.option("--labels", type=P, help="Pseudo labels to read: a folder "
-              "LABELS/SS/%06d.png of trainIds (or use --labeler to make them; docs/index.md "
-              "'Labels: four names').")
-@click.option("--labeler", type=P, help="Pseudo labeler ONNX (SegFormer style): "
-              "labels each image once, kept in the cache (--cache), keyed by the labeler's and "
-              "the image's content (instead of --labels).")
+@pseudo_label_options
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
               "(instead of velodyne + labels).")
 @click.option("--classes", default="cityscapes", show_default=True,

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, model_runtime_options, output_options
+from ._common import emit, model_runtime_options, output_options, pseudo_label_options
 
 P = click.Path(path_type=Path)
 
@@ -14,12 +14,7 @@ P = click.Path(path_type=Path)
 @click.option("--kitti", required=True, type=P, help="KITTI Odometry root (sequences/SS/...).")
 @click.option("--lidar-labels", required=True, type=P, help="SemanticKITTI root: "
               "ROOT/sequences/SS/labels/%06d.label (may be the KITTI root).")
-@click.option("--labels", type=P, help="Pseudo labels to read: a folder "
-              "LABELS/SS/%06d.png of trainIds (or use --labeler to make them; docs/index.md "
-              "'Labels: four names').")
-@click.option("--labeler", type=P, help="Pseudo labeler ONNX (SegFormer style): "
-              "labels each image once, kept in the cache (--cache), keyed by the labeler's and "
-              "the image's content (instead of --labels).")
+@pseudo_label_options
 @click.option("--sequences", help="Comma-separated sequences (default: every KITTI sequence "
               "with SemanticKITTI labels).")
 @click.option("--frames", help="Frames START:STOP (STOP exclusive).")
