@@ -4,7 +4,7 @@
 - ``reference``: today's implementation before it was made faster, frozen in
   ``benchmarks/_consistency_reference.py`` (the scores must equal it to 1e-6);
 - ``library``: ``metrics.consistency`` as ``vlrc-eval consistency`` calls it (the sparse
-  gather-and-weight kernel and OpenCV's box filter of ``protocols.kernels``);
+  gather-and-weight kernel and OpenCV's box filter of ``kernels.threaded``);
 - ``plain``: a straightforward OpenCV + scikit-image version (``cv2.remap`` for the warped image
   and features, ``cv2.resize`` for the target's features, skimage's SSIM; its bilinear weights
   are quantised to 1/32 pixel, so it agrees to ~1e-4 only).
@@ -40,9 +40,9 @@ from vlrc_eval.geometry.pinhole import GridMap  # noqa: E402
 import _consistency_reference as reference  # noqa: E402
 from vlrc_eval.metrics.consistency import (prepare_target, score_pair, score_sources,  # noqa: E402
                                            scores_from_sums)
-from vlrc_eval.protocols.kernels import box_filter3, sparse_rows_sum  # noqa: E402
-from vlrc_eval.protocols.feature_kernel import sampled_cosine_error  # noqa: E402
-from vlrc_eval.protocols.photometric_kernel import photometric_error  # noqa: E402
+from vlrc_eval.kernels.threaded import box_filter3, sparse_rows_sum  # noqa: E402
+from vlrc_eval.kernels.feature_kernel import sampled_cosine_error  # noqa: E402
+from vlrc_eval.kernels.photometric_kernel import photometric_error  # noqa: E402
 
 H, W = 376, 1241
 

@@ -46,7 +46,7 @@ from _seg_scenes import (Box, Plane, PERFECT_SIDECAR, calib_text, make_conv_mode
                          velodyne_from_pixels, write_png)
 from vlrc_eval.models.onnx_model import DenseModel  # noqa: E402
 from vlrc_eval.io.images import read_rgb  # noqa: E402
-from vlrc_eval.protocols.kernels import tune_allocator  # noqa: E402
+from vlrc_eval.kernels.threaded import tune_allocator  # noqa: E402
 from vlrc_eval.protocols.kitti_seg import KittiSegConfig, KittiSegJob, run  # noqa: E402
 
 H, W = 376, 1241
@@ -193,7 +193,7 @@ def side_by_side(data: dict, cache: Path, frames: list[int], repeats: int) -> di
     from vlrc_eval.io.dumps import PredictionDump
     from vlrc_eval.models.cache import OutputCache
     from vlrc_eval.models.scoring import ClassScorer
-    from vlrc_eval.protocols.kernels import parallel_lift
+    from vlrc_eval.kernels.threaded import parallel_lift
 
     dump = PredictionDump.open(data["pred"] / "00.npz")
     scorer = ClassScorer(DenseModel.open(data["model"]), CLASSES, OutputCache(cache / "outputs"))
@@ -228,7 +228,7 @@ def fast_labels(data: dict, cache: Path, frames: list[int]) -> dict:
     from vlrc_eval.io.dumps import PredictionDump
     from vlrc_eval.models.cache import OutputCache
     from vlrc_eval.models.scoring import ClassScorer
-    from vlrc_eval.protocols.kernels import threaded_rows_sum
+    from vlrc_eval.kernels.threaded import threaded_rows_sum
     from vlrc_eval.cityscapes import CLASSES
 
     dump = PredictionDump.open(data["pred"] / "00.npz")

@@ -61,7 +61,7 @@ def before(query) -> None:
     """The fusion before chunking (query.run's pass 2 as of commit 36caf7f): every pixel of
     a frame lifted at once, all voxels' sums in one array."""
     from vlrc_eval.geometry.lifting import lift_window
-    from vlrc_eval.protocols.kernels import threaded_rows_sum
+    from vlrc_eval.kernels.threaded import threaded_rows_sum
     from vlrc_eval.protocols.voxels import scatter_sum
 
     def fuse_frame(uv, voxel, target, views, features, config, sums):

@@ -1,6 +1,6 @@
 """The compiled kernels of ``vlrc-eval consistency`` against the numpy versions they are written
-after, on random data and on the synthetic street: protocols.photometric_kernel against
-metrics.consistency.photometric_error (bit for bit with box3), protocols.feature_kernel against
+after, on random data and on the synthetic street: kernels.photometric_kernel against
+metrics.consistency.photometric_error (bit for bit with box3), kernels.feature_kernel against
 metrics.consistency.sampled_cosine_error (the same float32 samples; the cosine in float64, so to
 numpy's float32 rounding, and to 1e-12 against a float64 cosine of numpy's samples); and the
 protocol's kernels together against the frozen pre-speed-up implementation
@@ -17,9 +17,9 @@ from vlrc_eval.geometry.lifting import FeatureMap, ViewGeometry
 from vlrc_eval.geometry.pinhole import GridMap
 from vlrc_eval.geometry.warping import TargetGrid
 from vlrc_eval.metrics import consistency as cm
-from vlrc_eval.protocols.feature_kernel import sampled_cosine_error
-from vlrc_eval.protocols.kernels import box_filter3, sparse_rows_sum
-from vlrc_eval.protocols.photometric_kernel import photometric_error
+from vlrc_eval.kernels.feature_kernel import sampled_cosine_error
+from vlrc_eval.kernels.threaded import box_filter3, sparse_rows_sum
+from vlrc_eval.kernels.photometric_kernel import photometric_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import _consistency_reference as reference  # noqa: E402

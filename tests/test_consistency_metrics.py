@@ -276,7 +276,7 @@ def test_opencv_box_filter_and_sparse_kernel_give_the_same_sums(scene):
     product) against the numpy defaults: the same sums to float rounding (float64 for the
     photometric and geometric sums, float32 feature samples for the feature sum)."""
     from vlrc_eval.metrics.consistency import box3
-    from vlrc_eval.protocols.kernels import box_filter3, sparse_rows_sum
+    from vlrc_eval.kernels.threaded import box_filter3, sparse_rows_sum
 
     x = np.random.default_rng(0).uniform(0, 1, (9, 13, 3))
     np.testing.assert_allclose(box_filter3(x), box3(x), rtol=0, atol=1e-15)

@@ -1,4 +1,4 @@
-"""protocols.count_kernel: one frame's counts in one compiled pass equal the numpy counting
+"""kernels.count_kernel: one frame's counts in one compiled pass equal the numpy counting
 (a plain bincount confusion and metrics.coverage.add_points) exactly, ranges on every bin edge,
 NaN and inf included."""
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from vlrc_eval.metrics.coverage import (RANGE_BINS_M, add_counts, add_points, coverage_jsonable,
                                         empty_coverage)
-from vlrc_eval.protocols.count_kernel import frame_counts
+from vlrc_eval.kernels.count_kernel import frame_counts
 
 
 def _numpy_counts(gt, pred, missing, n_views, target_in, range_m, C, V):

@@ -1,4 +1,4 @@
-"""Pictures for people (vlrc_eval.io.render_png, vlrc_eval.io.figures): what they show."""
+"""Pictures for people (vlrc_eval.vis.render_png, vlrc_eval.vis.figures): what they show."""
 import cv2
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 from vlrc_eval.cityscapes import CLASSES, PALETTE
 from vlrc_eval.errors import ShapeError
 from vlrc_eval.geometry.render import VirtualCamera, look_at
-from vlrc_eval.io import figures, render_png
+from vlrc_eval.vis import figures, render_png
 
 K = np.array([[100.0, 0.0, 40.0], [0.0, 100.0, 30.0], [0.0, 0.0, 1.0]])
 

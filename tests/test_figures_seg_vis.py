@@ -55,7 +55,7 @@ def test_without_save_vis_no_pictures(street, tmp_path, capsys):
 def test_vis_frames_picks_frames_off_the_main_loop_and_times_them(street, tmp_path, capsys):
     import json
 
-    from vlrc_eval.io.render_png import png_description
+    from vlrc_eval.vis.render_png import png_description
 
     vis = tmp_path / "vis"
     a = args(street, vis)
@@ -94,8 +94,8 @@ def test_vis_frames_parsing_and_even_spacing():
 def test_lidar_labels_panel_draws_the_scored_reference(tmp_path):
     import numpy as np
 
-    from vlrc_eval.io.figures import save_seg_vis
-    from vlrc_eval.io.render_png import png_description
+    from vlrc_eval.vis.figures import save_seg_vis
+    from vlrc_eval.vis.render_png import png_description
 
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 255, (48, 160, 3), dtype=np.uint8)

@@ -193,7 +193,7 @@ def test_allocator_is_tuned_by_the_command_not_the_library(scene, capsys, monkey
     import ctypes
     import sys
 
-    from vlrc_eval.protocols.kernels import tune_allocator
+    from vlrc_eval.kernels.threaded import tune_allocator
 
     if not sys.platform.startswith("linux"):
         pytest.skip("the allocator is tuned on glibc only")

@@ -1,6 +1,6 @@
 """Imports go one way, with no cycles (docs/design.md section 8):
 
-    cli, api -> protocols -> {io, models, synth} -> metrics -> geometry -> leaf
+    cli, api -> protocols -> {io, vis, models, synth, kernels} -> metrics -> geometry -> leaf
 
 ``cli`` (the click commands, ``__main__``) and ``api`` (the Python functions) are the two
 front ends: both build a protocol's Job and call its ``run``; neither imports the other.
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "vlrc_eval"
-RANK = {"leaf": 0, "geometry": 1, "metrics": 2, "io": 3, "models": 3, "synth": 3,
-        "protocols": 4, "export": 4, "cli": 5, "api": 5}
+RANK = {"leaf": 0, "geometry": 1, "metrics": 2, "kernels": 3, "io": 3, "vis": 3, "models": 3,
+        "synth": 3, "protocols": 4, "export": 4, "cli": 5, "api": 5}
 FRONT_ENDS = {"cli", "api"}
 HEAVY = {"open3d", "onnxruntime", "skimage", "matplotlib", "cv2", "onnx", "tokenizers",
          "scipy", "evo", "torch", "transformers", "onnxscript", "numba"}
@@ -173,3 +173,19 @@ def test_graph_sees_function_local_imports():
              if not top and name in MODULES]
     assert local, "no function-local import of a package module found"
     assert all(name in graph[m] for m, name in local if name != m)
+
+
+def test_io_draws_no_picture_and_vis_reads_no_dataset():
+    """Pictures live in vis/ (io/ keeps file formats: no matplotlib there); vis/ reads arrays
+    and results, never a dataset's own readers."""
+    for name, path in MODULES.items():
+        layer = layer_of(name)
+        for imported, _, lineno in imports(path):
+            if layer == "io":
+                assert imported.split(".")[0] != "matplotlib", \
+                    f"{path}:{lineno}: an io module imports matplotlib (pictures go to vis/)"
+            if layer == "vis":
+                assert not any(imported.startswith(f"vlrc_eval.io.{m}") for m in (
+                    "kitti", "kitti_frames", "semantic_kitti", "evalset", "labels",
+                    "scannet_scene", "seven_scenes")), \
+                    f"{path}:{lineno}: a vis module reads a dataset ({imported})"

@@ -1,4 +1,4 @@
-"""protocols.lift_kernel: the compiled mean-logits lifting equals geometry.lifting.lift_window
+"""kernels.lift_kernel: the compiled mean-logits lifting equals geometry.lifting.lift_window
 (with the sparse product kitti-seg used before it) label for label and score for score, in
 every case the kernel takes: bounds and depth visibility, the target left out, given points,
 depth grids other than the image, maps at other resolutions, pixels off the depth grid,
@@ -10,7 +10,7 @@ from _seg_scenes import H, W, K, corridor, render, street_poses
 from vlrc_eval.geometry.lifting import (FeatureMap, FeatureStack, ViewGeometry, WindowFeatures,
                                         lift_window)
 from vlrc_eval.geometry.pinhole import GridMap
-from vlrc_eval.protocols import kernels, lift_kernel
+from vlrc_eval.kernels import lift_kernel, threaded as kernels
 
 
 def _scene(n, grid=None):
@@ -219,7 +219,7 @@ def test_threading_layer_prints_nothing(tmp_path):
             "from vlrc_eval._lazy import open3d\n"
             "open3d()  # loads a TBB older than numba's TBB layer wants\n"
             "from test_lift_kernel import _scene, _maps, _stacked\n"
-            "from vlrc_eval.protocols import lift_kernel\n"
+            "from vlrc_eval.kernels import lift_kernel\n"
             "views = _scene(3)\n"
             "wf = _stacked(_maps(np.random.default_rng(0), 3, [(12, 16)], C=4))\n"
             "rng = np.random.default_rng(1)\n"

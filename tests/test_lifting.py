@@ -270,7 +270,7 @@ def test_hand_computed_three_frame_case():
 
 def test_threaded_kernel_equals_numpy_kernel():
     from vlrc_eval.geometry.lifting import weighted_rows_sum
-    from vlrc_eval.protocols.kernels import threaded_rows_sum
+    from vlrc_eval.kernels.threaded import threaded_rows_sum
     rng = np.random.default_rng(0)
     table = rng.standard_normal((5000, 19)).astype(np.float32)
     rows = rng.integers(0, 5000, (20000, 40))
@@ -284,7 +284,7 @@ def test_threaded_kernel_equals_numpy_kernel():
 
 
 def test_parallel_lift_equals_one_call(monkeypatch):
-    from vlrc_eval.protocols import kernels
+    from vlrc_eval.kernels import threaded as kernels
     monkeypatch.setenv("VLRC_EVAL_THREADS", "3")
     rng = np.random.default_rng(0)
     poses, depths, labels = _scene(5)
@@ -321,7 +321,7 @@ def test_a_rigid_change_of_world_frame_changes_nothing():
 
 
 def test_tune_allocator_opt_out(monkeypatch):
-    from vlrc_eval.protocols.kernels import tune_allocator
+    from vlrc_eval.kernels.threaded import tune_allocator
     tune_allocator.cache_clear()
     monkeypatch.setenv("VLRC_EVAL_MALLOC_TUNING", "0")
     assert tune_allocator() is False

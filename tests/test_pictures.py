@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vlrc_eval.errors import ShapeError
-from vlrc_eval.io.render_png import INVALID_RGB, png_description
+from vlrc_eval.vis.render_png import INVALID_RGB, png_description
 
 
 def count_rgb(path, rgb) -> int:
@@ -16,7 +16,7 @@ def count_rgb(path, rgb) -> int:
 
 
 def test_depth_picture_invalid_is_grey_and_the_title_has_the_frame_numbers(tmp_path):
-    from vlrc_eval.io.depth_vis import save_depth_vis
+    from vlrc_eval.vis.depth_vis import save_depth_vis
     from vlrc_eval.metrics.depth import error_sums, metrics_from_sums
 
     rng = np.random.default_rng(0)
@@ -40,7 +40,7 @@ def test_depth_picture_invalid_is_grey_and_the_title_has_the_frame_numbers(tmp_p
 
 
 def test_pose_plots_plane_legend_colour_bar_and_error_lines(tmp_path):
-    from vlrc_eval.io.trajectory_plots import (save_error_plot, save_rpe_plot,
+    from vlrc_eval.vis.trajectory_plots import (save_error_plot, save_rpe_plot,
                                                save_trajectory_plot)
 
     rng = np.random.default_rng(0)
@@ -71,7 +71,7 @@ def test_pose_plots_plane_legend_colour_bar_and_error_lines(tmp_path):
 
 def test_coverage_bins_in_order_with_counts_and_few_points_grey(tmp_path):
     from _result_sets import COVERAGE
-    from vlrc_eval.io.seg_diagnostic_figures import bin_order, save_coverage_png
+    from vlrc_eval.vis.seg_diagnostic_figures import bin_order, save_coverage_png
 
     assert sorted(COVERAGE["by_views"], key=bin_order) == ["1", "2-4", "5-9", "10+"]
     assert sorted(COVERAGE["by_range"], key=bin_order) == ["0-10 m", "10-20 m", "20-40 m",
@@ -89,7 +89,7 @@ def test_coverage_bins_in_order_with_counts_and_few_points_grey(tmp_path):
 
 
 def test_class_iou_bars_say_undefined(tmp_path):
-    from vlrc_eval.io.seg_diagnostic_figures import class_iou, save_class_iou_png
+    from vlrc_eval.vis.seg_diagnostic_figures import class_iou, save_class_iou_png
 
     rows = [{"name": "road", "iou": 0.9}, {"name": "rider", "iou": None},
             {"name": "train", "iou": 0.0}]
@@ -100,7 +100,7 @@ def test_class_iou_bars_say_undefined(tmp_path):
 
 
 def test_cloud_legend_names_the_first_camera_and_right_wrong(tmp_path):
-    from vlrc_eval.io.render_png import RIGHT_RGB, WRONG_RGB, save_cloud_png
+    from vlrc_eval.vis.render_png import RIGHT_RGB, WRONG_RGB, save_cloud_png
 
     rng = np.random.default_rng(0)
     pts = rng.uniform([-5, -2, 5], [5, 2, 30], (3000, 3))

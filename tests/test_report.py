@@ -12,7 +12,7 @@ from vlrc_eval.protocols.report import ReportJob, run
 
 
 def small_picture(path):
-    from vlrc_eval.io.render_png import pyplot, save_figure
+    from vlrc_eval.vis.render_png import pyplot, save_figure
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(2, 1.5), dpi=50)

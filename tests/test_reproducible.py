@@ -243,7 +243,7 @@ def test_check_records_its_inputs(synth_street, tmp_path, capsys):
 def test_one_knob_sets_every_thread_count(seg_street, monkeypatch):
     from vlrc_eval.io.prefetch import default_workers
     from vlrc_eval.models.onnx_model import DenseModel
-    from vlrc_eval.protocols.kernels import thread_count
+    from vlrc_eval.kernels.threaded import thread_count
 
     monkeypatch.setenv("VLRC_EVAL_THREADS", "3")
     assert thread_count() == 3 and default_workers() == 3

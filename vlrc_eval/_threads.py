@@ -1,6 +1,6 @@
 """The one thread-count knob, ``VLRC_EVAL_THREADS``, read by every threaded path. Leaf module.
 
-Honoured by: the lifting kernels (``protocols.kernels``), the per-frame prefetch
+Honoured by: the lifting kernels (``kernels.threaded``), the per-frame prefetch
 (``io.prefetch``) and onnxruntime sessions (``models.onnx_model``: intra-op threads). When set,
 it is also copied into ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
 ``NUMEXPR_NUM_THREADS`` and ``OPENCV_FOR_THREADS_NUM`` (unless those are set already) by

@@ -30,7 +30,7 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
     """
     from ..io.tables import render_table
     from ..protocols.demo import DemoConfig, DemoJob, run, summary_table
-    from ..protocols.kernels import tune_allocator
+    from ..kernels.threaded import tune_allocator
     from ..protocols.progress import set_enabled
 
     set_enabled(not quiet)

@@ -89,7 +89,7 @@ def command(kitti, sequences, pred, model, text_embeddings, text_encoder, tokeni
     dense model's class logits over a W-frame window and scores the argmax against the pseudo
     labels. Model outputs are cached: a second reconstruction model re-runs no network.
     """
-    from ..protocols.kernels import tune_allocator
+    from ..kernels.threaded import tune_allocator
     from ..protocols.kitti_seg import job_from_options, run, summary_table
 
     job = job_from_options(kitti=kitti, pred=pred, model=model, sequences=sequences,

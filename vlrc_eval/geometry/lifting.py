@@ -16,7 +16,7 @@ section 1
 
 Numpy only, no files. The one hot product (sampled taps times a stacked feature table) is
 ``weighted_rows_sum``; callers may pass a faster kernel with the same contract as ``rows_sum``
-(``vlrc_eval.protocols.kernels.threaded_rows_sum``: a sparse product over threads).
+(``vlrc_eval.kernels.threaded.threaded_rows_sum``: a sparse product over threads).
 
 Convention: OpenCV camera axes; ``T_world_cam`` camera-to-world; K in pixels of the depth
 grid; image pixel centres at integer coordinates.
@@ -141,7 +141,7 @@ class FeatureMap:
 def padded_width(channels: int) -> int:
     """Columns of a window table row for ``channels`` features: the next multiple of 4 (zero
     columns past ``channels``). The sparse product vectorises better on such rows, and the
-    compiled lifting (``protocols/lift_kernel.py``) sums 20, 8 or 4 channels at a time."""
+    compiled lifting (``kernels/lift_kernel.py``) sums 20, 8 or 4 channels at a time."""
     return -(-int(channels) // 4) * 4
 
 
@@ -626,7 +626,7 @@ def weighted_rows_sum(table: np.ndarray, rows: np.ndarray, weights: np.ndarray,
     """``out[n] = sum_k weights[n, k] * table[rows[n, k]]`` (numpy; blocks stay in cache).
 
     table: (R, C) float32. rows: (N, K) int indices into table. weights: (N, K) float32.
-    Returns (N, C) float32. ``vlrc_eval.protocols.kernels.threaded_rows_sum`` computes the
+    Returns (N, C) float32. ``vlrc_eval.kernels.threaded.threaded_rows_sum`` computes the
     same with a sparse product over several threads; pass it as ``rows_sum``.
     """
     n, k = rows.shape

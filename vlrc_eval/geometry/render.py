@@ -10,7 +10,7 @@ frame on a bare machine), so pictures of clouds are made here by projecting the 
 3. per pixel the nearest point wins (z-buffer on z-depth; ties go to the earlier point).
 
 The result is an index image (which point each pixel shows) and a depth image; colouring and
-writing PNGs happen in :mod:`vlrc_eval.io.render_png`. :func:`auto_camera` places the virtual
+writing PNGs happen in :mod:`vlrc_eval.vis.render_png`. :func:`auto_camera` places the virtual
 camera behind and above a given camera (the first of a sequence), looking along it, with a
 focal length that frames the cloud; :func:`frustum_segments` and :func:`project_segments` turn
 the sequence's cameras into 2D line segments to draw on top.

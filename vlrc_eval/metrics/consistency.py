@@ -370,7 +370,7 @@ def sampled_cosine_error(fmap_t: FeatureMap, taps_t: GridTaps, fmap_s: FeatureMa
     idx: (n,) intp flat pixels of the grid; u_s, v_s: (n,) float64 their source image pixels.
     rows_sum: the gather-and-weight kernel (default ``weighted_rows_sum``).
     Returns err (n,) float64 and ok (n,) bool as :func:`cosine_error` gives them, computed a
-    chunk of pixels at a time (no (n, D) array). ``protocols.feature_kernel.
+    chunk of pixels at a time (no (n, D) array). ``kernels.feature_kernel.
     sampled_cosine_error`` is the compiled twin.
     """
     idx, u, v = check_feature_inputs(fmap_t, taps_t, fmap_s, idx, u_s, v_s)
@@ -475,11 +475,11 @@ def score_pair(target: ViewGeometry, source: ViewGeometry, *, stride: int = 1,
     box: the 3x3 box mean of SSIM (default :func:`box3`; the protocols pass OpenCV's).
     photo_error: the photometric error map (contract of :func:`photometric_error` less
         ``box``; default :func:`photometric_error` with ``box``; the protocols pass the
-        compiled ``protocols.photometric_kernel.photometric_error``).
+        compiled ``kernels.photometric_kernel.photometric_error``).
     feature_error: the feature score's per-pixel error of one source (contract of
         :func:`sampled_cosine_error`), or None: the target's features are then sampled once
         per chunk of pixels for all sources with ``rows_sum`` (the numpy path); the protocols
-        pass the compiled ``protocols.feature_kernel.sampled_cosine_error``.
+        pass the compiled ``kernels.feature_kernel.sampled_cosine_error``.
     SSIM sees the warped source on the whole grid: out-of-view points read the border
     (monodepth2's ``padding_mode="border"``), pixels without valid depth take the target's own
     value; neither kind is scored.
@@ -645,7 +645,7 @@ def photometric_error(image_t: np.ndarray, mean_t: np.ndarray, sq_t: np.ndarray,
     stands in for the sample there). box: the 3x3 box mean (default :func:`box3`).
     Returns (Hg, Wg) float64: the channel mean of
     ``alpha clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) |image_t - warped|``.
-    ``protocols.photometric_kernel.photometric_error`` is the compiled twin (same values).
+    ``kernels.photometric_kernel.photometric_error`` is the compiled twin (same values).
     """
     it = np.asarray(image_t, dtype=np.float64)
     shape = it.shape[:2]

@@ -56,7 +56,7 @@ def point_counts(gt: np.ndarray, pred: np.ndarray, n_views: np.ndarray,
     """The counts :func:`add_points` adds (arguments as there; ``width`` = V + 1 entries of
     the view histogram): views (width,) int64, target_only int, by_range (K, C, C) and
     by_views (L, C, C) int64 confusions per bin of :data:`RANGE_BINS_M` / :data:`VIEW_BINS`.
-    The plain per-bin reference of ``protocols/count_kernel.py``, which ``kitti-seg`` runs."""
+    The plain per-bin reference of ``kernels/count_kernel.py``, which ``kitti-seg`` runs."""
     gt = np.asarray(gt, np.int64)
     pred = np.asarray(pred, np.int64)
     n_views = np.asarray(n_views, np.int64)

@@ -284,13 +284,13 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
 
     All sources of a target are scored in one :func:`metrics.consistency.score_sources` call
     (the target's grid, taps and half of SSIM are prepared once for all of them), with the
-    OpenCV box filter of :mod:`vlrc_eval.protocols.kernels` for the target's half of SSIM, the
-    compiled photometric error of :mod:`vlrc_eval.protocols.photometric_kernel` and the compiled
-    feature score of :mod:`vlrc_eval.protocols.feature_kernel`.
+    OpenCV box filter of :mod:`vlrc_eval.kernels.threaded` for the target's half of SSIM, the
+    compiled photometric error of :mod:`vlrc_eval.kernels.photometric_kernel` and the compiled
+    feature score of :mod:`vlrc_eval.kernels.feature_kernel`.
     """
-    from .feature_kernel import sampled_cosine_error
-    from .kernels import box_filter3, sparse_rows_sum
-    from .photometric_kernel import photometric_error
+    from ..kernels.feature_kernel import sampled_cosine_error
+    from ..kernels.threaded import box_filter3, sparse_rows_sum
+    from ..kernels.photometric_kernel import photometric_error
 
     out: dict = {}
     for t, sources in plan:

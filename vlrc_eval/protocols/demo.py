@@ -353,7 +353,7 @@ def summary_table(rows: list) -> tuple[list, list, str]:
 # --- pictures ------------------------------------------------------------------------------
 def _ladder_picture(out: Path, results: dict) -> Path:
     """mIoU of every geometry rung for every dump: ``pictures/ladder.png``."""
-    from ..io.seg_diagnostic_figures import save_ladder_png
+    from ..vis.seg_diagnostic_figures import save_ladder_png
 
     groups = {name: r["kitti-seg"].metrics["ladder"] for name, r in results.items()
               if "kitti-seg" in r}
@@ -366,7 +366,7 @@ def _exact_pictures(config: DemoConfig, out: Path, kitti: Path, pred: Path,
                     results: dict) -> dict:
     """The exact dump's figures: the whole run's confusion matrix (the one-frame --save-vis run
     drew the frame panel) and a text query for "car" (the seed paper's figure panel)."""
-    from ..io.figures import save_seg_confusion
+    from ..vis.figures import save_seg_confusion
     from .query import QueryConfig, QueryJob
     from .query import run as query_run
 
@@ -413,9 +413,9 @@ def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
     import cv2
 
     from ..io.dumps import PredictionDump
-    from ..io.figures import label_picture
+    from ..vis.figures import label_picture
     from ..io.pointclouds import read_ply
-    from ..io.render_png import add_class_legend, picture_figure, save_cloud_png, save_figure
+    from ..vis.render_png import add_class_legend, picture_figure, save_cloud_png, save_figure
 
     frame = config.frame
     pictures = out / "pictures"

@@ -330,7 +330,7 @@ def _sequence_frames(job: DepthJob, config: DepthConfig, name: str, gt_seq, pred
         entry = {"n": 0.0} if out is None else {**out[0], "scale": out[1], "shift": out[2]}
         seq_state["frames"][str(g_key)] = entry
         if images and out is not None:
-            from ..io.depth_vis import save_depth_vis
+            from ..vis.depth_vis import save_depth_vis
 
             gt, pred = images
             pictures.submit(save_depth_vis, job.save_vis / name / _png_name(g_key), gt, pred,

@@ -32,7 +32,7 @@ from ..metrics.confusion import add_confusions, segmentation_scores
 from ..schema import Result
 from .cache_dir import default_cache_dir
 from .frame_range import parse_frames, plan_frames
-from .kernels import parallel_lift
+from ..kernels.threaded import parallel_lift
 from . import pairing
 from .merging import check_mergeable, environment_stats, merge_frame_shards
 from .progress import progress
@@ -608,7 +608,7 @@ def run(job: KittiSegJob) -> Result:
                 if job.save_clouds is not None:
                     _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
                 if job.save_vis is not None and t in drawn:
-                    from ..io.figures import save_seg_vis
+                    from ..vis.figures import save_seg_vis
                     from ..io.images import read_rgb
 
                     # copies: the worker draws while the loop reuses its buffers
@@ -727,8 +727,8 @@ def _oracle_map(labeler, labels_dir, sq: SequenceInputs, frame: int, C: int) -> 
 def _save_run_pictures(folder: Path, result: Result) -> None:
     """``--save-vis``: the whole run's confusion, coverage, per-class IoU and (with a ladder)
     the ladder, each titled with the reference it was scored against."""
-    from ..io.figures import save_seg_confusion
-    from ..io.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
+    from ..vis.figures import save_seg_confusion
+    from ..vis.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
                                              save_ladder_png)
 
     m, c = result.metrics, result.config

@@ -131,7 +131,7 @@ class PoseJob:
     plot: Path | None = None
     sequences: tuple[str, ...] | None = None
     gt_for_all: bool = False
-    plot_plane: str = "xz"  # io/trajectory_plots.py: the plane of the trajectory picture
+    plot_plane: str = "xz"  # vis/trajectory_plots.py: the plane of the trajectory picture
 
 
 def job_from_options(*, gt, pred, preset="none", align=None, delta=None, delta_unit=None,
@@ -315,7 +315,7 @@ def _save_plots(job: PoseJob, config: PoseConfig, name: str, T_ref: np.ndarray, 
                 extra: dict, stamps: np.ndarray | None) -> None:
     """``--save-vis``: the trajectory on ``--plot-plane``, APE over time and the RPE (evo's
     three pictures) of one sequence."""
-    from ..io.trajectory_plots import save_error_plot, save_rpe_plot, save_trajectory_plot
+    from ..vis.trajectory_plots import save_error_plot, save_rpe_plot, save_trajectory_plot
 
     m = metrics_of(entry, config_dict(config))
     x = None if stamps is None else stamps - stamps[0]

@@ -42,7 +42,7 @@ from ..io.tables import Column
 from ..metrics.similarity import unit_rows
 from ..metrics.text_scores import LERF_TEMPERATURE, cosine_scores, relevancy_scores
 from ..schema import Result
-from .kernels import threaded_rows_sum
+from ..kernels.threaded import threaded_rows_sum
 from .progress import progress
 from .provenance import frames_record
 from .query_outputs import slug, write_outputs

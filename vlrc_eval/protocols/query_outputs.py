@@ -23,7 +23,7 @@ def write_outputs(job, out: Path, queries, scores, centres, colour, voxel_labels
     uint8 or None."""
     from ..io.atomic import atomic_path
     from ..io.pointclouds import write_ply
-    from ..io.render_png import scalar_colours, value_range
+    from ..vis.render_png import scalar_colours, value_range
     from ..io.images import read_rgb
 
     config = job.config
@@ -36,8 +36,8 @@ def write_outputs(job, out: Path, queries, scores, centres, colour, voxel_labels
     pictures = job.pictures
     camera = None
     if pictures:
-        from ..io.figures import save_heat_overlay_png, save_query_panel
-        from ..io.render_png import render_cloud, save_cloud_png
+        from ..vis.figures import save_heat_overlay_png, save_query_panel
+        from ..vis.render_png import render_cloud, save_cloud_png
 
         poses = np.stack([sq.poses[sq.entry(f.frame)] for f in frames])
         Ks = np.stack([sq.view(f.frame, with_depth=False).K for f in frames])

@@ -63,7 +63,7 @@ def _row_names(table: PaperTable) -> dict[str, str]:
 def _charts(loaded: Sequence[Loaded], names: dict[str, str], folder: Path) -> list[dict]:
     """Per-class IoU, ladder and coverage charts of the kitti-seg results, as PNG files in
     ``folder``; returns [{"path", "caption"}]."""
-    from ..io.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
+    from ..vis.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
                                              save_ladder_png)
 
     seg = [x for x in loaded if x.command == "kitti-seg"]
@@ -128,7 +128,7 @@ def _headline(x: Loaded, table: PaperTable) -> str:
 
 def run(job: ReportJob) -> ReportOutcome:
     from .._version import __version__
-    from ..io.report_html import png_data_uri, write_report
+    from ..vis.report_html import png_data_uri, write_report
 
     if Path(job.output).suffix.lower() not in (".html", ".htm"):
         raise ConfigError(where=f"-o {job.output}", expected="an .html file",

@@ -84,7 +84,7 @@ class SegTally:
         """Count one rung's LiftResult ``res`` of N points with ground truth ``gt`` (N,) int64;
         range_m: (N,) float metres (LiDAR depth in camera 2). Returns the (N,) bool points
         without a label."""
-        from .count_kernel import frame_counts
+        from ..kernels.count_kernel import frame_counts
 
         missing = no_label(res, oracle)
         counts = frame_counts(gt, res.labels, missing, res.n_views, target_in, range_m,

@@ -1,6 +1,6 @@
 """Compiled photometric error of ``vlrc-eval consistency --photometric`` (kept out of
 ``metrics/``, which is numpy-only): :func:`vlrc_eval.metrics.consistency.photometric_error` in
-one pass per row band, split over the threads of :mod:`vlrc_eval.protocols.kernels`.
+one pass per row band, split over the threads of :mod:`vlrc_eval.kernels.threaded`.
 
 The numpy version makes about thirty passes over full-size float64 arrays (the bilinear
 samples of the source image, five box filters, the SSIM formula, the L1 term, the channel
@@ -127,7 +127,7 @@ def photometric_error(image_t: np.ndarray, mean_t: np.ndarray, sq_t: np.ndarray,
     data range 1), compiled, with the grid's rows split into ``threads`` bands (default
     ``kernels.thread_count()``; bands overlap by one row of samples, results are the
     one-band results: no value depends on the count)."""
-    from .kernels import _pool, thread_count
+    from .threaded import _pool, thread_count
 
     it, mu_a, box_aa, img, u, v, ok = check_photometric_inputs(image_t, mean_t, sq_t, image_s,
                                                              u_s, v_s, ok_depth)

@@ -17,7 +17,7 @@ from ..cityscapes import CLASSES, PALETTE
 from ..errors import ShapeError
 from ..geometry.render import (Render, VirtualCamera, auto_camera, frustum_segments,
                                project_segments, render_points)
-from .atomic import atomic_path
+from ..io.atomic import atomic_path
 
 IGNORE_RGB = (160, 160, 160)  # points with label 255 (or NaN values) are drawn grey
 INVALID_HEX = "#d9d9d9"  # invalid depth / no value in every picture (named in its legend)

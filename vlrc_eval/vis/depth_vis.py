@@ -1,6 +1,6 @@
 """Per-frame depth pictures: prediction | ground truth | error map, with colour bars.
 
-Invalid is one colour everywhere (:data:`~vlrc_eval.io.render_png.INVALID_RGB`, light grey,
+Invalid is one colour everywhere (:data:`~vlrc_eval.vis.render_png.INVALID_RGB`, light grey,
 named in the legend): predicted depth that is 0, negative or non-finite (sky in most dumps),
 ground truth outside the evaluated mask, and pixels with no error. It never reads as a depth.
 """

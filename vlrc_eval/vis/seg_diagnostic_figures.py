@@ -9,7 +9,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .render_png import pyplot, save_figure
-from .tables import signed_points
+from ..io.tables import signed_points
 
 RUNG_COLOURS = {"pred": "#4c72b0", "gt-poses": "#dd8452", "lidar": "#55a868"}
 

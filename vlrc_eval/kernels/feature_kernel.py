@@ -1,6 +1,6 @@
 """Compiled feature score of ``vlrc-eval consistency`` (kept out of ``metrics/``, which is
 numpy-only): :func:`vlrc_eval.metrics.consistency.sampled_cosine_error` in one pass over the
-scored pixels, split over the threads of :mod:`vlrc_eval.protocols.kernels`.
+scored pixels, split over the threads of :mod:`vlrc_eval.kernels.threaded`.
 
 The numpy version builds (n, 4) taps and weights for both frames, gathers two (n, D) float32
 sample arrays with the sparse product and reduces them with three ``einsum``\\ s; this kernel
@@ -146,7 +146,7 @@ def sampled_cosine_error(fmap_t, taps_t, fmap_s, idx: np.ndarray, u_s: np.ndarra
     (default ``kernels.thread_count()``; each pixel is computed by one thread, so no value
     depends on the count)."""
     from ..metrics.consistency import check_feature_inputs
-    from .kernels import _pool, thread_count
+    from .threaded import _pool, thread_count
 
     idx, u, v = check_feature_inputs(fmap_t, taps_t, fmap_s, idx, u_s, v_s)
     n = idx.shape[0]

@@ -9,7 +9,7 @@ import base64
 from pathlib import Path
 from typing import Any
 
-from .atomic import write_text
+from ..io.atomic import write_text
 
 TEMPLATE = """<!DOCTYPE html>
 <html lang="en">
