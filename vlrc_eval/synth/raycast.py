@@ -39,27 +39,36 @@ EDGE_EPS = 1e-5
 
 @dataclass(frozen=True)
 class Hits:
-    """First hits of a batch of rays.
+    """First hits of a batch of rays, as decided in float64.
 
-    t: (N,) float32, ray parameter (metres per unit of the direction's length); inf = no hit.
+    t64: (N,) float64, ray parameter (metres per unit of the direction's length); inf = no hit.
     labels: (N,) uint8 trainIds (sky = 10 where nothing is hit).
-    points: (N, 3) float32, hit points in the mesh's frame (NaN where nothing is hit).
-    normals: (N, 3) float32, unit face normals turned towards the ray's origin (0 = no hit).
-    t64, points64, normals64: the same in float64, as decided (the shading reads these).
+    points64: (N, 3) float64, hit points in the mesh's frame (NaN where nothing is hit).
+    normals64: (N, 3) float64, unit face normals turned towards the ray's origin (0 = no hit).
+    ``t``, ``points``, ``normals``: the same rounded to float32.
     """
 
-    t: np.ndarray
+    t64: np.ndarray
     labels: np.ndarray
-    points: np.ndarray
-    normals: np.ndarray
-    t64: np.ndarray | None = None
-    points64: np.ndarray | None = None
-    normals64: np.ndarray | None = None
+    points64: np.ndarray
+    normals64: np.ndarray
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.t64.astype(np.float32)
+
+    @property
+    def points(self) -> np.ndarray:
+        return self.points64.astype(np.float32)
+
+    @property
+    def normals(self) -> np.ndarray:
+        return self.normals64.astype(np.float32)
 
     @property
     def hit(self) -> np.ndarray:
         """(N,) bool: the ray hit a surface."""
-        return np.isfinite(self.t)
+        return np.isfinite(self.t64)
 
 
 @dataclass(frozen=True)
@@ -152,24 +161,35 @@ class Renderer:
         cand = _neighbourhood(proposed, grid, wrap_columns)  # (N, 9) or (N, 1)
         t = np.full(len(proposed), np.inf)
         prim = np.full(len(proposed), -1, dtype=np.int64)
-        one = (cand == cand[:, :1]).all(axis=1)
-        idx = np.flatnonzero(one & (cand[:, 0] >= 0))
-        if len(idx):
-            o = origins if len(origins) == 1 else origins[idx]
-            t[idx] = self._intersect(o, directions[idx], cand[idx, 0], tmin)
-            prim[idx] = np.where(np.isfinite(t[idx]), cand[idx, 0], -1)
-        idx = np.flatnonzero(~one)
-        if len(idx):
-            k = cand.shape[1]
-            o = origins if len(origins) == 1 else np.repeat(origins[idx], k, axis=0)
-            tk = self._intersect(o, np.repeat(directions[idx], k, axis=0),
-                                 cand[idx].ravel(), tmin).reshape(-1, k)
-            best = tk.min(axis=1)
-            ids = np.where((tk == best[:, None]) & np.isfinite(tk), cand[idx],
-                           np.iinfo(np.int64).max).min(axis=1)
-            t[idx] = best
-            prim[idx] = np.where(np.isfinite(best), ids, -1)
+        one, t_one, many, tk = self._candidate_hits(origins, directions, cand,
+                                                    np.ones(len(cand), bool), tmin)
+        t[one] = t_one
+        prim[one] = np.where(np.isfinite(t_one), cand[one, 0], -1)
+        best = tk.min(axis=1)
+        ids = np.where((tk == best[:, None]) & np.isfinite(tk), cand[many],
+                       np.iinfo(np.int64).max).min(axis=1)
+        t[many] = best
+        prim[many] = np.where(np.isfinite(best), ids, -1)
         return t, prim
+
+    def _candidate_hits(self, origins: np.ndarray, directions: np.ndarray, cand: np.ndarray,
+                        rays: np.ndarray, tmin: float = 0.0):
+        """The float64 test of each ray's candidates, for the rays where ``rays`` (N,) bool.
+        cand: (N, k) int64 (:func:`_neighbourhood`). Returns (one, t_one, many, tk): the rays
+        whose candidates are all one triangle (not -1) and the ray parameter of it, (M,) and
+        (M,) float64; the other rays and the parameter of each candidate, (R,) and (R, k)
+        float64 (inf: missed, or no candidate)."""
+        agree = (cand == cand[:, :1]).all(axis=1)
+        one = np.flatnonzero(rays & agree & (cand[:, 0] >= 0))
+        many = np.flatnonzero(rays & ~agree)
+        k = cand.shape[1]
+        single = len(origins) == 1
+        t_one = self._intersect(origins if single else origins[one], directions[one],
+                                cand[one, 0], tmin)
+        tk = self._intersect(origins if single else np.repeat(origins[many], k, axis=0),
+                             np.repeat(directions[many], k, axis=0), cand[many].ravel(),
+                             tmin).reshape(-1, k)
+        return one, t_one, many, tk
 
     def cast(self, origins: np.ndarray, directions: np.ndarray,
              grid: tuple[int, int] | None = None, wrap_columns: bool = False) -> Hits:
@@ -194,9 +214,8 @@ class Renderer:
         points = np.full((len(t), 3), np.nan)
         points[hit] = origins[0] + t[hit, None] * directions[hit] if len(origins) == 1 else \
             origins[hit] + t[hit, None] * directions[hit]
-        return Hits(t=np.where(hit, t, np.inf).astype(np.float32), labels=labels,
-                    points=points.astype(np.float32), normals=normals.astype(np.float32),
-                    t64=t, points64=points, normals64=normals)
+        return Hits(t64=np.where(hit, t, np.inf), labels=labels, points64=points,
+                    normals64=normals)
 
     def occluded(self, origins: np.ndarray, direction: np.ndarray, valid: np.ndarray,
                  grid: tuple[int, int] | None, tnear: float = 1e-3) -> np.ndarray:
@@ -211,16 +230,9 @@ class Renderer:
             proposed[idx] = self._embree(start[idx], d[idx])
         cand = _neighbourhood(proposed, grid, False)
         out = np.zeros(len(origins), dtype=bool)
-        one = (cand == cand[:, :1]).all(axis=1)
-        own = np.flatnonzero(valid & one & (cand[:, 0] >= 0))
-        if len(own):
-            out[own] = np.isfinite(self._intersect(start[own], d[own], cand[own, 0]))
-        idx = np.flatnonzero(valid & ~one)
-        if len(idx):
-            k = cand.shape[1]
-            tk = self._intersect(np.repeat(start[idx], k, axis=0), np.repeat(d[idx], k, axis=0),
-                                 cand[idx].ravel()).reshape(-1, k)
-            out[idx] = np.isfinite(tk).any(axis=1)
+        one, t_one, many, tk = self._candidate_hits(start, d, cand, np.asarray(valid, bool))
+        out[one] = np.isfinite(t_one)
+        out[many] = np.isfinite(tk).any(axis=1)
         return out
 
     def radiance(self, hits: Hits, directions: np.ndarray,
