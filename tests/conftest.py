@@ -15,3 +15,16 @@ def shared_fixtures() -> Path:
     if not SHARED_FIXTURES.is_dir():
         pytest.skip("../shared/fixtures is absent")
     return SHARED_FIXTURES
+
+
+@pytest.fixture(scope="session")
+def tiny_street(tmp_path_factory) -> Path:
+    """A 3-frame 160x48 synthetic street (``vlrc-eval synth``, 256 LiDAR columns, seed 0), read
+    only: its GT dump, LiDAR and calibration (pointmap, make-gt kitti-depth, their conformance
+    rows)."""
+    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run as synth
+
+    root = tmp_path_factory.mktemp("tiny_street")
+    synth(SynthJob(root, SynthConfig(frames=3, width=160, height=48, lidar_azimuth=256,
+                                     seed=0)))
+    return root

@@ -51,25 +51,21 @@ def run_demo(tmp_path, monkeypatch, capsys) -> Path:
     return tmp_path / "demo"
 
 
-def gate(new: Path) -> tuple[list, str]:
-    """(rows that moved, the table of them) of the gate: ci/baseline against ``new``."""
+def gate(new: Path) -> tuple[list, str, list]:
+    """The gate: ci/baseline against ``new``. Returns the rows that moved beyond tolerance, the
+    table of them, and every compared row."""
     result = compare_paths(BASELINE, new, gate_config())
     rows, columns, _ = summary_table(result, only_changes=True)
     assert result.metrics["n_ok"] > 0
     assert not result.state["only_base"] and not result.state["only_new"], \
         "the demo's metrics differ in kind from ci/baseline/; run ci/update_baseline.sh"
-    return rows, render_table(rows, columns) if rows else ""
+    return rows, render_table(rows, columns) if rows else "", result.state["rows"]
 
 
 def test_demo_matches_baseline(tmp_path, monkeypatch, capsys):
-    result = compare_paths(BASELINE, run_demo(tmp_path, monkeypatch, capsys), gate_config())
-    rows, columns, _ = summary_table(result, only_changes=True)
-    moved = render_table(rows, columns) if rows else ""
-    assert result.metrics["n_ok"] > 0
+    rows, moved, _ = gate(run_demo(tmp_path, monkeypatch, capsys))
     assert not rows, ("the demo's metrics moved against ci/baseline/ (intended? run "
                       "ci/update_baseline.sh and commit the new baseline):\n" + moved)
-    assert not result.state["only_base"] and not result.state["only_new"], \
-        "the demo's metrics differ in kind from ci/baseline/; run ci/update_baseline.sh"
 
 
 def test_gate_catches_a_shift(tmp_path, monkeypatch, capsys):
@@ -134,13 +130,13 @@ def _moved_copy(tmp_path: Path, changes: dict, relative: bool = False) -> Path:
 
 
 def test_gate_passes_what_another_cpu_gave(tmp_path):
-    rows, moved = gate(_moved_copy(tmp_path, OTHER_CPU))
+    rows, moved, _ = gate(_moved_copy(tmp_path, OTHER_CPU))
     assert not rows, moved
 
 
 def test_gate_fails_when_one_dump_loses_a_tenth_of_a_percent_of_miou(tmp_path):
     changes = {("results/pose-noise-1deg/kitti-seg.json", "overall", "miou"): -1e-3}
-    rows, _ = gate(_moved_copy(tmp_path, changes, relative=True))
+    rows, _, _ = gate(_moved_copy(tmp_path, changes, relative=True))
     assert [(r["file"], r["where"], r["metric"]) for r in rows] == [
         ("results/pose-noise-1deg/kitti-seg.json", "overall", "miou")]
 
@@ -177,10 +173,8 @@ def test_gate_passes_a_street_with_one_edge_pixel_per_class_relabelled(tmp_path,
         return raycast.Frame(depth=frame.depth, labels=changed, rgb=frame.rgb)
 
     monkeypatch.setattr(raycast.Renderer, "render", relabelled)
-    demo = run_demo(tmp_path, monkeypatch, capsys)
-    rows, moved = gate(demo)
+    rows, moved, compared = gate(run_demo(tmp_path, monkeypatch, capsys))
     assert first["done"]
     assert not rows, moved
-    changed = [r for r in compare_paths(BASELINE, demo, gate_config()).state["rows"]
-               if r["change"]]
+    changed = [r for r in compared if r["change"]]
     assert any(r["file"] == "kitti/synth.json" and r["metric"] == "pixels" for r in changed)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from _street import ok
-from test_pointmap import _gt_arrays, street  # noqa: F401  (the fixture)
+from test_pointmap import _gt_arrays
 from vlrc_eval.protocols.bench3d import benchmark, benchmark_names
 
 
@@ -52,11 +52,11 @@ def test_every_benchmark_one_class_relabelled_has_its_known_iou(name, tmp_path, 
     assert r["metrics"]["overall_acc"] == pytest.approx(1 - n_a / len(labels), abs=1e-12)
 
 
-def _world_cloud(street):  # noqa: F811
+def _world_cloud(tiny_street):
     from vlrc_eval.geometry.pinhole import unproject
     from vlrc_eval.geometry.transforms import transform_points
 
-    depth, poses, K = _gt_arrays(street)
+    depth, poses, K = _gt_arrays(tiny_street)
     N, H, W = depth.shape
     v, u = np.mgrid[0:H, 0:W]
     uv = np.stack([u.ravel(), v.ravel()], 1).astype(float)
@@ -66,18 +66,18 @@ def _world_cloud(street):  # noqa: F811
 
 
 @pytest.mark.parametrize("suffix", [".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts"])
-def test_pointmap_gt_cloud_file_forms_score_the_exact_dump_perfectly(street, suffix,  # noqa
+def test_pointmap_gt_cloud_file_forms_score_the_exact_dump_perfectly(tiny_street, suffix,
                                                                      tmp_path, capsys):
     import open3d as o3d
 
-    pts = _world_cloud(street)
+    pts = _world_cloud(tiny_street)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     pcd.normals = o3d.utility.Vector3dVector(np.tile([0.0, 0.0, 1.0], (len(pts), 1)))
     pcd.colors = o3d.utility.Vector3dVector(np.full((len(pts), 3), 0.5))  # .xyzn / .xyzrgb
     path = tmp_path / f"gt{suffix}"
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         assert o3d.io.write_point_cloud(str(path), pcd)
-    r = ok(["pointmap", "--gt", path, "--pred", street / "gt" / "00", "--align", "none"],
+    r = ok(["pointmap", "--gt", path, "--pred", tiny_street / "gt" / "00", "--align", "none"],
            capsys)
     # text forms keep ~6-7 significant digits: 1e-4 m on a street of tens of metres
     assert r["metrics"]["accuracy_mean"] < 1e-4 and r["metrics"]["completeness_mean"] < 1e-4
@@ -85,13 +85,13 @@ def test_pointmap_gt_cloud_file_forms_score_the_exact_dump_perfectly(street, suf
 
 
 @pytest.mark.parametrize("suffix", [".ply", ".obj", ".stl", ".off", ".gltf"])
-def test_pointmap_gt_mesh_file_forms_score_the_exact_dump_perfectly(street, suffix,  # noqa
+def test_pointmap_gt_mesh_file_forms_score_the_exact_dump_perfectly(tiny_street, suffix,
                                                                     tmp_path, capsys):
     """A mesh whose vertices are the exact cloud (triangles over consecutive points): its
     vertices are the ground truth."""
     import open3d as o3d
 
-    pts = _world_cloud(street)
+    pts = _world_cloud(tiny_street)
     n = len(pts) - len(pts) % 3
     mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(pts[:n]),
                                      o3d.utility.Vector3iVector(np.arange(n).reshape(-1, 3)))
@@ -100,7 +100,7 @@ def test_pointmap_gt_mesh_file_forms_score_the_exact_dump_perfectly(street, suff
     path = tmp_path / f"gt{suffix}"
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         assert o3d.io.write_triangle_mesh(str(path), mesh)
-    r = ok(["pointmap", "--gt", path, "--pred", street / "gt" / "00", "--align", "none"],
+    r = ok(["pointmap", "--gt", path, "--pred", tiny_street / "gt" / "00", "--align", "none"],
            capsys)
     assert r["inputs"]["sequences"]
     # the dump's cloud has up to two points more than the mesh's vertices (n is a multiple of
@@ -109,11 +109,11 @@ def test_pointmap_gt_mesh_file_forms_score_the_exact_dump_perfectly(street, suff
     assert r["metrics"]["accuracy_median"] < 1e-4
 
 
-def test_pointmap_refuses_glb_with_the_fix(street, tmp_path, capsys):  # noqa: F811
+def test_pointmap_refuses_glb_with_the_fix(tiny_street, tmp_path, capsys):
     """Open3D cannot read back the .glb it writes: the suffix is refused, not half-read."""
     from _street import cli
 
     (tmp_path / "gt.glb").write_bytes(b"glTF")
     code, _, err = cli(["pointmap", "--gt", tmp_path / "gt.glb", "--pred",
-                        street / "gt" / "00"], capsys)
+                        tiny_street / "gt" / "00"], capsys)
     assert code == 1 and "gt.glb" in err and ".gltf" in err

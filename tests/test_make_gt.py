@@ -17,13 +17,8 @@ from vlrc_eval.protocols.make_gt_kitti_depth import KittiDepthJob, run
 
 
 @pytest.fixture(scope="module")
-def street(tmp_path_factory):
-    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run as synth
-
-    root = tmp_path_factory.mktemp("street")
-    synth(SynthJob(root, SynthConfig(frames=3, width=160, height=48, lidar_azimuth=256,
-                                     seed=0)))
-    return root
+def street(tiny_street):
+    return tiny_street
 
 
 def _inputs(street, f):

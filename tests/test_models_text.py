@@ -153,6 +153,18 @@ def test_tokenizer_api_without_padding_pads_with_zero():
     assert tokenizer_api(tok)[1] == 0
 
 
+def test_tokenizer_that_does_not_compile_is_one_line_error():
+    from vlrc_eval.models.text import tokenizer_api
+
+    class Broken(_TokenizerV1):
+        def compile(self):
+            raise ValueError("unknown  normalizer type\n 'Frobnicate'")
+
+    with pytest.raises(FileFormatError, match=r"t\.json: expected a tokenizer.json tokenizers "
+                       r"can compile, found unknown normalizer type 'Frobnicate'"):
+        tokenizer_api(Broken(), "t.json")
+
+
 def test_tokenizer_of_another_api_is_one_line_error():
     from vlrc_eval.models.text import tokenizer_api
 

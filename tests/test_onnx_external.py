@@ -84,11 +84,12 @@ def test_external_locations_equal_onnxs(tmp_path, one_file, with_subgraph):
     assert ox.external_data_locations(tmp_path / "m.onnx") == expected
 
 
-@pytest.mark.parametrize("content", [b"", b"\x0a\xff\xff\xff\xff\x0f", b"\x0f\x00\x00",
-                                     b"\x3a\x05\x2a\x10abc"])
-def test_not_a_model_is_malformed(tmp_path, content):
+@pytest.mark.parametrize("content, why", [
+    (b"", "empty file"), (b"\x0a\xff\xff\xff\xff\x0f", "runs past its message"),
+    (b"\x0f\x00\x00", "wire type 7"), (b"\x3a\x05\x2a\x10abc", "runs past its message")])
+def test_not_a_model_is_malformed(tmp_path, content, why):
     (tmp_path / "bad.onnx").write_bytes(content)
-    with pytest.raises(ox.MalformedProto):
+    with pytest.raises(ox.MalformedProto, match=why):
         ox.external_data_locations(tmp_path / "bad.onnx")
 
 

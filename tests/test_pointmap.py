@@ -10,7 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
-from _street import cli, ok, refused
+from _street import ok, refused
 from test_alignment import random_rotation
 from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
 from vlrc_eval.protocols.pointmap import (PointmapConfig, PointmapJob, estimate_normals,
@@ -91,13 +91,8 @@ def test_icp_recovers_a_small_offset_and_voxels_are_recorded():
 
 # --- end to end on the synthetic street ------------------------------------------------------
 @pytest.fixture(scope="module")
-def street(tmp_path_factory):
-    from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run as synth
-
-    root = tmp_path_factory.mktemp("street")
-    synth(SynthJob(root, SynthConfig(frames=3, width=160, height=48, lidar_azimuth=256,
-                                     seed=0)))
-    return root
+def street(tiny_street):
+    return tiny_street
 
 
 def _gt_arrays(street):

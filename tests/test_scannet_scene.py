@@ -10,19 +10,12 @@ import json
 import numpy as np
 import pytest
 
-from vlrc_eval.cli.main import main
+from _street import cli
 from vlrc_eval.errors import ConfigError, FileFormatError
 from vlrc_eval.io.scannet3d import read_ids
 from vlrc_eval.io.scannet_scene import read_ply_labels, scene_ids, read_label_map
 from vlrc_eval.protocols import inst3d, seg3d
 from vlrc_eval.protocols.synth_room import job_from_options, run
-
-
-def cli(capsys, *args):
-    with pytest.raises(SystemExit) as exc:
-        main(list(map(str, args)))
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +74,8 @@ def test_scene_ids_equal_the_export_script(room, bench, column):
 
 
 def test_make_gt_cli_and_scans_read_directly(room, tmp_path, capsys):
-    code, out, err = cli(capsys, "make-gt", "scannet", "--scans", room / "scans",
-                         "--benchmark", "scannet200", "--out-dir", tmp_path / "gt", "-q")
+    code, out, err = cli(["make-gt", "scannet", "--scans", room / "scans", "--benchmark",
+                          "scannet200", "--out-dir", tmp_path / "gt", "-q"], capsys)
     assert code == 0, err
     for f in (room / "gt" / "scannet200" / "instance").iterdir():
         assert (tmp_path / "gt" / "instance" / f.name).read_text() == f.read_text()
@@ -116,8 +109,8 @@ def test_synth_predictions_have_their_known_effects(room):
 
 
 def test_scans_errors(room, tmp_path, capsys):
-    code, _, err = cli(capsys, "seg3d", "--benchmark", "matterport21", "--gt", room / "scans",
-                       "--pred", room / "pred" / "scannet20" / "semantic_exact")
+    code, _, err = cli(["seg3d", "--benchmark", "matterport21", "--gt", room / "scans", "--pred",
+                        room / "pred" / "scannet20" / "semantic_exact"], capsys)
     assert code == 1 and "ScanNet scene folders are read for scannet20 and scannet200" in err
     import shutil
 
@@ -126,7 +119,7 @@ def test_scans_errors(room, tmp_path, capsys):
     with pytest.raises(FileFormatError, match="scannetv2-labels.combined.tsv in this folder"):
         seg3d.run(seg3d.job_from_options(gt=scans, benchmark="scannet200",
                                          pred=room / "pred" / "scannet200" / "semantic_exact"))
-    code, _, err = cli(capsys, "synth", tmp_path / "r", "--scene", "room", "--width", "100")
+    code, _, err = cli(["synth", tmp_path / "r", "--scene", "room", "--width", "100"], capsys)
     assert code == 1 and "--width: expected only --seed and --n-scenes" in err
     with pytest.raises(ConfigError, match="--n-scenes"):
         job_from_options(tmp_path / "x", n_scenes=0)
@@ -145,5 +138,5 @@ def test_every_metric_has_a_direction_and_compare_runs(room, tmp_path, capsys):
     assert {n for n in names if direction_of(n) is None} == set()
     assert direction_of("head_ap50") == "higher" and direction_of("tail_miou") == "higher"
     ei.save(tmp_path / "a.json")
-    code, out, err = cli(capsys, "compare", tmp_path / "a.json", tmp_path / "a.json")
+    code, out, err = cli(["compare", tmp_path / "a.json", tmp_path / "a.json"], capsys)
     assert code == 0, err

@@ -9,18 +9,11 @@ import numpy as np
 import pytest
 
 import _rooms
-from vlrc_eval.cli.main import main
+from _street import cli
 from vlrc_eval.errors import ConfigError, FileFormatError
 from vlrc_eval.protocols import inst3d, seg3d
 from vlrc_eval.protocols.bench3d import benchmark
 from vlrc_eval.synth.room_writer import write_ids
-
-
-def cli(capsys, *args):
-    with pytest.raises(SystemExit) as exc:
-        main(list(map(str, args)))
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +29,8 @@ def gt(tmp_path, scenes):
 
 def test_seg3d_txt_exact_is_perfect_and_npy_equals_txt(tmp_path, capsys, scenes, gt):
     exact = _rooms.write_gt(tmp_path / "exact", scenes)
-    code, out, err = cli(capsys, "seg3d", "--gt", gt[0], "--pred", exact, "-o",
-                         tmp_path / "r.json", "-q")
+    code, out, err = cli(["seg3d", "--gt", gt[0], "--pred", exact, "-o", tmp_path / "r.json",
+                          "-q"], capsys)
     assert code == 0, err
     r = json.loads((tmp_path / "r.json").read_text())
     assert r["metrics"]["miou"] == 1.0 and r["metrics"]["overall_acc"] == 1.0
@@ -94,15 +87,15 @@ def test_seg3d_shards_merge_exactly(tmp_path, capsys, scenes, gt):
         write_ids(tmp_path / "p" / f"{s}.txt", p)
     whole = seg3d.run(seg3d.job_from_options(gt=gt[0], pred=tmp_path / "p"))
     for i in range(2):
-        code, _, err = cli(capsys, "seg3d", "--gt", gt[0], "--pred", tmp_path / "p",
-                           "--shard", f"{i}/2", "-o", tmp_path / f"s{i}.json", "-q")
+        code, _, err = cli(["seg3d", "--gt", gt[0], "--pred", tmp_path / "p", "--shard",
+                            f"{i}/2", "-o", tmp_path / f"s{i}.json", "-q"], capsys)
         assert code == 0, err
-    code, _, err = cli(capsys, "merge", tmp_path / "s0.json", tmp_path / "s1.json", "-o",
-                       tmp_path / "m.json", "-q")
+    code, _, err = cli(["merge", tmp_path / "s0.json", tmp_path / "s1.json", "-o",
+                        tmp_path / "m.json", "-q"], capsys)
     assert code == 0, err
     merged = json.loads((tmp_path / "m.json").read_text())
     assert merged["metrics"] == whole.metrics
-    code, _, err = cli(capsys, "merge", tmp_path / "s0.json", "-o", tmp_path / "m1.json")
+    code, _, err = cli(["merge", tmp_path / "s0.json", "-o", tmp_path / "m1.json"], capsys)
     assert code == 1 and "--partial" in err
 
 
@@ -113,14 +106,14 @@ def test_seg3d_errors(tmp_path, capsys, scenes, gt):
     for s, r in scenes.items():
         write_ids(bad / f"{s}.txt", r.labels)
     write_ids(bad / f"{s0}.txt", scenes[s0].labels[:-1])
-    code, _, err = cli(capsys, "seg3d", "--gt", gt[0], "--pred", bad)
+    code, _, err = cli(["seg3d", "--gt", gt[0], "--pred", bad], capsys)
     assert code == 1 and err.count("\n") == 1
     assert f"one prediction per vertex of scene {s0}" in err
     write_ids(bad / f"{s0}.txt", np.full(len(scenes[s0].labels), 41))
-    code, _, err = cli(capsys, "seg3d", "--gt", gt[0], "--pred", bad)
+    code, _, err = cli(["seg3d", "--gt", gt[0], "--pred", bad], capsys)
     assert code == 1 and "unknown label id 41" in err
     (bad / f"{s0}.txt").unlink()
-    code, _, err = cli(capsys, "seg3d", "--gt", gt[0], "--pred", bad)
+    code, _, err = cli(["seg3d", "--gt", gt[0], "--pred", bad], capsys)
     assert code == 1 and f"missing there: {s0}" in err and str(bad) in err
     write_ids(bad / f"{s0}.txt", scenes[s0].labels)
     write_ids(bad / "scene9999_00.txt", scenes[s0].labels)
@@ -136,8 +129,8 @@ def test_inst3d_formats_exact_and_merge(tmp_path, capsys, scenes, gt):
         exact[s] = ([np.flatnonzero(r.instances == i) for i in ids],
                     np.array([i // 1000 for i in ids]), np.linspace(0.2, 0.9, len(ids)))
     _rooms.write_instance_preds(tmp_path / "exact", scenes, exact, "txt")
-    code, out, err = cli(capsys, "inst3d", "--gt", gt[1], "--pred", tmp_path / "exact", "-o",
-                         tmp_path / "e.json", "-q")
+    code, out, err = cli(["inst3d", "--gt", gt[1], "--pred", tmp_path / "exact", "-o",
+                          tmp_path / "e.json", "-q"], capsys)
     assert code == 0, err
     r = json.loads((tmp_path / "e.json").read_text())
     # every target >= 100 vertices matched exactly; small instances are not targets and their
@@ -155,11 +148,11 @@ def test_inst3d_formats_exact_and_merge(tmp_path, capsys, scenes, gt):
                                             class_agnostic=True))
     assert ag.per_class[0]["class"] == "object" and ag.metrics["ap"] is not None
     for i in range(2):
-        code, _, err = cli(capsys, "inst3d", "--gt", gt[1], "--pred", tmp_path / "npz",
-                           "--shard", f"{i}/2", "-o", tmp_path / f"i{i}.json", "-q")
+        code, _, err = cli(["inst3d", "--gt", gt[1], "--pred", tmp_path / "npz", "--shard",
+                            f"{i}/2", "-o", tmp_path / f"i{i}.json", "-q"], capsys)
         assert code == 0, err
-    code, _, err = cli(capsys, "merge", tmp_path / "i0.json", tmp_path / "i1.json", "-o",
-                       tmp_path / "im.json", "-q")
+    code, _, err = cli(["merge", tmp_path / "i0.json", tmp_path / "i1.json", "-o",
+                        tmp_path / "im.json", "-q"], capsys)
     assert code == 0, err
     assert json.loads((tmp_path / "im.json").read_text())["metrics"] == c.metrics
 
@@ -173,17 +166,17 @@ def test_inst3d_errors(tmp_path, capsys, scenes, gt):
         write_ids(folder / "pred_mask" / f"{s}_0.txt", np.ones(n, dtype=np.int64))
         (folder / f"{s}.txt").write_text(f"pred_mask/{s}_0.txt 3 0.5\n")
     write_ids(folder / "pred_mask" / f"{s0}_0.txt", np.full(n, 2))
-    code, _, err = cli(capsys, "inst3d", "--gt", gt[1], "--pred", folder)
+    code, _, err = cli(["inst3d", "--gt", gt[1], "--pred", folder], capsys)
     assert code == 1 and err.count("\n") == 1 and "expected a 0/1 mask, found value 2" in err
     write_ids(folder / "pred_mask" / f"{s0}_0.txt", np.ones(n + 3, dtype=np.int64))
-    code, _, err = cli(capsys, "inst3d", "--gt", gt[1], "--pred", folder)
+    code, _, err = cli(["inst3d", "--gt", gt[1], "--pred", folder], capsys)
     assert code == 1 and f"one value per vertex ({n}" in err
     write_ids(folder / "pred_mask" / f"{s0}_0.txt", np.ones(n, dtype=np.int64))
     (folder / f"{s0}.txt").write_text(f"pred_mask/{s0}_0.txt 77 0.5\n")
-    code, _, err = cli(capsys, "inst3d", "--gt", gt[1], "--pred", folder)
+    code, _, err = cli(["inst3d", "--gt", gt[1], "--pred", folder], capsys)
     assert code == 1 and "unknown label id 77" in err
     (folder / f"{s0}.txt").write_text(f"pred_mask/{s0}_0.txt 3\n")
-    code, _, err = cli(capsys, "inst3d", "--gt", gt[1], "--pred", folder)
+    code, _, err = cli(["inst3d", "--gt", gt[1], "--pred", folder], capsys)
     assert code == 1 and f"{s0}.txt:1: expected 'mask_path label_id confidence'" in err
     np.savez(tmp_path / "f.npz", masks=np.ones((n, 1), bool), scores=np.ones(1),
              features=np.ones((1, 4), np.float32))

@@ -13,7 +13,6 @@ What a CPU changes, and how each is exercised here on one machine:
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import subprocess
 import sys
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from test_synth_layout import digests as synth_digests
 from vlrc_eval.protocols.synth import job_from_options, run
 from vlrc_eval.synth import raycast
 
@@ -29,9 +29,9 @@ SIZE = dict(frames=4, width=200, height=64, lidar_azimuth=512)
 
 
 def digests(root: Path) -> dict[str, str]:
-    """sha256 of every frame file (images, labels, depth, LiDAR, poses, mesh)."""
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name != "synth.json"}
+    """sha256 of every file the street holds (images, labels, depth, LiDAR, poses, mesh) but
+    synth.json, whose stats hold timings."""
+    return {k: v for k, v in synth_digests(root).items() if k != "synth.json"}
 
 
 @pytest.fixture(scope="module")

@@ -36,26 +36,27 @@ STATUSES = ("ok", "better", "regressed", "changed", "unknown")
 CLASS_NAME_KEYS = ("name", "class", "label")
 
 
+def _look_up(name: str, exact: dict, patterns, default=None):
+    """The value of ``name`` in a table of metrics/directions.py: exact names first, then the
+    first matching shell-style pattern, else ``default``."""
+    if name in exact:
+        return exact[name]
+    for pattern, value in patterns:
+        if fnmatch.fnmatchcase(name, pattern):
+            return value
+    return default
+
+
 def direction_of(name: str) -> str | None:
     """``higher`` / ``lower`` / ``info`` for a metric name (metrics/directions.py tables),
     None when unknown."""
-    if name in EXACT:
-        return EXACT[name]
-    for pattern, direction in PATTERNS:
-        if fnmatch.fnmatchcase(name, pattern):
-            return direction
-    return None
+    return _look_up(name, EXACT, PATTERNS)
 
 
 def kind_of(name: str) -> str:
     """``fraction`` / ``count`` / ``metres`` / ``pixels`` / ``degrees`` / ``ratio`` /
     ``identifier`` for a metric name (metrics/directions.py); ``ratio`` when no table knows it."""
-    if name in KIND_EXACT:
-        return KIND_EXACT[name]
-    for pattern, kind in KIND_PATTERNS:
-        if fnmatch.fnmatchcase(name, pattern):
-            return kind
-    return DEFAULT_KIND
+    return _look_up(name, KIND_EXACT, KIND_PATTERNS, DEFAULT_KIND)
 
 
 def default_tolerance(name: str, level: str = "overall") -> Tolerance:
