@@ -4,6 +4,7 @@ and ~100 predicted masks (jittered instances, duplicates, false masks)."""
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -36,3 +37,10 @@ def scannet_scenes(n_scenes: int, seed: int = 0, name: str = "scannet20", compac
             preds = ([m.astype(np.int32) for m in preds[0]], preds[1], preds[2])
         out.append((room, preds))
     return out
+
+
+def timed(fn, *args):
+    """(seconds, fn(*args)) of one call."""
+    t0 = time.perf_counter()
+    out = fn(*args)
+    return time.perf_counter() - t0, out

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import _scannet_reference as ref  # noqa: E402
-from _bench3d_scenes import scannet_scenes  # noqa: E402
+from _bench3d_scenes import scannet_scenes, timed  # noqa: E402
 from vlrc_eval.metrics import instance_ap as iap  # noqa: E402
 from vlrc_eval.protocols.bench3d import benchmark  # noqa: E402
 
@@ -87,12 +87,6 @@ def plain(scenes, bench):
         data[f"scene{s:04d}"] = (room.instances.astype(np.int64), preds)  # load_ids: int64
     avg, _ = ref.scannet_instance(data, list(bench.instance_ids), list(bench.instance_classes))
     return {"ap": avg["all_ap"], "ap50": avg["all_ap_50%"], "ap25": avg["all_ap_25%"]}
-
-
-def timed(fn, *args):
-    t0 = time.perf_counter()
-    out = fn(*args)
-    return time.perf_counter() - t0, out
 
 
 def main() -> None:

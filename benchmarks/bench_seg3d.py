@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import _scannet_reference as ref  # noqa: E402
-from _bench3d_scenes import scannet_scenes  # noqa: E402
+from _bench3d_scenes import scannet_scenes, timed  # noqa: E402
 from vlrc_eval.metrics.seg3d import semantic_scores  # noqa: E402
 from vlrc_eval.protocols.bench3d import benchmark  # noqa: E402
 from vlrc_eval.protocols.seg3d import score_scene  # noqa: E402
@@ -63,12 +62,6 @@ def vectorised(pairs, bench):
 def plain(pairs, bench):
     ious, _, _ = ref.scannet_semantic([(p, g) for g, p in pairs], bench.ids)
     return [None if np.isnan(ious[i]) else ious[i] for i in bench.ids]
-
-
-def timed(fn, *args):
-    t0 = time.perf_counter()
-    out = fn(*args)
-    return time.perf_counter() - t0, out
 
 
 def main() -> None:
