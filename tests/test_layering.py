@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "vlrc_eval"
-RANK = {"leaf": 0, "geometry": 1, "metrics": 2, "kernels": 3, "io": 3, "vis": 3, "models": 3,
+RANK = {"leaf": 0, "geometry": 1, "metrics": 2, "kernels": 3, "io": 3, "datasets": 3.5, "vis": 3,
+        "models": 3,
         "synth": 3, "protocols": 4, "export": 4, "cli": 5, "api": 5}
 FRONT_ENDS = {"cli", "api"}
 HEAVY = {"open3d", "onnxruntime", "skimage", "matplotlib", "cv2", "onnx", "tokenizers",
