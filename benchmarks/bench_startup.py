@@ -8,7 +8,11 @@ remains is the interpreter, the imports, opening the model, loading the compiled
 reading one frame and writing the result). Prints the median wall time of ``--repeats`` runs
 of each, the load (/proc/loadavg) and the cores.
 
-    python benchmarks/bench_startup.py [--repeats 5]
+``--against REV`` runs the same one-frame kitti-seg from a checkout of the commit REV (a
+temporary git worktree, its own cache), alternating with this tree's run so both see the same
+minutes of the machine, and prints the ratio of the medians:
+
+    python benchmarks/bench_startup.py [--repeats 5] [--against b4f6f31]
 """
 from __future__ import annotations
 
@@ -21,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+REPO = Path(__file__).resolve().parents[1]
+
 
 def loadavg() -> str:
     try:
@@ -29,18 +35,22 @@ def loadavg() -> str:
         return "unknown"
 
 
+def once(args: list[str], env: dict | None = None, cwd: str | None = None) -> float:
+    """Seconds of one run. ``python -m`` puts the working directory first on sys.path, so
+    the runs start in a temporary folder and PYTHONPATH picks the tree."""
+    start = time.perf_counter()
+    subprocess.run(args, check=True, capture_output=True, env=env, cwd=cwd)
+    return time.perf_counter() - start
+
+
 def timed(args: list[str], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        subprocess.run(args, check=True, capture_output=True)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    return statistics.median(once(args) for _ in range(repeats))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--against", metavar="REV", help="also time a checkout of this commit")
     args = ap.parse_args()
     py = [sys.executable]
     with tempfile.TemporaryDirectory() as tmp:
@@ -48,19 +58,45 @@ def main() -> None:
         subprocess.run(py + ["-m", "vlrc_eval", "synth", str(st), "--n-frames", "12",
                              "--width", "320", "--height", "96"], check=True,
                        capture_output=True)
-        seg = py + ["-m", "vlrc_eval", "kitti-seg", "--kitti", str(st), "--pred",
-                    str(st / "gt"), "--labels", str(st / "labels"), "--model",
-                    str(st / "models" / "synth_clip.onnx"), "--text-embeddings",
-                    str(st / "models" / "synth_clip_text.npz"), "--cache",
-                    str(Path(tmp) / "cache"), "-q", "--format", "json"]
-        subprocess.run(seg, check=True, capture_output=True)  # fills the cache
+
+        def seg(cache: str) -> list[str]:
+            return py + ["-m", "vlrc_eval", "kitti-seg", "--kitti", str(st), "--pred",
+                         str(st / "gt"), "--labels", str(st / "labels"), "--model",
+                         str(st / "models" / "synth_clip.onnx"), "--text-embeddings",
+                         str(st / "models" / "synth_clip_text.npz"), "--cache",
+                         str(Path(tmp) / cache), "-q", "--format", "json"]
+
+        here = {**os.environ, "PYTHONPATH": str(REPO)}
+        subprocess.run(seg("cache"), check=True, capture_output=True, env=here, cwd=tmp)  # fills it
         print(f"load before: {loadavg()}  cores: {os.cpu_count()}")
         rows = [("vlrc-eval --help", timed(py + ["-m", "vlrc_eval", "--help"], args.repeats)),
-                ("import onnx", timed(py + ["-c", "import onnx"], args.repeats)),
-                ("kitti-seg, 1 frame, warm cache",
-                 timed(seg + ["--frames", "5:6"], args.repeats))]
+                ("import onnx", timed(py + ["-c", "import onnx"], args.repeats))]
+        one = seg("cache") + ["--frames", "5:6"]
+        if args.against:
+            old = Path(tmp) / "against"
+            subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(old),
+                            args.against], check=True, capture_output=True)
+            try:
+                there = {**os.environ, "PYTHONPATH": str(old)}
+                subprocess.run(seg("cache_against"), check=True, capture_output=True,
+                               env=there, cwd=tmp)
+                other = seg("cache_against") + ["--frames", "5:6"]
+                now, then = [], []
+                for _ in range(args.repeats):
+                    then.append(once(other, there, tmp))
+                    now.append(once(one, here, tmp))
+            finally:
+                subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force",
+                                str(old)], capture_output=True)
+            rows.append((f"kitti-seg, 1 frame, at {args.against}", statistics.median(then)))
+            rows.append(("kitti-seg, 1 frame, warm cache", statistics.median(now)))
+        else:
+            rows.append(("kitti-seg, 1 frame, warm cache",
+                         statistics.median(once(one, here, tmp) for _ in range(args.repeats))))
     for name, seconds in rows:
         print(f"{name:32s} {seconds:6.2f} s (median of {args.repeats})")
+    if args.against:
+        print(f"ratio (this tree / {args.against}): {rows[-1][1] / rows[-2][1]:.2f}")
     print(f"load after: {loadavg()}")
 
 

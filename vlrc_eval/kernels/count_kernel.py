@@ -35,7 +35,9 @@ class FrameCounts:
 
 @lru_cache(maxsize=1)
 def _compiled():
-    import numba
+    from .numba_import import load_numba
+
+    numba = load_numba()
 
     @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
     def count(gt, pred, missing, n_views, target_in, range_m, range_lowers, range_upper,

@@ -129,7 +129,9 @@ def _cosine(table_t, rows_t, x0t, xnt, fxt, gxt, y0wt, dyt, fyt, gyt, width,
 
 @lru_cache(maxsize=1)
 def _compiled():
-    import numba
+    from .numba_import import load_numba
+
+    numba = load_numba()
 
     return numba.njit(cache=True, nogil=True)(_cosine)
 

@@ -445,7 +445,9 @@ def _compiled():
     """The parallel kernel, compiled (or loaded from numba's cache) on the first call."""
     import os
 
-    import numba
+    from .numba_import import load_numba
+
+    numba = load_numba()
 
     global _prange, _LIFT_POINTS, _BACKPROJECT, _FETCH_ADD
     if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
@@ -467,8 +469,9 @@ def _slp_vectorizer():
     scalar operations into one vector operation, lane by lane, so the IEEE results do not
     change (no fast-math). Only the kernel's own compilation (its first call, when numba's
     cache has no copy) reads the setting; it is put back after the call."""
-    from numba.core import config
+    from .numba_import import load_numba
 
+    config = load_numba().config
     before = getattr(config, "SLP_VECTORIZE", 0)  # numba >= 0.60 reads it (pyproject pins)
     config.SLP_VECTORIZE = 1
     try:
@@ -555,7 +558,9 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
 def _run_on_threads(parts: int, kernel, args) -> None:
     """Call the parallel ``kernel`` with numba's thread count set to ``parts`` (at most the
     threads numba started, ``NUMBA_NUM_THREADS``)."""
-    import numba
+    from .numba_import import load_numba
+
+    numba = load_numba()
 
     threads = max(1, min(parts, numba.config.NUMBA_NUM_THREADS))
     before = numba.get_num_threads()

@@ -1,0 +1,56 @@
+"""numba, imported and readied once for every kernel, without its eager BLAS probe.
+
+The first compiled call (a compilation, or a load from numba's cache) makes numba fill its CPU
+target's registries, and one of them (``numba.np.arraymath``) imports ``scipy.linalg`` at
+once to learn whether compiled code may call BLAS (``np.dot``, ``np.linalg``). That probe is
+~0.2 s of a one-frame kitti-seg run (benchmarks/bench_startup.py), and no kernel here calls
+BLAS: they are plain loops. So :func:`load_numba` imports numba and readies its CPU target
+(the typing and target contexts the first call would ready anyway) with ``scipy.linalg``
+hidden; numba then records "no BLAS", which only refuses to compile a kernel that calls
+``np.dot`` (a numba TypingError, never a different number). ``scipy.linalg`` is importable
+again as soon as numba is ready, for every other caller. If hiding it makes numba fail (a
+numba that needs scipy.linalg for more than the probe), numba is imported the ordinary way;
+if its internals moved, the readying is left to numba's first call.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+
+_LOCK = threading.Lock()
+PROBED = "scipy.linalg"
+_READY: list = []
+
+
+def _ready_cpu_target() -> None:
+    from numba.core.registry import cpu_target
+
+    cpu_target.typing_context.refresh()
+    cpu_target.target_context.refresh()
+
+
+def load_numba():
+    """The ``numba`` module, its CPU target readied (on the first call, as the module
+    docstring says)."""
+    if _READY:
+        return _READY[0]
+    with _LOCK:
+        if _READY:
+            return _READY[0]
+        hide = PROBED not in sys.modules
+        if hide:
+            sys.modules[PROBED] = None  # `import scipy.linalg` raises ImportError meanwhile
+        try:
+            import numba
+
+            _ready_cpu_target()
+        except (ImportError, AttributeError):
+            if hide:  # numba needs scipy.linalg for more than the probe: the ordinary way
+                del sys.modules[PROBED]
+                hide = False
+            import numba
+        finally:
+            if hide and sys.modules.get(PROBED, 0) is None:
+                del sys.modules[PROBED]
+        _READY.append(numba)
+        return numba
