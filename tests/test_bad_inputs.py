@@ -1892,14 +1892,17 @@ def test_dump_meta_values(base, tmp_path, meta, match):
 def test_sequence_images_share_one_size(base, tmp_path):
     from vlrc_eval.errors import FileFormatError
     from vlrc_eval.io.dumps import PredictionDump
-    from vlrc_eval.io.kitti_frames import SequenceInputs
+    from vlrc_eval.datasets.kitti import KittiDataset
+    from vlrc_eval.io.dump_views import DumpViews
 
     root, _ = _kitti_broken(base, tmp_path, "image-size")
-    sq = SequenceInputs(root, "00", PredictionDump.open(base.npz_dumps / "00.npz"), N)
-    assert sq.image(0).name == "000000.png"
+    sq = KittiDataset(root).sequence("00")
+    assert DumpViews(PredictionDump.open(base.npz_dumps / "00.npz"), sq.image_hw).image_hw \
+        == (48, 160)
+    assert sq.image_path(0).name == "000000.png"
     with pytest.raises(FileFormatError, match="000001.png: expected the sequence's image size "
                        "160x48, found 80x24"):
-        sq.image(1)
+        sq.image_path(1)
 
 
 def test_classes_file(tmp_path):
@@ -1934,7 +1937,7 @@ def test_text_embeddings_readers(base, tmp_path):
 
 def test_evalset_readers(base, tmp_path):
     from vlrc_eval.errors import FileFormatError
-    from vlrc_eval.io.evalset import read_frame, read_manifest
+    from vlrc_eval.datasets.evalset import read_frame, read_manifest
 
     ev = copy(base.evalset, tmp_path / "ev")
     truncate(ev / "00" / "000002.npz", 0.5)

@@ -13,8 +13,9 @@ from vlrc_eval.errors import (ConfigError, FileFormatError, IncompatibleStateErr
 from vlrc_eval.io.depth_files import read_depth
 from vlrc_eval.io.depth_sources import open_depth_source
 from vlrc_eval.io.dumps import PredictionDump
-from vlrc_eval.io.evalset import read_manifest
-from vlrc_eval.io.kitti import image_paths, read_calib
+from vlrc_eval.datasets.evalset import read_manifest
+from vlrc_eval.datasets.kitti import image_paths, read_sequence_calib
+from vlrc_eval.io.kitti import read_calib
 from vlrc_eval.io.npz_members import load_member, load_npy
 from vlrc_eval.models.text import load_text_embeddings
 from vlrc_eval.protocols.depth import DepthConfig, DepthJob, merge_results, run
@@ -112,8 +113,11 @@ def test_npz_member_errors(tmp_path):
 
 
 def test_kitti_and_evalset_errors(tmp_path):
-    with pytest.raises(FileFormatError, match="a KITTI calib.txt, found no such file"):
+    with pytest.raises(FileFormatError, match="a KITTI calibration file, found no such file"):
         read_calib(tmp_path / "calib.txt")
+    with pytest.raises(FileFormatError, match="calib.txt: expected a KITTI calib.txt, found no "
+                       "such file; check --kitti ROOT"):
+        read_sequence_calib(tmp_path, "00")
     (tmp_path / "sequences" / "00").mkdir(parents=True)
     with pytest.raises(FileFormatError, match="image_2 folder of %06d.png images"):
         image_paths(tmp_path, "00")

@@ -11,8 +11,9 @@ import pytest
 from vlrc_eval.cli.main import main
 from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
 from vlrc_eval.io.images import png_size
-from vlrc_eval.io.intrinsics_files import list_intrinsics, read_intrinsics, read_sintel_cam
+from vlrc_eval.io.intrinsics_files import read_intrinsics, read_sintel_cam
 from vlrc_eval.metrics.intrinsics import focal_errors, rescale_intrinsics
+from vlrc_eval.protocols.intrinsics_sources import list_intrinsics, read_sequence_intrinsics
 from vlrc_eval.protocols.intrinsics import (IntrinsicsConfig, IntrinsicsJob, merge_results,
                                             run)
 
@@ -112,7 +113,7 @@ def test_kitti_calib_text_and_npy(tmp_path, capsys):
     png = b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + b"IHDR" + struct.pack(">II", 1241, 376)
     (seq / "image_2" / "000000.png").write_bytes(png + b"\x00" * 20)
     assert png_size(seq / "image_2" / "000000.png") == (1241, 376)
-    g = read_intrinsics(tmp_path / "KITTI" / "sequences" / "00")
+    g = read_sequence_intrinsics(tmp_path / "KITTI" / "sequences" / "00")
     assert g.fmt == "kitti-calib" and g.size == (1241, 376) and g.K[0, 0, 0] == 718.856
     seqs, single = list_intrinsics(tmp_path / "KITTI")
     assert list(seqs) == ["00"] and not single

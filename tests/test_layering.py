@@ -15,7 +15,8 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "vlrc_eval"
 RANK = {"leaf": 0, "geometry": 1, "metrics": 2, "kernels": 3, "io": 3, "datasets": 3.5, "vis": 3,
         "models": 3,
-        "synth": 3, "protocols": 4, "export": 4, "cli": 5, "api": 5}
+        # synth writes the KITTI layout through datasets/ (it never reads a dataset back)
+        "synth": 3.75, "protocols": 4, "export": 4, "cli": 5, "api": 5}
 FRONT_ENDS = {"cli", "api"}
 HEAVY = {"open3d", "onnxruntime", "skimage", "matplotlib", "cv2", "onnx", "tokenizers",
          "scipy", "evo", "torch", "transformers", "onnxscript", "numba"}
@@ -187,6 +188,8 @@ def test_io_draws_no_picture_and_vis_reads_no_dataset():
                     f"{path}:{lineno}: an io module imports matplotlib (pictures go to vis/)"
             if layer == "vis":
                 assert not any(imported.startswith(f"vlrc_eval.io.{m}") for m in (
-                    "kitti", "kitti_frames", "semantic_kitti", "evalset", "labels",
-                    "scannet_scene", "seven_scenes")), \
+                    "kitti", "semantic_kitti", "evalset", "labels", "scannet_scene")), \
                     f"{path}:{lineno}: a vis module reads a dataset ({imported})"
+                assert not (imported == "vlrc_eval.datasets"
+                            or imported.startswith("vlrc_eval.datasets.")), \
+                    f"{path}:{lineno}: a vis module reads a dataset layout ({imported})"

@@ -347,7 +347,7 @@ MANIFEST = json.dumps({"schema": "vlrc-eval/evalset", "schema_version": 1,
 @SETTINGS
 @given(damaged(EVAL_FRAME))
 def test_evalset_frame(data):
-    from vlrc_eval.io.evalset import read_frame
+    from vlrc_eval.datasets.evalset import read_frame
 
     def reader(root):
         pts = read_frame(root, "00", 0)
@@ -358,7 +358,7 @@ def test_evalset_frame(data):
 @SETTINGS
 @given(st.one_of(damaged(MANIFEST), json_values()))
 def test_evalset_manifest(data):
-    from vlrc_eval.io.evalset import read_manifest
+    from vlrc_eval.datasets.evalset import read_manifest
 
     run_on({"manifest.json": data}, lambda root: read_manifest(root))
 

@@ -89,19 +89,22 @@ def test_one_hot_label_map_samples_one_hot_and_abstains():
 
 
 def test_dataset_poses_moved_to_camera_2_are_the_synth_gt(tmp_path):
+    from vlrc_eval.datasets.kitti import KittiDataset
     from vlrc_eval.io.dumps import PredictionDump
-    from vlrc_eval.io.kitti import read_calib
-    from vlrc_eval.protocols.seg_ladder import dataset_cam2_poses, depth_scale
+    from vlrc_eval.protocols.seg_ladder import depth_scale
     from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
     from vlrc_eval.errors import FileFormatError
 
-    run(SynthJob(tmp_path / "s", SynthConfig(frames=4, width=96, height=32, lidar_azimuth=64)))
-    calib = read_calib(tmp_path / "s" / "sequences" / "00" / "calib.txt")
-    got = dataset_cam2_poses(tmp_path / "s", "00", calib, 4)
-    gt = PredictionDump.open(tmp_path / "s" / "gt" / "00", "00").poses
+    root = tmp_path / "s"
+    run(SynthJob(root, SynthConfig(frames=4, width=96, height=32, lidar_azimuth=64)))
+    got = KittiDataset(root).sequence("00").gt_poses()
+    gt = PredictionDump.open(root / "gt" / "00", "00").poses
     np.testing.assert_allclose(got, gt, atol=1e-9)
-    assert dataset_cam2_poses(tmp_path / "s", "01", calib, 4) is None
+    times = root / "sequences" / "00" / "times.txt"
+    times.write_text(times.read_text() + "0.4\n")  # 5 frames, 4 poses
     with pytest.raises(FileFormatError, match=r"00\.txt.*5 poses"):
-        dataset_cam2_poses(tmp_path / "s", "00", calib, 5)
+        KittiDataset(root).sequence("00").gt_poses()
+    (root / "poses" / "00.txt").unlink()
+    assert KittiDataset(root).sequence("00").gt_poses() is None
     assert depth_scale(np.array([2.0, 4.0, 6.0, 1.0]), np.array([1.0, 1.0, 2.0, np.nan])) == 3.0
     assert depth_scale(np.array([1.0]), np.array([0.0])) is None

@@ -10,9 +10,9 @@ import pytest
 
 from vlrc_eval.cityscapes import CLASSES, IGNORE
 from vlrc_eval.errors import ConfigError, FileFormatError, IncompatibleStateError
-from vlrc_eval.io.semantic_kitti import (instance_ids, label_file, learning_map,
-                                         read_label_file, semantic_ids, train_ids,
-                                         unscored_class_names)
+from vlrc_eval.datasets.semantic_kitti import (label_file, learning_map, train_ids,
+                                               unscored_class_names)
+from vlrc_eval.io.semantic_kitti import instance_ids, read_label_file, semantic_ids
 
 REPO = Path(__file__).resolve().parents[1]
 TABLE_TEXT = (REPO / "protocols" / "semantic_kitti.toml").read_text(encoding="utf-8")

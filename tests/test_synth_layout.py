@@ -13,9 +13,10 @@ import pytest
 from vlrc_eval.cli.main import main
 from vlrc_eval.io.depth_sources import open_depth_source
 from vlrc_eval.io.dumps import PredictionDump, list_sequences
-from vlrc_eval.io.kitti import (image_paths, list_kitti_sequences, project_lidar, read_calib,
-                                read_velodyne, sequence_length)
-from vlrc_eval.io.labels import label_path, read_label_png
+from vlrc_eval.datasets.kitti import image_paths, list_kitti_sequences, sequence_length
+from vlrc_eval.datasets.pseudo_labels import label_path
+from vlrc_eval.io.kitti import project_lidar, read_calib, read_velodyne
+from vlrc_eval.io.labels import read_label_png
 from vlrc_eval.io.trajectories import read_kitti_poses, read_numeric_rows
 from vlrc_eval.protocols.synth import SynthConfig, SynthJob, read_manifest, run
 from vlrc_eval.synth.writer import KITTI_HEIGHT, KITTI_WIDTH, kitti_calibration

@@ -6,8 +6,9 @@ import pytest
 
 from vlrc_eval.errors import ConfigError, ConventionError, FileFormatError, ShapeError
 from vlrc_eval.geometry.transforms import matrix_to_quat_xyzw
+from vlrc_eval.datasets.kitti import calib_for_poses as find_kitti_calib
 from vlrc_eval.io.trajectories import (associate_stamps, detect_trajectory_format,
-                                       find_kitti_calib, list_trajectories, read_trajectory)
+                                       list_trajectories, read_trajectory)
 from test_alignment import random_trajectory
 
 

@@ -5,12 +5,14 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ._common import emit, output_options, model_runtime_options
 
 
 @click.command("consistency")
 @click.option("--kitti", "kitti", required=True, type=click.Path(path_type=Path),
-              help="KITTI odometry root (sequences/SS/image_2).")
+              help=f"KITTI odometry root ({kn.IMAGES_HINT.removeprefix('ROOT/')}).")
 @click.option("--sequences", multiple=True,
               help="Sequences to score, e.g. 00,02 (default: every dumped sequence).")
 @click.option("--pred", required=True, type=click.Path(path_type=Path),

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ._common import FORMATS, renamed_option
 
 
@@ -18,8 +20,8 @@ from ._common import FORMATS, renamed_option
 @renamed_option("--frames", "--n-frames", "the number of frames to generate; --frames is a "
                 "START:STOP range")
 @click.option("--width", default=620, show_default=True,
-              help="image_2 width (half KITTI's 1241, to keep the demo short).")
-@click.option("--height", default=188, show_default=True, help="image_2 height.")
+              help=f"{kn.IMAGE_DIR} width (half KITTI's 1241, to keep the demo short).")
+@click.option("--height", default=188, show_default=True, help=f"{kn.IMAGE_DIR} height.")
 @click.option("--seed", default=0, show_default=True, help="Street layout and noise.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True)
 @click.option("--quiet", "-q", is_flag=True, help="No notes on stderr.")
@@ -75,8 +77,9 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
         "  vlrc-eval kitti-seg --kitti KITTI_ROOT --sequences 00 --pred YOUR_DUMPS "
         "--model CLIP.onnx --text-embeddings E.npz --labeler SEGFORMER.onnx -o seg.json",
         "  vlrc-eval depth --gt GT_DEPTH --pred YOUR_DUMPS/00 --preset kitti -o depth.json",
-        "  vlrc-eval pose --gt KITTI_ROOT/poses/00.txt --pred YOUR_DUMPS/00 -o pose.json",
-        "  vlrc-eval intrinsics --gt KITTI_ROOT/sequences/00/calib.txt --pred YOUR_DUMPS/00 "
+        f"  vlrc-eval pose --gt KITTI_{kn.POSES_HINT.replace('SS', '00')} --pred YOUR_DUMPS/00 "
+        "-o pose.json",
+        f"  vlrc-eval intrinsics --gt KITTI_{kn.CALIB_HINT.replace('SS', '00')} --pred YOUR_DUMPS/00 "
         "-o intrinsics.json",
         f"  (the same commands on this demo: --kitti {p['kitti']} --pred {p['dumps']}/exact "
         f"--model {p['models']}/synth_clip.onnx --text-embeddings "

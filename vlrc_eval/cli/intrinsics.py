@@ -5,6 +5,8 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ._common import emit, sequence_options, note, output_options
 
 FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
@@ -12,14 +14,14 @@ FORMATS = ("sintel", "kitti-calib", "npy", "text", "dump")
 
 @click.command("intrinsics")
 @click.option("--gt", "gt", required=True, type=click.Path(path_type=Path),
-              help="Ground truth: Sintel .cam folder, KITTI calib.txt / ROOT, .npy or text "
+              help=f"Ground truth: Sintel .cam folder, KITTI {kn.CALIB_FILE} / ROOT, .npy or text "
                    "(fx fy cx cy a line), or a folder of them by sequence.")
 @click.option("--pred", "pred", required=True, type=click.Path(path_type=Path),
               help="Prediction: a dump (K of its depth grid), .npy or text, or a folder.")
 @click.option("--gt-format", type=click.Choice(FORMATS), help="Override the detected format.")
 @click.option("--pred-format", type=click.Choice(FORMATS), help="Override the detected format.")
 @click.option("--camera", default="P2", show_default=True,
-              help="KITTI projection whose K a calib.txt gives.")
+              help=f"KITTI projection whose K a {kn.CALIB_FILE} gives.")
 @click.option("--gt-size", help="GT image size WxH (default: from the files; Sintel 1024x436).")
 @click.option("--pred-size", help="Size WxH the predicted K is for (default: a dump's depth "
                                   "grid; text/npy: required, never assumed).")

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ..protocols.pictures import VIS_FRAMES_HELP
 from ._common import (batch_option, emit, model_runtime_options, note, output_options,
                       pseudo_label_options, renamed_option)
@@ -27,7 +29,7 @@ P = click.Path(path_type=Path)
 @click.option("--tokenizer", type=P, help="tokenizer.json of the text encoder.")
 @pseudo_label_options
 @click.option("--evalset", type=P, help="Evaluation set from 'vlrc-eval make-evalset' "
-              "(instead of velodyne + labels).")
+              f"(instead of {kn.VELODYNE_DIR} + labels).")
 @click.option("--classes", default="cityscapes", show_default=True,
               help="'cityscapes' or a file of 19 lines for the prompts, matched to trainIds "
                    "by their Cityscapes names (else in trainId order); a line may list "

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ._common import emit, output_options
 
 
@@ -36,7 +38,7 @@ def scannet(scans, bench, out_dir, fmt, output, quiet):
 
 @command.command("kitti-depth")
 @click.option("--kitti", required=True, type=click.Path(path_type=Path),
-              help="KITTI Odometry root (ROOT/sequences/SS/{velodyne,image_2,calib.txt}).")
+              help=f"KITTI Odometry root ({kn.LAYOUT}).")
 @click.option("--out-dir", "out", required=True,
               type=click.Path(file_okay=False, path_type=Path),
               help="Folder to fill: OUT_DIR/SS/%06d.npy, float32 metres, 0 = no depth "

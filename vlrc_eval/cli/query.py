@@ -5,13 +5,15 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ..protocols.options import parse_sequences
 from ._common import emit, model_runtime_options, note, output_options, renamed_option
 
 
 @click.command("query")
 @click.option("--kitti", "kitti", required=True, type=click.Path(path_type=Path),
-              help="KITTI odometry root (ROOT/sequences/SS/image_2, calib.txt, times.txt).")
+              help=f"KITTI odometry root ({kn.IMAGES_HINT}, {kn.CALIB_FILE}, {kn.TIMES_FILE}).")
 @click.option("--sequences", required=True,
               help="The sequence to query, e.g. 00 (one: its frames make one cloud).")
 @renamed_option("--sequence", "--sequences", "the sequence to query, as in every command that "

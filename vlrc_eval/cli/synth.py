@@ -5,6 +5,8 @@ from pathlib import Path
 
 import click
 
+from ..datasets import kitti_names as kn
+
 from ._common import emit, output_options, renamed_option
 
 
@@ -15,8 +17,8 @@ from ._common import emit, output_options, renamed_option
                 "START:STOP range")
 @click.option("--seed", default=0, show_default=True,
               help="Street layout, turn and texture (equal seeds give byte-identical files).")
-@click.option("--width", default=1241, show_default=True, help="image_2 width (KITTI 00).")
-@click.option("--height", default=376, show_default=True, help="image_2 height (KITTI 00).")
+@click.option("--width", default=1241, show_default=True, help=f"{kn.IMAGE_DIR} width (KITTI 00).")
+@click.option("--height", default=376, show_default=True, help=f"{kn.IMAGE_DIR} height (KITTI 00).")
 @click.option("--sequence", default="00", show_default=True, help="Sequence name.")
 @click.option("--step", default=1.0, show_default=True,
               help="Metres driven between frames (10 m/s at KITTI's 10 Hz).")

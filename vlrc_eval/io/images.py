@@ -36,7 +36,7 @@ def read_rgb(path: str | Path) -> np.ndarray:
     if image is None:
         raise FileFormatError(where=path, expected="a readable image (PNG/JPEG)",
                               found="no such file" if not path.is_file() else "unreadable data",
-                              fix="check the KITTI image_2 folder")
+                              fix="check the image folder (KITTI: the colour images of camera 2)")
     return np.ascontiguousarray(image[:, :, ::-1])
 
 

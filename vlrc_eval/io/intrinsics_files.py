@@ -1,8 +1,10 @@
 """Intrinsics inputs of ``vlrc-eval intrinsics`` (docs/design.md section 3).
 
-Ground truth: Sintel ``.cam`` files (one per frame, in a sequence folder), a KITTI ``calib.txt``
-(K of P2 by default), ``.npy`` (3, 3) or (N, 3, 3), or text (``fx fy cx cy`` or 9 values a
-line). Predictions: a prediction dump (K of its depth grid, one per entry) or text / npy.
+Ground truth: Sintel ``.cam`` files (one per frame, in a sequence folder), a KITTI
+calibration file (K of P2 by default), ``.npy`` (3, 3) or (N, 3, 3), or text (``fx fy cx cy``
+or 9 values a line). Predictions: a prediction dump (K of its depth grid, one per entry) or
+text / npy. Which file of a KITTI root or sequence folder holds the calibration, and the image
+size beside it, is the dataset's (protocols/intrinsics_sources.py with datasets/kitti.py).
 """
 from __future__ import annotations
 
@@ -14,7 +16,6 @@ import numpy as np
 
 from ..errors import ConfigError, FileFormatError, ShapeError
 from .dumps import PredictionDump, is_sequence_folder
-from .images import png_size
 from .kitti import read_calib
 from .npz_members import load_npy
 from .numeric_rows import as_K_stack, read_K_text
@@ -59,15 +60,6 @@ def read_sintel_cam(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return values[:9].reshape(3, 3).copy(), values[9:].reshape(3, 4).copy()
 
 
-def _kitti_image_size(calib_path: Path) -> tuple[int, int] | None:
-    folder = calib_path.parent / "image_2"
-    if folder.is_dir():
-        for f in sorted(folder.iterdir()):
-            if f.suffix.lower() == ".png":
-                return png_size(f)
-    return None
-
-
 def _check_K(K: np.ndarray, where: Path) -> np.ndarray:
     """as_K_stack, and positive focal lengths."""
     K = as_K_stack(K, where)
@@ -83,9 +75,6 @@ def detect_intrinsics_format(path: Path) -> str:
     if path.is_dir():
         if any(f.suffix == ".cam" for f in path.iterdir()):
             return "sintel"
-        if (path / "calib.txt").is_file() and not (path / "intrinsics.txt").is_file() and \
-                not (path / "intrinsics.npy").is_file():
-            return "kitti-calib"
         return "dump"
     suffix = path.suffix.lower()
     if suffix == ".cam":
@@ -97,9 +86,10 @@ def detect_intrinsics_format(path: Path) -> str:
     try:
         head = path.read_text(encoding="utf-8")[:4096]
     except (UnicodeDecodeError, OSError):
-        raise FileFormatError(where=path, expected="intrinsics (.cam, calib.txt, .npy, text)",
-                              found="an unreadable or binary file",
-                              fix="pass a Sintel .cam, KITTI calib.txt, .npy or text file") from None
+        raise FileFormatError(where=path, expected="intrinsics (.cam, KITTI calibration, .npy, "
+                              "text)", found="an unreadable or binary file",
+                              fix="pass a Sintel .cam, KITTI calibration, .npy or text file"
+                              ) from None
     return "kitti-calib" if "P2:" in head or "P0:" in head else "text"
 
 
@@ -107,7 +97,9 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
                     camera: str = "P2") -> IntrinsicsSeries:
     """Read one sequence's intrinsics in any INTRINSICS_FORMATS (``fmt`` None: detected).
 
-    camera: the KITTI projection whose K is used for a calib.txt (P2 = image_2).
+    camera: the KITTI projection whose K is used for a KITTI calibration file (P2 = camera 2).
+    A KITTI calibration's image size is not in the file: ``size`` is None (the caller knows
+    where the images lie).
     """
     from .dumps import resolve_dump_path
 
@@ -126,10 +118,8 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
         frames = np.arange(len(files), dtype=np.int64) if path.is_dir() else None
         return IntrinsicsSeries(_check_K(K, path), frames, SINTEL_SIZE, fmt, path)
     if fmt == "kitti-calib":
-        calib_path = path / "calib.txt" if path.is_dir() else path
-        K = read_calib(calib_path).K(camera)
-        return IntrinsicsSeries(_check_K(K, calib_path), None, _kitti_image_size(calib_path),
-                                fmt, calib_path)
+        K = read_calib(path).K(camera)
+        return IntrinsicsSeries(_check_K(K, path), None, None, fmt, path)
     if fmt == "npy":
         K = load_npy(path, "an .npy of (3, 3) or (N, 3, 3) K")
         if K.dtype.kind not in "iuf":
@@ -156,45 +146,3 @@ def read_intrinsics(path: str | Path, fmt: str | None = None,
     raise ConfigError(where="--gt-format/--pred-format", expected=f"one of "
                       f"{', '.join(INTRINSICS_FORMATS)}", found=repr(fmt),
                       fix="pick a listed format")
-
-
-def _is_intrinsics_sequence(path: Path) -> bool:
-    return path.is_dir() and (any(f.suffix == ".cam" for f in path.iterdir())
-                              or (path / "calib.txt").is_file() or is_sequence_folder(path))
-
-
-def list_intrinsics(root: str | Path) -> tuple[dict[str, Path], bool]:
-    """Sequence name -> intrinsics path under ``root``, and whether ``root`` is one sequence.
-
-    ``root``: one file or sequence folder (Sintel folder of .cam, KITTI sequence folder with
-    calib.txt, dump), a KITTI ROOT (``sequences/SS/calib.txt``), or a folder of those.
-    """
-    from .dumps import resolve_dump_path
-
-    root = resolve_dump_path(Path(root))
-    if not root.exists():
-        raise FileFormatError(where=root, expected="an intrinsics file or folder",
-                              found="no such path", fix="check the path")
-    if root.is_file() or _is_intrinsics_sequence(root):
-        # a KITTI sequence's calib.txt is named after its sequence folder (00), not "calib"
-        name = root.parent.name if root.name == "calib.txt" else root.stem
-        return {name if root.is_file() else root.name: root}, True
-    if (root / "sequences").is_dir():
-        root = root / "sequences"
-    out = {}
-    for child in sorted(root.iterdir()):
-        if child.name.startswith("."):
-            continue
-        if child.is_dir() and _is_intrinsics_sequence(child):
-            out[child.name] = child
-        elif child.is_file() and child.suffix in (".txt", ".npy", ".npz", ".cam"):
-            if child.stem in out:
-                raise FileFormatError(where=child, expected="one intrinsics file per sequence",
-                                      found=f"{out[child.stem].name} and {child.name}",
-                                      fix="keep one file per sequence name")
-            out[child.stem] = child
-    if not out:
-        raise FileFormatError(where=root, expected="intrinsics per sequence (.cam folders, "
-                              "calib.txt, .npy, .txt or dumps)", found="none",
-                              fix="pass an intrinsics file or a folder of them")
-    return out, False

@@ -1,7 +1,7 @@
-"""KITTI Odometry layout (docs/design.md section 3).
+"""KITTI Odometry file formats (docs/design.md section 3): the calibration text (P0..P3, Tr),
+the times text, a Velodyne scan's ``.bin`` and the projection of LiDAR points into camera 2.
 
-``ROOT/sequences/SS/{image_2/%06d.png, velodyne/%06d.bin, calib.txt, times.txt}`` and
-``ROOT/poses/SS.txt``.
+Where each file lies in a KITTI root is datasets/kitti.py's business, not this module's.
 """
 from __future__ import annotations
 
@@ -30,14 +30,14 @@ class KittiCalib:
         if name not in self.P:
             raise FileFormatError(where=self.path, expected=f"a '{name}:' line (12 values)",
                                   found=f"lines {', '.join(sorted(self.P)) or 'none'}",
-                                  fix="use the calib.txt of the KITTI odometry sequence")
+                                  fix="use the calibration file of the KITTI odometry sequence")
         return self.P[name]
 
     def velo_to_cam0(self) -> np.ndarray:
         if self.Tr is None:
             raise FileFormatError(where=self.path, expected="a 'Tr:' line (12 values, "
                                   "Velodyne to camera 0)", found="none",
-                                  fix="use the calib.txt of the KITTI odometry sequence")
+                                  fix="use the calibration file of the KITTI odometry sequence")
         return self.Tr
 
     def K(self, name: str = "P2") -> np.ndarray:
@@ -54,16 +54,18 @@ class KittiCalib:
 
 
 def read_calib(path: str | Path) -> KittiCalib:
-    """Read a KITTI odometry ``calib.txt`` (lines ``P0: ...`` .. ``P3: ...``, ``Tr: ...``)."""
+    """Read a KITTI odometry calibration (lines ``P0: ...`` .. ``P3: ...``, ``Tr: ...``)."""
     path = Path(path)
     if not path.is_file():
-        raise FileFormatError(where=path, expected="a KITTI calib.txt", found="no such file",
-                              fix="check --kitti ROOT and the sequence")
+        raise FileFormatError(where=path, expected="a KITTI calibration file",
+                              found="no such file", fix="check the path (or --kitti ROOT and "
+                              "the sequence)")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
-        raise FileFormatError(where=path, expected="a KITTI calib.txt (text)",
-                              found="binary data", fix="use the sequence's calib.txt") from None
+        raise FileFormatError(where=path, expected="a KITTI calibration file (text)",
+                              found="binary data", fix="use the sequence's calibration "
+                              "file") from None
     P, Tr = {}, None
     for lineno, line in enumerate(text.splitlines(), 1):
         if ":" not in line:
@@ -89,47 +91,9 @@ def read_calib(path: str | Path) -> KittiCalib:
     return KittiCalib(P=P, Tr=Tr, path=path)
 
 
-# --- sequences, times, images, LiDAR (added for kitti-seg) --------------------------------
-def sequence_dir(root: str | Path, seq: str) -> Path:
-    """``ROOT/sequences/SS``; FileFormatError when it is absent."""
-    path = Path(root) / "sequences" / seq
-    if not path.is_dir():
-        raise FileFormatError(where=path, expected=f"a KITTI odometry sequence folder "
-                              f"(ROOT/sequences/{seq})", found="no such folder",
-                              fix="check --kitti ROOT and --sequences")
-    return path
-
-
-def list_kitti_sequences(root: str | Path) -> list[str]:
-    """Names of the sequence folders under ``ROOT/sequences`` (sorted)."""
-    folder = Path(root) / "sequences"
-    if not folder.is_dir():
-        raise FileFormatError(where=folder, expected="ROOT/sequences/SS folders",
-                              found="no such folder", fix="pass the KITTI odometry root")
-    return sorted(p.name for p in folder.iterdir() if p.is_dir())
-
-
 def read_times(path: str | Path) -> np.ndarray:
-    """(N,) float64 seconds of ``times.txt`` (one value a line)."""
+    """(N,) float64 seconds of a KITTI times file (one value a line)."""
     return read_numeric_rows(path, "times (one number a line)", (1,))[:, 0]
-
-
-def image_paths(root: str | Path, seq: str, camera: str = "image_2") -> dict[int, Path]:
-    """Frame index -> ``ROOT/sequences/SS/image_2/%06d.png``."""
-    folder = sequence_dir(root, seq) / camera
-    if not folder.is_dir():
-        raise FileFormatError(where=folder, expected=f"a {camera} folder of %06d.png images",
-                              found="no such folder", fix="download the KITTI colour images")
-    return {int(p.stem): p for p in sorted(folder.iterdir())
-            if p.suffix.lower() in (".png", ".jpg") and p.stem.isdigit()}
-
-
-def sequence_length(root: str | Path, seq: str) -> int:
-    """N frames of a sequence: the lines of ``times.txt``, else the number of image_2 files."""
-    times = sequence_dir(root, seq) / "times.txt"
-    if times.is_file():
-        return int(read_times(times).shape[0])
-    return len(image_paths(root, seq))
 
 
 def read_velodyne(path: str | Path) -> np.ndarray:
@@ -137,7 +101,7 @@ def read_velodyne(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise FileFormatError(where=path, expected="a Velodyne scan (.bin)", found="no such file",
-                              fix="download the KITTI odometry velodyne data")
+                              fix="download the KITTI odometry Velodyne data")
     size = path.stat().st_size
     if size % 16:
         raise FileFormatError(where=path, expected="a size that is a multiple of 16 bytes "
@@ -148,7 +112,7 @@ def read_velodyne(path: str | Path) -> np.ndarray:
 
 def project_lidar(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray,
                   image_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """LiDAR into image_2 (docs/design.md section 3): ``p = P2 @ Tr @ [x y z 1]``, keep z > 0, pixel
+    """LiDAR into camera 2's image (docs/design.md section 3): ``p = P2 @ Tr @ [x y z 1]``, keep z > 0, pixel
     ``(round(u), round(v))`` inside the image (numpy rounding: half to even).
 
     points_velo: (N, 3+) float, Velodyne frame. P2: (3, 4) float64. Tr: (4, 4) float64,
@@ -168,21 +132,3 @@ def project_lidar(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray,
     index = np.flatnonzero(keep)
     uv = np.stack([u[index], v[index]], axis=1).astype(np.int64)
     return uv, z[index], index
-
-
-def dataset_fingerprint(root: str | Path, sequences, evalset: str | Path | None = None) -> str:
-    """Fingerprint (io/fingerprints.py) of the KITTI sequences an evaluation reads: per
-    sequence its calib.txt and times.txt, the first and last image_2 frames and Velodyne
-    scans, and the evalset's manifest when one is given. Every shard computes the same."""
-    from .fingerprints import files_fingerprint
-
-    paths: list = []
-    for seq in sequences:
-        folder = Path(root) / "sequences" / seq
-        paths += [folder / "calib.txt", folder / "times.txt"]
-        for sub, suffix in (("image_2", ".png"), ("velodyne", ".bin")):
-            files = sorted((folder / sub).glob(f"*{suffix}")) if (folder / sub).is_dir() else []
-            paths += [files[0], files[-1]] if files else [None]
-    if evalset is not None:
-        paths.append(Path(evalset) / "manifest.json")
-    return files_fingerprint(paths)

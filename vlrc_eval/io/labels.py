@@ -1,7 +1,8 @@
-"""Pseudo-label folders (docs/design.md section 3): ``LABELS/SS/%06d.png`` of Cityscapes trainIds.
+"""Pseudo-label PNGs (docs/design.md section 3): one uint8 Cityscapes trainId a pixel.
 
 Values 0..18 are classes, 255 is ignore; anything else is an error (a colour PNG or labelIds
-instead of trainIds is the usual mistake).
+instead of trainIds is the usual mistake). Where a frame's PNG lies is the dataset's business
+(datasets/pseudo_labels.py).
 """
 from __future__ import annotations
 
@@ -12,10 +13,6 @@ import numpy as np
 from ..cityscapes import IGNORE, NUM_CLASSES
 from ..errors import FileFormatError
 from .atomic import atomic_path
-
-
-def label_path(root: str | Path, seq: str, frame: int) -> Path:
-    return Path(root) / seq / f"{frame:06d}.png"
 
 
 def check_labels(labels: np.ndarray, where, num_classes: int = NUM_CLASSES) -> np.ndarray:
@@ -51,7 +48,7 @@ def read_label_png(path: str | Path, image_hw: tuple[int, int] | None = None) ->
         raise FileFormatError(where=path, expected=f"labels of the image's size "
                               f"{image_hw[1]}x{image_hw[0]}",
                               found=f"{labels.shape[1]}x{labels.shape[0]}",
-                              fix="make labels at the image_2 resolution")
+                              fix="make labels at the image's resolution")
     return check_labels(labels, path)
 
 
@@ -65,23 +62,3 @@ def write_label_png(path: str | Path, labels: np.ndarray) -> Path:
             raise FileFormatError(where=path, expected="a writable PNG", found="a write error",
                                   fix="check the output folder")
     return Path(path)
-
-
-def frame_labels(labeler, folder: Path | None, seq: str, frame: int, image_path: Path,
-                 image_hw) -> np.ndarray:
-    """(H, W) uint8 trainIds of a frame.
-
-    labeler: an object with ``labels(image_path) -> (H, W) uint8`` whose outputs are cached
-    by content (models.scoring.Labeler with an OutputCache: the labeler's sha256, its
-    preprocessing and the image's bytes, never a sequence name or frame number), or None:
-    then ``folder`` is the user's label folder ``LABELS/SS/%06d.png``, read, never written.
-    """
-    if labeler is not None:
-        labels = np.asarray(labeler.labels(image_path))
-        if labels.shape != tuple(image_hw):
-            raise FileFormatError(where=image_path, expected=f"labels of the image's size "
-                                  f"{image_hw[1]}x{image_hw[0]}",
-                                  found=f"{labels.shape[1]}x{labels.shape[0]}",
-                                  fix="check the labeler's output")
-        return check_labels(labels, image_path)
-    return read_label_png(label_path(folder, seq, frame), image_hw)

@@ -248,17 +248,6 @@ def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
     return out, False
 
 
-def find_kitti_calib(poses_path: str | Path, name: str) -> Path | None:
-    """The ``calib.txt`` of a KITTI odometry ROOT layout next to ``ROOT/poses/<name>.txt``
-    (``ROOT/sequences/<name>/calib.txt``), or one beside the poses file; None if absent."""
-    p = Path(poses_path)
-    for cand in (p.parent.parent / "sequences" / name / "calib.txt",
-                 p.parent / "calib.txt", p.parent / f"{name}_calib.txt"):
-        if cand.is_file():
-            return cand
-    return None
-
-
 def associate_stamps(stamps_gt: np.ndarray, stamps_pred: np.ndarray,
                      max_diff: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """evo's ``associate_trajectories`` (nearest stamp within ``max_diff`` seconds).

@@ -225,13 +225,16 @@ def inspect_intrinsics(K: np.ndarray, grid_hw: tuple[int, int], findings: list,
 
 def inspect_dataset(dump, kitti: Path, grid_hw, findings: list, seq: str) -> dict | None:
     """Frames and resolution against ``kitti``; returns {frame: image path} when usable."""
-    from ..io.kitti import image_paths, sequence_length
+    from ..datasets.kitti import KittiDataset
     from ..io.images import read_rgb
 
-    paths = read_or_finding(findings, seq, "dataset", lambda: image_paths(kitti, seq))
+    sequence = read_or_finding(findings, seq, "dataset",
+                               lambda: KittiDataset(kitti).sequence(seq))
+    paths = None if sequence is None else read_or_finding(findings, seq, "dataset",
+                                                          lambda: sequence.images)
     if paths is None:
         return None
-    n_data = read_or_finding(findings, seq, "dataset", lambda: sequence_length(kitti, seq))
+    n_data = read_or_finding(findings, seq, "dataset", lambda: sequence.n_frames)
     frames = np.asarray(dump.frames)
     bad = [int(f) for f in frames if f < 0 or f >= (n_data or 0) or int(f) not in paths]
     if bad:

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import ConfigError, FileFormatError, IncompatibleStateError, ShapeError
 from ..geometry.lifting import FeatureMap, ViewGeometry, window_range
+from ..datasets.kitti import IMAGE_DIR
 from ..geometry.pinhole import GridMap
 from ..io.tables import Column
 from ..metrics import consistency as cm
@@ -149,8 +150,8 @@ class FrameSource:
         self.frames = [int(f) for f in dump.frames]
         missing = [] if image_paths is None else [f for f in self.frames if f not in image_paths]
         if missing:
-            raise FileFormatError(where=dump.path, expected="an image_2 image for every dumped "
-                                  "frame", found=f"no image for frame {missing[0]} "
+            raise FileFormatError(where=dump.path, expected=f"an {IMAGE_DIR} image for every "
+                                  "dumped frame", found=f"no image for frame {missing[0]} "
                                   f"({len(missing)} missing)",
                                   fix="dump the frames of the dataset sequence, or fix frames")
         self.image_paths = image_paths
@@ -209,7 +210,7 @@ class FrameSource:
                 raise ShapeError(where=self.image_paths[self.frames[i]],
                                  expected=f"an image of {self.image_hw[1]}x{self.image_hw[0]} "
                                  "like the sequence's first", found=f"{rgb.shape[1]}x"
-                                 f"{rgb.shape[0]}", fix="use the dataset's image_2 images")
+                                 f"{rgb.shape[0]}", fix=f"use the dataset's {IMAGE_DIR} images")
             return rgb.astype(np.float64) / 255.0
         return self._get("image", i, make)
 
@@ -245,7 +246,7 @@ def read_mask(folder: Path, frame: int, image_hw: tuple[int, int]) -> np.ndarray
     if mask.shape != tuple(image_hw):
         raise ShapeError(where=path, expected=f"a mask of the image's size {image_hw[1]}x"
                          f"{image_hw[0]}", found=f"{mask.shape[1]}x{mask.shape[0]}",
-                         fix="write masks at image_2 resolution")
+                         fix=f"write masks at {IMAGE_DIR} resolution")
     return mask > 0
 
 
@@ -314,7 +315,7 @@ def score_sequence(source: FrameSource, plan: Sequence[tuple[int, list[int]]],
 def run(job: ConsistencyJob, feature_fn=None) -> Result:
     """Score ``job``; ``feature_fn`` (image path -> (h, w, D)) replaces the model (tests)."""
     from ..io.dumps import PredictionDump, list_sequences
-    from ..io.kitti import image_paths
+    from ..datasets.kitti import KittiDataset
 
     config = job.config
     t0 = time.perf_counter()
@@ -365,7 +366,8 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
     for name, dump, plan in plans:
         if not plan:
             continue
-        source = FrameSource(dump, image_paths(job.kitti, name), feature_fn=feature_fn,
+        source = FrameSource(dump, KittiDataset(job.kitti).sequence(name).images,
+                             feature_fn=feature_fn,
                              mask_dir=None if job.masks is None else Path(job.masks) / name,
                              keep=config.window + 2)
         state["sequences"][name] = {"frames": score_sequence(source, plan, config,

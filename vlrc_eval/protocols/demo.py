@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..datasets import kitti as kitti_layout
 from ..errors import ConfigError
 from ..geometry.transforms import invert_se3
 from ..io.tables import Column
@@ -263,11 +264,11 @@ def run(job: DemoJob) -> DemoOutcome:
                                 config=KittiSegConfig(window=config.window,
                                                       frames=f"{frame}:{frame + 1}")))
         depth = depth_run(DepthJob(gt=kitti / "gt" / SEQ, pred=pred / SEQ, config=depth_config))
-        pose = pose_run(PoseJob(gt=kitti / "poses" / f"{SEQ}.txt", pred=pred / SEQ,
+        pose = pose_run(PoseJob(gt=kitti_layout.poses_file(kitti, SEQ), pred=pred / SEQ,
                                 config=pose_config,
                                 plot=out / "pictures" / "pose" / dump.name if dump.plot
                                 else None))
-        intr = intrinsics_run(IntrinsicsJob(gt=kitti / "sequences" / SEQ / "calib.txt",
+        intr = intrinsics_run(IntrinsicsJob(gt=kitti_layout.calib_file(kitti, SEQ),
                                             pred=pred / SEQ))
         results[dump.name] = {"kitti-seg": seg, "depth": depth, "pose": pose,
                               "intrinsics": intr}
@@ -419,11 +420,12 @@ def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
 
     frame = config.frame
     pictures = out / "pictures"
-    rgb = cv2.imread(str(kitti / "sequences" / SEQ / "image_2" / f"{frame:06d}.png"))[:, :, ::-1]
+    rgb = cv2.imread(str(kitti_layout.image_file(kitti, SEQ, frame)))[:, :, ::-1]
     labels = cv2.imread(str(kitti / "labels" / SEQ / f"{frame:06d}.png"), cv2.IMREAD_UNCHANGED)
     fig, ax, side = picture_figure(rgb.shape[:2], side="legend")
     ax.imshow(np.concatenate([rgb, label_picture(labels)], axis=0), interpolation="nearest")
-    ax.set_title(f"frame {frame}: image_2 (top) and its trainId labels (bottom)")
+    ax.set_title(f"frame {frame}: {kitti_layout.IMAGE_DIR} (top) and its trainId labels "
+                 "(bottom)")
     add_class_legend(side, labels)
     save_figure(fig, pictures / f"frame_{frame:06d}.png")
     gt = PredictionDump.open(kitti / "gt" / SEQ, SEQ)

@@ -15,12 +15,13 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import ConfigError, FileFormatError, ShapeError
-from ..io.intrinsics_files import IntrinsicsSeries, list_intrinsics, read_intrinsics
+from ..io.intrinsics_files import IntrinsicsSeries
 from ..io.tables import Column
 from ..metrics import intrinsics as im
 from ..schema import Result
 from . import options, pairing
 from .merging import merge_sequence_states, merged_stats
+from .intrinsics_sources import list_intrinsics, read_sequence_intrinsics
 from .progress import progress
 from .provenance import list_record, paths_record
 
@@ -29,7 +30,7 @@ from .provenance import list_record, paths_record
 class IntrinsicsConfig:
     """Settings that decide the numbers.
 
-    camera: KITTI projection whose K a calib.txt gives (P2 = image_2, the camera of a dump).
+    camera: KITTI projection whose K a calibration file gives (P2: camera 2, that of a dump).
     gt_size / pred_size: (W, H) overriding what the files say (None: from the files).
     """
 
@@ -44,7 +45,7 @@ class IntrinsicsConfig:
     def validate(self) -> None:
         if self.camera not in ("P0", "P1", "P2", "P3"):
             raise ConfigError(where="--camera", expected="one of P0, P1, P2, P3",
-                              found=repr(self.camera), fix="use P2 for image_2")
+                              found=repr(self.camera), fix="use P2 for the colour camera of a dump")
         for name, size in (("--gt-size", self.gt_size), ("--pred-size", self.pred_size)):
             if size is not None and (len(size) != 2 or min(size) <= 0):
                 raise ConfigError(where=name, expected="WxH with positive integers",
@@ -188,8 +189,8 @@ def run(job: IntrinsicsJob) -> Result:
                     **({"unscored": unscored} if unscored else {})}
     chosen = [s for k, s in enumerate(seqs) if k % count == index]
     for name, gt_path, pred_path in progress(chosen, "intrinsics", length=len(chosen)):
-        gt = read_intrinsics(gt_path, job.gt_format, config.camera)
-        pred = read_intrinsics(pred_path, job.pred_format, config.camera)
+        gt = read_sequence_intrinsics(gt_path, job.gt_format, config.camera)
+        pred = read_sequence_intrinsics(pred_path, job.pred_format, config.camera)
         ig, ip = pair_frames(gt, pred)
         K_pred, how = to_gt_resolution(gt, pred, config)
         errs = im.focal_errors(gt.K[ig], K_pred[ip])

@@ -25,7 +25,8 @@ from ..errors import ConfigError, FileFormatError
 from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
                                 window_range)
 from ..geometry.pinhole import GridMap
-from ..io.kitti_frames import SequenceInputs
+from ..datasets.kitti import KittiDataset, KittiSequence
+from ..io.dump_views import DumpViews
 from ..io import tables
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, segmentation_scores
@@ -371,27 +372,24 @@ def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[in
     return plan_frames(lengths, job.config.frames, job.config.frame_stride, job.shard)
 
 
-def _open_dumps(job: KittiSegJob) -> tuple[dict, dict, list]:
+def _open_dumps(job: KittiSegJob, dataset: KittiDataset) -> tuple[dict, dict, list]:
     """(seq -> PredictionDump, seq -> length, unscored dump names): the sequences of the
     ground truth (the KITTI root's, or the evalset's), each with a dump, by the one pairing
     rule (protocols/pairing.py: --sequences narrows)."""
     from ..io.dumps import PredictionDump, list_sequences
-    from ..io.kitti import list_kitti_sequences, sequence_length
 
     available = list_sequences(job.pred)
-    if job.evalset is not None:
-        from ..io.evalset import read_manifest
-
-        gt_names = sorted(read_manifest(job.evalset)["sequences"])
+    if dataset.evalset is not None:
+        gt_names = dataset.evalset.sequences()
         gt_where = job.evalset
     else:
-        gt_names = list_kitti_sequences(job.kitti)
+        gt_names = dataset.sequences()
         gt_where = job.kitti
     pairs, unscored = pairing.pair_sequences({s: s for s in gt_names}, available, gt_where,
                                              job.pred, job.sequences, False, False, False)
     dumps, lengths = {}, {}
     for seq, _, path in pairs:
-        n = sequence_length(job.kitti, seq)
+        n = dataset.sequence(seq).n_frames
         dump = PredictionDump.open(path, seq)
         check_dump_covers_windows(dump, seq, n, job)
         dumps[seq], lengths[seq] = dump, n
@@ -478,7 +476,7 @@ def run(job: KittiSegJob) -> Result:
     """Evaluate ``job`` (docs/design.md section 5); raises InputError subclasses on bad input."""
     from dataclasses import replace
 
-    from ..io.kitti_frames import scored_points
+    from ..datasets.pseudo_labels import PseudoLabels
     from ..models.cache import OutputCache
     from .seg_ladder import RUNGS, gt_pose_view, lidar_points_cam2, lidar_view
     from .seg_scoring import SegTally
@@ -508,17 +506,19 @@ def run(job: KittiSegJob) -> Result:
     config = replace(config, prompt=text_info.pop("applied_prompt", None))
     timer = _Timer()
     t0 = time.perf_counter()
-    dumps, lengths, unscored = _open_dumps(job)
-    plan = plan_targets(job, lengths)
-    whole_plan = plan_targets(replace(job, shard=(0, 1)), lengths)
     # a label folder is read as it is; a labeler's labels come from the output cache
-    labels_dir = manifest = None
+    labels_dir = None
     if job.labels is not None and labeler is None:
         labels_dir = Path(job.labels)
-    if job.evalset is not None:
-        from ..io.evalset import read_manifest
-
-        manifest = read_manifest(job.evalset)
+    pseudo = (PseudoLabels(labels_dir, labeler) if labels_dir is not None or labeler is not None
+              else None)
+    dataset = KittiDataset(job.kitti, pseudo=pseudo, lidar_labels=job.lidar_labels,
+                           evalset=job.evalset)
+    dumps, lengths, unscored = _open_dumps(job, dataset)
+    plan = plan_targets(job, lengths)
+    whole_plan = plan_targets(replace(job, shard=(0, 1)), lengths)
+    if dataset.evalset is not None:
+        dataset.evalset.manifest  # read (and checked) before the first frame
     timer.io += time.perf_counter() - t0
 
     C = len(config.classes)
@@ -541,28 +541,27 @@ def run(job: KittiSegJob) -> Result:
                 continue
             drawn = set(pick_frames(targets, job.vis_frames))
             t0 = time.perf_counter()
-            sq = SequenceInputs(job.kitti, seq, dumps[seq], lengths[seq],
-                                calib=job.evalset is None or len(rungs) > 1
-                                or config.geometry != "pred")
-            if job.evalset is not None:
-                from ..io.evalset import check_manifest
-                from ..io.kitti import dataset_fingerprint
+            sq = dataset.sequence(seq)
+            sq.images  # noqa: B018 - read in this order: images, calibration, image size
+            if job.evalset is None or len(rungs) > 1 or config.geometry != "pred":
+                sq.calib  # noqa: B018
+            dv = DumpViews(dumps[seq], sq.image_hw)
+            if dataset.evalset is not None:
+                from ..datasets.kitti import dataset_fingerprint
 
-                check_manifest(job.evalset, manifest, seq, sq.image_hw, targets,
-                               dataset_fingerprint(job.kitti, [seq]))
-            T_gt = _sequence_rungs(job, config, rungs, sq, tally, notes, whole_plan[seq],
-                                   labels_dir, labeler)
-            K2 = sq.calib.K("P2") if T_gt is not None else None
+                dataset.evalset.check(seq, sq.image_hw, targets,
+                                      dataset_fingerprint(job.kitti, [seq]))
+            T_gt = _sequence_rungs(job, config, rungs, sq, dv, tally, notes, whole_plan[seq])
+            K2 = sq.gt_intrinsics(0) if T_gt is not None else None
             timer.io += time.perf_counter() - t0
-            stack = FeatureStack(min(config.window, sq.n))
+            stack = FeatureStack(min(config.window, sq.n_frames))
             views: dict[int, ViewGeometry] = {}
             _announce(scorer, labeler, sq, targets, config.window, labels_dir)
             for t in targets:
                 next(bar, None)
-                lo, hi = window_range(t, sq.n, config.window)
+                lo, hi = window_range(t, sq.n_frames, config.window)
                 t0 = time.perf_counter()
-                pts = scored_points(sq, t, labels_dir, labeler, job.evalset, job.lidar_labels,
-                                    with_label_map)
+                pts = sq.frame_points(t, with_label_map=with_label_map)
                 uv, gt = pts.uv, pts.labels
                 need_depth = config.visibility == "depth"
                 for f in list(views):
@@ -571,11 +570,11 @@ def run(job: KittiSegJob) -> Result:
                 for f in range(lo, hi):
                     has_depth = f in views and views[f].depth is not None
                     if f not in views or ((need_depth or f == t) and not has_depth):
-                        views[f] = sq.view(f, with_depth=need_depth or f == t)
+                        views[f] = dv.view(f, with_depth=need_depth or f == t)
                 net0 = scorer.seconds_network if scorer else 0.0
                 for f in range(lo, hi):
                     if f not in stack:
-                        stack.put(f, _oracle_map(labeler, labels_dir, sq, f, C) if oracle
+                        stack.put(f, _oracle_map(pseudo, sq, f, C) if oracle
                                   else _feature_map(scorer, config, sq, f, cache))
                 timer.io += time.perf_counter() - t0 - (
                     (scorer.seconds_network if scorer else 0.0) - net0)
@@ -594,7 +593,7 @@ def run(job: KittiSegJob) -> Result:
                                       for f in range(lo, hi)]
                     else:
                         rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
-                        points_cam = lidar_points_cam2(pts.points_velo, sq.calib)
+                        points_cam = lidar_points_cam2(pts.xyz, sq.calib)
                     res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
                                         config.depth_ratio, config.fusion, points_cam=points_cam,
                                         exclude_target=config.exclude_target,
@@ -612,7 +611,7 @@ def run(job: KittiSegJob) -> Result:
                     from ..io.images import read_rgb
 
                     # copies: the worker draws while the loop reuses its buffers
-                    pictures.submit(save_seg_vis, job.save_vis, seq, t, read_rgb(sq.image(t)),
+                    pictures.submit(save_seg_vis, job.save_vis, seq, t, read_rgb(sq.image_path(t)),
                                     pts.label_map, np.array(uv), np.array(gt), np.array(pred),
                                     np.array(views[t].depth), config.classes,
                                     job.lidar_labels is not None)
@@ -632,7 +631,6 @@ def run(job: KittiSegJob) -> Result:
     if job.save_vis is not None:
         stats.update(n_pictures=pictures.count, seconds_pictures=round(pictures.seconds, 4))
     from ..io.depth_sources import list_digest
-    from ..io.kitti import dataset_fingerprint
     from .provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "model": str(job.model),
@@ -650,11 +648,11 @@ def run(job: KittiSegJob) -> Result:
               "lidar_labels": str(job.lidar_labels) if job.lidar_labels else None,
               "sequences": list(plan), "device": job.device,
               **frames_record(whole_plan),
-              "dataset_sha256": dataset_fingerprint(job.kitti, list(plan), job.evalset),
+              "dataset_sha256": dataset.fingerprint(list(plan)),
               "pred_sha256": list_digest([f"{s}:{d.fingerprint()}" for s, d in dumps.items()]),
               **({"unscored": unscored} if unscored else {}), **text_info}
     if job.lidar_labels is not None:
-        from ..io.semantic_kitti import learning_map
+        from ..datasets.semantic_kitti import learning_map
 
         inputs["label_map_source"] = learning_map().source
     result = finalize(config_dict(config, job.shard, job.lidar_labels is not None), inputs,
@@ -664,19 +662,19 @@ def run(job: KittiSegJob) -> Result:
     return result
 
 
-def _sequence_rungs(job: KittiSegJob, config: KittiSegConfig, rungs, sq: SequenceInputs,
-                    tally, notes: list, all_targets: list[int], labels_dir, labeler):
+def _sequence_rungs(job: KittiSegJob, config: KittiSegConfig, rungs, sq: KittiSequence,
+                    dv: DumpViews, tally, notes: list, all_targets: list[int]):
     """Per sequence: the dataset's camera-2 poses (None when no rung needs them or the
     sequence has none), the gt-poses depth factor, and which rungs are skipped (noted)."""
-    from .seg_ladder import dataset_cam2_poses
+    from ..datasets.kitti import poses_hint
 
     if all(r == "pred" for r in rungs):
         return None
-    seq = sq.seq
-    T_gt = dataset_cam2_poses(job.kitti, seq, sq.calib, sq.n)
+    seq = sq.name
+    T_gt = sq.gt_poses()
     skipped = {}
     if T_gt is None:
-        reason = f"no ground-truth poses (ROOT/poses/{seq}.txt)"
+        reason = f"no ground-truth poses ({poses_hint(seq)})"
         skipped = {r: reason for r in rungs if r != "pred"}
     if "lidar" in rungs and "lidar" not in skipped:
         if job.evalset is not None:
@@ -685,7 +683,7 @@ def _sequence_rungs(job: KittiSegJob, config: KittiSegConfig, rungs, sq: Sequenc
             skipped["lidar"] = ("--visibility depth needs depth maps, and the lidar rung has "
                                 "none of its own")
     if "gt-poses" in rungs and "gt-poses" not in skipped:
-        scale = _sequence_depth_scale(job, sq, all_targets, labels_dir, labeler)
+        scale = _sequence_depth_scale(sq, dv, all_targets)
         tally.depth_scale[seq] = scale
         if scale is None:
             skipped["gt-poses"] = "no scored point has a valid predicted depth"
@@ -699,28 +697,25 @@ def _sequence_rungs(job: KittiSegJob, config: KittiSegConfig, rungs, sq: Sequenc
     return T_gt
 
 
-def _sequence_depth_scale(job: KittiSegJob, sq: SequenceInputs, targets: list[int],
-                          labels_dir, labeler) -> float | None:
+def _sequence_depth_scale(sq: KittiSequence, dv: DumpViews,
+                          targets: list[int]) -> float | None:
     """median(LiDAR depth / predicted depth) over the scored points of every target frame of
     the sequence in the whole evaluation (not only this shard's, so every shard agrees)."""
-    from ..io.kitti_frames import scored_points
     from .seg_ladder import depth_scale, predicted_depth_at
 
     lidar_z, pred_z = [], []
     for f in targets:
-        pts = scored_points(sq, f, labels_dir, labeler, job.evalset, job.lidar_labels)
+        pts = sq.frame_points(f)
         lidar_z.append(pts.z)
-        pred_z.append(predicted_depth_at(pts.uv, sq.view(f, with_depth=True)))
+        pred_z.append(predicted_depth_at(pts.uv, dv.view(f, with_depth=True)))
     if not lidar_z:
         return None
     return depth_scale(np.concatenate(lidar_z), np.concatenate(pred_z))
 
 
-def _oracle_map(labeler, labels_dir, sq: SequenceInputs, frame: int, C: int) -> FeatureMap:
+def _oracle_map(pseudo, sq: KittiSequence, frame: int, C: int) -> FeatureMap:
     """The label oracle's "logits" of a view: its pseudo labels one-hot (255 abstains)."""
-    from ..io.labels import frame_labels
-
-    labels = frame_labels(labeler, labels_dir, sq.seq, frame, sq.image(frame), sq.image_hw)
+    labels = pseudo.labels(sq.name, frame, sq.image_path(frame), sq.image_hw)
     return FeatureMap.from_labels(labels, C, sq.image_hw)
 
 
@@ -759,31 +754,32 @@ def reference_name(config: dict) -> str:
     return "the LiDAR labels" if config.get("lidar_labels") else "the pseudo labels"
 
 
-def _announce(scorer, labeler, sq: SequenceInputs, targets: Sequence[int], window: int,
+def _announce(scorer, labeler, sq: KittiSequence, targets: Sequence[int], window: int,
               labels_dir: Path | None) -> None:
     """Tell the scorer (and the labeler, of the labels not yet written) which images come
     next, in order, so that misses run the network over batches and the next images are
     decoded while it runs."""
-    from ..io.labels import label_path
+    from ..datasets.pseudo_labels import label_path
 
-    frames = sorted({f for t in targets for f in range(*window_range(t, sq.n, window))})
+    frames = sorted({f for t in targets for f in range(*window_range(t, sq.n_frames, window))})
     if scorer is not None:  # None: the label oracle (--model labels) runs no dense model
         scorer.expect([sq.images[f] for f in frames if f in sq.images])
     if labeler is not None and labels_dir is not None:
         labeler.expect([sq.images[t] for t in targets if t in sq.images
-                         and not label_path(labels_dir, sq.seq, t).is_file()])
+                         and not label_path(labels_dir, sq.name, t).is_file()])
 
 
-def _feature_map(scorer, config: KittiSegConfig, sq: SequenceInputs, frame: int, cache) -> FeatureMap:
-    image = sq.image(frame)
+def _feature_map(scorer, config: KittiSegConfig, sq: KittiSequence, frame: int,
+                 cache) -> FeatureMap:
+    image = sq.image_path(frame)
     scores = scorer.scores(image)
     if config.regions == "none":
         return FeatureMap.from_dense(scores, sq.image_hw)
-    ids = _region_ids(config.regions, sq.seq, frame, image, sq.image_hw, cache)
+    ids = _region_ids(config.regions, sq.name, frame, image, sq.image_hw, cache)
     return pool_regions(scores, ids, sq.image_hw)
 
 
-def _save_cloud(folder: Path, sq: SequenceInputs, t: int, views, target: int, features,
+def _save_cloud(folder: Path, sq: KittiSequence, t: int, views, target: int, features,
                 config: KittiSegConfig) -> None:
     """Lift every valid pixel of the target's depth grid and write a palette-coloured PLY."""
     from ..io.pointclouds import write_ply
@@ -800,7 +796,7 @@ def _save_cloud(folder: Path, sq: SequenceInputs, t: int, views, target: int, fe
     uv = np.stack([u[keep][ok], v[keep][ok]], axis=1)
     res = parallel_lift(uv, target, views, features, config.visibility, config.depth_ratio,
                         config.fusion)
-    write_ply(Path(folder) / sq.seq / f"{t:06d}.ply", res.points_world, labels=res.labels)
+    write_ply(Path(folder) / sq.name / f"{t:06d}.ply", res.points_world, labels=res.labels)
 
 
 def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1),
@@ -823,7 +819,7 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
     names = list(config.get("classes") or CLASSES)
     scored = None
     if config.get("lidar_labels"):
-        from ..io.semantic_kitti import learning_map
+        from ..datasets.semantic_kitti import learning_map
 
         scored = learning_map().scored_classes
     unseen_mode = config.get("unseen") or "wrong"

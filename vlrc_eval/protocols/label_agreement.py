@@ -77,7 +77,7 @@ def table_sha256() -> str:
     """sha256 of the shipped mapping table's text (recorded in ``config``: it decides labels)."""
     from importlib import resources
 
-    from ..io.semantic_kitti import TABLE
+    from ..datasets.semantic_kitti import TABLE
 
     text = resources.files("vlrc_eval.presets").joinpath(TABLE).read_bytes()
     return hashlib.sha256(text).hexdigest()
@@ -85,19 +85,19 @@ def table_sha256() -> str:
 
 def lidar_label_sequences(kitti: Path, lidar_labels: Path) -> list[str]:
     """KITTI sequences that have a SemanticKITTI ``labels`` folder under ``lidar_labels``."""
-    from ..io.kitti import list_kitti_sequences
+    from ..datasets.kitti import list_kitti_sequences
+    from ..datasets.semantic_kitti import labels_folder
 
-    return [s for s in list_kitti_sequences(kitti)
-            if (Path(lidar_labels) / "sequences" / s / "labels").is_dir()]
+    return [s for s in list_kitti_sequences(kitti) if labels_folder(lidar_labels, s).is_dir()]
 
 
 def run(job: LabelAgreementJob) -> Result:
     """Compare the pseudo labels with the real LiDAR labels (see the module docstring)."""
-    from ..io.kitti import (image_paths, project_lidar, read_calib, read_velodyne,
-                            sequence_dir, sequence_length)
+    from ..datasets.kitti import IMAGE_DIR, KittiDataset
+    from ..datasets.pseudo_labels import frame_labels
+    from ..datasets.semantic_kitti import learning_map, lidar_train_ids
     from ..io.images import image_hw
-    from ..io.labels import frame_labels
-    from ..io.semantic_kitti import learning_map, lidar_train_ids
+    from ..io.kitti import project_lidar
 
     t_start = time.perf_counter()
     job.config.validate()
@@ -119,11 +119,14 @@ def run(job: LabelAgreementJob) -> Result:
     seqs = list(job.sequences) if job.sequences else lidar_label_sequences(job.kitti,
                                                                            job.lidar_labels)
     if not seqs:
-        raise FileFormatError(where=Path(job.lidar_labels) / "sequences",
+        from ..datasets.kitti import sequences_dir_of
+
+        raise FileFormatError(where=sequences_dir_of(job.lidar_labels),
                               expected="SemanticKITTI label folders SS/labels/ of the KITTI "
                               "sequences", found="none",
                               fix="pass the SemanticKITTI root (it holds sequences/SS/labels)")
-    lengths = {s: sequence_length(job.kitti, s) for s in seqs}
+    dataset = KittiDataset(job.kitti)
+    lengths = {s: dataset.sequence(s).n_frames for s in seqs}
     plan = plan_frames(lengths, job.config.frames, job.config.frame_stride, job.shard)
     C = NUM_CLASSES
     state = {"confusion": np.zeros((C, C), np.int64), "per_sequence": {}, "frames": {},
@@ -134,18 +137,19 @@ def run(job: LabelAgreementJob) -> Result:
         cm = np.zeros((C, C), np.int64)
         state["frames"][seq] = frames
         if frames:
-            sdir = sequence_dir(job.kitti, seq)
-            calib = read_calib(sdir / "calib.txt")
+            sequence = dataset.sequence(seq)
+            calib = sequence.calib
             P2, Tr = calib.projection("P2"), calib.velo_to_cam0()
-            images = image_paths(job.kitti, seq)
+            images = sequence.images
             hw = None
         for f in frames:
             next(bar, None)
             if f not in images:
-                raise FileFormatError(where=sdir / "image_2", expected=f"{f:06d}.png",
-                                      found="no such file", fix="download the full sequence")
+                raise FileFormatError(where=sequence.folder / IMAGE_DIR,
+                                      expected=f"{f:06d}.png", found="no such file",
+                                      fix="download the full sequence")
             hw = hw or image_hw(images[f])
-            scan = read_velodyne(sdir / "velodyne" / f"{f:06d}.bin")
+            scan = sequence.scan(f)
             real_all = lidar_train_ids(job.lidar_labels, seq, f, len(scan))
             uv, _, index = project_lidar(scan, P2, Tr, hw)
             pseudo = frame_labels(labeler, folder, seq, f, images[f], hw)[uv[:, 1], uv[:, 0]]
@@ -188,7 +192,7 @@ def _jsonable(state: dict) -> dict:
 
 def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
     """Every number from ``state`` (merge == single run)."""
-    from ..io.semantic_kitti import learning_map
+    from ..datasets.semantic_kitti import learning_map
 
     scored = learning_map().scored_classes
     cm = np.asarray(state["confusion"], dtype=np.int64)

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..cityscapes import CLASSES
-from ..io.evalset import FramePoints, write_frame, write_manifest
+from ..datasets.evalset import write_frame, write_manifest
+from ..datasets.kitti import IMAGE_DIR, KittiDataset, dataset_fingerprint
+from ..datasets.pseudo_labels import frame_labels
+from ..io.evalset import EvalPoints
 from ..io.images import image_hw
-from ..io.kitti import image_paths, list_kitti_sequences, read_calib, sequence_dir, sequence_length
-from ..io.kitti_frames import lidar_label_points
-from ..io.labels import frame_labels
 from ..io.tables import Column
 from ..schema import Result
 from .cache_dir import default_cache_dir
@@ -59,15 +59,15 @@ def run(job: MakeEvalsetJob) -> Result:
         labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES,
                             cache)
     folder = None if labeler is not None else Path(job.labels)
-    seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
+    dataset = KittiDataset(job.kitti)
+    seqs = list(job.sequences) if job.sequences else dataset.sequences()
     start, stop = parse_frames(job.frames)
     manifest, n_points, seq_points = {}, 0, {}
     for seq in seqs:
-        sdir = sequence_dir(job.kitti, seq)
-        calib = read_calib(sdir / "calib.txt")
-        P2, Tr = calib.projection("P2"), calib.velo_to_cam0()
-        images = image_paths(job.kitti, seq)
-        n = sequence_length(job.kitti, seq)
+        sequence = dataset.sequence(seq)
+        sequence.calib  # noqa: B018 - read in this order: calibration, images, length
+        images = sequence.images
+        n = sequence.n_frames
         frames = [f for f in range(n) if (start is None or f >= start)
                   and (stop is None or f < stop)]
         hw = None
@@ -75,22 +75,25 @@ def run(job: MakeEvalsetJob) -> Result:
             if f not in images:
                 from ..errors import FileFormatError
 
-                raise FileFormatError(where=sdir / "image_2", expected=f"{f:06d}.png",
-                                      found="no such file", fix="download the full sequence")
+                raise FileFormatError(where=sequence.folder / IMAGE_DIR,
+                                      expected=f"{f:06d}.png", found="no such file",
+                                      fix="download the full sequence")
             hw = hw or image_hw(images[f])
-            uv, lab, z, _ = lidar_label_points(
-                sdir / "velodyne" / f"{f:06d}.bin", P2, Tr, hw,
-                lambda: frame_labels(labeler, folder, seq, f, images[f], hw))
-            write_frame(job.out, seq, f, FramePoints(uv, lab, z))
+            held = {}
+
+            def at_pixels(uv, index):  # the labels are read after the scan
+                held["labels"] = frame_labels(labeler, folder, seq, f, images[f], hw)
+                return held["labels"][uv[:, 1], uv[:, 0]]
+
+            uv, lab, z, _, _ = sequence.labelled_scan(f, at_pixels, hw)
+            write_frame(job.out, seq, f, EvalPoints(uv, lab, z))
             n_points += len(lab)
             seq_points[seq] = seq_points.get(seq, 0) + len(lab)
         manifest[seq] = {"image_hw": list(hw) if hw else None, "frames": frames}
-    from ..io.kitti import dataset_fingerprint
-
     source = {"kitti": str(job.kitti), "labels": None if folder is None else str(folder),
               "sequences_sha256": {seq: dataset_fingerprint(job.kitti, [seq]) for seq in seqs},
               "labeler_sha256": labeler.model.sha256 if labeler else None,
-              "projection": "p = P2 @ Tr @ [x y z 1], z > 0, round, inside image_2",
+              "projection": f"p = P2 @ Tr @ [x y z 1], z > 0, round, inside {IMAGE_DIR}",
               "n_points": n_points}
     write_manifest(job.out, manifest, source)
     per_sequence = {s: {"n_frames": len(m["frames"]), "n_points": seq_points.get(s, 0)}

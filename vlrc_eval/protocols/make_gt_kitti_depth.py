@@ -27,8 +27,8 @@ import numpy as np
 from ..errors import ConfigError, FileFormatError
 from ..io.atomic import atomic_path
 from ..io.images import image_hw
-from ..io.kitti import (image_paths, list_kitti_sequences, project_lidar, read_calib,
-                        read_velodyne, sequence_dir, sequence_length)
+from ..datasets.kitti import IMAGE_DIR, TIMES_FILE, KittiDataset, image_file
+from ..io.kitti import project_lidar
 from ..io.tables import Column
 from ..schema import Result
 from .frame_range import parse_frames
@@ -93,7 +93,7 @@ def depth_map_monodepth2(points_velo: np.ndarray, P2: np.ndarray, Tr: np.ndarray
 
 def _frames(job: KittiDepthJob, seq: str) -> list[int]:
     start, stop = parse_frames(job.frames)
-    n = sequence_length(job.kitti, seq)
+    n = KittiDataset(job.kitti).sequence(seq).n_frames
     return list(range(start or 0, min(stop if stop is not None else n, n)))
 
 
@@ -105,27 +105,28 @@ def run(job: KittiDepthJob) -> Result:
                           found=repr(job.projection), fix="pick a listed rule")
     t0 = time.perf_counter()
     make = depth_map_vlrc if job.projection == "vlrc" else depth_map_monodepth2
-    seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
+    dataset = KittiDataset(job.kitti)
+    seqs = list(job.sequences) if job.sequences else dataset.sequences()
     per_sequence = {}
     for seq in seqs:
-        folder = sequence_dir(job.kitti, seq)
-        calib = read_calib(folder / "calib.txt")
+        sequence = dataset.sequence(seq)
+        folder = sequence.folder
+        calib = sequence.calib
         P2, Tr = calib.projection("P2"), calib.velo_to_cam0()
-        images = image_paths(job.kitti, seq)
+        images = sequence.images
         frames = _frames(job, seq)
         if not frames:
             raise FileFormatError(where=folder, expected="frames to project",
                                   found=f"none{' in --frames ' + job.frames if job.frames else ''}",
-                                  fix="check times.txt / image_2, or widen --frames")
+                                  fix=f"check {TIMES_FILE} / {IMAGE_DIR}, or widen --frames")
         valid = 0
         for f in progress(frames, f"make-gt {seq}", length=len(frames)):
             if f not in images:
-                raise FileFormatError(where=folder / "image_2" / f"{f:06d}.png",
-                                      expected="the image_2 frame (its size is the depth "
+                raise FileFormatError(where=image_file(job.kitti, seq, f),
+                                      expected=f"the {IMAGE_DIR} frame (its size is the depth "
                                       "map's)", found="no such file",
                                       fix="download the KITTI colour images")
-            depth = make(read_velodyne(folder / "velodyne" / f"{f:06d}.bin"), P2, Tr,
-                         image_hw(images[f]))
+            depth = make(sequence.scan(f), P2, Tr, image_hw(images[f]))
             valid += int(np.count_nonzero(depth > 0))
             target = Path(job.out) / seq / f"{f:06d}.npy"
             target.parent.mkdir(parents=True, exist_ok=True)

@@ -14,9 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..cityscapes import CLASSES
-from ..io.kitti import image_paths, list_kitti_sequences
+from ..datasets.kitti import KittiDataset
+from ..datasets.pseudo_labels import frame_labels, label_path
 from ..io.images import image_hw
-from ..io.labels import frame_labels, label_path, write_label_png
+from ..io.labels import write_label_png
 from ..io.tables import Column
 from ..schema import Result
 from .cache_dir import default_cache_dir
@@ -54,11 +55,12 @@ def run(job: MakeLabelsJob) -> Result:
     cache = OutputCache((Path(job.cache) if job.cache else default_cache_dir()) / "outputs")
     labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"), CLASSES, cache,
                       batch=job.batch)
-    seqs = list(job.sequences) if job.sequences else list_kitti_sequences(job.kitti)
+    dataset = KittiDataset(job.kitti)
+    seqs = list(job.sequences) if job.sequences else dataset.sequences()
     start, stop = parse_frames(job.frames)
     counts = {}
     for seq in seqs:
-        images = image_paths(job.kitti, seq)
+        images = dataset.sequence(seq).images
         frames = [f for f in sorted(images) if (start is None or f >= start)
                   and (stop is None or f < stop)]
         before = labeler.model_runs

@@ -36,7 +36,7 @@ from ..geometry.pinhole import unproject
 from ..geometry.transforms import transform_points
 from ..io.dumps import PredictionDump, is_sequence_folder, list_sequences
 from ..io.meshes import is_cloud_file, read_cloud_file
-from ..io.seven_scenes import SevenScenesSequence, is_seven_scenes
+from ..datasets.seven_scenes import SevenScenesSequence, is_seven_scenes
 from ..io.tables import Column
 from ..metrics import pointmap as pm
 from ..schema import Result

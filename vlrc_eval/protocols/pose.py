@@ -24,7 +24,7 @@ from ..geometry.alignment import ALIGNMENTS, align_poses
 from ..geometry.transforms import invert_se3
 from ..io.tables import Column
 from ..io.trajectories import (MONST3R_TRAJ, QUAT_ORDERS, Trajectory, associate_stamps,
-                               find_kitti_calib, list_trajectories, read_trajectory)
+                               list_trajectories, read_trajectory)
 from ..metrics import camera_auc as ca
 from ..metrics import trajectory as tm
 from ..schema import Result
@@ -294,19 +294,17 @@ def pair_poses(gt: Trajectory, pred: Trajectory, config: PoseConfig) -> tuple[np
 
 
 def _kitti_calib_for(job: PoseJob, name: str, gt_path: Path):
+    from ..datasets.kitti import CALIB_FILE, CALIB_HINT, calib_for_poses, calib_of_root
     from ..io.kitti import read_calib
 
     if job.calib is not None:
-        path = job.calib
-        if path.is_dir():
-            path = path / "sequences" / name / "calib.txt"
-        return read_calib(path)
-    found = find_kitti_calib(gt_path, name)
+        return read_calib(calib_of_root(job.calib, name))
+    found = calib_for_poses(gt_path, name)
     if found is None:
-        raise ConfigError(where=gt_path, expected="a KITTI calib.txt to move the camera-0 "
+        raise ConfigError(where=gt_path, expected=f"a KITTI {CALIB_FILE} to move the camera-0 "
                           "ground truth to camera 2 (the camera of a prediction dump)",
-                          found="none given and none at ROOT/sequences/<seq>/calib.txt",
-                          fix="pass --calib ROOT/sequences/SS/calib.txt (or the KITTI ROOT), "
+                          found=f"none given and none at {CALIB_HINT.replace('SS', '<seq>')}",
+                          fix=f"pass --calib {CALIB_HINT} (or the KITTI ROOT), "
                           "or --dump-camera P0 if the dump's poses are camera 0's")
     return read_calib(found)
 

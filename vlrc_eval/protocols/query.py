@@ -197,13 +197,13 @@ def voxel_groups(m: int, dim: int) -> list[tuple[int, int]]:
     return [(j0, min(m, j0 + size)) for j0 in range(0, m, size)]
 
 
-def fuse_frames(frames, j0: int, j1: int, sq, n: int, config: QueryConfig, window_features,
+def fuse_frames(frames, j0: int, j1: int, dv, n: int, config: QueryConfig, window_features,
                 sums: np.ndarray, tick=lambda: None) -> None:
     """Add the fused embeddings of every lifted pixel whose voxel is in [j0, j1) to ``sums``
     ((j1 - j0, D) float64, in place), frame by frame in order.
 
-    frames: the lifted frames (``_Frame``, with ``voxel``); sq: the sequence's inputs, n its
-    length; window_features(k): frame k's unit-length ``FeatureMap``. Each frame's window is
+    frames: the lifted frames (``_Frame``, with ``voxel``); dv: the dump's views
+    (io/dump_views.py DumpViews), n the sequence's length; window_features(k): frame k's unit-length ``FeatureMap``. Each frame's window is
     loaded as it slides (views and feature maps kept for the frames it shares with the next).
     """
     stack = FeatureStack(min(config.window, n))
@@ -221,7 +221,7 @@ def fuse_frames(frames, j0: int, j1: int, sq, n: int, config: QueryConfig, windo
         for k in range(lo, hi):
             has_depth = k in views and views[k].depth is not None
             if k not in views or ((need_depth or k == f.frame) and not has_depth):
-                views[k] = sq.view(k, with_depth=need_depth or k == f.frame)
+                views[k] = dv.view(k, with_depth=need_depth or k == f.frame)
             if k not in stack:
                 stack.put(k, window_features(k))
         fuse_frame(f.uv[sel], f.voxel[sel] - j0, f.frame - lo, [views[k] for k in range(lo, hi)],
@@ -247,8 +247,9 @@ def fuse_frame(uv: np.ndarray, voxel: np.ndarray, target: int, views, features,
 def run(job: QueryJob) -> Result:
     """Lift, fuse, merge, score and write the outputs of ``job``."""
     from ..io.images import read_rgb
-    from ..io.kitti_frames import SequenceInputs
-    from ..io.labels import frame_labels
+    from ..datasets.kitti import KittiDataset
+    from ..datasets.pseudo_labels import frame_labels
+    from ..io.dump_views import DumpViews
     from ..models.cache import OutputCache
     from ..models.onnx_model import DenseModel
     from ..models.scoring import ClassScorer
@@ -271,7 +272,6 @@ def run(job: QueryJob) -> Result:
     scorer = ClassScorer(model, CLASSES, cache, text)
 
     from ..io.dumps import PredictionDump, list_sequences
-    from ..io.kitti import sequence_length
 
     available = list_sequences(job.pred)
     if job.sequence not in available:
@@ -280,8 +280,10 @@ def run(job: QueryJob) -> Result:
                               found=f"{', '.join(sorted(available)) or 'none'}",
                               fix="pass --pred the folder holding the sequence's dump")
     dump = PredictionDump.open(available[job.sequence], job.sequence)
-    n = sequence_length(job.kitti, job.sequence)
-    sq = SequenceInputs(Path(job.kitti), job.sequence, dump, n)
+    seq = KittiDataset(job.kitti).sequence(job.sequence)
+    n = seq.n_frames
+    seq.images, seq.calib  # noqa: B018 - read in this order before the dump's views
+    dv = DumpViews(dump, seq.image_hw)
     start, stop = parse_frames(config.frames)
     targets = list(range(start or 0, min(stop if stop is not None else n, n)))
     if not targets:
@@ -291,14 +293,16 @@ def run(job: QueryJob) -> Result:
     # pass 1: lift every valid pixel of each chosen frame (positions only)
     frames: list[_Frame] = []
     for t in progress(targets, "query: lifting", length=len(targets)):
-        view = sq.view(t, with_depth=True)
+        view = dv.view(t, with_depth=True)
         uv, cells = _grid_pixels(view, config.stride)
         points, valid = backproject(uv, view)
-        rgb = read_rgb(sq.image(t))
-        px = np.clip(np.round(uv).astype(np.int64), 0, [sq.image_hw[1] - 1, sq.image_hw[0] - 1])
+        rgb = read_rgb(seq.image_path(t))
+        H, W = seq.image_hw
+        px = np.clip(np.round(uv).astype(np.int64), 0, [W - 1, H - 1])
         labels = None
         if job.labels is not None:
-            lab = frame_labels(None, Path(job.labels), job.sequence, t, sq.image(t), sq.image_hw)
+            lab = frame_labels(None, Path(job.labels), job.sequence, t, seq.image_path(t),
+                               seq.image_hw)
             labels = lab[px[:, 1], px[:, 0]].astype(np.uint8)[valid]
         frames.append(_Frame(frame=t, uv=uv[valid], cells=cells[valid],
                              points=points[valid].astype(np.float32),
@@ -327,11 +331,11 @@ def run(job: QueryJob) -> Result:
                               found="no valid pixel", fix="check the dump's depth maps")
 
     def window_features(k: int):
-        raw = scorer.raw(sq.image(k))
+        raw = scorer.raw(seq.image_path(k))
         h, w, d = raw.shape
         check_text_dimension(d, text, job.model)
         unit = unit_rows(raw.reshape(h * w, d)).reshape(h, w, d)
-        return FeatureMap.from_dense(unit, sq.image_hw)
+        return FeatureMap.from_dense(unit, seq.image_hw)
 
     scores = np.zeros((len(queries), m), dtype=np.float32)
     groups = voxel_groups(m, text.shape[1])
@@ -339,7 +343,7 @@ def run(job: QueryJob) -> Result:
                         length=len(groups) * len(frames)))
     for j0, j1 in groups:
         sums = np.zeros((j1 - j0, text.shape[1]), dtype=np.float64)
-        fuse_frames(frames, j0, j1, sq, n, config, window_features, sums,
+        fuse_frames(frames, j0, j1, dv, n, config, window_features, sums,
                     lambda: next(bar, None))
         sums /= np.maximum(counts[j0:j1], 1)[:, None]  # in place: the voxels' mean features
         if config.score == "cosine":
@@ -376,7 +380,8 @@ def run(job: QueryJob) -> Result:
                 row["recall"] = float(sel[of_k].mean()) if of_k.any() else None
                 row["precision"] = float(of_k[sel].mean()) if sel.any() else None
         rows.append(row)
-    write_outputs(job, out, queries, scores, centres, colour, voxel_labels, frames, sq)
+    write_outputs(job, out, queries, scores, centres, colour, voxel_labels, frames, dv,
+                  seq.image_path)
     metrics = {"n_frames": len(frames), "n_pixels": int(len(all_points)), "n_points": int(m),
                "queries": {r["query"]: {k: v for k, v in r.items() if k != "query"}
                            for r in rows}}

@@ -15,11 +15,11 @@ def slug(text: str) -> str:
 
 
 def write_outputs(job, out: Path, queries, scores, centres, colour, voxel_labels, frames,
-                  sq) -> None:
+                  sq, image_path) -> None:
     """Write cloud.npz, every query's PLY files and (with ``job.pictures``) its pictures.
 
-    job: the ``QueryJob``; frames: its lifted frames (``query._Frame``); sq: the sequence's
-    ``SequenceInputs``; scores (Q, M), centres (M, 3), colour (M, 3) uint8, voxel_labels (M,)
+    job: the ``QueryJob``; frames: its lifted frames (``query._Frame``); sq: the dump's views
+    (io/dump_views.py ``DumpViews``); image_path(frame): the frame's image; scores (Q, M), centres (M, 3), colour (M, 3) uint8, voxel_labels (M,)
     uint8 or None."""
     from ..io.atomic import atomic_path
     from ..io.pointclouds import write_ply
@@ -74,13 +74,13 @@ def write_outputs(job, out: Path, queries, scores, centres, colour, voxel_labels
                        f"{len(s)} points above tau = {config.tau:g}")
         for f in frames:
             heat = frame_heat(f, s, sq, config.stride)
-            rgb = read_rgb(sq.image(f.frame))
+            rgb = read_rgb(image_path(f.frame))
             save_heat_overlay_png(folder / "frames" / f"{f.frame:06d}.png", rgb, heat,
                                   f'"{q}" in frame {f.frame:06d} (each pixel: its voxel\'s '
                                   f"{config.score}; white outline: above tau)",
                                   vmin=vmin, vmax=vmax, value_label=score_name, tau=config.tau)
         mid = frames[len(frames) // 2]
-        rgb = read_rgb(sq.image(mid.frame))
+        rgb = read_rgb(image_path(mid.frame))
         picture, _, _ = render_cloud(centres, scalar_colours(s, vmin, vmax), camera=camera,
                                      poses=poses, K=Ks, frame_hw=depth_hw)
         save_query_panel(folder / "panel.png", rgb, picture,

@@ -4,41 +4,18 @@ Three geometries for the same cached network outputs (docs/design.md section 5):
 
 - ``pred``: the dump's depth, K and ``T_world_cam`` (the protocol);
 - ``gt-poses``: the dump's depth and K with the dataset's poses (``poses/SS.txt``, camera 0,
-  moved to camera 2 by P2's baseline), the depth times one factor per sequence: the median
+  moved to camera 2 by P2's baseline: datasets/kitti.py ``KittiSequence.gt_poses``), the depth times one factor per sequence: the median
   of LiDAR depth / predicted depth over the scored points of the sequence;
 - ``lidar``: the LiDAR points themselves (camera 2: ``T_cam2_cam0 @ Tr @ X``) lifted with the
   dataset's poses and projected with P2's K: what perfect geometry reaches with this model.
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from ..errors import FileFormatError
 from ..geometry.lifting import ViewGeometry, backproject
-from ..geometry.transforms import invert_se3
 
 RUNGS = ("pred", "gt-poses", "lidar")
-
-
-def dataset_cam2_poses(kitti: Path, seq: str, calib, n_frames: int) -> np.ndarray | None:
-    """(N, 4, 4) float64 T_world_cam2 from ``ROOT/poses/SS.txt`` (T_world_cam0 rows), or
-    None when the sequence has no ground-truth poses (KITTI publishes them for 00-10).
-
-    calib: the sequence's KittiCalib (P2 gives camera 2's offset from camera 0)."""
-    from ..io.trajectories import read_kitti_poses
-
-    path = Path(kitti) / "poses" / f"{seq}.txt"
-    if not path.is_file():
-        return None
-    T_world_cam0 = read_kitti_poses(path)
-    if len(T_world_cam0) != n_frames:
-        raise FileFormatError(where=path, expected=f"{n_frames} poses (sequence {seq} has "
-                              f"{n_frames} frames)", found=f"{len(T_world_cam0)}",
-                              fix="use the KITTI odometry ground-truth poses of this sequence")
-    T_cam0_cam2 = invert_se3(calib.T_cam_cam0("P2"))
-    return T_world_cam0 @ T_cam0_cam2
 
 
 def lidar_points_cam2(points_velo: np.ndarray, calib) -> np.ndarray:

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import check_finite
+from ..datasets import kitti
+from ..datasets.semantic_kitti import labels_folder
 from ..errors import ConfigError, ShapeError
 from ..geometry.transforms import invert_se3, is_rotation, matmul_fixed
 from ..io.kitti import KittiCalib
@@ -144,7 +146,7 @@ def run(job: SynthJob) -> Result:
             T_map_cam0 = trajectory.camera_path(line, config.frames, config.step, rng)
             sky_up = (0.0, 0.0, 1.0)
     P, Tr = writer.kitti_calibration(config.width, config.height)
-    calib = KittiCalib(P=P, Tr=Tr, path=out / "sequences" / config.sequence / "calib.txt")
+    calib = KittiCalib(P=P, Tr=Tr, path=kitti.calib_file(out, config.sequence))
     T_cam0_cam2 = invert_se3(calib.T_cam_cam0("P2"))
     T_world_map = invert_se3(T_map_cam0[0])
     T_world_cam0 = matmul_fixed(T_world_map, T_map_cam0)
@@ -180,10 +182,14 @@ def run(job: SynthJob) -> Result:
                               else "ignore", "pixels": int(pixel_counts[k]),
                               "lidar_points": int(lidar_counts[k])})
     seq = config.sequence
+    def rel(path: Path) -> str:
+        return path.relative_to(out).as_posix()
+
     paths = {"kitti_root": ".", "labels": "labels", "gt_dump": "gt",
-             "image_2": f"sequences/{seq}/image_2", "velodyne": f"sequences/{seq}/velodyne",
-             "lidar_labels": f"sequences/{seq}/labels",
-             "calib": f"sequences/{seq}/calib.txt", "poses": f"poses/{seq}.txt",
+             kitti.IMAGE_DIR: rel(kitti.image_file(out, seq, 0).parent),
+             kitti.VELODYNE_DIR: rel(kitti.velodyne_file(out, seq, 0).parent),
+             "lidar_labels": rel(labels_folder(out, seq)),
+             "calib": rel(kitti.calib_file(out, seq)), "poses": rel(kitti.poses_file(out, seq)),
              "mesh": "scene/mesh.ply", "mesh_labels": "scene/mesh_labels.npy",
              **{f"model_{k}": str(p.relative_to(out)) for k, p in models.items()}}
     result = Result(

@@ -124,8 +124,7 @@ class KittiWriter:
     def __init__(self, root: str | Path, seq: str = "00"):
         self.root = Path(root)
         self.seq = seq
-        self.seq_dir = self.root / "sequences" / seq
-        self.label_dir = self.root / "labels" / seq
+        self.labels_root = self.root / "labels"  # the pseudo labels, LABELS/SS/%06d.png
         self.gt_dir = self.root / "gt" / seq
 
     def frame(self, i: int, rgb: np.ndarray, labels: np.ndarray, depth: np.ndarray,
@@ -134,21 +133,26 @@ class KittiWriter:
         depth: (H, W) float32 z-depth of camera 2, metres (0 = no surface).
         velodyne: KITTI .bin bytes (float32 x, y, z, reflectance; Velodyne frame).
         lidar_labels: SemanticKITTI .label bytes (uint32 per point), or None."""
+        from ..datasets import kitti
+        from ..datasets.pseudo_labels import label_path
+        from ..datasets.semantic_kitti import label_file
         from ..io.labels import write_label_png
 
-        write_png(self.seq_dir / "image_2" / f"{i:06d}.png", rgb)
-        write_label_png(self.label_dir / f"{i:06d}.png", labels)
+        write_png(kitti.image_file(self.root, self.seq, i), rgb)
+        write_label_png(label_path(self.labels_root, self.seq, i), labels)
         write_npy(self.gt_dir / "depth" / f"{i:06d}.npy", depth.astype(np.float32))
-        write_bytes(self.seq_dir / "velodyne" / f"{i:06d}.bin", velodyne)
+        write_bytes(kitti.velodyne_file(self.root, self.seq, i), velodyne)
         if lidar_labels is not None:
-            write_bytes(self.seq_dir / "labels" / f"{i:06d}.label", lidar_labels)
+            write_bytes(label_file(self.root, self.seq, i), lidar_labels)
 
     def sequence(self, P: dict[str, np.ndarray], Tr: np.ndarray, T_world_cam0: np.ndarray,
                  T_world_cam2: np.ndarray, times: str) -> None:
         """T_world_cam0, T_world_cam2: (N, 4, 4) float64 camera-to-world (KITTI world)."""
-        write_text(self.seq_dir / "calib.txt", calib_text(P, Tr))
-        write_text(self.seq_dir / "times.txt", times)
-        write_kitti_poses(self.root / "poses" / f"{self.seq}.txt", T_world_cam0)
+        from ..datasets import kitti
+
+        write_text(kitti.calib_file(self.root, self.seq), calib_text(P, Tr))
+        write_text(kitti.times_file(self.root, self.seq), times)
+        write_kitti_poses(kitti.poses_file(self.root, self.seq), T_world_cam0)
         write_kitti_poses(self.gt_dir / "poses.txt", T_world_cam2)
         K = P["P2"][:, :3]
         write_text(self.gt_dir / "intrinsics.txt",

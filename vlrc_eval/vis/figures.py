@@ -121,7 +121,7 @@ def save_seg_panel(path: str | Path, rgb: np.ndarray, pseudo_labels: np.ndarray 
     fig, rows = _panel_figure(4, (H, W))
     (a0, s0), (a1, s1), (a2, s2), (a3, s3) = rows
     a0.imshow(rgb)
-    a0.set_title(f"{title}: input (image_2)" if title else "input (image_2)", fontsize=10)
+    a0.set_title(f"{title}: input (camera 2)" if title else "input (camera 2)", fontsize=10)
     s0.set_axis_off()
     if pseudo_labels is not None:
         a1.imshow(label_picture(pseudo_labels, rgb), interpolation="nearest")

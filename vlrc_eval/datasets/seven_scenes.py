@@ -16,8 +16,8 @@ import numpy as np
 
 from .._checks import check_finite
 from ..errors import FileFormatError, ShapeError
-from .depth_files import read_depth
-from .numeric_rows import read_numeric_rows
+from ..io.depth_files import read_depth
+from ..io.numeric_rows import read_numeric_rows
 
 FRAME = re.compile(r"^frame-(\d{6})\.depth\.png$")
 DEPTH_MM_INVALID = 65535
