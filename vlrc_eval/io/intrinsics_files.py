@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, FileFormatError, ShapeError
-from .dumps import PredictionDump, is_sequence_folder
+from .dumps import PredictionDump
 from .kitti import read_calib
 from .npz_members import load_npy
 from .numeric_rows import as_K_stack, read_K_text
