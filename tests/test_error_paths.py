@@ -116,7 +116,7 @@ def test_kitti_and_evalset_errors(tmp_path):
     with pytest.raises(FileFormatError, match="a KITTI calibration file, found no such file"):
         read_calib(tmp_path / "calib.txt")
     with pytest.raises(FileFormatError, match="calib.txt: expected a KITTI calib.txt, found no "
-                       "such file; check --kitti ROOT"):
+                       "such file. Fix: check --kitti ROOT"):
         read_sequence_calib(tmp_path, "00")
     (tmp_path / "sequences" / "00").mkdir(parents=True)
     with pytest.raises(FileFormatError, match="image_2 folder of %06d.png images"):

@@ -1,6 +1,7 @@
 """Imports go one way, with no cycles (docs/design.md section 8):
 
-    cli, api -> protocols -> {io, vis, models, synth, kernels} -> metrics -> geometry -> leaf
+    cli, api -> protocols -> synth -> datasets -> {io, vis, models, kernels} -> metrics
+        -> geometry -> leaf  (a module may skip floors)
 
 ``cli`` (the click commands, ``__main__``) and ``api`` (the Python functions) are the two
 front ends: both build a protocol's Job and call its ``run``; neither imports the other.
