@@ -5,7 +5,8 @@ import pytest
 from _seg_scenes import K, TR, T2, write_png
 from vlrc_eval.errors import FileFormatError, ShapeError
 from vlrc_eval.datasets.evalset import read_frame, read_manifest, write_frame, write_manifest
-from vlrc_eval.datasets.kitti import image_paths, list_kitti_sequences, sequence_dir, sequence_length
+from vlrc_eval.datasets.kitti import (image_paths, list_kitti_sequences, sequence_dir,
+                                      sequence_length)
 from vlrc_eval.io.evalset import EvalPoints as FramePoints
 from vlrc_eval.io.kitti import project_lidar, read_times, read_velodyne
 from vlrc_eval.io.labels import check_labels, read_label_png, write_label_png

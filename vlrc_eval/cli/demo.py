@@ -79,7 +79,8 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
         "  vlrc-eval depth --gt GT_DEPTH --pred YOUR_DUMPS/00 --preset kitti -o depth.json",
         f"  vlrc-eval pose --gt KITTI_{kn.POSES_HINT.replace('SS', '00')} --pred YOUR_DUMPS/00 "
         "-o pose.json",
-        f"  vlrc-eval intrinsics --gt KITTI_{kn.CALIB_HINT.replace('SS', '00')} --pred YOUR_DUMPS/00 "
+        f"  vlrc-eval intrinsics --gt KITTI_{kn.CALIB_HINT.replace('SS', '00')} "
+        "--pred YOUR_DUMPS/00 "
         "-o intrinsics.json",
         f"  (the same commands on this demo: --kitti {p['kitti']} --pred {p['dumps']}/exact "
         f"--model {p['models']}/synth_clip.onnx --text-embeddings "

@@ -37,7 +37,8 @@ FORMATS = ("tum", "kitti", "kitti-indexed", "npy", "dump", "co3d")
 @click.option("--gt-format", type=click.Choice(FORMATS), help="Override the detected format.")
 @click.option("--pred-format", type=click.Choice(FORMATS), help="Override the detected format.")
 @click.option("--calib", type=click.Path(path_type=Path),
-              help=f"KITTI {kn.CALIB_FILE} (or KITTI ROOT) to move camera-0 GT to camera 2 for dumps.")
+              help=f"KITTI {kn.CALIB_FILE} (or KITTI ROOT) to move camera-0 GT to camera 2 "
+                   "for dumps.")
 @click.option("--dump-camera", type=click.Choice(["P2", "P0"]),
               help="Camera a dump's poses describe on KITTI (default P2: GT is converted).")
 @click.option("--auc/--no-auc", "auc", default=None,

@@ -25,7 +25,6 @@ from ..cityscapes import IGNORE
 from ..errors import ConfigError, FileFormatError
 from ..io.kitti import KittiCalib, project_lidar, read_calib, read_times, read_velodyne
 from .base import Dataset, FramePoints, Sequence
-
 from .kitti_names import (CALIB_FILE, CALIB_HINT, IMAGE_DIR, IMAGES_HINT, LAYOUT,  # noqa: F401
                           POSES_DIR, POSES_HINT, SEQUENCES, TIMES_FILE, VELODYNE_DIR)
 

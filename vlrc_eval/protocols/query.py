@@ -203,7 +203,8 @@ def fuse_frames(frames, j0: int, j1: int, dv, n: int, config: QueryConfig, windo
     ((j1 - j0, D) float64, in place), frame by frame in order.
 
     frames: the lifted frames (``_Frame``, with ``voxel``); dv: the dump's views
-    (io/dump_views.py DumpViews), n the sequence's length; window_features(k): frame k's unit-length ``FeatureMap``. Each frame's window is
+    (io/dump_views.py DumpViews), n the sequence's length; window_features(k): frame k's
+    unit-length ``FeatureMap``. Each frame's window is
     loaded as it slides (views and feature maps kept for the frames it shares with the next).
     """
     stack = FeatureStack(min(config.window, n))
