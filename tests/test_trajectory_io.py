@@ -6,7 +6,7 @@ import pytest
 
 from vlrc_eval.errors import ConfigError, ConventionError, FileFormatError, ShapeError
 from vlrc_eval.geometry.transforms import matrix_to_quat_xyzw
-from vlrc_eval.datasets.kitti import calib_for_poses as find_kitti_calib
+from vlrc_eval.datasets.kitti import calib_for_poses as find_kitti_calib, poses_folder_of_root
 from vlrc_eval.io.trajectories import (associate_stamps, detect_trajectory_format,
                                        list_trajectories, read_trajectory)
 from test_alignment import random_trajectory
@@ -161,8 +161,9 @@ def test_folders_and_kitti_root(tmp_path, traj):
     write_kitti(root / "poses" / "09.txt", traj)
     write_kitti(root / "poses" / "10.txt", traj)
     (root / "sequences" / "09" / "calib.txt").write_text("P2: " + " ".join(["1"] * 12))
-    seqs, single = list_trajectories(root)
+    seqs, single = list_trajectories(poses_folder_of_root(root))
     assert sorted(seqs) == ["09", "10"] and not single
+    assert poses_folder_of_root(tmp_path) == tmp_path
     assert find_kitti_calib(root / "poses" / "09.txt", "09") == \
         root / "sequences" / "09" / "calib.txt"
     assert find_kitti_calib(root / "poses" / "10.txt", "10") is None

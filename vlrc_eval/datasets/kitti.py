@@ -92,6 +92,15 @@ def poses_file(root: str | Path, seq: str) -> Path:
     return Path(root) / POSES_DIR / f"{seq}.txt"
 
 
+def poses_folder_of_root(path: str | Path) -> Path:
+    """A KITTI odometry ROOT (``poses/`` beside ``sequences/``) -> its poses folder; any other
+    path as it is."""
+    path = Path(path)
+    if (path / POSES_DIR).is_dir() and (path / SEQUENCES).is_dir():
+        return path / POSES_DIR
+    return path
+
+
 def poses_hint(seq: str) -> str:
     """``ROOT/poses/SS.txt`` in words, for messages."""
     return f"ROOT/{POSES_DIR}/{seq}.txt"

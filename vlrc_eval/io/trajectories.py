@@ -214,8 +214,9 @@ TRAJECTORY_SUFFIXES = (".txt", ".npy", ".npz", ".csv", ".tum", ".json")
 def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
     """Sequence name -> trajectory path under ``root``; and whether ``root`` is one sequence.
 
-    ``root`` may be one file (name = its stem), one dump folder, a KITTI odometry ROOT (its
-    ``poses/`` folder is used), or a folder of trajectory files / dumps named by sequence.
+    ``root`` may be one file (name = its stem), one dump folder, or a folder of trajectory
+    files / dumps named by sequence (a KITTI odometry ROOT's poses folder: datasets/kitti.py
+    ``poses_folder_of_root`` finds it).
     """
     from .dumps import resolve_dump_path
 
@@ -227,8 +228,6 @@ def list_trajectories(root: str | Path) -> tuple[dict[str, Path], bool]:
         return {root.stem: root}, True
     if is_sequence_folder(root):
         return {root.name: root}, True
-    if (root / "poses").is_dir() and (root / "sequences").is_dir():
-        root = root / "poses"
     out: dict[str, Path] = {}
     for child in sorted(root.iterdir()):
         if child.name.startswith("."):

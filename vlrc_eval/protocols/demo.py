@@ -421,7 +421,9 @@ def _pictures(config: DemoConfig, out: Path, kitti: Path, dumps: dict) -> dict:
     frame = config.frame
     pictures = out / "pictures"
     rgb = cv2.imread(str(kitti_layout.image_file(kitti, SEQ, frame)))[:, :, ::-1]
-    labels = cv2.imread(str(kitti / "labels" / SEQ / f"{frame:06d}.png"), cv2.IMREAD_UNCHANGED)
+    from ..datasets.pseudo_labels import label_path
+
+    labels = cv2.imread(str(label_path(kitti / "labels", SEQ, frame)), cv2.IMREAD_UNCHANGED)
     fig, ax, side = picture_figure(rgb.shape[:2], side="legend")
     ax.imshow(np.concatenate([rgb, label_picture(labels)], axis=0), interpolation="nearest")
     ax.set_title(f"frame {frame}: {kitti_layout.IMAGE_DIR} (top) and its trainId labels "

@@ -249,8 +249,10 @@ def pair_sequences(gt: Path, pred: Path, sequences: Sequence[str] | None = None,
                    gt_for_all: bool = False) -> tuple[list[tuple[str, Path, Path]], list[str]]:
     """(name, gt path, pred path) per sequence by the one pairing rule of
     :mod:`.pairing` (the GT decides), and the predicted sequences left unscored."""
-    gt_map, gt_single = list_trajectories(gt)
-    pred_map, pred_single = list_trajectories(pred)
+    from ..datasets.kitti import poses_folder_of_root
+
+    gt_map, gt_single = list_trajectories(poses_folder_of_root(gt))
+    pred_map, pred_single = list_trajectories(poses_folder_of_root(pred))
     return pairing.pair_sequences(gt_map, pred_map, gt, pred, sequences, gt_for_all,
                                   gt_single, pred_single)
 

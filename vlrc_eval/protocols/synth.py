@@ -224,7 +224,7 @@ def prepare_folder(out: Path, config: SynthConfig) -> None:
                               fix="pass a new folder (synth never writes over other data)")
         seq = config.sequence
         _refuse_other_sequence(out, seq)
-        for folder in (out / "sequences" / seq, out / "labels" / seq, out / "gt" / seq):
+        for folder in (kitti.sequences_dir_of(out) / seq, out / "labels" / seq, out / "gt" / seq):
             if not folder.is_dir():
                 continue
             for path in folder.rglob("*"):
@@ -245,7 +245,8 @@ def _refuse_other_sequence(out: Path, seq: str) -> None:
         previous = read_result(out / MANIFEST).config.get("sequence")
     except InputError:
         previous = None
-    others = sorted(p.name for p in (out / "sequences").glob("*") if p.is_dir() and p.name != seq)
+    others = sorted(p.name for p in kitti.sequences_dir_of(out).glob("*")
+                    if p.is_dir() and p.name != seq)
     if previous not in (None, seq) or others:
         held = previous if previous not in (None, seq) else others[0]
         raise ConfigError(where=out, expected=f"a root for sequence {seq} alone (synth.json and "
