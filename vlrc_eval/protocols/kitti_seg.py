@@ -25,7 +25,7 @@ from ..errors import ConfigError, FileFormatError
 from ..geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
                                 window_range)
 from ..geometry.pinhole import GridMap
-from ..datasets.kitti import KittiDataset, KittiSequence
+from ..datasets.kitti import KittiDataset, KittiSequence, dataset_fingerprint
 from ..io.dump_views import DumpViews
 from ..io import tables
 from ..io.tables import Column
@@ -517,8 +517,6 @@ def run(job: KittiSegJob) -> Result:
     dumps, lengths, unscored = _open_dumps(job, dataset)
     plan = plan_targets(job, lengths)
     whole_plan = plan_targets(replace(job, shard=(0, 1)), lengths)
-    if dataset.evalset is not None:
-        dataset.evalset.manifest  # read (and checked) before the first frame
     timer.io += time.perf_counter() - t0
 
     C = len(config.classes)
@@ -547,8 +545,6 @@ def run(job: KittiSegJob) -> Result:
                 sq.calib  # noqa: B018
             dv = DumpViews(dumps[seq], sq.image_hw)
             if dataset.evalset is not None:
-                from ..datasets.kitti import dataset_fingerprint
-
                 dataset.evalset.check(seq, sq.image_hw, targets,
                                       dataset_fingerprint(job.kitti, [seq]))
             T_gt = _sequence_rungs(job, config, rungs, sq, dv, tally, notes, whole_plan[seq])
