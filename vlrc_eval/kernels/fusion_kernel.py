@@ -1,0 +1,144 @@
+"""OpenScene's 2D-3D fusion of one frame into per-vertex sums and counts, compiled (numba):
+``geometry.fusion.map_vertices`` + ``sample_map`` + the running sum of ``fuse_frames``, in one
+pass over the vertices (docs/scannet-seg.md "Scene mode").
+
+Arrays in, arrays out: the caller keeps ``sums`` (N, C) float32, ``counts`` (N,) int64 and
+``zmin`` (N,) float64 and hands them to every frame in turn, so memory stays flat in the number
+of frames (no (N, frames) visibility matrix, no stacked maps). Vertices are independent: numba's
+threads (``prange``) take chunks of them and the result does not depend on who took what. The
+float operations are the reference's, in its order (projection in float64 summed
+``((r0 x + r1 y) + r2 z) + t``, round half to even, the four bilinear taps in float32 summed
+left to right, then added to the running sum), so the sums equal ``fuse_frames``' bit for bit
+on the same machine.
+
+numba is imported (and the kernel compiled, or read from numba's cache) on the first call.
+"""
+from __future__ import annotations
+
+import threading
+from functools import lru_cache
+
+import numpy as np
+
+_LOCK = threading.Lock()
+CHUNK = 4096
+
+
+def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, counts,
+          zmin):  # pragma: no cover (compiled)
+    n = xyz.shape[0]
+    H, W = depth.shape
+    C = table.shape[1]
+    sx, sy, bx, by = taps[0], taps[1], taps[2], taps[3]
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    fw_max = np.float32(fw - 1)
+    fh_max = np.float32(fh - 1)
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for k in _prange(n_chunks):
+        for i in range(k * CHUNK, min(n, (k + 1) * CHUNK)):
+            x, y, zw = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+            px = ((T[0, 0] * x + T[0, 1] * y) + T[0, 2] * zw) + T[0, 3]
+            py = ((T[1, 0] * x + T[1, 1] * y) + T[1, 2] * zw) + T[1, 3]
+            z = ((T[2, 0] * x + T[2, 1] * y) + T[2, 2] * zw) + T[2, 3]
+            if not z > 0:
+                continue
+            uf = px * fx / z + cx
+            vf = py * fy / z + cy
+            if not (np.isfinite(uf) and np.isfinite(vf)):
+                continue
+            uf = np.rint(uf)
+            vf = np.rint(vf)
+            if uf < cut or vf < cut or uf >= W - cut or vf >= H - cut:
+                continue
+            u = np.int64(uf)
+            v = np.int64(vf)
+            d = np.float64(depth[v, u])
+            if not (d > 0 and abs(d - z) <= ratio * d):
+                continue
+            xm = min(max(np.float32(u) * sx + bx, zero), fw_max)
+            ym = min(max(np.float32(v) * sy + by, zero), fh_max)
+            x0 = np.int64(xm)
+            y0 = np.int64(ym)
+            ax = xm - np.float32(x0)
+            ay = ym - np.float32(y0)
+            x1 = min(x0 + 1, fw - 1)
+            y1 = min(y0 + 1, fh - 1)
+            w0 = (one - ax) * (one - ay)
+            w1 = ax * (one - ay)
+            w2 = (one - ax) * ay
+            w3 = ax * ay
+            r0 = y0 * fw + x0
+            r1 = y0 * fw + x1
+            r2 = y1 * fw + x0
+            r3 = y1 * fw + x1
+            for c in range(C):
+                s = w0 * table[r0, c] + w1 * table[r1, c]
+                s = s + w2 * table[r2, c]
+                s = s + w3 * table[r3, c]
+                sums[i, c] += s
+            counts[i] += 1
+            if z < zmin[i]:
+                zmin[i] = z
+
+
+@lru_cache(maxsize=1)
+def _compiled():
+    import os
+
+    import numba
+
+    global _prange
+    if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:  # as lift_kernel: OpenMP first
+        numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+    _prange = numba.prange
+    return numba.njit(parallel=True, cache=True, boundscheck=False,
+                      error_model="numpy")(_fuse)
+
+
+_prange = range  # replaced by numba.prange before the kernel compiles
+
+
+def fuse_frame(xyz: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: np.ndarray,
+               feature_map: np.ndarray, sums: np.ndarray, counts: np.ndarray,
+               zmin: np.ndarray, cut_bound: int = 10, ratio: float = 0.25,
+               threads: int | None = None) -> None:
+    """Add one frame to the running fusion (in place).
+
+    xyz: (N, 3) float64 metres, world frame. T_world_cam: (4, 4) float64.
+    K: (3, 3) float64 pixels of the depth grid. depth: (H, W) float32 metres (0, NaN = none).
+    feature_map: (h, w, C) float32 the frame's dense map, made for the image the depth grid
+    stretches over (read by docs/design.md section 1).
+    sums: (N, C) float32, counts: (N,) int64, zmin: (N,) float64 metres (inf to start).
+    threads: numba threads (default ``kernels.threaded.thread_count()``).
+    """
+    from ..geometry.fusion import map_taps
+    from .threaded import thread_count
+
+    import numba
+
+    xyz = np.ascontiguousarray(xyz, np.float64)
+    fm = np.asarray(feature_map, np.float32)
+    h, w, C = fm.shape
+    table = np.ascontiguousarray(fm.reshape(h * w, C))
+    depth = np.ascontiguousarray(depth, np.float32)
+    if sums.shape != (len(xyz), C) or sums.dtype != np.float32 or counts.shape != (len(xyz),) \
+            or zmin.shape != (len(xyz),):
+        from ..errors import ShapeError
+
+        raise ShapeError(expected=f"running sums ({len(xyz)}, {C}) float32 and counts / zmin "
+                         f"({len(xyz)},)", found=f"sums {sums.shape} {sums.dtype}, counts "
+                         f"{counts.shape}, zmin {zmin.shape}: they do not fit",
+                         fix="start the sums with zeros of the vertices and the map's channels")
+    T = np.ascontiguousarray(np.linalg.inv(np.asarray(T_world_cam, np.float64)))
+    kernel = _compiled()
+    parts = max(1, min(threads or thread_count(), numba.config.NUMBA_NUM_THREADS))
+    with _LOCK:
+        before = numba.get_num_threads()
+        numba.set_num_threads(parts)
+        try:
+            kernel(xyz, T, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
+                   depth, int(cut_bound), float(ratio), map_taps((h, w), depth.shape), h, w,
+                   table, sums, counts, zmin)
+        finally:
+            numba.set_num_threads(before)
