@@ -9,70 +9,7 @@ from vlrc_eval.errors import ShapeError
 from vlrc_eval.geometry.fusion import fuse_frames, map_vertices, sample_map
 from vlrc_eval.kernels.fusion_kernel import fuse_frame
 
-
-def look_at(eye, target):
-    """(4, 4) T_world_cam of an OpenCV camera at ``eye`` looking at ``target`` (world z up)."""
-    f = np.asarray(target, float) - eye
-    f /= np.linalg.norm(f)
-    r = np.cross(f, [0, 0, 1.0])
-    r /= np.linalg.norm(r)
-    d = np.cross(f, r)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([r, d, f], axis=1)
-    T[:3, 3] = eye
-    return T
-
-
-def box_room(rng, n=6000):
-    """Vertices on the floor and walls of a 4 x 3 x 2.5 m box, plus a cube inside (occluder)."""
-    faces = []
-    for axis, value in ((2, 0.0), (0, 0.0), (0, 4.0), (1, 0.0), (1, 3.0)):
-        p = rng.uniform([0, 0, 0], [4, 3, 2.5], (n // 6, 3))
-        p[:, axis] = value
-        faces.append(p)
-    cube = rng.uniform([1.5, 1.2, 0], [2.3, 2.0, 0.8], (n // 6, 3))
-    k = rng.integers(0, 3, len(cube))
-    cube[np.arange(len(cube)), k] = np.where(rng.random(len(cube)) < 0.5,
-                                             [1.5, 1.2, 0][0], [2.3, 2.0, 0.8][0])
-    faces.append(cube)
-    return np.concatenate(faces)
-
-
-def render_depth(xyz, T, K, hw):
-    """z-buffer of the vertices splatted 3 x 3 (a dense-enough depth map for the test)."""
-    H, W = hw
-    p = (np.linalg.inv(T) @ np.c_[xyz, np.ones(len(xyz))].T).T
-    z = p[:, 2]
-    ok = z > 0.1
-    u = np.round(p[ok, 0] * K[0, 0] / z[ok] + K[0, 2]).astype(int)
-    v = np.round(p[ok, 1] * K[1, 1] / z[ok] + K[1, 2]).astype(int)
-    depth = np.full((H, W), np.inf)
-    for du in (-1, 0, 1):
-        for dv in (-1, 0, 1):
-            uu, vv = u + du, v + dv
-            m = (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)
-            np.minimum.at(depth, (vv[m], uu[m]), z[ok][m])
-    depth[~np.isfinite(depth)] = 0
-    return depth.astype(np.float32)
-
-
-def openscene_mapping(pose, coords, depth, K, image_dim, cut_bound, vis_thres):
-    """A plain port of compute_mapping (image_dim = (W, H)): returns (N, 3) rows, cols, mask."""
-    mapping = np.zeros((3, coords.shape[0]), dtype=int)
-    coords_new = np.concatenate([coords, np.ones([coords.shape[0], 1])], axis=1).T
-    p = np.matmul(np.linalg.inv(pose), coords_new)
-    p[0] = (p[0] * K[0][0]) / p[2] + K[0][2]
-    p[1] = (p[1] * K[1][1]) / p[2] + K[1][2]
-    with np.errstate(invalid="ignore"):
-        pi = np.round(p).astype(int)
-    inside = (pi[0] >= cut_bound) * (pi[1] >= cut_bound) * (pi[0] < image_dim[0] - cut_bound) \
-        * (pi[1] < image_dim[1] - cut_bound)
-    d = depth[pi[1][inside], pi[0][inside]]
-    inside[inside] = np.abs(d - p[2][inside]) <= vis_thres * d
-    mapping[0][inside] = pi[1][inside]
-    mapping[1][inside] = pi[0][inside]
-    mapping[2][inside] = 1
-    return mapping.T
+from _indoor_scene import box_room, look_at, openscene_mapping, render_depth
 
 
 @pytest.fixture(scope="module")
