@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FileFormatError
+from ..errors import ConfigError, FileFormatError
 
 SEGS = "_vh_clean_2.0.010000.segs.json"
 AGGREGATION = ".aggregation.json"
@@ -214,3 +214,31 @@ def read_ply_labels(path: Path) -> np.ndarray:
                               found=f"properties {list(v.dtype.names)}",
                               fix=f"use <scene>{LABELS_PLY}")
     return v["label"].astype(np.int64)
+
+
+SCANNET_LABEL_COLUMN = {"scannet20": "nyu40id", "scannet200": "id"}
+
+
+def scannet_reader(scans, bench_name: str, kind: str):
+    """A reader ``scene folder -> (N,) int64 ids`` of raw ScanNet scenes for ``bench_name``
+    (scannet20 / scannet200); kind ``semantic`` or ``instance`` (docs/benchmarks.md "Ground
+    truth from ScanNet scenes"). ScanNet20's semantic ids come from ``_vh_clean_2.labels.ply``
+    when the scene has it. Shared by ``seg3d --gt scans/`` (protocols/bench3d.py) and the
+    ScanNet frames layout (datasets/scannet.py)."""
+    if bench_name not in SCANNET_LABEL_COLUMN:
+        raise ConfigError(where="--gt", expected="a folder of <scene>.txt / .npy ground truth "
+                          f"for {bench_name} (ScanNet scene folders are read for scannet20 "
+                          "and scannet200)", found=f"ScanNet scene folders in {scans}",
+                          fix="pass the benchmark's ground-truth files")
+    tsv = find_label_map(scans)
+    mapping = read_label_map(tsv, SCANNET_LABEL_COLUMN[bench_name])
+
+    def read(scene_dir):
+        scene_dir = Path(scene_dir)
+        ply = scene_dir / f"{scene_dir.name}{LABELS_PLY}"
+        if kind == "semantic" and bench_name == "scannet20" and ply.is_file():
+            return read_ply_labels(ply)
+        labels, instances = scene_ids(scene_dir, mapping, tsv)
+        return labels if kind == "semantic" else instances
+
+    return read

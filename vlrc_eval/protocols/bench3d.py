@@ -15,6 +15,8 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from ..errors import ConfigError, FileFormatError
+# ScanNet scene folders read as ground truth: with their readers (also datasets/scannet.py)
+from ..io.scannet_scene import SCANNET_LABEL_COLUMN, scannet_reader  # noqa: F401
 from .presets import load_presets
 
 PRESET_FILE = "seg3d"  # protocols/seg3d.toml, shared by seg3d and inst3d
@@ -177,37 +179,6 @@ def scenes_record(name: str, pairs) -> dict:
 
     return {f"{name}_sha256": list_digest([f"{s}:{files_fingerprint(files(s, p))}"
                                            for s, p in pairs])}
-
-
-SCANNET_LABEL_COLUMN = {"scannet20": "nyu40id", "scannet200": "id"}
-
-
-def scannet_reader(scans, bench_name: str, kind: str):
-    """A reader ``scene folder -> (N,) int64 ids`` of raw ScanNet scenes for ``bench_name``
-    (scannet20 / scannet200); kind ``semantic`` or ``instance`` (docs/benchmarks.md "Ground
-    truth from ScanNet scenes"). ScanNet20's semantic ids come from ``_vh_clean_2.labels.ply``
-    when the scene has it."""
-    from ..io import scannet_scene as ss
-
-    if bench_name not in SCANNET_LABEL_COLUMN:
-        raise ConfigError(where="--gt", expected="a folder of <scene>.txt / .npy ground truth "
-                          f"for {bench_name} (ScanNet scene folders are read for scannet20 "
-                          "and scannet200)", found=f"ScanNet scene folders in {scans}",
-                          fix="pass the benchmark's ground-truth files")
-    tsv = ss.find_label_map(scans)
-    mapping = ss.read_label_map(tsv, SCANNET_LABEL_COLUMN[bench_name])
-
-    def read(scene_dir):
-        from pathlib import Path
-
-        scene_dir = Path(scene_dir)
-        ply = scene_dir / f"{scene_dir.name}{ss.LABELS_PLY}"
-        if kind == "semantic" and bench_name == "scannet20" and ply.is_file():
-            return ss.read_ply_labels(ply)
-        labels, instances = ss.scene_ids(scene_dir, mapping, tsv)
-        return labels if kind == "semantic" else instances
-
-    return read
 
 
 def ground_truth(gt, bench_name: str, kind: str):
