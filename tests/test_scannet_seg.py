@@ -168,7 +168,7 @@ def test_invalid_poses_counted(rooms):
     res = ss.run(job(tmp, frame_stride=1), dataset=ds, scorer=scorer)
     assert res.metrics["n_invalid_poses"] == 2  # frame 3 of each scene
     assert res.metrics["n_frames"] == 2 * (N_FRAMES - 1)
-    assert res.per_sequence["scene0000_00"]["invalid_poses"] == 1
+    assert res.per_sequence["scene0000_00"]["n_invalid_poses"] == 1
 
 
 def plain_window_labels(seq, maps, chosen, t, window, geometry):

@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "merge": ("vlrc_eval.cli.merge", "Merge shard results exactly from their state sums."),
     "export": ("vlrc_eval.cli.export", "Export CLIPSeg / SegFormer / CLIP checkpoints to ONNX + sidecar."),
     "seg3d": ("vlrc_eval.cli.seg3d", "3D semantic segmentation benchmarks (ScanNet, Matterport3D, nuScenes)."),
+    "scannet-seg": ("vlrc_eval.cli.scannet_seg", "Indoor open-vocabulary 3D segmentation with GT or predicted geometry."),
     "inst3d": ("vlrc_eval.cli.inst3d", "3D instance AP as ScanNet's evaluate_semantic_instance.py."),
     "make-gt": ("vlrc_eval.cli.make_gt", "Benchmark ground truth: ScanNet vertex labels, KITTI LiDAR depth."),
     "table": ("vlrc_eval.cli.table", "The paper table of results: one row per dump, best marked."),

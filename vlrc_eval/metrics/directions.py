@@ -124,6 +124,8 @@ EXACT: dict[str, str] = {
     # mIoU(lidar) - mIoU(pred) shrinks as geometry improves; coverage counts are info)
     "geometry_loss": LOWER, "kitti_n_segments": INFO, "target_only": INFO,
     "target_only_share": INFO, "unseen": INFO,
+    # scannet-seg (issue 26): the share of scored vertices no frame kept
+    "unseen_share": INFO,
     # query's per-query rows (a text query's 3D mask against its class's points)
     "recall": HIGHER, "precision": HIGHER, "target_points": INFO, "score_min": INFO,
     "score_mean": INFO, "score_max": INFO, "selected_fraction": INFO,

@@ -173,7 +173,7 @@ def evaluated_lists(command: str, state: dict) -> dict[str, list[str]]:
 
     if command in ("pose", "intrinsics"):
         return {"sequences": list(state.get("sequences", {}))}
-    if command in ("seg3d", "inst3d"):  # split by scene
+    if command in ("seg3d", "inst3d", "scannet-seg"):  # split by scene
         return {"scenes": list(state.get("scenes", []))}
     if isinstance(state.get("frames"), dict):  # kitti-seg, label-agreement: seq -> frames
         return {"frames": [frame_name(s, int(f)) for s, fs in state["frames"].items()

@@ -17,6 +17,7 @@ PROTOCOLS = {
     "seg3d": "vlrc_eval.protocols.seg3d",
     "inst3d": "vlrc_eval.protocols.inst3d",
     "pointmap": "vlrc_eval.protocols.pointmap",
+    "scannet-seg": "vlrc_eval.protocols.scannet_seg",
 }
 
 

@@ -380,11 +380,16 @@ def window_scene(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry],
 
 
 # --- the run -------------------------------------------------------------------------------
-def open_dataset(scans: Path):
-    """The dataset layout at ``scans`` (datasets/: ScanNet's SensReader export, or Replica)."""
-    from ..datasets import scannet
+def open_dataset(scans: Path, bench_name: str):
+    """The dataset layout at ``scans`` (datasets/): NICE-SLAM's Replica renders for the
+    ``replica`` benchmark, else ScanNet scene folders with SensReader's export."""
+    if bench_name == "replica":
+        from ..datasets.replica import ReplicaDataset
 
-    return scannet.open_dataset(scans)
+        return ReplicaDataset(scans, bench_name)
+    from ..datasets.scannet import ScanNetDataset
+
+    return ScanNetDataset(scans, bench_name)
 
 
 def scene_ground_truth(job: ScannetSegJob, seq, bench) -> tuple[np.ndarray, np.ndarray]:
@@ -433,11 +438,12 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     from .bench3d import benchmark
     from .cache_dir import default_cache_dir
     from .progress import progress
+    from .provenance import list_record
 
     t0 = time.perf_counter()
     bench = benchmark(job.benchmark)
     C = len(bench.classes)
-    dataset = dataset if dataset is not None else open_dataset(job.scans)
+    dataset = dataset if dataset is not None else open_dataset(job.scans, job.benchmark)
     names = list(job.scenes) if job.scenes else dataset.sequences()
     index, count = job.shard
     chosen_scenes = [s for k, s in enumerate(names) if k % count == index]
@@ -457,7 +463,7 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     inputs = {"scans": str(job.scans), "model": str(job.model),
               "model_sha256": file_sha256(job.model) if job.model.is_file() else None,
               "dataset_sha256": dataset.fingerprint(names),
-              "scenes": list(names), "scenes_sha256": list_digest(list(names))}
+              **list_record("scenes", list(names))}
     if job.text_embeddings is not None:
         inputs["text_embeddings"] = str(job.text_embeddings)
         inputs["text_sha256"] = files_fingerprint([job.text_embeddings])
@@ -500,8 +506,8 @@ def _run_scene(job, seq, bench, scorer, text, rungs, tallies) -> dict:
             return lambda f: pred.frame(f, T_override=T_gt[f])
         return lambda f: pred.frame(f)
 
-    record = {"frames": len(frames), "chosen_frames": len(chosen),
-              "invalid_poses": int(invalid), "vertices": int(len(xyz))}
+    record = {"n_frames": len(frames), "n_chosen_frames": len(chosen),
+              "n_invalid_poses": int(invalid), "n_vertices": int(len(xyz))}
     if pred is not None:
         record["alignment"] = pred.record
     if job.mode == "scene":
@@ -512,7 +518,7 @@ def _run_scene(job, seq, bench, scorer, text, rungs, tallies) -> dict:
             p = scene_predictions(sums, counts, features)
             add_scored(tallies[rung], gt_idx, p, counts, np.where(counts > 0, zmin, np.nan),
                        job.unseen, C)
-            record[f"unseen_{rung}"] = int((counts == 0).sum())
+            record[f"n_unseen_{rung}"] = int((counts == 0).sum())
     else:
         gt_frames = [gt_geometry(seq, f, T_gt[f]) for f in chosen]
         rung_frames = {r: [geometry_of(r)(f) for f in chosen] for r in rungs}
@@ -568,8 +574,8 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
     metrics, rows = rungs[headline]
     metrics = dict(metrics)
     metrics["n_scenes"] = len(state["scenes"])
-    metrics["n_frames"] = sum(r["chosen_frames"] for r in state["per_scene"].values())
-    metrics["n_invalid_poses"] = sum(r["invalid_poses"] for r in state["per_scene"].values())
+    metrics["n_frames"] = sum(r["n_chosen_frames"] for r in state["per_scene"].values())
+    metrics["n_invalid_poses"] = sum(r["n_invalid_poses"] for r in state["per_scene"].values())
     if len(rungs) > 1:
         metrics["ladder"] = {r: {k: rungs[r][0][k] for k in ("miou", "macc", "overall_acc",
                                                               "unseen_share")}
