@@ -72,11 +72,16 @@ def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, 
             r1 = y0 * fw + x1
             r2 = y1 * fw + x0
             r3 = y1 * fw + x1
+            t0 = table[r0]  # row views: the channel loop compiles to vector instructions
+            t1 = table[r1]
+            t2 = table[r2]
+            t3 = table[r3]
+            out = sums[i]
             for c in range(C):
-                s = w0 * table[r0, c] + w1 * table[r1, c]
-                s = s + w2 * table[r2, c]
-                s = s + w3 * table[r3, c]
-                sums[i, c] += s
+                s = w0 * t0[c] + w1 * t1[c]
+                s = s + w2 * t2[c]
+                s = s + w3 * t3[c]
+                out[c] += s
             counts[i] += 1
             if z < zmin[i]:
                 zmin[i] = z
@@ -133,12 +138,16 @@ def fuse_frame(xyz: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: n
     T = np.ascontiguousarray(np.linalg.inv(np.asarray(T_world_cam, np.float64)))
     kernel = _compiled()
     parts = max(1, min(threads or thread_count(), numba.config.NUMBA_NUM_THREADS))
+    args = (xyz, T, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), depth,
+            int(cut_bound), float(ratio), map_taps((h, w), depth.shape), h, w, table, sums,
+            counts, zmin)
     with _LOCK:
         before = numba.get_num_threads()
+        if before == parts:  # setting the count costs as much as a small frame
+            kernel(*args)
+            return
         numba.set_num_threads(parts)
         try:
-            kernel(xyz, T, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
-                   depth, int(cut_bound), float(ratio), map_taps((h, w), depth.shape), h, w,
-                   table, sums, counts, zmin)
+            kernel(*args)
         finally:
             numba.set_num_threads(before)
