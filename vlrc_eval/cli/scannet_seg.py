@@ -40,17 +40,16 @@ P = click.Path(path_type=Path)
               show_default=True, help="scene: OpenScene's fusion of every chosen frame onto "
               "every vertex; window: the VLRC protocol (each target frame's visible vertices "
               "lifted and fused over a window).")
-@click.option("--frame-stride", default=20, show_default=True, type=int,
-              help="Use every k-th frame (OpenScene samples every 20th ScanNet frame).")
+@click.option("--frame-stride", type=int, help="Use every k-th frame (default: the preset's, "
+              "20: OpenScene samples every 20th ScanNet frame).")
 @click.option("--window", default=10, show_default=True, type=int,
               help="Window size W (--mode window).")
-@click.option("--cut-bound", default=10, show_default=True, type=int,
-              help="Border in depth-grid pixels where no vertex is mapped (OpenScene's "
-                   "cut_bound).")
-@click.option("--depth-ratio", default=0.25, show_default=True, type=float,
-              help="r of the depth test |D(px) - z| <= r D(px) (OpenScene's 0.25).")
-@click.option("--unseen", type=click.Choice(["wrong", "ignore"]), default="wrong",
-              show_default=True, help="A vertex no frame keeps counts as wrong or is left out.")
+@click.option("--cut-bound", type=int, help="Border in depth-grid pixels where no vertex is "
+              "mapped (default: the preset's, OpenScene's cut_bound 10).")
+@click.option("--depth-ratio", type=float, help="r of the depth test |D(px) - z| <= r D(px) "
+              "(default: the preset's, OpenScene's 0.25).")
+@click.option("--unseen", type=click.Choice(["wrong", "ignore"]), help="A vertex no frame "
+              "keeps counts as wrong or is left out (default: the preset's, wrong).")
 @click.option("--shard", help="Evaluate shard I of N of the scenes (I/N); combine with "
               "'vlrc-eval merge'.")
 @click.option("--cache-dtype", type=click.Choice(["float16", "float32"]), default="float16",

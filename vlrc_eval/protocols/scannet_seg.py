@@ -41,6 +41,7 @@ GEOMETRIES = ("gt", "pred")
 ALIGNMENTS = ("sim3", "se3", "none")
 RUNGS = ("gt", "gt-poses", "pred")
 UNSEEN = ("wrong", "ignore")
+PRESET = "openscene"  # protocols/scannet-seg.toml: the defaults of the sampling and mapping
 # coverage bins: (name, lower, upper) metres, lower <= z < upper (a vertex's nearest keeping
 # camera in scene mode, the target's depth in window mode); views: (name, lowest, highest)
 DEPTH_BINS_M = (("0-1 m", 0.0, 1.0), ("1-2 m", 1.0, 2.0), ("2-4 m", 2.0, 4.0),
@@ -72,6 +73,7 @@ class ScannetSegJob:
     device: str = "cpu"
     batch: int = 1
     shard: tuple[int, int] = (0, 1)
+    preset: str = PRESET
 
     def rungs(self) -> tuple[str, ...]:
         if self.ladder:
@@ -80,15 +82,22 @@ class ScannetSegJob:
 
 
 def job_from_options(*, scans, model, text_embeddings=None, scenes=None, benchmark="scannet20",
-                     geometry="gt", pred=None, mode="scene", frame_stride=20, unseen="wrong",
-                     align="sim3", ladder=False, window=10, cut_bound=10, depth_ratio=0.25,
+                     geometry="gt", pred=None, mode="scene", frame_stride=None, unseen=None,
+                     align="sim3", ladder=False, window=10, cut_bound=None, depth_ratio=None,
                      prompt=None, mean=None, cache=None, cache_dtype="float16", device="cpu",
-                     batch=1, shard=None) -> ScannetSegJob:
-    """The Job of ``vlrc-eval scannet-seg`` from its options."""
+                     batch=1, shard=None, preset=PRESET) -> ScannetSegJob:
+    """The Job of ``vlrc-eval scannet-seg`` from its options; frame_stride, cut_bound,
+    depth_ratio and unseen left None take the preset's (protocols/scannet-seg.toml)."""
     from ..metrics.seg3d import MEAN_RULES
     from .bench3d import benchmark as load
+    from .presets import preset_settings
 
     load(benchmark)
+    given = preset_settings("scannet-seg", preset)
+    frame_stride = given["frame_stride"] if frame_stride is None else frame_stride
+    cut_bound = given["cut_bound"] if cut_bound is None else cut_bound
+    depth_ratio = given["depth_ratio"] if depth_ratio is None else depth_ratio
+    unseen = given["unseen"] if unseen is None else unseen
     geometry = options.check_choice("--geometry", geometry, GEOMETRIES)
     if (geometry == "pred" or ladder) and pred is None:
         raise ConfigError(where="--pred", expected="prediction dumps DUMPS/<scene>.npz for "
@@ -112,7 +121,7 @@ def job_from_options(*, scans, model, text_embeddings=None, scenes=None, benchma
         frame_stride=int(frame_stride), unseen=options.check_choice("--unseen", unseen, UNSEEN),
         align=options.check_choice("--align", align, ALIGNMENTS), ladder=bool(ladder),
         window=int(window), cut_bound=int(cut_bound), depth_ratio=float(depth_ratio),
-        prompt=prompt, mean=options.check_choice("--mean", mean, MEAN_RULES),
+        prompt=prompt, mean=options.check_choice("--mean", mean, MEAN_RULES), preset=preset,
         cache=options.as_path(cache), cache_dtype=cache_dtype, device=device, batch=int(batch),
         shard=options.parse_shard(shard))
 
@@ -538,7 +547,10 @@ def _jsonable(t: dict) -> dict:
 
 
 def config_dict(job: ScannetSegJob, bench) -> dict:
-    return {**bench.record(), "mean": job.mean or bench.mean,
+    from .presets import load_presets
+
+    return {**bench.record(), "mean": job.mean or bench.mean, "preset": job.preset,
+            "preset_source": load_presets("scannet-seg")[job.preset]["source"],
             "prompt": job.prompt or bench.prompt, "mode": job.mode, "geometry": job.geometry,
             "ladder": job.ladder, "rungs": list(job.rungs()), "align": job.align,
             "frame_stride": job.frame_stride, "unseen": job.unseen, "window": job.window,
