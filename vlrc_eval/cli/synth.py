@@ -35,9 +35,16 @@ from ._common import emit, output_options, renamed_option
                                       "(seg3d / inst3d inputs; only --seed and --n-scenes).")
 @click.option("--n-scenes", default=2, show_default=True,
               help="How many rooms --scene room writes.")
+@click.option("--rgbd", multiple=True, type=click.Choice(("scannet", "replica")),
+              help="--scene room: also write RGB-D rooms (frames along a walk, predicted dumps, "
+                   "a colour model) in this layout under OUT/rgbd/ (repeatable; "
+                   "docs/scannet-seg.md); --n-frames is the walk's length (30 unless given).")
+@click.option("--size", type=click.Choice(("scannet", "small")), default="scannet",
+              show_default=True, help="--rgbd frame sizes: ScanNet's (colour 1296x968, depth "
+                                      "640x480; Replica 1200x680) or small (each halved).")
 @output_options
 def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, mesh, mesh_labels,
-            poses, scene, n_scenes, fmt, output, quiet):
+            poses, scene, n_scenes, rgbd, size, fmt, output, quiet):
     """Generate a ray-cast street in the KITTI Odometry layout into OUT.
 
     Writes sequences/SS (image_2, velodyne, calib.txt with KITTI 00's values, times.txt),
@@ -46,7 +53,8 @@ def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, m
     not language). See docs/synth.md.
     """
     if scene == "room":
-        return _room(out, seed, n_scenes, fmt, output, quiet)
+        return _room(out, seed, n_scenes, rgbd, size, n_frames, fmt, output, quiet)
+    _refuse_room_options()
     from ..protocols.synth import job_from_options, run, summary_table
 
     result = run(job_from_options(out, frames=n_frames, seed=seed, width=width, height=height,
@@ -59,21 +67,43 @@ def command(out, n_frames, seed, width, height, sequence, step, lidar_azimuth, m
                    f"{out / 'gt'}, models in {out / 'models'})", err=True)
 
 
-def _room(out, seed, n_scenes, fmt, output, quiet):
+def _given(names) -> list[str]:
+    """The options among ``names`` given on the command line (not their defaults)."""
     from click.core import ParameterSource
 
+    ctx = click.get_current_context()
+    return [p.opts[0] for p in ctx.command.params if p.name in names
+            and ctx.get_parameter_source(p.name) not in (ParameterSource.DEFAULT, None)]
+
+
+def _refuse_room_options():
+    from ..errors import ConfigError
+
+    room = _given(("rgbd", "size"))
+    if room:
+        raise ConfigError(where=room[0], expected="--rgbd and --size with --scene room only", found=f"{', '.join(room)} given with the street",
+                          fix="add --scene room or drop them")
+
+
+def _room(out, seed, n_scenes, rgbd, size, n_frames, fmt, output, quiet):
     from ..errors import ConfigError
     from ..protocols.synth_room import job_from_options, run, summary_table
 
     ctx = click.get_current_context()
-    street = [p.opts[0] for p in ctx.command.params
-              if p.name not in ("out", "seed", "scene", "n_scenes", "fmt", "output", "quiet")
-              and ctx.get_parameter_source(p.name) not in (ParameterSource.DEFAULT, None)]
+    allowed = {"out", "seed", "scene", "n_scenes", "fmt", "output", "quiet", "rgbd", "size"}
+    if rgbd:
+        allowed.add("n_frames")
+    street = _given([p.name for p in ctx.command.params if p.name not in allowed])
     if street:
         raise ConfigError(where=street[0], expected="only --seed and --n-scenes with --scene "
-                          "room", found=f"{', '.join(street)} given",
-                          fix="drop the street options")
-    result = run(job_from_options(out, n_scenes=n_scenes, seed=seed))
+                          "room (and --rgbd, --size, --n-frames)",
+                          found=f"{', '.join(street)} given", fix="drop the street options")
+    if _given(("size",)) and not rgbd:
+        raise ConfigError(where="--size", expected="--size with --rgbd", found="no --rgbd",
+                          fix="add --rgbd scannet (or drop --size)")
+    walk = n_frames if _given(("n_frames",)) else 30
+    result = run(job_from_options(out, n_scenes=n_scenes, seed=seed, rgbd=rgbd, size=size,
+                                  n_frames=walk))
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     if not quiet:

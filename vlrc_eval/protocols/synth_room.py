@@ -38,13 +38,21 @@ class SynthRoomJob:
     out: Path
     n_scenes: int = 2
     seed: int = 0
+    rgbd: tuple[str, ...] = ()  # also the RGB-D rooms in these layouts (protocols/synth_rgbd.py)
+    size: str = "scannet"
+    n_frames: int = 30
 
 
-def job_from_options(out, *, n_scenes=2, seed=0) -> SynthRoomJob:
+def job_from_options(out, *, n_scenes=2, seed=0, rgbd=(), size="scannet", n_frames=30
+                     ) -> SynthRoomJob:
+    from .synth_rgbd import check_options
+
     if not 1 <= int(n_scenes) <= 1000:
         raise ConfigError(where="--n-scenes", expected="1 .. 1000 scenes",
                           found=repr(n_scenes), fix="pass e.g. --n-scenes 2")
-    return SynthRoomJob(out=Path(out), n_scenes=int(n_scenes), seed=int(seed))
+    rgbd, size, n_frames = check_options(rgbd, size, n_frames)
+    return SynthRoomJob(out=Path(out), n_scenes=int(n_scenes), seed=int(seed), rgbd=rgbd,
+                        size=size, n_frames=n_frames)
 
 
 def categories() -> tuple[dict[int, str], dict[int, int]]:
@@ -118,8 +126,14 @@ def run(job: SynthRoomJob) -> Result:
                 idx = np.where(idx == len(bench.classes), 0, idx)  # not scored: any class
                 feats = text[idx] + rng.normal(scale=0.01, size=(len(idx), text.shape[1]))
                 write_npy(pred / "features" / f"{scene}.npy", feats.astype(np.float16))
-    return Result(command="synth", config={"scene": "room", "n_scenes": job.n_scenes,
-                                           "seed": job.seed},
+    config = {"scene": "room", "n_scenes": job.n_scenes, "seed": job.seed}
+    if job.rgbd:  # additions only: without --rgbd the result and the files are as before
+        from .synth_rgbd import run_rgbd
+
+        per_scene.update(run_rgbd(job.out, job.n_scenes, job.seed, job.n_frames, job.size,
+                                  job.rgbd, names, nyu40))
+        config.update(rgbd=list(job.rgbd), size=job.size, n_frames=job.n_frames)
+    return Result(command="synth", config=config,
                   inputs={"out": str(job.out)}, metrics={"n_scenes": job.n_scenes},
                   per_sequence=per_scene)
 

@@ -51,8 +51,13 @@ def _basis() -> np.ndarray:
     return Q * np.sign(np.diag(R))[None, :]
 
 
-def build_model(output: str = "embeddings"):
-    """The ONNX ModelProto (``output`` "embeddings" or "logits")."""
+def build_model(output: str = "embeddings", proto: np.ndarray | None = None,
+                basis: np.ndarray | None = None):
+    """The ONNX ModelProto (``output`` "embeddings" or "logits").
+
+    proto: (C, 3) float64 chromaticities of the classes (default: the street's 19,
+    :func:`~vlrc_eval.synth.palette.chromaticities`); basis: (D, C) float64 orthonormal
+    columns, the classes' embeddings (default: :func:`_basis`)."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
@@ -60,8 +65,9 @@ def build_model(output: str = "embeddings"):
         raise ConfigError(where="model output", expected="embeddings or logits",
                           found=repr(output), fix="pick one of the two")
     mean, std = (CLIP_MEAN, CLIP_STD) if output == "embeddings" else (IMAGENET_MEAN, IMAGENET_STD)
-    proto = chromaticities()  # (19, 3)
-    w = np.concatenate([np.ones((N_CLASSES, 3)), -2.0 * proto], axis=1) / -(SIGMA ** 2)
+    proto = chromaticities() if proto is None else np.asarray(proto, np.float64)  # (C, 3)
+    n_classes = len(proto)
+    w = np.concatenate([np.ones((n_classes, 3)), -2.0 * proto], axis=1) / -(SIGMA ** 2)
     b = (proto ** 2).sum(axis=1) / -(SIGMA ** 2)
 
     def const(name, array):
@@ -70,7 +76,7 @@ def build_model(output: str = "embeddings"):
     inits = [const("std", np.reshape(std, (1, 3, 1, 1))),
              const("mean", np.reshape(mean, (1, 3, 1, 1))),
              const("ones", np.ones((1, 3, 1, 1))), const("eps", np.array(1e-6)),
-             const("w_dist", w.reshape(N_CLASSES, 6, 1, 1)), const("b_dist", b),
+             const("w_dist", w.reshape(n_classes, 6, 1, 1)), const("b_dist", b),
              numpy_helper.from_array(np.array([1, 1], np.int64), "crop_starts"),
              numpy_helper.from_array(np.array([2**62, 2**62], np.int64), "crop_ends"),
              numpy_helper.from_array(np.array([2, 3], np.int64), "crop_axes")]
@@ -89,14 +95,14 @@ def build_model(output: str = "embeddings"):
     ]
     if output == "logits":
         nodes.append(helper.make_node("Conv", ["features", "w_dist", "b_dist"], ["logits"]))
-        out_name, out_dim = "logits", N_CLASSES
+        out_name, out_dim = "logits", n_classes
     else:
-        Q = _basis()
-        inits.append(const("w_embed", Q.reshape(EMBED_DIM, N_CLASSES, 1, 1)))
+        Q = _basis() if basis is None else np.asarray(basis, np.float64)
+        inits.append(const("w_embed", Q.reshape(Q.shape[0], n_classes, 1, 1)))
         nodes += [helper.make_node("Conv", ["features", "w_dist", "b_dist"], ["class_logits"]),
                   helper.make_node("Softmax", ["class_logits"], ["probs"], axis=1),
                   helper.make_node("Conv", ["probs", "w_embed"], ["embeddings"])]
-        out_name, out_dim = "embeddings", EMBED_DIM
+        out_name, out_dim = "embeddings", Q.shape[0]
     graph = helper.make_graph(
         nodes, f"vlrc_synth_{output}",
         [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, "H", "W"])],

@@ -48,10 +48,11 @@ def write_instance_npz(folder: Path, scene: str, n_vertices: int, masks: Sequenc
     return path
 
 
-def _write_vertex_ply(path: Path, xyz: np.ndarray, extra: dict[str, tuple[str, np.ndarray]]
-                      ) -> Path:
-    """Binary little-endian PLY of vertices only (x, y, z float, red/green/blue/alpha uchar and
-    ``extra`` name -> (ply type, values)), as ScanNet's meshes store their vertices."""
+def _write_vertex_ply(path: Path, xyz: np.ndarray, extra: dict[str, tuple[str, np.ndarray]],
+                      triangles: np.ndarray | None = None) -> Path:
+    """Binary little-endian PLY of vertices (x, y, z float, red/green/blue/alpha uchar and
+    ``extra`` name -> (ply type, values)), as ScanNet's meshes store their vertices, and the
+    faces ``triangles`` (T, 3) int (none when None)."""
     from ..io.atomic import write_bytes
 
     types = {"uchar": "u1", "ushort": "<u2", "float": "<f4"}
@@ -66,13 +67,20 @@ def _write_vertex_ply(path: Path, xyz: np.ndarray, extra: dict[str, tuple[str, n
     names = {"<f4": "float", "u1": "uchar", "<u2": "ushort"}
     header = ["ply", "format binary_little_endian 1.0", "comment vlrc-eval synth --scene room",
               f"element vertex {len(xyz)}"] + [f"property {names[t]} {n}" for n, t in fields]
-    header += ["element face 0", "property list uchar int vertex_indices", "end_header"]
-    return write_bytes(path, ("\n".join(header) + "\n").encode("ascii") + data.tobytes())
+    faces = np.zeros(0 if triangles is None else len(triangles),
+                     dtype=[("n", "u1"), ("v", "<i4", (3,))])
+    if triangles is not None:
+        faces["n"], faces["v"] = 3, triangles
+    header += [f"element face {len(faces)}", "property list uchar int vertex_indices",
+               "end_header"]
+    return write_bytes(path, ("\n".join(header) + "\n").encode("ascii") + data.tobytes()
+                       + faces.tobytes())
 
 
 def write_scannet_scene(scans: Path, scene: str, xyz: np.ndarray, labels: np.ndarray,
                         instances: np.ndarray, category: dict[int, str],
-                        nyu40: dict[int, int], segment_size: int = 40) -> Path:
+                        nyu40: dict[int, int], segment_size: int = 40,
+                        triangles: np.ndarray | None = None) -> Path:
     """``scans/<scene>/`` in ScanNet's layout: ``<scene>_vh_clean_2.ply``,
     ``<scene>_vh_clean_2.labels.ply`` (NYU40 ``label`` per vertex), the segments json (each
     object's vertices cut into segments of ``segment_size``) and the aggregation json (one
@@ -80,7 +88,8 @@ def write_scannet_scene(scans: Path, scene: str, xyz: np.ndarray, labels: np.nda
     the raw category ``category[label id]``).
 
     labels: (N,) int64 ScanNet category ids (0 = unannotated). instances: (N,) int64, 0 =
-    unannotated. nyu40: category id -> NYU40 id.
+    unannotated. nyu40: category id -> NYU40 id. triangles: (T, 3) faces of the mesh
+    (``_vh_clean_2.ply`` only), or None for vertices alone.
     """
     import json
 
@@ -107,7 +116,7 @@ def write_scannet_scene(scans: Path, scene: str, xyz: np.ndarray, labels: np.nda
     write_text(folder / f"{scene}{AGGREGATION}",
                json.dumps({"sceneId": scene, "segGroups": groups}))
     nyu = np.array([nyu40.get(int(v), 0) if v else 0 for v in labels], dtype=np.uint16)
-    _write_vertex_ply(folder / f"{scene}{MESH_PLY}", xyz, {})
+    _write_vertex_ply(folder / f"{scene}{MESH_PLY}", xyz, {}, triangles)
     _write_vertex_ply(folder / f"{scene}{LABELS_PLY}", xyz, {"label": ("ushort", nyu)})
     return folder
 
@@ -120,3 +129,9 @@ def write_label_map(path: Path, category: dict[int, str], nyu40: dict[int, int])
     rows = ["id\traw_category\tcategory\tcount\tnyu40id"]
     rows += [f"{i}\t{name}\t{name}\t1\t{nyu40.get(i, 0)}" for i, name in sorted(category.items())]
     return write_text(path, "\n".join(rows) + "\n")
+
+
+def write_mesh_ply(path: Path, xyz: np.ndarray, triangles: np.ndarray) -> Path:
+    """A binary little-endian triangle mesh PLY (vertices as :func:`write_scannet_scene`
+    writes them, then the faces): the Replica layout's ``<scene>_mesh.ply``."""
+    return _write_vertex_ply(Path(path), xyz, {}, triangles)

@@ -1,0 +1,193 @@
+"""``vlrc-eval synth --scene room --rgbd scannet --rgbd replica`` (protocols/synth_rgbd.py): the
+written RGB-D room read back by the dataset readers equals what was generated (poses, K, depth
+within the uint16 quantisation, the -inf poses counted), the rendered depth lies on the mesh
+(against a closed-form distance to the room's boxes written here), the dumps carry exactly
+their known errors, and the colour model names the class a pixel sees."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from _street import cli
+from vlrc_eval.datasets.replica import ReplicaDataset
+from vlrc_eval.datasets.scannet import ScanNetDataset
+from vlrc_eval.errors import ConfigError
+from vlrc_eval.protocols.synth_room import job_from_options, run
+from vlrc_eval.synth import rgbd_room
+
+N_FRAMES = 5
+
+
+@pytest.fixture(scope="module")
+def room(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rgbd_room")
+    result = run(job_from_options(out, n_scenes=1, seed=0, rgbd=("scannet", "replica"),
+                                  size="small", n_frames=N_FRAMES))
+    rng = np.random.default_rng([0, 26])  # the generator's own stream (protocols/synth_rgbd.py)
+    truth = rgbd_room.make_rgbd_room(rng)
+    return out / "rgbd", truth, rgbd_room.walk(N_FRAMES, rng), result
+
+
+def _dump(base, variant, scene="scene0000_00"):
+    with np.load(base / "dumps" / variant / f"{scene}.npz") as d:
+        return {k: d[k] for k in d.files}
+
+
+def distance_to_boxes(boxes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Plain reference: metres from each point to the nearest surface of axis-aligned boxes
+    (a point outside: its distance to the box; inside: to the nearest face)."""
+    best = np.full(len(points), np.inf)
+    for lo, hi in boxes:
+        out = np.linalg.norm(np.maximum(np.maximum(lo - points, points - hi), 0.0), axis=1)
+        inside = np.min(np.minimum(points - lo, hi - points), axis=1)
+        best = np.minimum(best, np.where(out > 0, out, inside))
+    return best
+
+
+def test_scannet_layout_reads_back_what_was_generated(room):
+    base, truth, poses, result = room
+    s = ScanNetDataset(base / "scannet", "scannet20").sequence("scene0000_00")
+    assert s.frames().tolist() == list(range(N_FRAMES))
+    assert s.image_hw == (484, 648) and s.depth_hw == (240, 320)
+    cams = rgbd_room.cameras("small")
+    np.testing.assert_array_equal(s.gt_intrinsics(0), cams["color"][0])
+    assert s.invalid_pose_frames.tolist() == [3]
+    assert result.per_sequence["rgbd/scannet/scene0000_00"]["invalid_pose_frames"] == [3]
+    valid = np.array([i != 3 for i in range(N_FRAMES)])
+    np.testing.assert_array_equal(s.gt_poses()[valid], poses[valid])  # 17-digit text: exact
+    assert np.isnan(s.gt_poses()[3]).all()
+    exact = _dump(base, "exact")
+    for i in range(N_FRAMES):
+        d = s.gt_depth(i)
+        np.testing.assert_array_equal(d.K, cams["depth"][0])
+        assert np.array_equal(d.depth > 0, exact["depth"][i] > 0)
+        assert np.abs(d.depth - exact["depth"][i]).max() <= 0.0005 + 1e-6  # mm rounding
+    assert (exact["depth"] > 0).mean() > 0.99  # the room is closed where the cameras look
+
+
+def test_replica_layout_reads_back_what_was_generated(room):
+    base, _, poses, _ = room
+    s = ReplicaDataset(base / "replica").sequence("room0")
+    assert s.camera["source"].endswith("cam_params.json") and s.image_hw == (340, 600)
+    np.testing.assert_array_equal(s.gt_intrinsics(0), [[300, 0, 299.5], [0, 300, 169.5],
+                                                       [0, 0, 1]])
+    np.testing.assert_array_equal(s.gt_poses(), poses)
+    assert s.invalid_pose_frames.size == 0
+    d = s.gt_depth(1)
+    assert d.depth.shape == (340, 600) and (d.depth > 0).mean() > 0.99
+    assert ScanNetDataset(base / "scannet").sequence("scene0000_00").gt_depth(0).depth.max() \
+        < 65535 / 6553.5  # every depth fits Replica's uint16
+
+
+@pytest.mark.parametrize("layout", ["scannet", "replica"])
+def test_rendered_depth_lies_on_the_mesh(room, layout):
+    """Back-project every depth pixel with the GT pose and K: within the quantisation of the
+    depth PNG (half a step along z, scaled to the ray) of the room's surfaces."""
+    base, truth, _, _ = room
+    if layout == "scannet":
+        s, step = ScanNetDataset(base / "scannet").sequence("scene0000_00"), 1e-3
+    else:
+        s, step = ReplicaDataset(base / "replica").sequence("room0"), 1 / 6553.5
+    for i in (0, 2):
+        d = s.gt_depth(i)
+        T = s.gt_poses()[i]
+        v, u = np.nonzero(d.depth > 0)
+        z = d.depth[v, u].astype(np.float64)
+        rays = np.stack([(u - d.K[0, 2]) / d.K[0, 0], (v - d.K[1, 2]) / d.K[1, 1],
+                         np.ones_like(z)], axis=1)
+        world = (rays * z[:, None]) @ T[:3, :3].T + T[:3, 3]
+        tol = 0.5 * step * np.linalg.norm(rays, axis=1) + 1e-5
+        assert (distance_to_boxes(truth.boxes, world) <= tol).all()
+
+
+def test_scene_points_are_the_mesh_with_its_labels(room):
+    base, truth, _, _ = room
+    from vlrc_eval.protocols.bench3d import benchmark
+
+    for name in ("scannet20", "scannet200"):
+        p = ScanNetDataset(base / "scannet", name).sequence("scene0000_00").scene_points()
+        np.testing.assert_array_equal(p.xyz, truth.vertices.astype(np.float32))
+        b = benchmark(name)
+        ids = dict(zip(b.classes, b.ids))
+        expect = np.array([ids[rgbd_room.CLASSES[k]] for k in truth.vertex_class])
+        np.testing.assert_array_equal(p.labels, expect)
+        assert len(np.unique(p.instances)) == len(truth.boxes)  # one instance a part
+    r = ReplicaDataset(base / "replica").sequence("room0").scene_points()
+    np.testing.assert_array_equal(r.xyz, truth.vertices.astype(np.float32))
+    b = benchmark("replica")
+    ids = dict(zip(b.classes, b.ids))
+    expect = np.array([ids.get(rgbd_room.CLASSES[k], 0) for k in truth.vertex_class])
+    np.testing.assert_array_equal(r.labels, expect)  # wall, floor, bookshelf: not Replica's
+
+
+def test_dumps_carry_their_known_errors(room):
+    base, _, poses, _ = room
+    from vlrc_eval.io.dumps import PredictionDump
+
+    exact = _dump(base, "exact")
+    K = rgbd_room.cameras("small")["depth"][0]
+    np.testing.assert_array_equal(exact["poses"], poses)
+    np.testing.assert_array_equal(exact["intrinsics"], K)
+    np.testing.assert_array_equal(exact["frames"], np.arange(N_FRAMES))
+    dump = PredictionDump.open(base / "dumps" / "exact" / "scene0000_00.npz", "scene0000_00")
+    assert len(dump) == N_FRAMES
+    scaled = _dump(base, "depth_scale_1.1")
+    np.testing.assert_array_equal(scaled["depth"], exact["depth"] * np.float32(1.1))
+    np.testing.assert_array_equal(scaled["poses"], poses)
+    focal = _dump(base, "focal_1.1")
+    np.testing.assert_array_equal(focal["intrinsics"][[0, 1], [0, 1]], K[[0, 1], [0, 1]] * 1.1)
+    np.testing.assert_array_equal(focal["intrinsics"][:2, 2], K[:2, 2])
+    errors = []
+    for cm in (1, 3, 10):
+        noisy = _dump(base, f"pose_noise_{cm}cm")
+        np.testing.assert_array_equal(noisy["depth"], exact["depth"])
+        errors.append(np.linalg.norm(noisy["poses"][:, :3, 3] - poses[:, :3, 3], axis=1).mean())
+        R = np.einsum("nji,njk->nik", poses[:, :3, :3], noisy["poses"][:, :3, :3])
+        assert np.allclose(np.einsum("nij,nkj->nik", R, R), np.eye(3), atol=1e-12)
+    assert errors[0] < errors[1] < errors[2]
+
+
+def test_colour_model_names_the_class_a_pixel_sees(room):
+    """The room model (ONNX) on a written colour frame: the best cosine against the
+    benchmark's text embeddings is the class the renderer saw at the cell's centre."""
+    import onnxruntime as ort
+
+    from vlrc_eval.io.images import read_rgb
+    from vlrc_eval.models.sidecar import CLIP_MEAN, CLIP_STD
+    from vlrc_eval.protocols.bench3d import benchmark
+    from vlrc_eval.synth.raycast import Renderer
+
+    base, truth, poses, _ = room
+    rgb = read_rgb(base / "scannet" / "scene0000_00" / "color" / "0.jpg")
+    x = ((rgb / 255.0 - np.array(CLIP_MEAN)) / np.array(CLIP_STD)).astype(np.float32)
+    sess = ort.InferenceSession(str(base / "models" / "room_clip.onnx"),
+                                providers=["CPUExecutionProvider"])
+    f = sess.run(None, {"image": x.transpose(2, 0, 1)[None]})[0][0]  # (D, h, w)
+    b = benchmark("scannet200")
+    with np.load(base / "models" / "room_clip_text_scannet200.npz") as t:
+        text, prompts = t["embeddings"], list(t["prompts"])
+    assert prompts == [b.prompt.replace("[CLASS]", b.prompt_name(c)) for c in b.classes]
+    pred = np.argmax(np.einsum("dhw,cd->chw", f, text), axis=0)
+    K, hw = rgbd_room.cameras("small")["color"]
+    with np.errstate(invalid="ignore"):
+        _, cls, _ = rgbd_room.render_view(Renderer(truth.mesh(0)), K, hw, poses[0],
+                                          rgbd_room.palette())
+    seen = cls[1::4, 1::4][: pred.shape[0], : pred.shape[1]]  # each cell's centre pixels
+    names = np.array(b.classes)[pred]
+    right = names == np.array(rgbd_room.CLASSES)[seen]
+    assert right.mean() > 0.97
+
+
+def test_cli_rgbd_options_and_errors(tmp_path, capsys):
+    code, _, err = cli(["synth", str(tmp_path / "a"), "--size", "small"], capsys)
+    assert code == 1 and "--size: expected --rgbd and --size with --scene room only" in err
+    code, _, err = cli(["synth", str(tmp_path / "b"), "--scene", "room", "--size", "small"],
+                       capsys)
+    assert code == 1 and "--size: expected --size with --rgbd, found no --rgbd" in err
+    code, _, err = cli(["synth", str(tmp_path / "c"), "--scene", "room", "--rgbd", "scannet",
+                        "--width", "10"], capsys)
+    assert code == 1 and "--width: expected only --seed and --n-scenes" in err
+    with pytest.raises(ConfigError, match=r"--n-frames: expected 2 .. 10000 frames"):
+        job_from_options(tmp_path, rgbd=("scannet",), n_frames=1)
+    with pytest.raises(ConfigError, match=r"--rgbd: expected scannet or replica"):
+        job_from_options(tmp_path, rgbd=("kitti",))
