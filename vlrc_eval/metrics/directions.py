@@ -125,7 +125,7 @@ EXACT: dict[str, str] = {
     "geometry_loss": LOWER, "kitti_n_segments": INFO, "target_only": INFO,
     "target_only_share": INFO, "unseen": INFO,
     # scannet-seg (issue 26): the share of scored vertices no frame kept
-    "unseen_share": INFO,
+    "unseen_share": INFO, "depth_scale": INFO,
     # query's per-query rows (a text query's 3D mask against its class's points)
     "recall": HIGHER, "precision": HIGHER, "target_points": INFO, "score_min": INFO,
     "score_mean": INFO, "score_max": INFO, "selected_fraction": INFO,

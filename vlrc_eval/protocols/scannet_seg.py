@@ -173,9 +173,12 @@ class PredGeometry:
     scale: float
     record: dict
 
-    def frame(self, frame: int, T_override: np.ndarray | None = None) -> FrameGeometry:
+    def frame(self, frame: int, T_override: np.ndarray | None = None,
+              scale: float | None = None) -> FrameGeometry:
+        """The dump's frame: its depth times ``scale`` (default the alignment's), its aligned
+        pose or ``T_override``."""
         i = self.index[frame]
-        depth = self.dump.depth(i) * np.float32(self.scale)
+        depth = self.dump.depth(i) * np.float32(self.scale if scale is None else scale)
         T = self.T_world_cam[i] if T_override is None else T_override
         return FrameGeometry(frame, T, np.asarray(self.dump.intrinsics[i], np.float64), depth)
 
@@ -225,6 +228,28 @@ def open_pred(pred_root: Path, scene: str, frames: np.ndarray, chosen: list[int]
     record = {"method": align, "scale": float(al.s), "rotation": al.R.tolist(),
               "translation": al.t.tolist()}
     return PredGeometry(dump, index, out, float(al.s), record)
+
+
+def gt_depth_scale(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry], pred: PredGeometry,
+                   cut_bound: int, depth_ratio: float) -> float | None:
+    """The ``gt-poses`` rung's depth factor of a scene: the median of GT z over the dump's
+    depth at the vertices the ground truth keeps in the chosen frames (kitti-seg's rule with
+    the vertices for the LiDAR points; the dump's grid read at the nearest pixel of the
+    stretched GT pixel, docs/design.md section 1); None when no vertex has both."""
+    from ..geometry.fusion import map_vertices
+
+    ratios = []
+    for g in gt_frames:
+        m = map_vertices(xyz, g.T_world_cam, g.K, g.depth, cut_bound, depth_ratio)
+        d = pred.dump.depth(pred.index[g.frame])
+        (H, W), (h, w) = g.depth.shape, d.shape
+        x = np.clip(np.rint((m.u[m.keep] + 0.5) * w / W - 0.5), 0, w - 1).astype(np.int64)
+        y = np.clip(np.rint((m.v[m.keep] + 0.5) * h / H - 0.5), 0, h - 1).astype(np.int64)
+        dp = d[y, x].astype(np.float64)
+        ok = np.isfinite(dp) & (dp > 0)
+        ratios.append(m.z[m.keep][ok] / dp[ok])
+    r = np.concatenate(ratios) if ratios else np.zeros(0)
+    return float(np.median(r)) if r.size else None
 
 
 # --- features ------------------------------------------------------------------------------
@@ -504,21 +529,30 @@ def _run_scene(job, seq, bench, scorer, text, rungs, tallies) -> dict:
     features = SceneFeatures(scorer, seq.image_path, text)
     scorer.expect([seq.image_path(f) for f in chosen])
     T_gt = {f: poses[i] for f, i in zip(chosen, chosen_idx)}
-    pred = None
+    pred = scale = None
     if "gt-poses" in rungs or "pred" in rungs:
         pred = open_pred(job.pred, seq.name, frames, chosen, chosen_idx, poses, job.align)
+    if "gt-poses" in rungs:
+        scale = gt_depth_scale(xyz, [gt_geometry(seq, f, T_gt[f]) for f in chosen], pred,
+                               job.cut_bound, job.depth_ratio)
+        if scale is None:
+            raise FileFormatError(where=pred.dump.path, expected="valid predicted depth where "
+                                  "the ground truth sees the scene's vertices", found="none",
+                                  fix="check the dump's depth maps")
 
     def geometry_of(rung):
         if rung == "gt":
             return lambda f: gt_geometry(seq, f, T_gt[f])
         if rung == "gt-poses":
-            return lambda f: pred.frame(f, T_override=T_gt[f])
+            return lambda f: pred.frame(f, T_override=T_gt[f], scale=scale)
         return lambda f: pred.frame(f)
 
     record = {"n_frames": len(frames), "n_chosen_frames": len(chosen),
               "n_invalid_poses": int(invalid), "n_vertices": int(len(xyz))}
     if pred is not None:
         record["alignment"] = pred.record
+    if scale is not None:
+        record["depth_scale"] = scale
     if job.mode == "scene":
         fused = fuse_scene(xyz, {r: geometry_of(r) for r in rungs}, chosen, features,
                            job.cut_bound, job.depth_ratio)

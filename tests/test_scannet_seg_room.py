@@ -1,0 +1,123 @@
+"""vlrc-eval scannet-seg on the synthetic RGB-D room (synth --scene room --rgbd scannet, its
+dumps of known errors and its colour model): the command end to end, the geometry rungs, the
+one-line errors, the merge of scene shards."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _street import cli, ok, refused
+
+N_FRAMES = 8
+
+
+@pytest.fixture(scope="module")
+def room(tmp_path_factory):
+    from vlrc_eval.protocols.synth_room import job_from_options, run
+
+    out = tmp_path_factory.mktemp("scannet_seg_room")
+    run(job_from_options(out, n_scenes=2, seed=0, rgbd=("scannet",), size="small",
+                         n_frames=N_FRAMES))
+    return out / "rgbd", out / "cache"
+
+
+def args(room, *extra):
+    base, cache = room
+    return ["scannet-seg", "--scans", base / "scannet", "--model",
+            base / "models" / "room_clip.onnx", "--text-embeddings",
+            base / "models" / "room_clip_text_scannet20.npz", "--frame-stride", "2",
+            "--cache", cache, *extra]
+
+
+def test_scene_mode_runs_and_counts_invalid_poses(room, capsys, tmp_path):
+    r = ok(args(room, "-o", tmp_path / "r.json"), capsys)
+    assert r["schema"] == "vlrc-eval/scannet-seg" and r["config"]["mode"] == "scene"
+    assert r["config"]["preset"] == "openscene" and r["config"]["unseen"] == "wrong"
+    # frames 0, 2, 4, 6 chosen; none is a -inf frame (i % 10 == 3)
+    assert r["metrics"]["n_frames"] == 8 and r["metrics"]["n_invalid_poses"] == 0
+    assert r["metrics"]["miou"] > 0.1 and r["metrics"]["unseen_share"] > 0
+    ri = ok(args(room, "--unseen", "ignore"), capsys)
+    assert ri["config"]["unseen"] == "ignore" and ri["metrics"]["miou"] > r["metrics"]["miou"]
+    r1 = ok(args(room, "--frame-stride", "1"), capsys)
+    assert r1["metrics"]["n_invalid_poses"] == 2  # frame 3 of each scene
+    assert r1["per_sequence"]["scene0000_00"]["n_invalid_poses"] == 1
+    assert json.loads((tmp_path / "r.json").read_text())["metrics"] == r["metrics"]
+
+
+@pytest.mark.parametrize("mode", ["scene", "window"])
+def test_exact_dump_pred_equals_gt(room, capsys, mode):
+    r = ok(args(room, "--pred", room[0] / "dumps" / "exact", "--ladder", "--mode", mode,
+                "--window", "4"), capsys)
+    lad = r["metrics"]["ladder"]
+    assert abs(lad["pred"]["miou"] - lad["gt"]["miou"]) <= 1e-4
+    assert abs(lad["gt-poses"]["miou"] - lad["gt"]["miou"]) <= 1e-4
+    assert r["per_sequence"]["scene0000_00"]["sim3_scale"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_pose_noise_monotone(room, capsys):
+    """pred below gt-poses, gt-poses at gt (the noisy dumps' depth is exact: only the
+    millimetres of the PNG differ), pred falling with the noise."""
+    preds = []
+    for cm in (1, 3, 10):
+        r = ok(args(room, "--pred", room[0] / "dumps" / f"pose_noise_{cm}cm", "--ladder"),
+               capsys)
+        lad = r["metrics"]["ladder"]
+        assert lad["pred"]["miou"] < lad["gt-poses"]["miou"] <= lad["gt"]["miou"] + 1e-4
+        preds.append(lad["pred"]["miou"])
+    assert preds[0] > preds[1] > preds[2]
+
+
+def test_shards_merge_to_the_whole(room, capsys, tmp_path):
+    whole = ok(args(room), capsys)
+    for i in (0, 1):
+        ok(args(room, "--shard", f"{i}/2", "-o", tmp_path / f"s{i}.json"), capsys)
+    merged = ok(["merge", tmp_path / "s0.json", tmp_path / "s1.json"], capsys)
+    assert merged["state"]["rungs"] == whole["state"]["rungs"]
+    assert merged["metrics"]["miou"] == whole["metrics"]["miou"]
+
+
+def _copy(room, tmp_path) -> Path:
+    dst = tmp_path / "scannet"
+    shutil.copytree(room[0] / "scannet", dst)
+    return dst
+
+
+def _with_scans(room, scans, *extra):
+    a = args(room, *extra)
+    a[a.index("--scans") + 1] = scans
+    return a
+
+
+def test_dump_with_another_frame_count(room, capsys, tmp_path):
+    d = tmp_path / "short"
+    d.mkdir()
+    with np.load(room[0] / "dumps" / "exact" / "scene0000_00.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays = {k: (v[:-2] if k in ("depth", "poses", "frames") else v) for k, v in arrays.items()}
+    arrays.pop("frames", None)
+    np.savez(d / "scene0000_00.npz", **arrays)
+    refused(args(room, "--pred", d, "--geometry", "pred", "--scenes", "scene0000_00"), capsys,
+            "8 frames", f"{N_FRAMES - 2} frames")
+
+
+def test_scene_without_gt(room, capsys, tmp_path):
+    scans = _copy(room, tmp_path)
+    for f in (scans / "scene0000_00").glob("scene0000_00*"):
+        if f.name != "scene0000_00_vh_clean_2.ply":
+            f.unlink()
+    refused(_with_scans(room, scans), capsys, "ground-truth labels")
+
+
+def test_missing_intrinsics(room, capsys, tmp_path):
+    scans = _copy(room, tmp_path)
+    (scans / "scene0000_00" / "intrinsic" / "intrinsic_depth.txt").unlink()
+    refused(_with_scans(room, scans), capsys, "intrinsic")
+
+
+def test_option_errors(room, capsys):
+    refused(args(room, "--geometry", "pred"), capsys, "--pred")
+    refused(args(room, "--frame-stride", "0"), capsys, "--frame-stride")
