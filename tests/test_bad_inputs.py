@@ -8,7 +8,9 @@ table (command, case, builder, expected substring); docs/errors.md says how to a
 """
 from __future__ import annotations
 
+import functools
 import json
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -1787,6 +1789,58 @@ def _(b, d):
     scan.write_bytes(scan.read_bytes()[:-6])
     return ["make-gt", "kitti-depth", "--kitti", root, "--out-dir", d / "gt out", "-q"], \
         "000001.bin"
+
+
+# ---- scannet-seg: the synthetic RGB-D room (synth --scene room --rgbd scannet) --------------
+
+@functools.lru_cache(maxsize=1)
+def _rgbd_room_source() -> Path:
+    """One small RGB-D room per test process (1 scene, 4 frames), copied by each case."""
+    import tempfile
+
+    from vlrc_eval.protocols.synth_room import job_from_options, run
+
+    out = Path(tempfile.mkdtemp(prefix="vlrc-bad-rgbd-"))
+    run(job_from_options(out, n_scenes=1, seed=0, rgbd=("scannet",), size="small",
+                         n_frames=4))
+    return out / "rgbd"
+
+
+def _rgbd_room(d: Path) -> tuple[Path, list]:
+    """A copy of the room in ``d`` and the scannet-seg arguments that read it."""
+    shutil.copytree(_rgbd_room_source(), d / "rgbd")
+    r = d / "rgbd"
+    return r, ["scannet-seg", "--scans", r / "scannet", "--model",
+               r / "models" / "room_clip.onnx", "--text-embeddings",
+               r / "models" / "room_clip_text_scannet20.npz", "--frame-stride", "1",
+               "--cache", d / "cache", "-q"]
+
+
+@case("scannet-seg", "dump-frame-count", "4 frames (scene scene0000_00 has 4)")
+def _(b, d):
+    r, args = _rgbd_room(d)
+    dump = r / "dumps" / "exact" / "scene0000_00.npz"
+    arrays = npz_arrays(dump)
+    arrays = {k: v[:-1] for k, v in arrays.items() if k in ("depth", "poses")} | {
+        "intrinsics": arrays["intrinsics"]}
+    np.savez(dump, **arrays)
+    return args + ["--pred", dump.parent, "--geometry", "pred"], "scene0000_00.npz"
+
+
+@case("scannet-seg", "scene-without-gt", "the scene's ground-truth labels")
+def _(b, d):
+    r, args = _rgbd_room(d)
+    for f in (r / "scannet" / "scene0000_00").glob("scene0000_00*"):
+        if f.name != "scene0000_00_vh_clean_2.ply":
+            f.unlink()
+    return args, "segs.json"
+
+
+@case("scannet-seg", "missing-intrinsics", "the K of each camera")
+def _(b, d):
+    r, args = _rgbd_room(d)
+    (r / "scannet" / "scene0000_00" / "intrinsic" / "intrinsic_depth.txt").unlink()
+    return args, "intrinsic_depth.txt"
 
 
 # ---- the tests ----------------------------------------------------------------------------
