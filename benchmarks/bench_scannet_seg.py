@@ -134,23 +134,28 @@ def main() -> int:
     xyz, frames = make_scene(args.vertices, args.frames, args.channels,
                              (args.map_h, args.map_w))
     run_kernel(xyz, frames[:1], threads)  # compile (or load numba's cache)
-    t_kernel, t_ref = [], []
+    t_kernel, t_one, t_ref = [], [], []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         sums, counts = run_kernel(xyz, frames, threads)
         t_kernel.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run_kernel(xyz, frames, 1)
+        t_one.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         ref_sums, ref_counts, _ = fuse_frames(xyz, frames)
         t_ref.append(time.perf_counter() - t0)
     assert np.array_equal(counts, ref_counts), "counts differ from the numpy reference"
     assert np.allclose(sums, ref_sums, rtol=1e-5, atol=1e-5), "sums differ"
     seen = float((counts > 0).mean())
-    k, r = statistics.median(t_kernel), statistics.median(t_ref)
+    k, r, k1 = statistics.median(t_kernel), statistics.median(t_ref), statistics.median(t_one)
     print(f"vertices seen by >= 1 frame: {seen:.3f}; mean views per seen vertex "
           f"{counts[counts > 0].mean():.1f}")
-    print(f"kernel: {args.frames / k:8.1f} frames/s (median {k:.3f} s)")
-    print(f"numpy : {args.frames / r:8.1f} frames/s (median {r:.3f} s)")
-    print(f"ratio : {r / k:.1f}x")
+    print(f"kernel, {threads} threads: {args.frames / k:8.1f} frames/s (median {k:.3f} s), "
+          f"{r / k:.1f}x numpy")
+    print(f"kernel, 1 thread  : {args.frames / k1:8.1f} frames/s (median {k1:.3f} s), "
+          f"{r / k1:.1f}x numpy")
+    print(f"numpy reference   : {args.frames / r:8.1f} frames/s (median {r:.3f} s)")
     rss = []
     for n in (max(1, args.frames // 4), args.frames):
         out = subprocess.run([sys.executable, __file__, "--memory-worker", "--frames", str(n),

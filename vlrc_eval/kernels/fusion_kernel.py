@@ -34,6 +34,7 @@ def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, 
     zero = np.float32(0.0)
     fw_max = np.float32(fw - 1)
     fh_max = np.float32(fh - 1)
+    positive = fx > 0 and fy > 0
     n_chunks = (n + CHUNK - 1) // CHUNK
     for k in _prange(n_chunks):
         for i in range(k * CHUNK, min(n, (k + 1) * CHUNK)):
@@ -43,6 +44,15 @@ def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, 
             z = ((T[2, 0] * x + T[2, 1] * y) + T[2, 2] * zw) + T[2, 3]
             if not z > 0:
                 continue
+            # a conservative frustum test without division (a pixel of margin: the exact test
+            # follows), so most vertices outside the image cost no division
+            if positive:
+                lx = px * fx
+                if lx < (cut - 1.0 - cx) * z or lx > (W - cut + 1.0 - cx) * z:
+                    continue
+                ly = py * fy
+                if ly < (cut - 1.0 - cy) * z or ly > (H - cut + 1.0 - cy) * z:
+                    continue
             uf = px * fx / z + cx
             vf = py * fy / z + cy
             if not (np.isfinite(uf) and np.isfinite(vf)):
