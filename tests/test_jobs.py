@@ -30,6 +30,7 @@ REQUIRED = {
     "seg3d": ["--gt", "g", "--pred", "p"],
     "inst3d": ["--gt", "g", "--pred", "p"],
     "pointmap": ["--gt", "g", "--pred", "p"],
+    "scannet-seg": ["--scans", "s", "--model", "m.onnx"],
 }
 # options given above that are not required by the signature (a score to compute)
 GIVEN = {"consistency": {"photometric"}}
