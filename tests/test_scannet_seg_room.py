@@ -121,3 +121,22 @@ def test_missing_intrinsics(room, capsys, tmp_path):
 def test_option_errors(room, capsys):
     refused(args(room, "--geometry", "pred"), capsys, "--pred")
     refused(args(room, "--frame-stride", "0"), capsys, "--frame-stride")
+
+
+@pytest.fixture(scope="module")
+def replica(tmp_path_factory):
+    from vlrc_eval.protocols.synth_room import job_from_options, run
+
+    out = tmp_path_factory.mktemp("scannet_seg_replica")
+    run(job_from_options(out, n_scenes=1, seed=0, rgbd=("replica",), size="small", n_frames=6))
+    return out / "rgbd"
+
+
+@pytest.mark.parametrize("mode", ["scene", "window"])
+def test_replica_layout(replica, capsys, tmp_path, mode):
+    r = ok(["scannet-seg", "--scans", replica / "replica", "--benchmark", "replica", "--model",
+            replica / "models" / "room_clip.onnx", "--text-embeddings",
+            replica / "models" / "room_clip_text_replica.npz", "--frame-stride", "1",
+            "--mode", mode, "--cache", tmp_path / "cache"], capsys)
+    assert r["config"]["benchmark"] == "replica" and r["metrics"]["n_scenes"] == 1
+    assert r["metrics"]["n_frames"] == 6 and r["metrics"]["miou"] > 0.2
