@@ -55,6 +55,7 @@ REGISTRIES: dict[str, Callable[[], Iterable[str]]] = {
     "inst3d-pred": _attr("vlrc_eval.io.scannet3d", "INSTANCE_PRED_EXTS"),
     "pointmap-gt": lambda: ["dump", "7-scenes",
                             *__import__("vlrc_eval.io.meshes", fromlist=["x"]).SUFFIXES],
+    "indoor-layout": _attr("vlrc_eval.datasets", "INDOOR_LAYOUTS"),
 }
 
 ROW = re.compile(r"^\|\s*`(?P<registry>[^`]+)`\s*\|\s*`(?P<key>[^`]+)`\s*\|(?P<rest>.*)\|\s*$")
