@@ -121,24 +121,34 @@ def _box_faces(lo, hi, skip_bottom: bool) -> tuple[np.ndarray, np.ndarray]:
 
 def make_rgbd_room(rng: np.random.Generator, n_furniture: int = 6) -> RgbdRoom:
     """Floor, four walls and ``n_furniture`` boxes along the walls (each of a random furniture
-    class, 0.4 .. 1.2 m), leaving the middle (where the cameras walk) free."""
+    class, 0.4 .. 1.2 m, footprints at least 0.1 m apart), leaving the middle (where the
+    cameras walk) free."""
     idx = {c: k for k, c in enumerate(CLASSES)}
     X, Y, Z = ROOM
     parts = [((0, 0, 0), (X, Y, 0), idx["floor"]),
              ((0, 0, 0), (X, 0, Z), idx["wall"]), ((0, Y, 0), (X, Y, Z), idx["wall"]),
              ((0, 0, 0), (0, Y, Z), idx["wall"]), ((X, 0, 0), (X, Y, Z), idx["wall"])]
     things = [idx[c] for c in CLASSES[2:]]
+    placed: list[tuple[np.ndarray, np.ndarray]] = []
     for j in range(n_furniture):
-        size = np.round(0.4 + rng.random(3) * 0.8, 1)
-        side = j % 4  # along the walls in turn
-        if side in (0, 1):  # y = 0 / y = Y walls
-            x = 0.3 + rng.random() * (X - size[0] - 0.6)
-            y = 0.05 if side == 0 else Y - size[1] - 0.05
+        for _ in range(100):  # a footprint apart from the others (no touching, coplanar faces)
+            size = np.round(0.4 + rng.random(3) * 0.8, 1)
+            side = j % 4  # along the walls in turn
+            if side in (0, 1):  # y = 0 / y = Y walls
+                x = 0.3 + rng.random() * (X - size[0] - 0.6)
+                y = 0.05 if side == 0 else Y - size[1] - 0.05
+            else:
+                y = 0.3 + rng.random() * (Y - size[1] - 0.6)
+                x = 0.05 if side == 2 else X - size[0] - 0.05
+            lo = np.round(np.array([x, y, 0.0]), 2)
+            hi = lo + size
+            if all((lo[:2] > h[:2] + 0.1).any() or (hi[:2] < q[:2] - 0.1).any()
+                   for q, h in placed):
+                break
         else:
-            y = 0.3 + rng.random() * (Y - size[1] - 0.6)
-            x = 0.05 if side == 2 else X - size[0] - 0.05
-        lo = np.round(np.array([x, y, 0.0]), 2)
-        parts.append((tuple(lo), tuple(lo + size), things[int(rng.integers(len(things)))]))
+            continue  # no room left for it
+        placed.append((lo, hi))
+        parts.append((tuple(lo), tuple(hi), things[int(rng.integers(len(things)))]))
     verts, tris, vclass, vpart, n = [], [], [], [], 0
     for p, (lo, hi, cls) in enumerate(parts):
         v, t = _box_faces(lo, hi, skip_bottom=p >= 5)
