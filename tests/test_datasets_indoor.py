@@ -234,3 +234,84 @@ def test_nice_slam_camera_constants():
     fx fy 600, cx 599.5, cy 339.5, png_depth_scale 6553.5."""
     assert NICE_SLAM_CAMERA == {"w": 1200, "h": 680, "fx": 600.0, "fy": 600.0, "cx": 599.5,
                                 "cy": 339.5, "scale": 6553.5}
+
+
+# --- the remaining error paths ---------------------------------------------------------------
+def test_scannet_exception_bad_K_and_no_frames(scannet):
+    root, _ = scannet
+    M = np.eye(4)
+    M[0, 0] = -5.0
+    write_matrix(root / "scene0000_00" / "intrinsic" / "intrinsic_color.txt", M)
+    with pytest.raises(FileFormatError, match=r"intrinsic_color.txt: expected a pinhole K "
+                       r"\(fx, fy > 0, last row 0 0 1\), found fx -5"):
+        ScanNetDataset(root).sequence("scene0000_00").gt_intrinsics(0)
+    for p in (root / "scene0000_00" / "color").iterdir():
+        p.unlink()
+    with pytest.raises(FileFormatError, match=r"color: expected colour frames <i>.jpg .*found "
+                       r"none"):
+        ScanNetDataset(root).sequence("scene0000_00").frames()
+
+
+def test_scannet_exception_labels_of_another_mesh(tmp_path):
+    from vlrc_eval.protocols.synth_room import categories
+    from vlrc_eval.synth.room_writer import _write_vertex_ply, write_label_map, write_scannet_scene
+
+    names, nyu40 = categories()
+    ids = {v: k for k, v in names.items()}
+    labels = np.full(50, ids["chair"])
+    write_scannet_scene(tmp_path, "s", np.zeros((50, 3), np.float32), labels, labels * 1000 + 1,
+                        names, nyu40)
+    write_label_map(tmp_path / "scannetv2-labels.combined.tsv", names, nyu40)
+    _write_vertex_ply(tmp_path / "s" / "s_vh_clean_2.ply", np.zeros((49, 3), np.float32), {})
+    scannet_frames(tmp_path / "s", n=1, invalid=())
+    with pytest.raises(ShapeError, match=r"expected one of the ground-truth labels per vertex "
+                       r"of s_vh_clean_2.ply \(49\), found 50"):
+        ScanNetDataset(tmp_path, "scannet200").sequence("s").scene_points()
+
+
+def test_replica_exception_camera_values_and_layout(tmp_path):
+    replica_scene(tmp_path, n=1, hw=(8, 8))
+    (tmp_path / "cam_params.json").write_text("{not json")
+    with pytest.raises(FileFormatError, match=r"cam_params.json: expected JSON"):
+        ReplicaDataset(tmp_path).sequence("room0").gt_intrinsics(0)
+    cam = {"w": 8, "h": 8, "fx": 0.0, "fy": 1.0, "cx": 3.5, "cy": 3.5, "scale": 1.0}
+    (tmp_path / "cam_params.json").write_text(json.dumps({"camera": cam}))
+    with pytest.raises(FileFormatError, match=r"expected positive w, h \(integers\), fx, fy, "
+                       r"scale, found w 8, h 8, fx 0"):
+        ReplicaDataset(tmp_path).sequence("room0").gt_intrinsics(0)
+    with pytest.raises(FileFormatError, match=r"expected a scene folder room9/traj.txt"):
+        ReplicaDataset(tmp_path).sequence("room9")
+    with pytest.raises(FileFormatError, match=r"expected Replica scene folders"):
+        ReplicaDataset(tmp_path / "room0").sequences()
+    with pytest.raises(FileFormatError, match=r"expected a folder of Replica scenes"):
+        ReplicaDataset(tmp_path / "nowhere")
+
+
+def test_replica_scene_points_and_count_mismatch(tmp_path):
+    from vlrc_eval.synth.room_writer import write_ids, write_mesh_ply
+
+    replica_scene(tmp_path, n=1, hw=(8, 8))
+    xyz = np.random.default_rng(0).random((30, 3)).astype(np.float32)
+    write_mesh_ply(tmp_path / "room0_mesh.ply", xyz, np.array([[0, 1, 2]]))
+    labels = np.arange(30) % 4 + 3
+    write_ids(tmp_path / "gt" / "replica" / "semantic" / "room0.txt", labels)
+    p = ReplicaDataset(tmp_path).sequence("room0").scene_points()
+    np.testing.assert_array_equal(p.xyz, xyz.astype(np.float64))
+    np.testing.assert_array_equal(p.labels, labels)
+    assert p.instances is None
+    write_ids(tmp_path / "gt" / "replica" / "instance" / "room0.txt", labels[:29] * 1000)
+    with pytest.raises(ShapeError, match=r"instance/room0.txt: expected one id per vertex of "
+                       r"room0_mesh.ply \(30\), found 29 lines"):
+        ReplicaDataset(tmp_path).sequence("room0").scene_points()
+
+
+def test_jpeg_size_reads_the_header_only(tmp_path):
+    from vlrc_eval.io.images import jpeg_size
+
+    cv2.imwrite(str(tmp_path / "a.jpg"), np.zeros((7, 13, 3), np.uint8))
+    assert jpeg_size(tmp_path / "a.jpg") == (13, 7)
+    data = (tmp_path / "a.jpg").read_bytes()
+    (tmp_path / "cut.jpg").write_bytes(data[:20])
+    assert jpeg_size(tmp_path / "cut.jpg") is None
+    cv2.imwrite(str(tmp_path / "b.png"), np.zeros((7, 13), np.uint8))
+    assert jpeg_size(tmp_path / "b.png") is None and jpeg_size(tmp_path / "none.jpg") is None
