@@ -191,3 +191,27 @@ def test_cli_rgbd_options_and_errors(tmp_path, capsys):
         job_from_options(tmp_path, rgbd=("scannet",), n_frames=1)
     with pytest.raises(ConfigError, match=r"--rgbd: expected scannet or replica"):
         job_from_options(tmp_path, rgbd=("kitti",))
+
+
+def test_replica_rooms_have_their_dumps(room):
+    base, _, poses, _ = room
+    exact = _dump(base, "exact", "room0")
+    s = ReplicaDataset(base / "replica").sequence("room0")
+    np.testing.assert_array_equal(exact["poses"], poses)
+    np.testing.assert_array_equal(exact["intrinsics"], s.gt_intrinsics(0))
+    assert np.abs(s.gt_depth(4).depth - exact["depth"][4]).max() <= 0.5 / 6553.5 + 1e-6
+
+
+def test_rgbd_leaves_every_other_file_byte_identical(room, tmp_path):
+    """What --scene room writes without --rgbd: the same bytes with it (the rgbd rooms draw
+    from their own stream and write under rgbd/ only)."""
+    import hashlib
+
+    base = room[0].parent
+    run(job_from_options(tmp_path, n_scenes=1, seed=0))
+
+    def digests(root, skip):
+        return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(root.rglob("*")) if p.is_file() and skip not in p.parts}
+
+    assert digests(base, "rgbd") == digests(tmp_path, "rgbd")

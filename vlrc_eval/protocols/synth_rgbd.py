@@ -8,8 +8,9 @@ without changing a byte of) what ``--scene room`` writes without ``--rgbd``:
   colour camera's size, ``depth/<i>.png`` uint16 mm at the depth camera's, ``pose/<i>.txt``
   with ``-inf`` for every frame ``i % 10 == 3``, ``intrinsic/intrinsic_{color,depth}.txt``);
   ``scannet/scannetv2-labels.combined.tsv``;
-- ``dumps/<variant>/<scene>.npz`` (docs/design.md section 2): every frame of the walk, depth
-  on the depth grid (float32, unquantised), K of that grid, ``T_world_cam``, ``frames``;
+- ``dumps/<variant>/<scene>.npz`` (docs/design.md section 2; ``room<k>.npz`` for the Replica
+  rooms, on the Replica camera's grid): every frame of the walk, depth on the depth grid
+  (float32, unquantised), K of that grid, ``T_world_cam``, ``frames``;
   variants ``exact``, ``pose_noise_<cm>cm`` (``synth.rgbd_room.POSE_NOISE``, seeded),
   ``depth_scale_1.1`` (depth x 1.1), ``focal_1.1`` (fx, fy x 1.1);
 - ``models/room_clip.onnx`` + sidecar, ``room_clip_text_<benchmark>.npz`` (scannet20,
@@ -188,10 +189,11 @@ def write_replica_room(root: Path, scene: str, room, poses, size: str, ids, seed
         write_text(root / layout.CAM_PARAMS, json.dumps({"camera": cam}, sort_keys=True) + "\n")
     K = np.array([[cam["fx"], 0, cam["cx"]], [0, cam["fy"], cam["cy"]], [0, 0, 1.0]])
     folder = root / scene
-    lines = []
+    lines, depth_frames = [], []
     for i, views in enumerate(_render_walk(room, poses, {"rgb": (K, (cam["h"], cam["w"]))},
                                            palette(), seed)):
         depth, _, rgb = views["rgb"]
+        depth_frames.append(depth)
         _write_jpeg(layout.color_path(folder, i), rgb)
         raw = np.clip(np.rint(depth.astype(np.float64) * cam["scale"]), 0, 65535)
         write_png(layout.depth_path(folder, i), raw.astype(np.uint16))
@@ -206,7 +208,8 @@ def write_replica_room(root: Path, scene: str, room, poses, size: str, ids, seed
     write_ids(gt / "semantic" / f"{scene}.txt", labels)
     write_ids(gt / "instance" / f"{scene}.txt", inst)
     return {"n_vertices": int(len(room.vertices)), "n_objects": int(len(room.boxes) - 5),
-            "n_frames": int(len(poses)), "image_hw": [cam["h"], cam["w"]]}
+            "n_frames": int(len(poses)), "image_hw": [cam["h"], cam["w"]]}, \
+        np.stack(depth_frames), K
 
 
 def _class_names(vertex_class: np.ndarray) -> list[str]:
@@ -230,7 +233,7 @@ def run_rgbd(out: Path, n_scenes: int, seed: int, n_frames: int, size: str,
              layouts: tuple[str, ...], names: dict[int, str], nyu40: dict[int, int]) -> dict:
     """Write ``out/rgbd/`` (module docstring); returns the per-scene records. names, nyu40:
     ScanNet200 category id -> name and -> NYU40 id (protocols/synth_room.py ``categories``)."""
-    from ..synth.rgbd_room import make_rgbd_room, walk
+    from ..synth.rgbd_room import cameras, make_rgbd_room, walk
     from ..synth.room_writer import write_label_map
 
     rng = np.random.default_rng([seed, 26])  # its own stream: --rgbd leaves the rest as it was
@@ -243,17 +246,16 @@ def run_rgbd(out: Path, n_scenes: int, seed: int, n_frames: int, size: str,
     for s in range(n_scenes):
         room = make_rgbd_room(rng)
         poses = walk(n_frames, rng)
-        rec = {}
         if "scannet" in layouts:
             scene = f"scene{s:04d}_00"
             rec, depth = write_scannet_room(base / "scannet", scene, room, poses, size, ids,
                                             names, nyu40, seed)
-            from ..synth.rgbd_room import cameras
-
             rec["dumps"] = write_dumps(base / "dumps", scene, depth, poses,
                                        cameras(size)["depth"][0], rng)
             per_scene[f"rgbd/scannet/{scene}"] = rec
         if "replica" in layouts:
-            per_scene[f"rgbd/replica/room{s}"] = write_replica_room(base / "replica", f"room{s}", room,
-                                                       poses, size, ids, seed)
+            rec, depth, K = write_replica_room(base / "replica", f"room{s}", room, poses, size,
+                                               ids, seed)
+            rec["dumps"] = write_dumps(base / "dumps", f"room{s}", depth, poses, K, rng)
+            per_scene[f"rgbd/replica/room{s}"] = rec
     return per_scene
