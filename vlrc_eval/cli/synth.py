@@ -81,7 +81,8 @@ def _refuse_room_options():
 
     room = _given(("rgbd", "size"))
     if room:
-        raise ConfigError(where=room[0], expected="--rgbd and --size with --scene room only", found=f"{', '.join(room)} given with the street",
+        raise ConfigError(where=room[0], expected="--rgbd and --size with --scene room only",
+                          found=f"{', '.join(room)} given with the street",
                           fix="add --scene room or drop them")
 
 
@@ -107,5 +108,7 @@ def _room(out, seed, n_scenes, rgbd, size, n_frames, fmt, output, quiet):
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)
     if not quiet:
-        click.echo(f"wrote {out} (ScanNet scans/, gt/ and pred/ for scannet20 and scannet200)",
-                   err=True)
+        extra = f"; RGB-D rooms ({', '.join(rgbd)}), dumps and models in {out / 'rgbd'}" \
+            if rgbd else ""
+        click.echo(f"wrote {out} (ScanNet scans/, gt/ and pred/ for scannet20 and scannet200"
+                   f"{extra})", err=True)

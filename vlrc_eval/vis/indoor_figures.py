@@ -57,8 +57,9 @@ def _splat_side(row: np.ndarray, col: np.ndarray) -> int:
 def top_view_raster(xyz: np.ndarray, labels: np.ndarray, n_classes: int, width: int = 600,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(h, width, 3) uint8 picture looking down the z axis: each vertex a square splat as
-    wide as the vertices' spacing seen from above (:func:`_splat_side`), each pixel the class colour of the highest vertex whose
-    splat covers it (ties to the later vertex), grey for other labels, white where none.
+    wide as the vertices' spacing seen from above (:func:`_splat_side`), each pixel the class
+    colour of the highest vertex whose splat covers it (ties to the later vertex), grey for
+    other labels, white where none.
 
     xyz: (N, 3) float metres, z up. labels: (N,) int64 class indices. bounds: (lo, hi) (2,)
     of the x-y extent (default the points'), so that two rasters of one scene align.
