@@ -215,3 +215,41 @@ def test_rgbd_leaves_every_other_file_byte_identical(room, tmp_path):
                 for p in sorted(root.rglob("*")) if p.is_file() and skip not in p.parts}
 
     assert digests(base, "rgbd") == digests(tmp_path, "rgbd")
+
+
+def test_colour_and_depth_cameras_see_one_scene(room):
+    """A vertex the depth camera sees (OpenScene's visibility test with a tight tolerance, the
+    depth being exact) projects in the colour camera onto a pixel rendered with its class
+    (over 99 % off the edges where two classes meet, where rounding to a pixel may cross):
+    the two cameras of the ScanNet layout share the pose and differ only in K and size."""
+    from vlrc_eval.synth.raycast import Renderer
+
+    base, truth, poses, _ = room
+    s = ScanNetDataset(base / "scannet").sequence("scene0000_00")
+    K, hw = rgbd_room.cameras("small")["color"]
+    renderer = Renderer(truth.mesh(0))
+    checked = 0
+    for i in (0, 2):
+        T, d = s.gt_poses()[i], s.gt_depth(i)
+        cam = (truth.vertices - T[:3, 3]) @ T[:3, :3]  # R^T (x - t): world to camera
+        z = cam[:, 2]
+        front = z > 0.1
+        u = np.rint(d.K[0, 0] * cam[front, 0] / z[front] + d.K[0, 2]).astype(int)
+        v = np.rint(d.K[1, 1] * cam[front, 1] / z[front] + d.K[1, 2]).astype(int)
+        h, w = d.depth.shape
+        ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        idx = np.flatnonzero(front)[ok]
+        seen = np.abs(d.depth[v[ok], u[ok]] - z[idx]) <= 0.01
+        idx = idx[seen]
+        uc = np.rint(K[0, 0] * cam[idx, 0] / z[idx] + K[0, 2]).astype(int).clip(0, hw[1] - 1)
+        vc = np.rint(K[1, 1] * cam[idx, 1] / z[idx] + K[1, 2]).astype(int).clip(0, hw[0] - 1)
+        with np.errstate(invalid="ignore"):
+            _, cls, _ = rgbd_room.render_view(renderer, K, hw, T, rgbd_room.palette())
+        agree = cls[vc, uc] == truth.vertex_class[idx]
+        box = truth.boxes[truth.vertex_part[idx]]
+        on_bounds = ((truth.vertices[idx][:, None] == box).any(axis=1)).sum(axis=1)
+        interior = on_bounds == 1  # on its face, not on an edge where two classes meet
+        assert len(idx) > 300 and agree.mean() > 0.95, (len(idx), agree.mean())
+        assert agree[interior].mean() > 0.99, agree[interior].mean()
+        checked += len(idx)
+    assert checked > 1000
