@@ -25,11 +25,13 @@ ROOM = np.array([6.0, 5.0, 3.0])
 # the room's classes, named alike in ScanNet20 and ScanNet200 (protocols/seg3d.toml)
 CLASSES = ("wall", "floor", "chair", "table", "bed", "cabinet", "desk", "bookshelf", "door")
 CELL = 0.1  # metres: the grid every face is cut into (about 16k vertices a room)
-# ScanNet-like cameras (scene0000_00's intrinsic_color / intrinsic_depth, rounded)
+# ScanNet's cameras: the depth K of ScanNet's intrinsic_depth.txt (577.870605, 319.5, 239.5 at
+# 640x480, the K OpenScene's ScanNet fusion uses for every scene) and a colour K of ScanNet's
+# intrinsic_color.txt (1170.187988, 647.75, 483.75 at 1296x968): equal fields of view
 SIZES = {"scannet": {"color": (968, 1296), "depth": (480, 640)},
          "small": {"color": (484, 648), "depth": (240, 320)}}
-K_COLOR = np.array([[1170.0, 0.0, 647.5], [0.0, 1170.0, 483.5], [0.0, 0.0, 1.0]])
-K_DEPTH = np.array([[577.5, 0.0, 319.5], [0.0, 578.5, 239.5], [0.0, 0.0, 1.0]])
+K_COLOR = np.array([[1170.187988, 0.0, 647.75], [0.0, 1170.187988, 483.75], [0.0, 0.0, 1.0]])
+K_DEPTH = np.array([[577.870605, 0.0, 319.5], [0.0, 577.870605, 239.5], [0.0, 0.0, 1.0]])
 POSE_NOISE = (0.01, 0.03, 0.1)  # metres of translation noise (and 100x degrees of rotation)
 DEPTH_SCALE = 1.1
 FOCAL_SCALE = 1.1
