@@ -253,3 +253,29 @@ def test_colour_and_depth_cameras_see_one_scene(room):
         assert agree[interior].mean() > 0.99, agree[interior].mean()
         checked += len(idx)
     assert checked > 1000
+
+
+def test_logits_model_names_the_class_a_pixel_sees(room):
+    import json
+
+    import onnxruntime as ort
+
+    from vlrc_eval.io.images import read_rgb
+    from vlrc_eval.models.sidecar import IMAGENET_MEAN, IMAGENET_STD
+
+    base = room[0]
+    rgb = read_rgb(base / "scannet" / "scene0000_00" / "color" / "1.jpg")
+    side = json.loads((base / "models" / "room_segformer.json").read_text())
+    assert side["output"] == "logits" and side["classes"] == list(rgbd_room.CLASSES)
+    x = ((rgb / 255.0 - np.array(IMAGENET_MEAN)) / np.array(IMAGENET_STD)).astype(np.float32)
+    sess = ort.InferenceSession(str(base / "models" / "room_segformer.onnx"),
+                                providers=["CPUExecutionProvider"])
+    logits = sess.run(None, {"image": x.transpose(2, 0, 1)[None]})[0][0]
+    emb = ort.InferenceSession(str(base / "models" / "room_clip.onnx"),
+                               providers=["CPUExecutionProvider"])
+    xc = ((rgb / 255.0 - np.array([0.48145466, 0.4578275, 0.40821073]))
+          / np.array([0.26862954, 0.26130258, 0.27577711])).astype(np.float32)
+    f = emb.run(None, {"image": xc.transpose(2, 0, 1)[None]})[0][0]
+    by_embedding = np.argmax(np.einsum("dhw,dk->khw", f, rgbd_room.room_basis()), axis=0)
+    assert logits.shape[0] == len(rgbd_room.CLASSES)
+    assert (np.argmax(logits, axis=0) == by_embedding).mean() > 0.999

@@ -13,8 +13,9 @@ without changing a byte of) what ``--scene room`` writes without ``--rgbd``:
   (float32, unquantised), K of that grid, ``T_world_cam``, ``frames``;
   variants ``exact``, ``pose_noise_<cm>cm`` (``synth.rgbd_room.POSE_NOISE``, seeded),
   ``depth_scale_1.1`` (depth x 1.1), ``focal_1.1`` (fx, fy x 1.1);
-- ``models/room_clip.onnx`` + sidecar, ``room_clip_text_<benchmark>.npz`` (scannet20,
-  scannet200, replica: the benchmark's prompts);
+- ``models/room_clip.onnx`` + sidecar (embeddings), ``room_clip_text_<benchmark>.npz``
+  (scannet20, scannet200, replica: the benchmark's prompts), ``room_segformer.onnx`` + sidecar
+  (logits of the nine room classes, named in the sidecar);
 - ``replica/<scene>/results/frame%06d.jpg``, ``depth%06d.png`` (x 6553.5), ``traj.txt``,
   ``replica/<scene>_mesh.ply``, ``replica/gt/replica/{semantic,instance}/<scene>.txt`` (with
   ``--rgbd replica``); at ``--size small`` a ``cam_params.json`` states the halved camera.
@@ -69,18 +70,19 @@ def _matrix_text(M: np.ndarray) -> str:
 
 def write_models(folder: Path) -> dict[str, Path]:
     from ..io.atomic import write_bytes, write_text
-    from ..models.sidecar import CLIP_MEAN, CLIP_STD
+    from ..models.sidecar import CLIP_MEAN, CLIP_STD, IMAGENET_MEAN, IMAGENET_STD
     from ..synth.rgbd_room import CLASSES, MODEL_NOTE, room_model, room_text_embeddings
     from ..synth.writer import write_npz
     from .bench3d import benchmark
 
     folder.mkdir(parents=True, exist_ok=True)
-    out = {"model": folder / "room_clip.onnx"}
-    write_bytes(out["model"], room_model().SerializeToString(deterministic=True))
-    write_text(folder / "room_clip.json", json.dumps(
-        {"output": "embeddings", "classes": list(CLASSES), "mean": list(CLIP_MEAN),
-         "std": list(CLIP_STD), "input_size": None, "logit_scale": 100.0, "note": MODEL_NOTE},
-        indent=2) + "\n")
+    out = {"model": folder / "room_clip.onnx", "labeller": folder / "room_segformer.onnx"}
+    for output, key, mean, std in (("embeddings", "model", CLIP_MEAN, CLIP_STD),
+                                   ("logits", "labeller", IMAGENET_MEAN, IMAGENET_STD)):
+        write_bytes(out[key], room_model(output).SerializeToString(deterministic=True))
+        write_text(out[key].with_suffix(".json"), json.dumps(
+            {"output": output, "classes": list(CLASSES), "mean": list(mean), "std": list(std),
+             "input_size": None, "logit_scale": 100.0, "note": MODEL_NOTE}, indent=2) + "\n")
     for name in ("scannet20", "scannet200", "replica"):
         b = benchmark(name)
         prompts = [b.prompt.replace("[CLASS]", b.prompt_name(c)) for c in b.classes]

@@ -246,10 +246,11 @@ def room_text_embeddings(class_names) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def room_model():
-    """The ONNX embeddings model of :mod:`vlrc_eval.synth.model` for the room's palette:
-    ``Q softmax(-d / sigma^2)`` over the room classes' chromaticities, Q = :func:`room_basis`."""
+def room_model(output: str = "embeddings"):
+    """The ONNX model of :mod:`vlrc_eval.synth.model` for the room's palette: ``embeddings``
+    ``Q softmax(-d / sigma^2)`` over the room classes' chromaticities (Q = :func:`room_basis`),
+    or ``logits`` ``-d / sigma^2`` (1, len(CLASSES), h, w) in CLASSES order."""
     from .model import build_model
 
     p = palette()
-    return build_model("embeddings", proto=p / p.sum(axis=1, keepdims=True), basis=room_basis())
+    return build_model(output, proto=p / p.sum(axis=1, keepdims=True), basis=room_basis())
