@@ -191,3 +191,91 @@ def test_cli_rgbd_options_and_errors(tmp_path, capsys):
         job_from_options(tmp_path, rgbd=("scannet",), n_frames=1)
     with pytest.raises(ConfigError, match=r"--rgbd: expected scannet or replica"):
         job_from_options(tmp_path, rgbd=("kitti",))
+
+
+def test_replica_rooms_have_their_dumps(room):
+    base, _, poses, _ = room
+    exact = _dump(base, "exact", "room0")
+    s = ReplicaDataset(base / "replica").sequence("room0")
+    np.testing.assert_array_equal(exact["poses"], poses)
+    np.testing.assert_array_equal(exact["intrinsics"], s.gt_intrinsics(0))
+    assert np.abs(s.gt_depth(4).depth - exact["depth"][4]).max() <= 0.5 / 6553.5 + 1e-6
+
+
+def test_rgbd_leaves_every_other_file_byte_identical(room, tmp_path):
+    """What --scene room writes without --rgbd: the same bytes with it (the rgbd rooms draw
+    from their own stream and write under rgbd/ only)."""
+    import hashlib
+
+    base = room[0].parent
+    run(job_from_options(tmp_path, n_scenes=1, seed=0))
+
+    def digests(root, skip):
+        return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(root.rglob("*")) if p.is_file() and skip not in p.parts}
+
+    assert digests(base, "rgbd") == digests(tmp_path, "rgbd")
+
+
+def test_colour_and_depth_cameras_see_one_scene(room):
+    """A vertex the depth camera sees (OpenScene's visibility test with a tight tolerance, the
+    depth being exact) projects in the colour camera onto a pixel rendered with its class
+    (over 99 % off the edges where two classes meet, where rounding to a pixel may cross):
+    the two cameras of the ScanNet layout share the pose and differ only in K and size."""
+    from vlrc_eval.synth.raycast import Renderer
+
+    base, truth, poses, _ = room
+    s = ScanNetDataset(base / "scannet").sequence("scene0000_00")
+    K, hw = rgbd_room.cameras("small")["color"]
+    renderer = Renderer(truth.mesh(0))
+    checked = 0
+    for i in (0, 2):
+        T, d = s.gt_poses()[i], s.gt_depth(i)
+        cam = (truth.vertices - T[:3, 3]) @ T[:3, :3]  # R^T (x - t): world to camera
+        z = cam[:, 2]
+        front = z > 0.1
+        u = np.rint(d.K[0, 0] * cam[front, 0] / z[front] + d.K[0, 2]).astype(int)
+        v = np.rint(d.K[1, 1] * cam[front, 1] / z[front] + d.K[1, 2]).astype(int)
+        h, w = d.depth.shape
+        ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        idx = np.flatnonzero(front)[ok]
+        seen = np.abs(d.depth[v[ok], u[ok]] - z[idx]) <= 0.01
+        idx = idx[seen]
+        uc = np.rint(K[0, 0] * cam[idx, 0] / z[idx] + K[0, 2]).astype(int).clip(0, hw[1] - 1)
+        vc = np.rint(K[1, 1] * cam[idx, 1] / z[idx] + K[1, 2]).astype(int).clip(0, hw[0] - 1)
+        with np.errstate(invalid="ignore"):
+            _, cls, _ = rgbd_room.render_view(renderer, K, hw, T, rgbd_room.palette())
+        agree = cls[vc, uc] == truth.vertex_class[idx]
+        box = truth.boxes[truth.vertex_part[idx]]
+        on_bounds = ((truth.vertices[idx][:, None] == box).any(axis=1)).sum(axis=1)
+        interior = on_bounds == 1  # on its face, not on an edge where two classes meet
+        assert len(idx) > 300 and agree.mean() > 0.95, (len(idx), agree.mean())
+        assert agree[interior].mean() > 0.99, agree[interior].mean()
+        checked += len(idx)
+    assert checked > 1000
+
+
+def test_logits_model_names_the_class_a_pixel_sees(room):
+    import json
+
+    import onnxruntime as ort
+
+    from vlrc_eval.io.images import read_rgb
+    from vlrc_eval.models.sidecar import IMAGENET_MEAN, IMAGENET_STD
+
+    base = room[0]
+    rgb = read_rgb(base / "scannet" / "scene0000_00" / "color" / "1.jpg")
+    side = json.loads((base / "models" / "room_segformer.json").read_text())
+    assert side["output"] == "logits" and side["classes"] == list(rgbd_room.CLASSES)
+    x = ((rgb / 255.0 - np.array(IMAGENET_MEAN)) / np.array(IMAGENET_STD)).astype(np.float32)
+    sess = ort.InferenceSession(str(base / "models" / "room_segformer.onnx"),
+                                providers=["CPUExecutionProvider"])
+    logits = sess.run(None, {"image": x.transpose(2, 0, 1)[None]})[0][0]
+    emb = ort.InferenceSession(str(base / "models" / "room_clip.onnx"),
+                               providers=["CPUExecutionProvider"])
+    xc = ((rgb / 255.0 - np.array([0.48145466, 0.4578275, 0.40821073]))
+          / np.array([0.26862954, 0.26130258, 0.27577711])).astype(np.float32)
+    f = emb.run(None, {"image": xc.transpose(2, 0, 1)[None]})[0][0]
+    by_embedding = np.argmax(np.einsum("dhw,dk->khw", f, rgbd_room.room_basis()), axis=0)
+    assert logits.shape[0] == len(rgbd_room.CLASSES)
+    assert (np.argmax(logits, axis=0) == by_embedding).mean() > 0.999

@@ -25,11 +25,13 @@ ROOM = np.array([6.0, 5.0, 3.0])
 # the room's classes, named alike in ScanNet20 and ScanNet200 (protocols/seg3d.toml)
 CLASSES = ("wall", "floor", "chair", "table", "bed", "cabinet", "desk", "bookshelf", "door")
 CELL = 0.1  # metres: the grid every face is cut into (about 16k vertices a room)
-# ScanNet-like cameras (scene0000_00's intrinsic_color / intrinsic_depth, rounded)
+# ScanNet's cameras: the depth K of ScanNet's intrinsic_depth.txt (577.870605, 319.5, 239.5 at
+# 640x480, the K OpenScene's ScanNet fusion uses for every scene) and a colour K of ScanNet's
+# intrinsic_color.txt (1170.187988, 647.75, 483.75 at 1296x968): equal fields of view
 SIZES = {"scannet": {"color": (968, 1296), "depth": (480, 640)},
          "small": {"color": (484, 648), "depth": (240, 320)}}
-K_COLOR = np.array([[1170.0, 0.0, 647.5], [0.0, 1170.0, 483.5], [0.0, 0.0, 1.0]])
-K_DEPTH = np.array([[577.5, 0.0, 319.5], [0.0, 578.5, 239.5], [0.0, 0.0, 1.0]])
+K_COLOR = np.array([[1170.187988, 0.0, 647.75], [0.0, 1170.187988, 483.75], [0.0, 0.0, 1.0]])
+K_DEPTH = np.array([[577.870605, 0.0, 319.5], [0.0, 577.870605, 239.5], [0.0, 0.0, 1.0]])
 POSE_NOISE = (0.01, 0.03, 0.1)  # metres of translation noise (and 100x degrees of rotation)
 DEPTH_SCALE = 1.1
 FOCAL_SCALE = 1.1
@@ -121,24 +123,34 @@ def _box_faces(lo, hi, skip_bottom: bool) -> tuple[np.ndarray, np.ndarray]:
 
 def make_rgbd_room(rng: np.random.Generator, n_furniture: int = 6) -> RgbdRoom:
     """Floor, four walls and ``n_furniture`` boxes along the walls (each of a random furniture
-    class, 0.4 .. 1.2 m), leaving the middle (where the cameras walk) free."""
+    class, 0.4 .. 1.2 m, footprints at least 0.1 m apart), leaving the middle (where the
+    cameras walk) free."""
     idx = {c: k for k, c in enumerate(CLASSES)}
     X, Y, Z = ROOM
     parts = [((0, 0, 0), (X, Y, 0), idx["floor"]),
              ((0, 0, 0), (X, 0, Z), idx["wall"]), ((0, Y, 0), (X, Y, Z), idx["wall"]),
              ((0, 0, 0), (0, Y, Z), idx["wall"]), ((X, 0, 0), (X, Y, Z), idx["wall"])]
     things = [idx[c] for c in CLASSES[2:]]
+    placed: list[tuple[np.ndarray, np.ndarray]] = []
     for j in range(n_furniture):
-        size = np.round(0.4 + rng.random(3) * 0.8, 1)
-        side = j % 4  # along the walls in turn
-        if side in (0, 1):  # y = 0 / y = Y walls
-            x = 0.3 + rng.random() * (X - size[0] - 0.6)
-            y = 0.05 if side == 0 else Y - size[1] - 0.05
+        for _ in range(100):  # a footprint apart from the others (no touching, coplanar faces)
+            size = np.round(0.4 + rng.random(3) * 0.8, 1)
+            side = j % 4  # along the walls in turn
+            if side in (0, 1):  # y = 0 / y = Y walls
+                x = 0.3 + rng.random() * (X - size[0] - 0.6)
+                y = 0.05 if side == 0 else Y - size[1] - 0.05
+            else:
+                y = 0.3 + rng.random() * (Y - size[1] - 0.6)
+                x = 0.05 if side == 2 else X - size[0] - 0.05
+            lo = np.round(np.array([x, y, 0.0]), 2)
+            hi = lo + size
+            if all((lo[:2] > h[:2] + 0.1).any() or (hi[:2] < q[:2] - 0.1).any()
+                   for q, h in placed):
+                break
         else:
-            y = 0.3 + rng.random() * (Y - size[1] - 0.6)
-            x = 0.05 if side == 2 else X - size[0] - 0.05
-        lo = np.round(np.array([x, y, 0.0]), 2)
-        parts.append((tuple(lo), tuple(lo + size), things[int(rng.integers(len(things)))]))
+            continue  # no room left for it
+        placed.append((lo, hi))
+        parts.append((tuple(lo), tuple(hi), things[int(rng.integers(len(things)))]))
     verts, tris, vclass, vpart, n = [], [], [], [], 0
     for p, (lo, hi, cls) in enumerate(parts):
         v, t = _box_faces(lo, hi, skip_bottom=p >= 5)
@@ -234,10 +246,11 @@ def room_text_embeddings(class_names) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def room_model():
-    """The ONNX embeddings model of :mod:`vlrc_eval.synth.model` for the room's palette:
-    ``Q softmax(-d / sigma^2)`` over the room classes' chromaticities, Q = :func:`room_basis`."""
+def room_model(output: str = "embeddings"):
+    """The ONNX model of :mod:`vlrc_eval.synth.model` for the room's palette: ``embeddings``
+    ``Q softmax(-d / sigma^2)`` over the room classes' chromaticities (Q = :func:`room_basis`),
+    or ``logits`` ``-d / sigma^2`` (1, len(CLASSES), h, w) in CLASSES order."""
     from .model import build_model
 
     p = palette()
-    return build_model("embeddings", proto=p / p.sum(axis=1, keepdims=True), basis=room_basis())
+    return build_model(output, proto=p / p.sum(axis=1, keepdims=True), basis=room_basis())
