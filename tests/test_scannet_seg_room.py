@@ -140,3 +140,20 @@ def test_replica_layout(replica, capsys, tmp_path, mode):
             "--mode", mode, "--cache", tmp_path / "cache"], capsys)
     assert r["config"]["benchmark"] == "replica" and r["metrics"]["n_scenes"] == 1
     assert r["metrics"]["n_frames"] == 6 and r["metrics"]["miou"] > 0.2
+
+
+@pytest.mark.parametrize("mode", ["scene", "window"])
+def test_logits_model_with_part_of_the_classes(room, capsys, mode):
+    """The room's logits model names nine of ScanNet20's classes: the others are never
+    predicted (recorded), and it scores close to the embeddings model of the same colours."""
+    base, cache = room
+    common = ["scannet-seg", "--scans", base / "scannet", "--frame-stride", "2", "--cache",
+              cache, "--mode", mode]
+    r = ok(common + ["--model", base / "models" / "room_segformer.onnx"], capsys)
+    assert "sofa" in r["config"]["classes_not_predicted"]
+    assert "wall" not in r["config"]["classes_not_predicted"]
+    e = ok(args(room, "--mode", mode), capsys)
+    assert abs(r["metrics"]["miou"] - e["metrics"]["miou"]) < 0.1
+    refused(common + ["--model", base / "models" / "room_segformer.onnx", "--text-embeddings",
+                      base / "models" / "room_clip_text_scannet20.npz"], capsys,
+            "no text side for a logits model")

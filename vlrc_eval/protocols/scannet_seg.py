@@ -259,13 +259,23 @@ class SceneFeatures:
     ``fused(frame)``: what scene mode averages, (h, w, D) float32 embeddings for an embeddings
     model (OpenScene fuses the features), (h, w, C) class logits for a logits model.
     ``logits(frame)``: (h, w, C) float32 class logits (window mode's mean logits).
-    ``classify(mean)``: (N,) class index of fused rows.
+    ``classify(mean)``: (N,) benchmark class index of fused rows.
+    index: (K,) int64 the benchmark class index of each of the scorer's classes (a logits model
+    may know only some of the benchmark's classes: the others are never predicted), or None
+    for all of them in order.
     """
 
-    def __init__(self, scorer, image_path: Callable[[int], Path], text: np.ndarray | None):
+    def __init__(self, scorer, image_path: Callable[[int], Path], text: np.ndarray | None,
+                 index: np.ndarray | None = None):
         self.scorer = scorer
         self.image_path = image_path
         self.text = text
+        self.index = None if index is None else np.asarray(index, np.int64)
+
+    def to_benchmark(self, k: np.ndarray) -> np.ndarray:
+        """(N,) scorer class -> benchmark class index."""
+        k = np.asarray(k, np.int64)
+        return k if self.index is None else self.index[k]
 
     @property
     def embeddings(self) -> bool:
@@ -285,7 +295,7 @@ class SceneFeatures:
 
         if self.embeddings:
             return classify_features(mean, self.text, "fused features")
-        return np.argmax(mean, axis=1).astype(np.int64)
+        return self.to_benchmark(np.argmax(mean, axis=1))
 
 
 # --- scoring -------------------------------------------------------------------------------
@@ -410,7 +420,8 @@ def window_scene(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry],
                      for k in range(lo, hi)]
             res = parallel_lift(uv, t - lo, views, fms, "bounds", depth_ratio,
                                 keep_scores=False)
-            yield rung, ids, np.asarray(res.labels, np.int64), np.asarray(res.n_views), m.z[ids]
+            yield (rung, ids, features.to_benchmark(res.labels), np.asarray(res.n_views),
+                   m.z[ids])
 
 
 # --- the run -------------------------------------------------------------------------------
@@ -446,6 +457,7 @@ def _open_scorer(job: ScannetSegJob, bench, cache):
     prompt = job.prompt or bench.prompt
     info: dict = {}
     text = None
+    classes = list(bench.classes)
     if model.output == "embeddings":
         if job.text_embeddings is None:
             raise ConfigError(where="--model", expected="--text-embeddings E.npz for an "
@@ -457,8 +469,18 @@ def _open_scorer(job: ScannetSegJob, bench, cache):
         raise ConfigError(where="--text-embeddings", expected="no text side for a logits model",
                           found=str(job.text_embeddings), fix="drop --text-embeddings")
     else:
+        have = set(model.sidecar.classes)
+        classes = [c for c in bench.classes if c in have]
+        if not classes:
+            raise ConfigError(where=job.model, expected=f"a logits model with classes of "
+                              f"{bench.name} (matched by name)",
+                              found=f"sidecar classes {list(model.sidecar.classes)[:4]}...",
+                              fix="export the model with the benchmark's class names")
         info["model_classes"] = list(model.sidecar.classes)
-    return ClassScorer(model, list(bench.classes), cache, text, batch=job.batch), text, info
+        info["classes_not_predicted"] = [c for c in bench.classes if c not in have]
+    index = np.array([bench.classes.index(c) for c in classes], np.int64)
+    return (ClassScorer(model, classes, cache, text, batch=job.batch), text, info,
+            None if len(classes) == len(bench.classes) else index)
 
 
 def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
@@ -482,8 +504,9 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     index, count = job.shard
     chosen_scenes = [s for k, s in enumerate(names) if k % count == index]
     cache = OutputCache(job.cache or default_cache_dir(), job.cache_dtype)
+    index = None
     if scorer is None:
-        scorer, text, text_info = _open_scorer(job, bench, cache)
+        scorer, text, text_info, index = _open_scorer(job, bench, cache)
     else:
         text, text_info = scorer.text, {}
     rungs = job.rungs()
@@ -491,7 +514,7 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     per_scene: dict = {}
     for scene in progress(chosen_scenes, "scannet-seg", length=len(chosen_scenes)):
         seq = dataset.sequence(scene)
-        per_scene[scene] = _run_scene(job, seq, bench, scorer, text, rungs, tallies)
+        per_scene[scene] = _run_scene(job, seq, bench, scorer, text, index, rungs, tallies)
     config = config_dict(job, bench)
     config.update(text_info)
     inputs = {"scans": str(job.scans), "model": str(job.model),
@@ -516,7 +539,7 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     return finalize(config, inputs, state, stats)
 
 
-def _run_scene(job, seq, bench, scorer, text, rungs, tallies) -> dict:
+def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
     C = len(bench.classes)
     xyz, gt_idx = scene_ground_truth(job, seq, bench)
     frames = np.asarray(seq.frames())
@@ -526,7 +549,7 @@ def _run_scene(job, seq, bench, scorer, text, rungs, tallies) -> dict:
         raise FileFormatError(where=seq.folder, expected="frames with a valid ground-truth pose",
                               found=f"none of {len(frames)} (every pose -inf)",
                               fix="check the scene's pose/ folder")
-    features = SceneFeatures(scorer, seq.image_path, text)
+    features = SceneFeatures(scorer, seq.image_path, text, index)
     scorer.expect([seq.image_path(f) for f in chosen])
     T_gt = {f: poses[i] for f, i in zip(chosen, chosen_idx)}
     pred = scale = None
