@@ -157,3 +157,13 @@ def test_logits_model_with_part_of_the_classes(room, capsys, mode):
     refused(common + ["--model", base / "models" / "room_segformer.onnx", "--text-embeddings",
                       base / "models" / "room_clip_text_scannet20.npz"], capsys,
             "no text side for a logits model")
+
+
+@pytest.mark.parametrize("mode", ["scene", "window"])
+def test_save_vis_writes_the_pictures(room, capsys, tmp_path, mode):
+    vis = tmp_path / "vis"
+    r = ok(args(room, "--mode", mode, "--save-vis", vis), capsys)
+    names = sorted(p.name for p in vis.iterdir())
+    assert names == ["class_iou.png", "scene0000_00_top_view.png", "scene0001_00_top_view.png"]
+    assert all((vis / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
+    assert "save_vis" not in r["config"]

@@ -52,6 +52,9 @@ P = click.Path(path_type=Path)
               "keeps counts as wrong or is left out (default: the preset's, wrong).")
 @click.option("--shard", help="Evaluate shard I of N of the scenes (I/N); combine with "
               "'vlrc-eval merge'.")
+@click.option("--save-vis", type=click.Path(file_okay=False, path_type=Path),
+              help="Also write PNG pictures here: <scene>_top_view.png (the fused labels "
+                   "beside the ground truth, from above) and class_iou.png.")
 @click.option("--cache-dtype", type=click.Choice(["float16", "float32"]), default="float16",
               show_default=True, help="How the model outputs are cached.")
 @output_options
@@ -59,7 +62,7 @@ P = click.Path(path_type=Path)
 @batch_option
 def command(scans, scenes, model, text_embeddings, bench, prompt, mean, geometry, pred, align,
             ladder, mode, frame_stride, window, cut_bound, depth_ratio, unseen, shard,
-            cache_dtype, cache, device, batch, fmt, output, quiet):
+            save_vis, cache_dtype, cache, device, batch, fmt, output, quiet):
     """Open-vocabulary 3D segmentation of indoor scenes with GT or predicted geometry: a
     dense model's maps fused onto the mesh vertices (OpenScene's 2D fusion, or the VLRC window
     protocol) and scored per vertex as seg3d scores (docs/scannet-seg.md)."""
@@ -70,7 +73,8 @@ def command(scans, scenes, model, text_embeddings, bench, prompt, mean, geometry
                            mode=mode, frame_stride=frame_stride, unseen=unseen, align=align,
                            ladder=ladder, window=window, cut_bound=cut_bound,
                            depth_ratio=depth_ratio, prompt=prompt, mean=mean, cache=cache,
-                           cache_dtype=cache_dtype, device=device, batch=batch, shard=shard)
+                           cache_dtype=cache_dtype, device=device, batch=batch, shard=shard,
+                           save_vis=save_vis)
     result = run(job)
     rows, columns, title = summary_table(result)
     emit(result, rows, columns, fmt, output, title, quiet)

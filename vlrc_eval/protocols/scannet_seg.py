@@ -74,6 +74,7 @@ class ScannetSegJob:
     batch: int = 1
     shard: tuple[int, int] = (0, 1)
     preset: str = PRESET
+    save_vis: Path | None = None  # pictures (vis/indoor_figures.py); no number depends on it
 
     def rungs(self) -> tuple[str, ...]:
         if self.ladder:
@@ -85,7 +86,7 @@ def job_from_options(*, scans, model, text_embeddings=None, scenes=None, benchma
                      geometry="gt", pred=None, mode="scene", frame_stride=None, unseen=None,
                      align="sim3", ladder=False, window=10, cut_bound=None, depth_ratio=None,
                      prompt=None, mean=None, cache=None, cache_dtype="float16", device="cpu",
-                     batch=1, shard=None, preset=PRESET) -> ScannetSegJob:
+                     batch=1, shard=None, preset=PRESET, save_vis=None) -> ScannetSegJob:
     """The Job of ``vlrc-eval scannet-seg`` from its options; frame_stride, cut_bound,
     depth_ratio and unseen left None take the preset's (protocols/scannet-seg.toml)."""
     from ..metrics.seg3d import MEAN_RULES
@@ -123,7 +124,7 @@ def job_from_options(*, scans, model, text_embeddings=None, scenes=None, benchma
         window=int(window), cut_bound=int(cut_bound), depth_ratio=float(depth_ratio),
         prompt=prompt, mean=options.check_choice("--mean", mean, MEAN_RULES), preset=preset,
         cache=options.as_path(cache), cache_dtype=cache_dtype, device=device, batch=int(batch),
-        shard=options.parse_shard(shard))
+        shard=options.parse_shard(shard), save_vis=options.as_path(save_vis))
 
 
 # --- geometry ------------------------------------------------------------------------------
@@ -536,7 +537,15 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     stats = {"seconds": round(time.perf_counter() - t0, 3), "model_runs": scorer.model_runs,
              "cache_hits": cache.hits, "cache_misses": cache.misses}
     scorer.close()
-    return finalize(config, inputs, state, stats)
+    result = finalize(config, inputs, state, stats)
+    if job.save_vis is not None:
+        from ..vis.indoor_figures import save_iou_bars_png
+
+        save_iou_bars_png(job.save_vis / "class_iou.png",
+                          {r["class"]: r["iou"] for r in result.per_class}, list(bench.classes),
+                          title=f"scannet-seg {bench.name} --mode {job.mode} --geometry "
+                          f"{job.geometry}: IoU per class")
+    return result
 
 
 def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
@@ -576,6 +585,7 @@ def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
         record["alignment"] = pred.record
     if scale is not None:
         record["depth_scale"] = scale
+    shown = np.full(len(xyz), -1, np.int64)  # the headline rung's label per vertex (pictures)
     if job.mode == "scene":
         fused = fuse_scene(xyz, {r: geometry_of(r) for r in rungs}, chosen, features,
                            job.cut_bound, job.depth_ratio)
@@ -585,6 +595,8 @@ def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
             add_scored(tallies[rung], gt_idx, p, counts, np.where(counts > 0, zmin, np.nan),
                        job.unseen, C)
             record[f"n_unseen_{rung}"] = int((counts == 0).sum())
+            if rung == job.geometry:
+                shown = np.where(counts > 0, p, C)
     else:
         gt_frames = [gt_geometry(seq, f, T_gt[f]) for f in chosen]
         rung_frames = {r: [geometry_of(r)(f) for f in chosen] for r in rungs}
@@ -593,6 +605,14 @@ def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
                 xyz, gt_frames, rung_frames, targets, job.window, features, job.cut_bound,
                 job.depth_ratio):
             add_scored(tallies[rung], gt_idx[ids], labels, n_views, z, job.unseen, C)
+            if rung == job.geometry:
+                shown[ids] = labels  # the last target that scored the vertex
+    if job.save_vis is not None:
+        from ..vis.indoor_figures import save_top_view_png
+
+        save_top_view_png(job.save_vis / f"{seq.name}_top_view.png", xyz, shown, gt_idx,
+                          list(bench.classes), title=f"{seq.name}: {job.mode} mode, "
+                          f"{job.geometry} geometry (grey: unseen / not scored)")
     return record
 
 
