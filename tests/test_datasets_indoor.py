@@ -315,3 +315,30 @@ def test_jpeg_size_reads_the_header_only(tmp_path):
     assert jpeg_size(tmp_path / "cut.jpg") is None
     cv2.imwrite(str(tmp_path / "b.png"), np.zeros((7, 13), np.uint8))
     assert jpeg_size(tmp_path / "b.png") is None and jpeg_size(tmp_path / "none.jpg") is None
+
+
+def test_scannet_frames_exported_beside_the_scans(tmp_path):
+    """frames=: the exported frames in their own folder, meshes and annotations in scans/."""
+    from vlrc_eval.protocols.synth_room import categories
+    from vlrc_eval.synth.room_writer import write_label_map, write_scannet_scene
+
+    names, nyu40 = categories()
+    ids = {v: k for k, v in names.items()}
+    labels = np.repeat([ids["chair"], ids["wall"]], 20)
+    xyz = np.random.default_rng(0).random((40, 3)).astype(np.float32)
+    write_scannet_scene(tmp_path / "scans", "scene0001_00", xyz, labels, labels * 1000 + 1,
+                        names, nyu40)
+    write_label_map(tmp_path / "scans" / "scannetv2-labels.combined.tsv", names, nyu40)
+    poses, _, _, _ = scannet_frames(tmp_path / "export" / "scene0001_00", n=3, invalid=())
+    ds = ScanNetDataset(tmp_path / "scans", "scannet200", frames=tmp_path / "export")
+    assert ds.sequences() == ["scene0001_00"]
+    s = ds.sequence("scene0001_00")
+    np.testing.assert_array_equal(s.gt_poses(), poses)
+    p = s.scene_points()
+    np.testing.assert_array_equal(p.xyz, xyz.astype(np.float64))
+    np.testing.assert_array_equal(p.labels, labels)
+    assert ds.fingerprint(["scene0001_00"]) != ScanNetDataset(
+        tmp_path / "export", "scannet200").fingerprint(["scene0001_00"])  # the mesh counts
+    with pytest.raises(FileFormatError, match=r"expected a folder of ScanNet scenes, found no "
+                       r"such folder"):
+        ScanNetDataset(tmp_path / "scans", frames=tmp_path / "nowhere")

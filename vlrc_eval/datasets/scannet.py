@@ -86,11 +86,12 @@ class ScanNetScene(Sequence):
 
     dataset = "scannet"
 
-    def __init__(self, folder: Path, root: Path, benchmark: str):
-        self.folder = Path(folder)
+    def __init__(self, folder: Path, root: Path, benchmark: str, mesh_folder: Path | None = None):
+        self.folder = Path(folder)  # the exported frames (color/, depth/, pose/, intrinsic/)
         self.name = self.folder.name
         self.root = Path(root)
         self.benchmark = benchmark
+        self.mesh_folder = Path(mesh_folder) if mesh_folder is not None else self.folder
 
     @cached_property
     def _frames(self) -> np.ndarray:
@@ -203,9 +204,9 @@ class ScanNetScene(Sequence):
         (io/scannet_scene.py's readers, the ones ``seg3d --gt scans/`` uses)."""
         from ..io import scannet_scene as ss
 
-        n = self.name
-        segs, agg = self.folder / f"{n}{ss.SEGS}", self.folder / f"{n}{ss.AGGREGATION}"
-        ply = self.folder / f"{n}{ss.LABELS_PLY}"
+        n, folder = self.name, self.mesh_folder
+        segs, agg = folder / f"{n}{ss.SEGS}", folder / f"{n}{ss.AGGREGATION}"
+        ply = folder / f"{n}{ss.LABELS_PLY}"
         annotated = segs.is_file() and agg.is_file()
         if not annotated and not (self.benchmark == "scannet20" and ply.is_file()):
             raise FileFormatError(where=segs if not segs.is_file() else agg,
@@ -213,15 +214,15 @@ class ScanNetScene(Sequence):
                                   f"{n}{ss.AGGREGATION})", found="no such file",
                                   fix="download the scene's annotations (download-scannet.py) "
                                   "or score geometry only")
-        mesh = self.folder / f"{n}{ss.MESH_PLY}"
+        mesh = folder / f"{n}{ss.MESH_PLY}"
         v = ss.read_ply_vertices(mesh)
         xyz = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
-        labels = ss.scannet_reader(self.root, self.benchmark, "semantic")(self.folder)
-        instances = (ss.scannet_reader(self.root, self.benchmark, "instance")(self.folder)
+        labels = ss.scannet_reader(self.root, self.benchmark, "semantic")(folder)
+        instances = (ss.scannet_reader(self.root, self.benchmark, "instance")(folder)
                      if annotated else None)
         for what, ids in (("labels", labels), ("instances", instances)):
             if ids is not None and len(ids) != len(xyz):
-                raise ShapeError(where=self.folder, expected=f"one of the ground-truth {what} "
+                raise ShapeError(where=folder, expected=f"one of the ground-truth {what} "
                                  f"per vertex of {mesh.name} ({len(xyz)})", found=f"{len(ids)}",
                                  fix="use the annotations of this mesh (_vh_clean_2)")
         return ScenePoints(xyz=xyz, labels=np.asarray(labels, np.int64),
@@ -238,42 +239,48 @@ class ScanNetScene(Sequence):
         return ([intrinsic_path(self.folder, w) for w in ("color", "depth")]
                 + [pose_path(self.folder, i) for i in self._frames]
                 + [f(self.folder, i) for i in ends for f in (color_path, depth_path)]
-                + [self.folder / f"{self.name}{x}" for x in (ss.MESH_PLY, ss.LABELS_PLY,
-                                                             ss.SEGS, ss.AGGREGATION)])
+                + [self.mesh_folder / f"{self.name}{x}" for x in (ss.MESH_PLY, ss.LABELS_PLY,
+                                                                  ss.SEGS, ss.AGGREGATION)])
 
 
 class ScanNetDataset(Dataset):
     """A folder of ScanNet scene folders with exported frames (``<scene>/color/``).
 
     benchmark: the seg3d preset (``scannet20`` / ``scannet200``, or its ``Benchmark``) whose
-    label ids :meth:`ScanNetScene.scene_points` gives.
+    label ids :meth:`ScanNetScene.scene_points` gives. frames: the folder whose
+    ``<scene>/`` hold the exported frames, when not the scene folders of ``root`` themselves
+    (e.g. an export beside ``scans/``); the meshes and annotations stay in ``root``.
     """
 
     name = "scannet"
 
-    def __init__(self, root: str | Path, benchmark="scannet20"):
+    def __init__(self, root: str | Path, benchmark="scannet20", frames: str | Path | None = None):
         self.root = Path(root)
+        self.frames_root = Path(frames) if frames is not None else self.root
         self.benchmark = benchmark_name(benchmark)
-        if not self.root.is_dir():
-            raise FileFormatError(where=self.root, expected="a folder of ScanNet scenes",
-                                  found="no such folder", fix="pass ScanNet's scans/ folder")
+        for folder in {self.root, self.frames_root}:
+            if not folder.is_dir():
+                raise FileFormatError(where=folder, expected="a folder of ScanNet scenes",
+                                      found="no such folder", fix="pass ScanNet's scans/ "
+                                      "folder (and the frames' export folder)")
 
     def sequences(self) -> list[str]:
         from ..io.depth_sources import sort_key
 
-        found = [p.name for p in self.root.iterdir() if (p / COLOR).is_dir()]
+        found = [p.name for p in self.frames_root.iterdir() if (p / COLOR).is_dir()]
         if not found:
-            raise FileFormatError(where=self.root, expected="ScanNet scene folders with "
+            raise FileFormatError(where=self.frames_root, expected="ScanNet scene folders with "
                                   "exported frames (<scene>/color/<i>.jpg)", found="none",
                                   fix="export the frames with SensReader into each scene folder")
         return sorted(found, key=sort_key)
 
     def sequence(self, name: str) -> ScanNetScene:
-        folder = self.root / str(name)
+        folder = self.frames_root / str(name)
         if not (folder / COLOR).is_dir():
-            raise FileFormatError(where=self.root, expected=f"a scene folder {name}/color/",
-                                  found="no such folder", fix="check the scene list")
-        return ScanNetScene(folder, self.root, self.benchmark)
+            raise FileFormatError(where=self.frames_root, expected=f"a scene folder "
+                                  f"{name}/color/", found="no such folder",
+                                  fix="check the scene list")
+        return ScanNetScene(folder, self.root, self.benchmark, self.root / str(name))
 
     def fingerprint(self, sequences: list[str]) -> str:
         return fingerprint([(s, self.sequence(s).files()) for s in sequences])
