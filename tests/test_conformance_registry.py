@@ -56,6 +56,9 @@ REGISTRIES: dict[str, Callable[[], Iterable[str]]] = {
     "pointmap-gt": lambda: ["dump", "7-scenes",
                             *__import__("vlrc_eval.io.meshes", fromlist=["x"]).SUFFIXES],
     "indoor-layout": _attr("vlrc_eval.datasets", "INDOOR_LAYOUTS"),
+    "scannet-seg-mode": _attr("vlrc_eval.protocols.scannet_seg", "MODES"),
+    "scannet-seg-preset": lambda: list(__import__("vlrc_eval.protocols.presets", fromlist=["x"])
+                                       .load_presets("scannet-seg")),
 }
 
 ROW = re.compile(r"^\|\s*`(?P<registry>[^`]+)`\s*\|\s*`(?P<key>[^`]+)`\s*\|(?P<rest>.*)\|\s*$")

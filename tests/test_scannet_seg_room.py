@@ -58,17 +58,25 @@ def test_exact_dump_pred_equals_gt(room, capsys, mode):
     assert r["per_sequence"]["scene0000_00"]["sim3_scale"] == pytest.approx(1.0, abs=1e-6)
 
 
-def test_pose_noise_monotone(room, capsys):
+@pytest.mark.parametrize("mode", ["scene", "window"])
+def test_pose_noise_monotone(room, capsys, mode):
     """pred below gt-poses, gt-poses at gt (the noisy dumps' depth is exact: only the
     millimetres of the PNG differ), pred falling with the noise."""
     preds = []
     for cm in (1, 3, 10):
-        r = ok(args(room, "--pred", room[0] / "dumps" / f"pose_noise_{cm}cm", "--ladder"),
-               capsys)
+        r = ok(args(room, "--pred", room[0] / "dumps" / f"pose_noise_{cm}cm", "--ladder",
+                    "--mode", mode, "--window", "4"), capsys)
         lad = r["metrics"]["ladder"]
-        assert lad["pred"]["miou"] < lad["gt-poses"]["miou"] <= lad["gt"]["miou"] + 1e-4
+        assert lad["gt-poses"]["miou"] <= lad["gt"]["miou"] + 1e-4
+        # window mode's bounds visibility and bilinear logits can absorb 1 cm entirely
+        if mode == "scene" or cm > 1:
+            assert lad["pred"]["miou"] < lad["gt-poses"]["miou"]
+        else:
+            assert lad["pred"]["miou"] <= lad["gt-poses"]["miou"]
         preds.append(lad["pred"]["miou"])
-    assert preds[0] > preds[1] > preds[2]
+    assert preds[0] >= preds[1] > preds[2]
+    if mode == "scene":
+        assert preds[0] > preds[1]
 
 
 def test_shards_merge_to_the_whole(room, capsys, tmp_path):
