@@ -292,9 +292,9 @@ def test_exact_dump_pred_equals_gt(rooms, dumps, mode):
                  dataset=ds, scorer=scorer)
     lad = res.metrics["ladder"]
     assert abs(lad["pred"]["miou"] - lad["gt"]["miou"]) <= 1e-4
-    # gt-poses: the median of vertex z over the dump's depth (splatted here, so about 2)
-    assert res.per_sequence["scene0000_00"]["depth_scale"] == pytest.approx(2.0, rel=0.01)
-    assert abs(lad["gt-poses"]["miou"] - lad["gt"]["miou"]) <= 0.01
+    # gt-poses: the median of GT depth over the dump's depth (GT / 2): exactly 2
+    assert res.per_sequence["scene0000_00"]["depth_scale"] == pytest.approx(2.0, rel=1e-6)
+    assert abs(lad["gt-poses"]["miou"] - lad["gt"]["miou"]) <= 1e-4
     assert res.per_sequence["scene0000_00"]["sim3_scale"] == pytest.approx(2.0, rel=1e-9)
     assert res.state["per_scene"]["scene0000_00"]["alignment"]["method"] == "sim3"
 

@@ -12,7 +12,7 @@ import pytest
 
 from _street import cli, ok, refused
 
-N_FRAMES = 8
+N_FRAMES = 16  # a loop of 22.5 degree steps: neighbouring views overlap (window mode)
 
 
 @pytest.fixture(scope="module")
@@ -37,46 +37,71 @@ def test_scene_mode_runs_and_counts_invalid_poses(room, capsys, tmp_path):
     r = ok(args(room, "-o", tmp_path / "r.json"), capsys)
     assert r["schema"] == "vlrc-eval/scannet-seg" and r["config"]["mode"] == "scene"
     assert r["config"]["preset"] == "openscene" and r["config"]["unseen"] == "wrong"
-    # frames 0, 2, 4, 6 chosen; none is a -inf frame (i % 10 == 3)
-    assert r["metrics"]["n_frames"] == 8 and r["metrics"]["n_invalid_poses"] == 0
+    # frames 0, 2, .., 14 chosen; none is a -inf frame (i % 10 == 3)
+    assert r["metrics"]["n_frames"] == 16 and r["metrics"]["n_invalid_poses"] == 0
     assert r["metrics"]["miou"] > 0.1 and r["metrics"]["unseen_share"] > 0
     ri = ok(args(room, "--unseen", "ignore"), capsys)
     assert ri["config"]["unseen"] == "ignore" and ri["metrics"]["miou"] > r["metrics"]["miou"]
     r1 = ok(args(room, "--frame-stride", "1"), capsys)
-    assert r1["metrics"]["n_invalid_poses"] == 2  # frame 3 of each scene
-    assert r1["per_sequence"]["scene0000_00"]["n_invalid_poses"] == 1
+    assert r1["metrics"]["n_invalid_poses"] == 4  # frames 3 and 13 of each scene
+    assert r1["per_sequence"]["scene0000_00"]["n_invalid_poses"] == 2
+    assert r1["metrics"]["n_frames"] == 2 * (N_FRAMES - 2)
     assert json.loads((tmp_path / "r.json").read_text())["metrics"] == r["metrics"]
 
 
+def gt_dump(scans: Path, out: Path) -> Path:
+    """The ground truth as the readers give it, written as dumps (docs/design.md section 2):
+    the exact prediction in the dump's own format (depth in mm steps as the PNGs hold it; the
+    -inf frames get the identity, never read)."""
+    from vlrc_eval.datasets.scannet import ScanNetDataset
+
+    ds = ScanNetDataset(scans, "scannet20")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ds.sequences():
+        seq = ds.sequence(name)
+        frames = seq.frames()
+        poses = seq.gt_poses().copy()
+        poses[~np.isfinite(poses).all(axis=(1, 2))] = np.eye(4)
+        d = [seq.gt_depth(int(f)) for f in frames]
+        np.savez(out / f"{name}.npz", depth=np.stack([x.depth for x in d]), poses=poses,
+                 intrinsics=d[0].K, frames=frames)
+    return out
+
+
 @pytest.mark.parametrize("mode", ["scene", "window"])
-def test_exact_dump_pred_equals_gt(room, capsys, mode):
-    r = ok(args(room, "--pred", room[0] / "dumps" / "exact", "--ladder", "--mode", mode,
-                "--window", "4"), capsys)
+def test_exact_dump_pred_equals_gt(room, capsys, tmp_path, mode):
+    exact = gt_dump(room[0] / "scannet", tmp_path / "gt_dump")
+    r = ok(args(room, "--pred", exact, "--ladder", "--mode", mode, "--window", "4",
+                "--frame-stride", "1"), capsys)
     lad = r["metrics"]["ladder"]
     assert abs(lad["pred"]["miou"] - lad["gt"]["miou"]) <= 1e-4
     assert abs(lad["gt-poses"]["miou"] - lad["gt"]["miou"]) <= 1e-4
-    assert r["per_sequence"]["scene0000_00"]["sim3_scale"] == pytest.approx(1.0, abs=1e-6)
+    assert r["per_sequence"]["scene0000_00"]["sim3_scale"] == pytest.approx(1.0, abs=1e-9)
+    if mode == "window":  # the window's other views see the lifted vertices
+        assert r["metrics"]["coverage"]["views 2-4"]["n_points"] > 0
+    # synth's own exact dump holds the unquantised render: the mm steps of the PNGs move a few
+    # vertices across the depth test or a label tie
+    r = ok(args(room, "--pred", room[0] / "dumps" / "exact", "--ladder", "--mode", mode,
+                "--window", "4", "--frame-stride", "1"), capsys)
+    lad = r["metrics"]["ladder"]
+    assert abs(lad["pred"]["miou"] - lad["gt"]["miou"]) <= 1e-3
 
 
 @pytest.mark.parametrize("mode", ["scene", "window"])
 def test_pose_noise_monotone(room, capsys, mode):
-    """pred below gt-poses, gt-poses at gt (the noisy dumps' depth is exact: only the
-    millimetres of the PNG differ), pred falling with the noise."""
+    """pose noise of 3 and 10 cm: pred below gt-poses, gt-poses at gt (the noisy dumps' depth
+    is the unquantised render: only the millimetres of the PNGs differ, as for the exact dump
+    above), pred falling with the noise. (The 1 cm dump scores above gt on this room:
+    docs/scannet-seg.md, "Geometry".)"""
     preds = []
-    for cm in (1, 3, 10):
+    for cm in (3, 10):
         r = ok(args(room, "--pred", room[0] / "dumps" / f"pose_noise_{cm}cm", "--ladder",
-                    "--mode", mode, "--window", "4"), capsys)
+                    "--mode", mode, "--window", "4", "--frame-stride", "1"), capsys)
         lad = r["metrics"]["ladder"]
-        assert lad["gt-poses"]["miou"] <= lad["gt"]["miou"] + 1e-4
-        # window mode's bounds visibility and bilinear logits can absorb 1 cm entirely
-        if mode == "scene" or cm > 1:
-            assert lad["pred"]["miou"] < lad["gt-poses"]["miou"]
-        else:
-            assert lad["pred"]["miou"] <= lad["gt-poses"]["miou"]
+        assert abs(lad["gt-poses"]["miou"] - lad["gt"]["miou"]) <= 1e-3
+        assert lad["pred"]["miou"] < lad["gt-poses"]["miou"]
         preds.append(lad["pred"]["miou"])
-    assert preds[0] >= preds[1] > preds[2]
-    if mode == "scene":
-        assert preds[0] > preds[1]
+    assert preds[0] > preds[1]
 
 
 def test_shards_merge_to_the_whole(room, capsys, tmp_path):
@@ -109,7 +134,7 @@ def test_dump_with_another_frame_count(room, capsys, tmp_path):
     arrays.pop("frames", None)
     np.savez(d / "scene0000_00.npz", **arrays)
     refused(args(room, "--pred", d, "--geometry", "pred", "--scenes", "scene0000_00"), capsys,
-            "8 frames", f"{N_FRAMES - 2} frames")
+            f"{N_FRAMES} frames", f"{N_FRAMES - 2} frames")
 
 
 def test_scene_without_gt(room, capsys, tmp_path):

@@ -233,10 +233,11 @@ def open_pred(pred_root: Path, scene: str, frames: np.ndarray, chosen: list[int]
 
 def gt_depth_scale(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry], pred: PredGeometry,
                    cut_bound: int, depth_ratio: float) -> float | None:
-    """The ``gt-poses`` rung's depth factor of a scene: the median of GT z over the dump's
-    depth at the vertices the ground truth keeps in the chosen frames (kitti-seg's rule with
-    the vertices for the LiDAR points; the dump's grid read at the nearest pixel of the
-    stretched GT pixel, docs/design.md section 1); None when no vertex has both."""
+    """The ``gt-poses`` rung's depth factor of a scene: the median of the GT depth over the
+    dump's depth at the pixels of the vertices the ground truth keeps in the chosen frames
+    (kitti-seg's rule, the sensor's depth at the scored points; the dump's grid read at the
+    nearest pixel of the stretched GT pixel, docs/design.md section 1), so an exact dump gives
+    exactly 1; None when no pixel has both."""
     from ..geometry.fusion import map_vertices
 
     ratios = []
@@ -248,7 +249,8 @@ def gt_depth_scale(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry], pred: Pr
         y = np.clip(np.rint((m.v[m.keep] + 0.5) * h / H - 0.5), 0, h - 1).astype(np.int64)
         dp = d[y, x].astype(np.float64)
         ok = np.isfinite(dp) & (dp > 0)
-        ratios.append(m.z[m.keep][ok] / dp[ok])
+        dg = g.depth[m.v[m.keep], m.u[m.keep]].astype(np.float64)
+        ratios.append(dg[ok] / dp[ok])
     r = np.concatenate(ratios) if ratios else np.zeros(0)
     return float(np.median(r)) if r.size else None
 
