@@ -35,23 +35,29 @@ def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, 
     fw_max = np.float32(fw - 1)
     fh_max = np.float32(fh - 1)
     positive = fx > 0 and fy > 0
+    # the pose in locals: the loop writes sums, so the compiler could not keep T in registers
+    t00, t01, t02, t03 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+    t10, t11, t12, t13 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+    t20, t21, t22, t23 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
+    lo_x, hi_x = (cut - 1.0 - cx), (W - cut + 1.0 - cx)
+    lo_y, hi_y = (cut - 1.0 - cy), (H - cut + 1.0 - cy)
     n_chunks = (n + CHUNK - 1) // CHUNK
     for k in _prange(n_chunks):
         for i in range(k * CHUNK, min(n, (k + 1) * CHUNK)):
             x, y, zw = xyz[i, 0], xyz[i, 1], xyz[i, 2]
-            px = ((T[0, 0] * x + T[0, 1] * y) + T[0, 2] * zw) + T[0, 3]
-            py = ((T[1, 0] * x + T[1, 1] * y) + T[1, 2] * zw) + T[1, 3]
-            z = ((T[2, 0] * x + T[2, 1] * y) + T[2, 2] * zw) + T[2, 3]
+            px = ((t00 * x + t01 * y) + t02 * zw) + t03
+            py = ((t10 * x + t11 * y) + t12 * zw) + t13
+            z = ((t20 * x + t21 * y) + t22 * zw) + t23
             if not z > 0:
                 continue
             # a conservative frustum test without division (a pixel of margin: the exact test
             # follows), so most vertices outside the image cost no division
             if positive:
                 lx = px * fx
-                if lx < (cut - 1.0 - cx) * z or lx > (W - cut + 1.0 - cx) * z:
+                if lx < lo_x * z or lx > hi_x * z:
                     continue
                 ly = py * fy
-                if ly < (cut - 1.0 - cy) * z or ly > (H - cut + 1.0 - cy) * z:
+                if ly < lo_y * z or ly > hi_y * z:
                     continue
             uf = px * fx / z + cx
             vf = py * fy / z + cy
