@@ -200,3 +200,22 @@ def test_save_vis_writes_the_pictures(room, capsys, tmp_path, mode):
     assert names == ["class_iou.png", "scene0000_00_top_view.png", "scene0001_00_top_view.png"]
     assert all((vis / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
     assert "save_vis" not in r["config"]
+
+
+def test_folder_dump_scores_as_the_npz(room, capsys, tmp_path):
+    """The dump's folder form (docs/design.md section 2: depth/<frame:06d>.npy, poses.npy,
+    intrinsics.npy, frames.txt) gives the npz form's numbers."""
+    npz = gt_dump(room[0] / "scannet", tmp_path / "npz")
+    folder = tmp_path / "folder"
+    for f in npz.glob("*.npz"):
+        with np.load(f) as z:
+            d = folder / f.stem
+            (d / "depth").mkdir(parents=True)
+            for frame, depth in zip(z["frames"], z["depth"]):
+                np.save(d / "depth" / f"{int(frame):06d}.npy", depth)
+            np.save(d / "poses.npy", z["poses"])
+            np.save(d / "intrinsics.npy", z["intrinsics"])
+            (d / "frames.txt").write_text("".join(f"{int(i)}\n" for i in z["frames"]))
+    a = ok(args(room, "--pred", npz, "--geometry", "pred"), capsys)
+    b = ok(args(room, "--pred", folder, "--geometry", "pred"), capsys)
+    assert a["state"]["rungs"] == b["state"]["rungs"]
