@@ -3,7 +3,6 @@ port of OpenScene's mapper + mean, window mode against a per-point loop, the geo
 unseen vertices, shards and merging."""
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np

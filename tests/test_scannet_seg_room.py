@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _street import cli, ok, refused
+from _street import ok, refused
 
 N_FRAMES = 16  # a loop of 22.5 degree steps: neighbouring views overlap (window mode)
 
