@@ -389,6 +389,26 @@ def scene_predictions(sums: np.ndarray, counts: np.ndarray, features: SceneFeatu
     return pred
 
 
+class LazyFrames:
+    """The chosen frames' geometry, read when asked and at most ``keep`` held (the window
+    slides forward: memory stays flat in the number of frames)."""
+
+    def __init__(self, frames: Sequence[int], geometry_of: Callable[[int], FrameGeometry],
+                 keep: int):
+        self.frames, self.geometry_of, self.keep = list(frames), geometry_of, max(1, keep)
+        self._held: dict[int, FrameGeometry] = {}
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, k: int) -> FrameGeometry:
+        if k not in self._held:
+            while len(self._held) >= self.keep:
+                del self._held[next(iter(self._held))]
+            self._held[k] = self.geometry_of(self.frames[k])
+        return self._held[k]
+
+
 def window_scene(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry],
                  rung_frames: dict[str, Sequence[FrameGeometry]], targets: Sequence[int],
                  window: int, features: SceneFeatures, cut_bound: int, depth_ratio: float):
@@ -600,8 +620,9 @@ def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
             if rung == job.geometry:
                 shown = np.where(counts > 0, p, C)
     else:
-        gt_frames = [gt_geometry(seq, f, T_gt[f]) for f in chosen]
-        rung_frames = {r: [geometry_of(r)(f) for f in chosen] for r in rungs}
+        keep = job.window + 1
+        gt_frames = LazyFrames(chosen, lambda f: gt_geometry(seq, f, T_gt[f]), keep)
+        rung_frames = {r: LazyFrames(chosen, geometry_of(r), keep) for r in rungs}
         targets = list(range(len(chosen)))
         for rung, ids, labels, n_views, z in window_scene(
                 xyz, gt_frames, rung_frames, targets, job.window, features, job.cut_bound,
