@@ -107,7 +107,9 @@ def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, 
 def _compiled():
     import os
 
-    import numba
+    from .numba_import import load_numba
+
+    numba = load_numba()
 
     global _prange
     if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:  # as lift_kernel: OpenMP first
@@ -134,9 +136,10 @@ def fuse_frame(xyz: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: n
     threads: numba threads (default ``kernels.threaded.thread_count()``).
     """
     from ..geometry.fusion import map_taps
+    from .numba_import import load_numba
     from .threaded import thread_count
 
-    import numba
+    numba = load_numba()
 
     xyz = np.ascontiguousarray(xyz, np.float64)
     fm = np.asarray(feature_map, np.float32)
