@@ -12,7 +12,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from vlrc_eval.protocols.bench3d import benchmark  # noqa: E402
+from vlrc_eval.protocols.common.bench3d import benchmark  # noqa: E402
 from vlrc_eval.synth.room import instance_predictions, make_room  # noqa: E402
 
 

@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from vlrc_eval.protocols.depth import DepthConfig, DepthJob, run  # noqa: E402
-from vlrc_eval.protocols.depth_example import street_depth  # noqa: E402
+from vlrc_eval.protocols.depth.example import street_depth  # noqa: E402
 
 H, W = 375, 1242
 

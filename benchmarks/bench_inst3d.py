@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import _scannet_reference as ref  # noqa: E402
 from _bench3d_scenes import scannet_scenes, timed  # noqa: E402
 from vlrc_eval.metrics import instance_ap as iap  # noqa: E402
-from vlrc_eval.protocols.bench3d import benchmark  # noqa: E402
+from vlrc_eval.protocols.common.bench3d import benchmark  # noqa: E402
 
 
 def toolkit(scenes, bench):

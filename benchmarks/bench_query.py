@@ -62,7 +62,7 @@ def before(query) -> None:
     a frame lifted at once, all voxels' sums in one array."""
     from vlrc_eval.geometry.lifting import lift_window
     from vlrc_eval.kernels.threaded import threaded_rows_sum
-    from vlrc_eval.protocols.voxels import scatter_sum
+    from vlrc_eval.protocols.query.voxels import scatter_sum
 
     def fuse_frame(uv, voxel, target, views, features, config, sums):
         res = lift_window(uv, target, views, features, config.visibility, config.depth_ratio,

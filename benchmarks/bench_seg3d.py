@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import _scannet_reference as ref  # noqa: E402
 from _bench3d_scenes import scannet_scenes, timed  # noqa: E402
 from vlrc_eval.metrics.seg3d import semantic_scores  # noqa: E402
-from vlrc_eval.protocols.bench3d import benchmark  # noqa: E402
+from vlrc_eval.protocols.common.bench3d import benchmark  # noqa: E402
 from vlrc_eval.protocols.seg3d import score_scene  # noqa: E402
 from vlrc_eval.io.scannet3d import PointPrediction  # noqa: E402
 from vlrc_eval.synth.room import noisy_labels  # noqa: E402

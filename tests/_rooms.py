@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vlrc_eval.protocols.bench3d import benchmark
+from vlrc_eval.protocols.common.bench3d import benchmark
 from vlrc_eval.synth.room import instance_predictions, make_room, noisy_labels
 from vlrc_eval.synth.room_writer import write_ids, write_instance_npz, write_instance_txt
 

@@ -217,7 +217,7 @@ def test_evaluate_errors(tmp_path):
 
 def test_evaluate_command_not_installed(monkeypatch):
     from vlrc_eval.api import protocol_function
-    from vlrc_eval.protocols import registry
+    from vlrc_eval.protocols.common import registry
 
     monkeypatch.setitem(registry.JOB_COMMANDS, "future", "vlrc_eval.protocols.no_such_module")
     evaluate_future = protocol_function("future")

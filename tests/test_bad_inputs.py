@@ -1677,7 +1677,7 @@ def _(b, d):
 # ---- seg3d, inst3d, make-gt: a ScanNet-layout room (synth --scene room) -----------------------
 
 def _room(d: Path) -> Path:
-    from vlrc_eval.protocols.synth_room import job_from_options, run
+    from vlrc_eval.protocols.synth.room import job_from_options, run
 
     run(job_from_options(d / "room ü", n_scenes=2, seed=0))
     return d / "room ü"
@@ -1798,7 +1798,7 @@ def _rgbd_room_source() -> Path:
     """One small RGB-D room per test process (1 scene, 4 frames), copied by each case."""
     import tempfile
 
-    from vlrc_eval.protocols.synth_room import job_from_options, run
+    from vlrc_eval.protocols.synth.room import job_from_options, run
 
     out = Path(tempfile.mkdtemp(prefix="vlrc-bad-rgbd-"))
     run(job_from_options(out, n_scenes=1, seed=0, rgbd=("scannet",), size="small",
@@ -2006,7 +2006,7 @@ def test_evalset_readers(base, tmp_path):
 def test_merge_names_the_shard(base, tmp_path):
     from vlrc_eval.errors import IncompatibleStateError
     from vlrc_eval.io.results import read_result
-    from vlrc_eval.protocols.merging import check_mergeable
+    from vlrc_eval.protocols.common.merging import check_mergeable
 
     good = read_result(base.result)
     for changes, match in (({"state": None}, "found keys none"),

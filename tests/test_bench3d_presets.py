@@ -11,7 +11,7 @@ import pytest
 
 import _bench3d_lists as L
 from vlrc_eval.errors import ConfigError, FileFormatError
-from vlrc_eval.protocols.bench3d import benchmark, benchmark_names
+from vlrc_eval.protocols.common.bench3d import benchmark, benchmark_names
 
 
 def test_every_preset_is_listed_here():
@@ -60,7 +60,7 @@ def test_replica_against_soles_replica_constants():
 def test_semantickitti19_against_learning_map_inv():
     """Class i is learning_map_inv[i]'s label: its name in protocols/semantic_kitti.toml (the
     ids / names of semantic-kitti.yaml's 'labels' list)."""
-    from vlrc_eval.protocols.presets import load_presets
+    from vlrc_eval.protocols.common.presets import load_presets
 
     names = {int(k): v["name"] for k, v in load_presets("semantic_kitti")["ids"].items()}
     b = benchmark("semantickitti19")

@@ -9,7 +9,7 @@ from _consistency_scenes import H, K, W, render, street, write_dump, write_kitti
 from vlrc_eval.geometry.pinhole import GridMap
 from vlrc_eval.geometry.transforms import invert_se3
 from vlrc_eval.protocols.check import CheckConfig, CheckJob, findings_of, run
-from vlrc_eval.protocols.check_conventions import apply_steps
+from vlrc_eval.protocols.check.conventions import apply_steps
 from vlrc_eval.geometry.lifting import ViewGeometry
 
 

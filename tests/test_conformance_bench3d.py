@@ -8,7 +8,7 @@ import pytest
 
 from _street import ok
 from test_pointmap import _gt_arrays
-from vlrc_eval.protocols.bench3d import benchmark, benchmark_names
+from vlrc_eval.protocols.common.bench3d import benchmark, benchmark_names
 
 
 def _labels(name: str, n: int = 4000) -> np.ndarray:

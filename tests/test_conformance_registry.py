@@ -17,13 +17,13 @@ DOC = REPO / "docs" / "conformance.md"
 
 
 def _depth_presets() -> list[str]:
-    from vlrc_eval.protocols.presets import load_presets
+    from vlrc_eval.protocols.common.presets import load_presets
 
     return [*load_presets("depth"), "none"]
 
 
 def _pose_presets() -> list[str]:
-    from vlrc_eval.protocols.presets import load_presets
+    from vlrc_eval.protocols.common.presets import load_presets
 
     return list(load_presets("pose"))
 
@@ -49,7 +49,7 @@ REGISTRIES: dict[str, Callable[[], Iterable[str]]] = {
     "quat-order": _attr("vlrc_eval.io.trajectories", "QUAT_ORDERS"),
     "intrinsics-source": _attr("vlrc_eval.io.intrinsics_files", "INTRINSICS_FORMATS"),
     "preprocess": _attr("vlrc_eval.io.converters.preprocess", "RECIPES"),
-    "seg3d-benchmark": lambda: __import__("vlrc_eval.protocols.bench3d",
+    "seg3d-benchmark": lambda: __import__("vlrc_eval.protocols.common.bench3d",
                                           fromlist=["x"]).benchmark_names(),
     "seg3d-pred": _attr("vlrc_eval.io.scannet3d", "POINT_PRED_EXTS"),
     "inst3d-pred": _attr("vlrc_eval.io.scannet3d", "INSTANCE_PRED_EXTS"),
@@ -57,7 +57,7 @@ REGISTRIES: dict[str, Callable[[], Iterable[str]]] = {
                             *__import__("vlrc_eval.io.meshes", fromlist=["x"]).SUFFIXES],
     "indoor-layout": _attr("vlrc_eval.datasets", "INDOOR_LAYOUTS"),
     "scannet-seg-mode": _attr("vlrc_eval.protocols.scannet_seg", "MODES"),
-    "scannet-seg-preset": lambda: list(__import__("vlrc_eval.protocols.presets", fromlist=["x"])
+    "scannet-seg-preset": lambda: list(__import__("vlrc_eval.protocols.common.presets", fromlist=["x"])
                                        .load_presets("scannet-seg")),
 }
 

@@ -142,8 +142,8 @@ def test_scannet_exception_unknown_scene_and_benchmark(scannet):
 def test_scannet_scene_points_equal_seg3d_readers(tmp_path):
     """scene_points() gives the vertices and the ids seg3d's --gt scans/ reads (the same
     readers), for both label spaces; the benchmark object itself is accepted."""
-    from vlrc_eval.protocols.bench3d import benchmark, ground_truth
-    from vlrc_eval.protocols.synth_room import categories
+    from vlrc_eval.protocols.common.bench3d import benchmark, ground_truth
+    from vlrc_eval.protocols.synth.room import categories
     from vlrc_eval.synth.room import make_room
     from vlrc_eval.synth.room_writer import write_label_map, write_scannet_scene
 
@@ -253,7 +253,7 @@ def test_scannet_exception_bad_K_and_no_frames(scannet):
 
 
 def test_scannet_exception_labels_of_another_mesh(tmp_path):
-    from vlrc_eval.protocols.synth_room import categories
+    from vlrc_eval.protocols.synth.room import categories
     from vlrc_eval.synth.room_writer import _write_vertex_ply, write_label_map, write_scannet_scene
 
     names, nyu40 = categories()
@@ -319,7 +319,7 @@ def test_jpeg_size_reads_the_header_only(tmp_path):
 
 def test_scannet_frames_exported_beside_the_scans(tmp_path):
     """frames=: the exported frames in their own folder, meshes and annotations in scans/."""
-    from vlrc_eval.protocols.synth_room import categories
+    from vlrc_eval.protocols.synth.room import categories
     from vlrc_eval.synth.room_writer import write_label_map, write_scannet_scene
 
     names, nyu40 = categories()

@@ -12,7 +12,7 @@ from vlrc_eval.errors import ConfigError, FileFormatError, IncompatibleStateErro
 from vlrc_eval.io.depth_files import read_depth, write_dpt, write_pfm
 from vlrc_eval.metrics import depth as dm
 from vlrc_eval.protocols.depth import DepthConfig, DepthJob, merge_results, run
-from vlrc_eval.protocols.presets import load_presets
+from vlrc_eval.protocols.common.presets import load_presets
 from vlrc_eval.schema import Result
 
 from _depth_data import make_frames, write_npy, write_png_gt

@@ -10,7 +10,7 @@ import numpy as np
 from vlrc_eval.environment import environment, merged_environment
 from vlrc_eval.io.results import read_result, write_result
 from vlrc_eval.protocols.compare import compare_results
-from vlrc_eval.protocols.merging import merged_stats
+from vlrc_eval.protocols.common.merging import merged_stats
 from vlrc_eval.schema import Result
 
 

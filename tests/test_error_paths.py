@@ -19,8 +19,8 @@ from vlrc_eval.io.kitti import read_calib
 from vlrc_eval.io.npz_members import load_member, load_npy
 from vlrc_eval.models.text import load_text_embeddings
 from vlrc_eval.protocols.depth import DepthConfig, DepthJob, merge_results, run
-from vlrc_eval.protocols.merging import check_mergeable
-from vlrc_eval.protocols.registry import protocol_module
+from vlrc_eval.protocols.common.merging import check_mergeable
+from vlrc_eval.protocols.common.registry import protocol_module
 from vlrc_eval.schema import Result
 
 from _depth_data import make_frames, write_npy

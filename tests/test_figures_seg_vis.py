@@ -77,7 +77,7 @@ def test_vis_frames_picks_frames_off_the_main_loop_and_times_them(street, tmp_pa
 
 def test_vis_frames_parsing_and_even_spacing():
     from vlrc_eval.errors import ConfigError
-    from vlrc_eval.protocols.pictures import parse_vis_frames, pick_frames
+    from vlrc_eval.protocols.common.pictures import parse_vis_frames, pick_frames
 
     assert parse_vis_frames(None) == 5 and parse_vis_frames("3") == 3
     assert parse_vis_frames("7,") == (7,) and parse_vis_frames("all") == "all"

@@ -12,7 +12,7 @@ import _rooms
 import _scannet_reference as ref
 from vlrc_eval.metrics.instance_ap import (OVERLAPS, ClassMatches, ap_summary,
                                            average_precision, scene_matches)
-from vlrc_eval.protocols.bench3d import benchmark
+from vlrc_eval.protocols.common.bench3d import benchmark
 
 
 def ours(scenes, preds, bench, agnostic=False, min_region_size=100):

@@ -13,7 +13,7 @@ from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
 from vlrc_eval.io.images import png_size
 from vlrc_eval.io.intrinsics_files import read_intrinsics, read_sintel_cam
 from vlrc_eval.metrics.intrinsics import focal_errors, rescale_intrinsics
-from vlrc_eval.protocols.intrinsics_sources import list_intrinsics, read_sequence_intrinsics
+from vlrc_eval.protocols.intrinsics.sources import list_intrinsics, read_sequence_intrinsics
 from vlrc_eval.protocols.intrinsics import (IntrinsicsConfig, IntrinsicsJob, merge_results,
                                             run)
 

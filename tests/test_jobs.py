@@ -12,7 +12,7 @@ import pytest
 
 from vlrc_eval.cli.main import main
 from vlrc_eval.errors import ConfigError
-from vlrc_eval.protocols.registry import JOB_COMMANDS
+from vlrc_eval.protocols.common.registry import JOB_COMMANDS
 
 # the required arguments of each command, as typed
 REQUIRED = {
@@ -77,7 +77,7 @@ def test_cli_and_api_build_the_same_job(command, monkeypatch, capsys):
 
 
 def test_options_are_checked_where_the_job_is_built():
-    from vlrc_eval.protocols import options
+    from vlrc_eval.protocols.common import options
 
     assert options.parse_shard("1/4") == (1, 4) and options.parse_shard(None) == (0, 1)
     assert options.parse_shard((0, 2)) == (0, 2)

@@ -13,7 +13,7 @@ from _street import cli, ok, refused
 from vlrc_eval.errors import ConfigError, FileFormatError
 from vlrc_eval.io.images import image_hw
 from vlrc_eval.io.kitti import read_calib, read_velodyne
-from vlrc_eval.protocols.make_gt_kitti_depth import KittiDepthJob, run
+from vlrc_eval.protocols.make_gt.kitti_depth import KittiDepthJob, run
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_against_plain_projection(street, tmp_path, projection, reference):
 
 def test_shared_pixels_keep_the_nearest_point():
     """Two points on one pixel: the nearer one is written, whatever the scan order."""
-    from vlrc_eval.protocols.make_gt_kitti_depth import depth_map_vlrc
+    from vlrc_eval.protocols.make_gt.kitti_depth import depth_map_vlrc
 
     P2 = np.array([[10.0, 0, 5, 0], [0, 10.0, 5, 0], [0, 0, 1, 0]])
     Tr = np.eye(4)

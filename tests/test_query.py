@@ -129,7 +129,7 @@ def test_frame_heat_shows_each_pixels_voxel(stride):
 
     from vlrc_eval.geometry.pinhole import GridMap
     from vlrc_eval.protocols.query import _Frame
-    from vlrc_eval.protocols.query_outputs import frame_heat
+    from vlrc_eval.protocols.query.outputs import frame_heat
 
     # image 8x12, depth grid 4x6 (half size): image pixel (u, v) reads cell (u/2-0.25, v/2-0.25)
     sq = SimpleNamespace(image_hw=(8, 12), depth_hw=(4, 6),

@@ -15,7 +15,7 @@ from vlrc_eval.errors import ConfigError, FileFormatError
 from vlrc_eval.io.scannet3d import read_ids
 from vlrc_eval.io.scannet_scene import read_ply_labels, scene_ids, read_label_map
 from vlrc_eval.protocols import inst3d, seg3d
-from vlrc_eval.protocols.synth_room import job_from_options, run
+from vlrc_eval.protocols.synth.room import job_from_options, run
 
 
 @pytest.fixture(scope="module")

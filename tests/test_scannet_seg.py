@@ -11,7 +11,7 @@ import pytest
 from vlrc_eval.datasets.base import Dataset, DepthFrame, ScenePoints, Sequence
 from vlrc_eval.errors import ConfigError, FileFormatError, ShapeError
 from vlrc_eval.protocols import scannet_seg as ss
-from vlrc_eval.protocols.bench3d import benchmark
+from vlrc_eval.protocols.common.bench3d import benchmark
 
 from _indoor_scene import (box_room, face_labels, look_at, openscene_mapping, render_depth,
                            render_labels)

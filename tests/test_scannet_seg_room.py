@@ -17,7 +17,7 @@ N_FRAMES = 16  # a loop of 22.5 degree steps: neighbouring views overlap (window
 
 @pytest.fixture(scope="module")
 def room(tmp_path_factory):
-    from vlrc_eval.protocols.synth_room import job_from_options, run
+    from vlrc_eval.protocols.synth.room import job_from_options, run
 
     out = tmp_path_factory.mktemp("scannet_seg_room")
     run(job_from_options(out, n_scenes=2, seed=0, rgbd=("scannet",), size="small",
@@ -158,7 +158,7 @@ def test_option_errors(room, capsys):
 
 @pytest.fixture(scope="module")
 def replica(tmp_path_factory):
-    from vlrc_eval.protocols.synth_room import job_from_options, run
+    from vlrc_eval.protocols.synth.room import job_from_options, run
 
     out = tmp_path_factory.mktemp("scannet_seg_replica")
     run(job_from_options(out, n_scenes=1, seed=0, rgbd=("replica",), size="small", n_frames=6))

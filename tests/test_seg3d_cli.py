@@ -12,7 +12,7 @@ import _rooms
 from _street import cli
 from vlrc_eval.errors import ConfigError, FileFormatError
 from vlrc_eval.protocols import inst3d, seg3d
-from vlrc_eval.protocols.bench3d import benchmark
+from vlrc_eval.protocols.common.bench3d import benchmark
 from vlrc_eval.synth.room_writer import write_ids
 
 

@@ -14,7 +14,7 @@ import _scannet_reference as ref
 from vlrc_eval.errors import ConfigError
 from vlrc_eval.io.scannet3d import PointPrediction
 from vlrc_eval.metrics.seg3d import semantic_scores
-from vlrc_eval.protocols.bench3d import benchmark
+from vlrc_eval.protocols.common.bench3d import benchmark
 from vlrc_eval.protocols.seg3d import score_scene
 
 

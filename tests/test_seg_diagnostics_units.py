@@ -91,7 +91,7 @@ def test_one_hot_label_map_samples_one_hot_and_abstains():
 def test_dataset_poses_moved_to_camera_2_are_the_synth_gt(tmp_path):
     from vlrc_eval.datasets.kitti import KittiDataset
     from vlrc_eval.io.dumps import PredictionDump
-    from vlrc_eval.protocols.seg_ladder import depth_scale
+    from vlrc_eval.protocols.kitti_seg.ladder import depth_scale
     from vlrc_eval.protocols.synth import SynthConfig, SynthJob, run
     from vlrc_eval.errors import FileFormatError
 

@@ -1,4 +1,4 @@
-"""``vlrc-eval synth --scene room --rgbd scannet --rgbd replica`` (protocols/synth_rgbd.py): the
+"""``vlrc-eval synth --scene room --rgbd scannet --rgbd replica`` (protocols/synth/rgbd.py): the
 written RGB-D room read back by the dataset readers equals what was generated (poses, K, depth
 within the uint16 quantisation, the -inf poses counted), the rendered depth lies on the mesh
 (against a closed-form distance to the room's boxes written here), the dumps carry exactly
@@ -12,7 +12,7 @@ from _street import cli
 from vlrc_eval.datasets.replica import ReplicaDataset
 from vlrc_eval.datasets.scannet import ScanNetDataset
 from vlrc_eval.errors import ConfigError
-from vlrc_eval.protocols.synth_room import job_from_options, run
+from vlrc_eval.protocols.synth.room import job_from_options, run
 from vlrc_eval.synth import rgbd_room
 
 N_FRAMES = 5
@@ -23,7 +23,7 @@ def room(tmp_path_factory):
     out = tmp_path_factory.mktemp("rgbd_room")
     result = run(job_from_options(out, n_scenes=1, seed=0, rgbd=("scannet", "replica"),
                                   size="small", n_frames=N_FRAMES))
-    rng = np.random.default_rng([0, 26])  # the generator's own stream (protocols/synth_rgbd.py)
+    rng = np.random.default_rng([0, 26])  # the generator's own stream (protocols/synth/rgbd.py)
     truth = rgbd_room.make_rgbd_room(rng)
     return out / "rgbd", truth, rgbd_room.walk(N_FRAMES, rng), result
 
@@ -102,7 +102,7 @@ def test_rendered_depth_lies_on_the_mesh(room, layout):
 
 def test_scene_points_are_the_mesh_with_its_labels(room):
     base, truth, _, _ = room
-    from vlrc_eval.protocols.bench3d import benchmark
+    from vlrc_eval.protocols.common.bench3d import benchmark
 
     for name in ("scannet20", "scannet200"):
         p = ScanNetDataset(base / "scannet", name).sequence("scene0000_00").scene_points()
@@ -154,7 +154,7 @@ def test_colour_model_names_the_class_a_pixel_sees(room):
 
     from vlrc_eval.io.images import read_rgb
     from vlrc_eval.models.sidecar import CLIP_MEAN, CLIP_STD
-    from vlrc_eval.protocols.bench3d import benchmark
+    from vlrc_eval.protocols.common.bench3d import benchmark
     from vlrc_eval.synth.raycast import Renderer
 
     base, truth, poses, _ = room

@@ -114,7 +114,7 @@ def test_bad_requests(tmp_path, capsys):
 def test_table_pieces_wrap_signs_and_orders():
     from vlrc_eval.io.tables import Column, render_table, signed_points
     from vlrc_eval.protocols.kitti_seg import plural, summary_table
-    from vlrc_eval.protocols.seg_scoring import ladder_order
+    from vlrc_eval.protocols.kitti_seg.scoring import ladder_order
     from vlrc_eval.schema import Result
 
     cols = [Column("a", "a", "str"), Column("b", "b", "str", wrap=10)]

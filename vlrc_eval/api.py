@@ -364,7 +364,7 @@ def evaluate(command: str, *arguments, **options) -> Evaluation:
     """
     import inspect
 
-    from .protocols.registry import job_module
+    from .protocols.common.registry import job_module
 
     module = job_module(command, where=f"evaluate({command!r})")
     build = module.job_from_options

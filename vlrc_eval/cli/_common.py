@@ -21,7 +21,7 @@ def output_options(func: Callable) -> Callable:
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
-        from ..protocols.progress import set_enabled
+        from ..protocols.common.progress import set_enabled
 
         set_enabled(not kwargs.get("quiet"))
         return func(*args, **kwargs)
@@ -112,7 +112,7 @@ def batch_option(func: Callable) -> Callable:
                              "are decoded while the network runs.")(func)
 
 def sequence_options(func: Callable) -> Callable:
-    """--sequences and --gt-for-all: the one pairing rule of protocols/pairing.py."""
+    """--sequences and --gt-for-all: the one pairing rule of protocols/common/pairing.py."""
     func = click.option("--gt-for-all", is_flag=True,
                         help="One ground-truth sequence is meant for every predicted sequence "
                              "(else one GT against several predictions is an error).")(func)

@@ -33,7 +33,7 @@ def command(out, n_frames, width, height, seed, fmt, quiet):
     from ..io.tables import render_table
     from ..protocols.demo import DemoConfig, DemoJob, run, summary_table
     from ..kernels.threaded import tune_allocator
-    from ..protocols.progress import set_enabled
+    from ..protocols.common.progress import set_enabled
 
     set_enabled(not quiet)
     tune_allocator()  # the demo runs kitti-seg: the same process setting as that command

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ..protocols.pictures import VIS_FRAMES_HELP
+from ..protocols.common.pictures import VIS_FRAMES_HELP
 from ._common import emit, note, sequence_options, output_options
 
 PRESETS = ("kitti", "kitti-eigen", "nyu", "sintel", "bonn", "metric", "none")

@@ -7,7 +7,7 @@ import click
 
 from ..datasets import kitti_names as kn
 
-from ..protocols.pictures import VIS_FRAMES_HELP
+from ..protocols.common.pictures import VIS_FRAMES_HELP
 from ._common import (batch_option, emit, model_runtime_options, note, output_options,
                       pseudo_label_options, renamed_option)
 

@@ -29,7 +29,7 @@ def command():
 def scannet(scans, bench, out_dir, fmt, output, quiet):
     """Per-vertex semantic and instance ground truth of ScanNet scenes, as ScanNet's
     export_train_mesh_for_evaluation.py builds them."""
-    from ..protocols.make_gt_scannet import job_from_options, run, summary_table
+    from ..protocols.make_gt.scannet import job_from_options, run, summary_table
 
     result = run(job_from_options(scans=scans, out_dir=out_dir, benchmark=bench))
     rows, columns, title = summary_table(result)
@@ -51,8 +51,8 @@ def scannet(scans, bench, out_dir, fmt, output, quiet):
 @output_options
 def kitti_depth(kitti, out, sequences, frames, projection, fmt, output, quiet):
     """Sparse depth of every frame from its Velodyne scan projected into camera 2 (image_2)."""
-    from ..protocols.make_gt_kitti_depth import KittiDepthJob, run, summary_table
-    from ..protocols.options import parse_sequences
+    from ..protocols.make_gt.kitti_depth import KittiDepthJob, run, summary_table
+    from ..protocols.common.options import parse_sequences
 
     result = run(KittiDepthJob(kitti=kitti, out=out, sequences=parse_sequences(sequences),
                                frames=frames, projection=projection))

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from ..protocols.options import parse_sequences
+from ..protocols.common.options import parse_sequences
 from ._common import batch_option, device_option, emit, output_options, renamed_option
 
 P = click.Path(path_type=Path)

@@ -7,7 +7,7 @@ import click
 
 from ..datasets import kitti_names as kn
 
-from ..protocols.options import parse_sequences
+from ..protocols.common.options import parse_sequences
 from ._common import emit, model_runtime_options, note, output_options, renamed_option
 
 

@@ -90,7 +90,7 @@ def _refuse_room_options():
 
 def _room(out, seed, n_scenes, rgbd, size, n_frames, fmt, output, quiet):
     from ..errors import ConfigError
-    from ..protocols.synth_room import job_from_options, run, summary_table
+    from ..protocols.synth.room import job_from_options, run, summary_table
 
     ctx = click.get_current_context()
     allowed = {"out", "seed", "scene", "n_scenes", "fmt", "output", "quiet", "rgbd", "size"}

@@ -54,7 +54,7 @@ def intrinsic_path(scene_dir: Path, which: str) -> Path:
 
 
 def benchmark_name(benchmark) -> str:
-    """The seg3d preset's name (a ``Benchmark`` of protocols/bench3d.py, or its name); only the
+    """The seg3d preset's name (a ``Benchmark`` of protocols/common/bench3d.py, or its name); only the
     presets whose ids ScanNet's scene files give (scannet20, scannet200)."""
     from ..io.scannet_scene import SCANNET_LABEL_COLUMN
 

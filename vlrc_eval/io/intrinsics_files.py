@@ -4,7 +4,7 @@ Ground truth: Sintel ``.cam`` files (one per frame, in a sequence folder), a KIT
 calibration file (K of P2 by default), ``.npy`` (3, 3) or (N, 3, 3), or text (``fx fy cx cy``
 or 9 values a line). Predictions: a prediction dump (K of its depth grid, one per entry) or
 text / npy. Which file of a KITTI root or sequence folder holds the calibration, and the image
-size beside it, is the dataset's (protocols/intrinsics_sources.py with datasets/kitti.py).
+size beside it, is the dataset's (protocols/intrinsics/sources.py with datasets/kitti.py).
 """
 from __future__ import annotations
 

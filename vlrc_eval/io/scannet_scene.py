@@ -223,7 +223,7 @@ def scannet_reader(scans, bench_name: str, kind: str):
     """A reader ``scene folder -> (N,) int64 ids`` of raw ScanNet scenes for ``bench_name``
     (scannet20 / scannet200); kind ``semantic`` or ``instance`` (docs/benchmarks.md "Ground
     truth from ScanNet scenes"). ScanNet20's semantic ids come from ``_vh_clean_2.labels.ply``
-    when the scene has it. Shared by ``seg3d --gt scans/`` (protocols/bench3d.py) and the
+    when the scene has it. Shared by ``seg3d --gt scans/`` (protocols/common/bench3d.py) and the
     ScanNet frames layout (datasets/scannet.py)."""
     if bench_name not in SCANNET_LABEL_COLUMN:
         raise ConfigError(where="--gt", expected="a folder of <scene>.txt / .npy ground truth "

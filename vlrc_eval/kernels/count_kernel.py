@@ -1,4 +1,4 @@
-"""What ``kitti-seg`` counts per target frame (``seg_scoring.SegTally.add``) in one compiled
+"""What ``kitti-seg`` counts per target frame (``protocols.kitti_seg.scoring.SegTally.add``) in one compiled
 pass over the points (numba): the confusion, the unlabelled points per class and the coverage
 counts of ``metrics.coverage.add_points``. Integer counts, so they equal the numpy functions
 exactly (``Tally.add`` and ``add_points`` stay the reference; tests/test_count_kernel.py).

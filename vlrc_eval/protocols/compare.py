@@ -24,7 +24,7 @@ from ..metrics.directions import (DEFAULT_KIND, DIRECTIONS_ALLOWED, EXACT, HIGHE
                                   KIND_EXACT, KIND_PATTERNS, KIND_TOLERANCES, LOWER, PATTERNS,
                                   Tolerance)
 from ..schema import Result
-from .merging import SHARD_KEYS
+from .common.merging import SHARD_KEYS
 
 LEVELS = ("overall", "sequence", "class")
 # counts that say how much a result covers: NEW with less of any (or without a sequence of

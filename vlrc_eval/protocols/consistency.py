@@ -29,8 +29,8 @@ from ..geometry.pinhole import GridMap
 from ..io.tables import Column
 from ..metrics import consistency as cm
 from ..schema import Result
-from .merging import check_mergeable, merged_stats
-from .progress import progress
+from .common.merging import check_mergeable, merged_stats
+from .common.progress import progress
 
 PAIRS = ("window", "adjacent")
 
@@ -71,7 +71,7 @@ class ConsistencyConfig:
         if self.frame_stride < 1:
             raise ConfigError(where="--frame-stride", expected="a stride of at least 1 frame",
                               found=str(self.frame_stride), fix="pass --frame-stride 1")
-        from .frame_range import parse_frames
+        from .common.frame_range import parse_frames
 
         parse_frames(self.frames)
         if not 0.0 <= self.alpha <= 1.0:
@@ -101,7 +101,7 @@ def job_from_options(*, kitti, pred, sequences=None, model=None, pairs="window",
                      pixel_stride=1, alpha=0.85, cache=None, device="cpu",
                      shard=None) -> ConsistencyJob:
     """The Job of ``vlrc-eval consistency`` from its options (plain values)."""
-    from .options import as_path, check_choice, parse_sequences, parse_shard
+    from .common.options import as_path, check_choice, parse_sequences, parse_shard
 
     config = ConsistencyConfig(pairs=pairs, window=window, features=model is not None,
                                photometric=bool(photometric), frames=frames,
@@ -323,7 +323,7 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
     cache = job.cache
     if config.features and feature_fn is None:
         if cache is None:
-            from .cache_dir import default_cache_dir
+            from .common.cache_dir import default_cache_dir
 
             cache = default_cache_dir()
         if job.model is None:
@@ -374,7 +374,7 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
                                                              lambda: next(bar, None))}
     for _ in bar:
         pass
-    from .provenance import frames_record
+    from .common.provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "sequences": names,
               "model": None if job.model is None else str(job.model), "model_sha256": model_sha,
@@ -384,7 +384,7 @@ def run(job: ConsistencyJob, feature_fn=None) -> Result:
 
 
 def _frame_range(frames: str | None) -> tuple[int, int | None]:
-    from .frame_range import parse_frames
+    from .common.frame_range import parse_frames
 
     start, stop = parse_frames(frames)
     return start or 0, stop

@@ -19,7 +19,7 @@ from ..io.converters.preprocess import RECIPES, depth_to_original, preprocess_fo
 from ..io.converters.writer import write_dump
 from ..io.tables import Column
 from ..schema import Result
-from . import options
+from .common import options
 
 RESOLUTIONS = ("original", "model")
 

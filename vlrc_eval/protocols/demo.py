@@ -321,8 +321,8 @@ def _indoor_row(out: Path, seed: int, results: dict) -> dict:
     from .inst3d import run as inst_run
     from .seg3d import job_from_options as seg_job
     from .seg3d import run as seg_run
-    from .synth_room import job_from_options as room_job
-    from .synth_room import run as room_run
+    from .synth.room import job_from_options as room_job
+    from .synth.room import run as room_run
 
     room = out / "room"
     room_run(room_job(room, n_scenes=1, seed=seed))

@@ -21,11 +21,11 @@ from ..io.tables import Column
 from ..metrics.instance_ap import MIN_REGION_SIZE, OVERLAPS, ClassMatches, ap_summary, \
     scene_matches
 from ..schema import Result
-from . import options
-from .bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
-from .merging import check_mergeable, merged_scenes, merged_stats
-from .progress import progress
-from .provenance import list_record
+from .common import options
+from .common.bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
+from .common.merging import check_mergeable, merged_scenes, merged_stats
+from .common.progress import progress
+from .common.provenance import list_record
 
 AGNOSTIC = "object"
 
@@ -46,7 +46,7 @@ def job_from_options(*, gt, pred, benchmark="scannet20", class_agnostic=False,
                      text_embeddings=None, prompt=None, min_region_size=MIN_REGION_SIZE,
                      shard=None) -> Inst3dJob:
     """The Job of ``vlrc-eval inst3d`` from its options."""
-    from .bench3d import benchmark as load
+    from .common.bench3d import benchmark as load
 
     load(benchmark)
     if int(min_region_size) < 1:

@@ -24,10 +24,10 @@ from ..errors import ConfigError, FileFormatError
 from ..io.tables import Column
 from ..metrics.confusion import add_confusions, per_class_scores, segmentation_scores
 from ..schema import Result
-from .cache_dir import default_cache_dir
-from .frame_range import parse_frames, plan_frames
-from .merging import check_mergeable, environment_stats, merge_frame_shards
-from .progress import progress
+from .common.cache_dir import default_cache_dir
+from .common.frame_range import parse_frames, plan_frames
+from .common.merging import check_mergeable, environment_stats, merge_frame_shards
+from .common.progress import progress
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ def job_from_options(*, kitti, lidar_labels, labels=None, labeler=None, sequence
                      frames=None, frame_stride=1, shard=None, cache=None,
                      device="cpu") -> LabelAgreementJob:
     """The Job of ``vlrc-eval label-agreement`` from its options (plain values)."""
-    from .options import as_path, check_choice, parse_sequences, parse_shard
+    from .common.options import as_path, check_choice, parse_sequences, parse_shard
 
     config = LabelAgreementConfig(frames=frames, frame_stride=frame_stride)
     config.validate()
@@ -168,7 +168,7 @@ def run(job: LabelAgreementJob) -> Result:
     mapping = learning_map()
     config = {**asdict(job.config), "label_map_sha256": table_sha256(),
               "shard": f"{job.shard[0]}/{job.shard[1]}"}
-    from .provenance import frames_record
+    from .common.provenance import frames_record
 
     inputs = {"kitti": str(job.kitti), "lidar_labels": str(job.lidar_labels),
               "labels": None if folder is None else str(folder),

@@ -20,9 +20,9 @@ from ..io.images import image_hw
 from ..io.labels import write_label_png
 from ..io.tables import Column
 from ..schema import Result
-from .cache_dir import default_cache_dir
-from .frame_range import parse_frames
-from .progress import progress
+from .common.cache_dir import default_cache_dir
+from .common.frame_range import parse_frames
+from .common.progress import progress
 
 
 @dataclass(frozen=True)

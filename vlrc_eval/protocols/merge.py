@@ -32,8 +32,8 @@ def job_from_options(*results, partial: bool = False) -> MergeJob:
 
 def run(job: MergeJob) -> Result:
     from ..io.results import read_result
-    from .merging import check_coverage, check_mergeable
-    from .registry import protocol_module
+    from .common.merging import check_coverage, check_mergeable
+    from .common.registry import protocol_module
 
     loaded = [read_result(p) for p in job.results]
     check_mergeable(loaded, loaded[0].command if loaded else "", names=job.results)
@@ -43,6 +43,6 @@ def run(job: MergeJob) -> Result:
 
 def summary_table(result: Result):
     """The merged command's own table."""
-    from .registry import protocol_module
+    from .common.registry import protocol_module
 
     return protocol_module(result.command).summary_table(result)

@@ -40,10 +40,10 @@ from ..datasets.seven_scenes import SevenScenesSequence, is_seven_scenes
 from ..io.tables import Column
 from ..metrics import pointmap as pm
 from ..schema import Result
-from . import options, pairing
-from .merging import merge_sequence_states, merged_stats
-from .progress import progress
-from .provenance import list_record
+from .common import options, pairing
+from .common.merging import merge_sequence_states, merged_stats
+from .common.progress import progress
+from .common.provenance import list_record
 
 ALIGNS = ("none", "sim3", "sim3+icp")
 

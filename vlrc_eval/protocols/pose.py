@@ -28,11 +28,11 @@ from ..io.trajectories import (MONST3R_TRAJ, QUAT_ORDERS, Trajectory, associate_
 from ..metrics import camera_auc as ca
 from ..metrics import trajectory as tm
 from ..schema import Result
-from . import options, pairing
-from .merging import merge_sequence_states, merged_stats
-from .presets import preset_settings
-from .progress import progress
-from .provenance import list_record, paths_record
+from .common import options, pairing
+from .common.merging import merge_sequence_states, merged_stats
+from .common.presets import preset_settings
+from .common.progress import progress
+from .common.provenance import list_record, paths_record
 
 DELTA_UNITS = ("frames", "m")
 MATCHES = ("time", "index-if-same-length")
@@ -109,7 +109,7 @@ class PoseConfig:
                               "relative pose accuracy)", found="no --auc",
                               fix="add --auc, or leave these options out")
         if self.frames is not None:
-            from .frame_range import parse_frames
+            from .common.frame_range import parse_frames
 
             parse_frames(self.frames)
         if not (self.max_time_diff >= 0 and math.isfinite(self.max_time_diff)):
@@ -342,7 +342,7 @@ def auc_frames(ids: np.ndarray, config: PoseConfig, where: str) -> np.ndarray:
     (VGGT's ``np.random.choice`` after ``np.random.seed(seed)``), kept in the drawn order.
     Returns (F,) int64 rows, F >= 2.
     """
-    from .frame_range import parse_frames
+    from .common.frame_range import parse_frames
 
     rows = np.arange(len(ids), dtype=np.int64)
     start, stop = parse_frames(config.frames)

@@ -34,7 +34,7 @@ from ..io.tables import Column
 from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import semantic_confusion, semantic_scores
 from ..schema import Result
-from . import options
+from .common import options
 
 MODES = ("scene", "window")
 GEOMETRIES = ("gt", "pred")
@@ -90,8 +90,8 @@ def job_from_options(*, scans, model, text_embeddings=None, scenes=None, benchma
     """The Job of ``vlrc-eval scannet-seg`` from its options; frame_stride, cut_bound,
     depth_ratio and unseen left None take the preset's (protocols/scannet-seg.toml)."""
     from ..metrics.seg3d import MEAN_RULES
-    from .bench3d import benchmark as load
-    from .presets import preset_settings
+    from .common.bench3d import benchmark as load
+    from .common.presets import preset_settings
 
     load(benchmark)
     given = preset_settings("scannet-seg", preset)
@@ -294,7 +294,7 @@ class SceneFeatures:
         return self.scorer.scores(self.image_path(frame))
 
     def classify(self, mean: np.ndarray) -> np.ndarray:
-        from .bench3d import classify_features
+        from .common.bench3d import classify_features
 
         if self.embeddings:
             return classify_features(mean, self.text, "fused features")
@@ -474,7 +474,7 @@ def scene_ground_truth(job: ScannetSegJob, seq, bench) -> tuple[np.ndarray, np.n
 def _open_scorer(job: ScannetSegJob, bench, cache):
     from ..models.onnx_model import DenseModel
     from ..models.scoring import ClassScorer
-    from .bench3d import class_text
+    from .common.bench3d import class_text
 
     model = DenseModel.open(job.model, job.device)
     prompt = job.prompt or bench.prompt
@@ -514,10 +514,10 @@ def run(job: ScannetSegJob, dataset=None, scorer=None) -> Result:
     from ..io.fingerprints import files_fingerprint
     from ..models.cache import OutputCache
     from ..models.onnx_model import file_sha256
-    from .bench3d import benchmark
-    from .cache_dir import default_cache_dir
-    from .progress import progress
-    from .provenance import list_record
+    from .common.bench3d import benchmark
+    from .common.cache_dir import default_cache_dir
+    from .common.progress import progress
+    from .common.provenance import list_record
 
     t0 = time.perf_counter()
     bench = benchmark(job.benchmark)
@@ -647,7 +647,7 @@ def _jsonable(t: dict) -> dict:
 
 
 def config_dict(job: ScannetSegJob, bench) -> dict:
-    from .presets import load_presets
+    from .common.presets import load_presets
 
     return {**bench.record(), "mean": job.mean or bench.mean, "preset": job.preset,
             "preset_source": load_presets("scannet-seg")[job.preset]["source"],
@@ -704,7 +704,7 @@ def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
 
 
 def merge_results(results: Sequence[Result]) -> Result:
-    from .merging import check_mergeable, merged_scenes, merged_stats
+    from .common.merging import check_mergeable, merged_scenes, merged_stats
 
     check_mergeable(results, "scannet-seg")
     rungs = {}

@@ -21,11 +21,11 @@ from ..io.tables import Column
 from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
 from ..schema import Result
-from . import options
-from .bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
-from .merging import check_mergeable, merged_scenes, merged_stats
-from .progress import progress
-from .provenance import list_record
+from .common import options
+from .common.bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
+from .common.merging import check_mergeable, merged_scenes, merged_stats
+from .common.progress import progress
+from .common.provenance import list_record
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class Seg3dJob:
 def job_from_options(*, gt, pred, benchmark="scannet20", mean=None, text_embeddings=None,
                      prompt=None, shard=None) -> Seg3dJob:
     """The Job of ``vlrc-eval seg3d`` from its options."""
-    from .bench3d import benchmark as load
+    from .common.bench3d import benchmark as load
 
     load(benchmark)
     return Seg3dJob(gt=Path(gt), pred=Path(pred), benchmark=benchmark,

@@ -1,0 +1,906 @@
+"""``vlrc-eval kitti-seg``: the KITTI zero-shot open-vocabulary 3D segmentation protocol.
+
+docs/design.md section 5, per evaluated target frame t of a sequence of N frames (N = lines of
+``times.txt``): window ``lo = clamp(t - W // 2, 0, N - W)``; reference points = the LiDAR points
+of frame t in image_2 (``p = P2 @ Tr @ [x y z 1]``, z > 0, rounded pixel inside the image) with
+the pseudo label at their pixel, 255 dropped; lifting with the dump's depth, K and
+``T_world_cam``; visibility (bounds | depth); fusion of the dense model's class logits
+(mean-logits by default); label = argmax; one int64 confusion matrix over every point of every
+frame and sequence.
+
+``run(KittiSegJob) -> Result``; every number is recomputed from ``state`` by ``finalize``, so
+``merge_results`` of shards equals the single run exactly (confusion matrices add).
+
+This package's ``__init__`` is the command (Job, run, result); its parts sit beside it:
+``ladder`` (the geometry ladder's rungs) and ``scoring`` (what is counted per target frame:
+each rung's confusion, the points no remaining view saw, coverage).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ...cityscapes import CLASSES, DEFAULT_PROMPT, NUM_CLASSES
+from ...errors import ConfigError, FileFormatError
+from ...geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
+                                window_range)
+from ...geometry.pinhole import GridMap
+from ...datasets.kitti import KittiDataset, KittiSequence, dataset_fingerprint
+from ...io.dump_views import DumpViews
+from ...io import tables
+from ...io.tables import Column
+from ...metrics.confusion import add_confusions, segmentation_scores
+from ...schema import Result
+from ..common.cache_dir import default_cache_dir
+from ..common.frame_range import parse_frames, plan_frames
+from ...kernels.threaded import parallel_lift
+from ..common import pairing
+from ..common.merging import check_mergeable, environment_stats, merge_frame_shards
+from ..common.progress import progress
+
+REGION_MODES = ("none", "slic")
+SLIC_PARAMS = {"n_segments": 1000, "compactness": 10.0, "start_label": 0}
+
+
+@dataclass(frozen=True)
+class KittiSegConfig:
+    """Protocol settings that decide the numbers (docs/design.md section 5)."""
+
+    window: int = 10
+    visibility: str = "bounds"
+    depth_ratio: float = 0.25
+    fusion: str = "mean-logits"
+    regions: str = "none"  # none | slic | a folder of mask PNGs (its path)
+    classes: tuple[str, ...] = CLASSES
+    # the prompt template applied (embeddings models); None when no prompt applies (a logits
+    # model's prompts are baked in at export: its sidecar classes go to inputs)
+    prompt: str | None = None
+    frames: str | None = None  # START:STOP
+    cache_dtype: str = "float16"  # how the dense model's logits are cached (docs/kitti-seg.md)
+    frame_stride: int = 1  # --frame-stride: every k-th target frame
+    geometry: str = "pred"  # pred | gt-poses | lidar (docs/kitti-seg.md, the geometry ladder)
+    ladder: bool = False  # every rung in one run
+    exclude_target: bool = False  # the other views alone
+    unseen: str | None = None  # wrong | ignore; None: wrong (ignore for the label oracle)
+
+    def validate(self) -> None:
+        from .ladder import RUNGS
+        from .scoring import UNSEEN
+
+        if self.geometry not in RUNGS:
+            raise ConfigError(where="--geometry", expected=f"one of {', '.join(RUNGS)}",
+                              found=repr(self.geometry), fix="pick a listed value (pred is "
+                              "the protocol)")
+        if self.unseen is not None and self.unseen not in UNSEEN:
+            raise ConfigError(where="--unseen", expected=f"one of {', '.join(UNSEEN)}",
+                              found=repr(self.unseen), fix="pick a listed value")
+        if self.window < 1:
+            raise ConfigError(where="--window", expected="at least 1 frame",
+                              found=str(self.window), fix="use the protocol's 10")
+        if self.visibility not in VISIBILITIES:
+            raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
+                              found=repr(self.visibility), fix="pick a listed value")
+        if self.fusion not in FUSIONS:
+            raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
+                              found=repr(self.fusion), fix="pick a listed value")
+        if not (self.depth_ratio > 0 and np.isfinite(self.depth_ratio)):
+            raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
+                              found=str(self.depth_ratio), fix="use the protocol's 0.25")
+        if self.frame_stride < 1:
+            raise ConfigError(where="--frame-stride", expected="a stride >= 1",
+                              found=str(self.frame_stride),
+                              fix="pass --frame-stride 1 to evaluate every frame")
+        if len(self.classes) != NUM_CLASSES:
+            raise ConfigError(where="--classes", expected=f"{NUM_CLASSES} class names (the "
+                              "trainIds 0..18 of the pseudo labels)",
+                              found=f"{len(self.classes)}", fix="list one name per trainId")
+        parse_frames(self.frames)
+
+
+def classes_option(value: str | None) -> tuple[str, ...]:
+    """``cityscapes`` or a text file with one class a line (19 lines, trainId order); a line
+    may give several comma-separated names (synonyms, ``person,pedestrian``: the class logit is
+    the maximum over its names). Returns one entry per class, names joined by ","."""
+    if value in (None, "cityscapes"):
+        return CLASSES
+    path = Path(value)
+    if not path.is_file():
+        raise ConfigError(where="--classes", expected="'cityscapes' or a file of 19 names",
+                          found=repr(value), fix="pass --classes cityscapes")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise FileFormatError(where=path, expected="UTF-8 text, one class name per line",
+                              found="other bytes",
+                              fix="save the class list as UTF-8 text") from None
+    from ...models.scoring import class_synonyms
+
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    try:
+        names = tuple(",".join(g) for g in class_synonyms(lines))
+    except ConfigError as exc:
+        raise ConfigError(where=path, expected=exc.expected, found=exc.found,
+                          fix=exc.fix) from None
+    if len(names) != NUM_CLASSES:
+        raise ConfigError(where=path, expected=f"{NUM_CLASSES} class names (the trainIds "
+                              f"0..{NUM_CLASSES - 1} of the pseudo labels)",
+                              found=f"{len(names)}", fix="list one name per trainId, one a line")
+    return order_by_name(names, path)
+
+
+def order_by_name(names: tuple[str, ...], where) -> tuple[str, ...]:
+    """A class list in trainId order, matched by name where the names say which class a line
+    is: a line naming a Cityscapes class (any of its synonyms, case-insensitive) belongs to
+    that class's trainId. All 19 lines named so: the list is reordered to trainId order (the
+    file's order does not matter). Lines without a Cityscapes name (free prompts such as
+    "asphalt") keep their position, and then every named line must sit at its own trainId,
+    else the file is refused: never a silent relabel."""
+    known = {name: i for i, name in enumerate(CLASSES)}
+    owner: list[int | None] = []
+    for pos, line in enumerate(names):
+        ids = {known[n.strip().lower()] for n in line.split(",") if n.strip().lower() in known}
+        if len(ids) > 1:
+            raise ConfigError(where=where, expected="one Cityscapes class per line",
+                              found=f"line {pos + 1} names "
+                              f"{' and '.join(CLASSES[i] for i in sorted(ids))}",
+                              fix="keep one class per line (synonyms of that class only)")
+        owner.append(next(iter(ids)) if ids else None)
+    if all(o is None for o in owner):
+        return names
+    if sorted(o for o in owner if o is not None) != sorted(set(o for o in owner
+                                                                if o is not None)):
+        dup = next(o for o in owner if o is not None and owner.count(o) > 1)
+        raise ConfigError(where=where, expected="each Cityscapes class on one line",
+                          found=f"{CLASSES[dup]!r} on {owner.count(dup)} lines",
+                          fix="name each class once")
+    if all(o is not None for o in owner):
+        ordered = [""] * NUM_CLASSES
+        for line, o in zip(names, owner):
+            ordered[o] = line
+        return tuple(ordered)
+    misplaced = [(pos, o) for pos, o in enumerate(owner) if o is not None and o != pos]
+    if misplaced:
+        pos, o = misplaced[0]
+        raise ConfigError(where=where, expected="class lines in trainId order (a line that "
+                          "names a Cityscapes class sits at that class's trainId)",
+                          found=f"line {pos + 1} names {CLASSES[o]!r} (trainId {o}) but line "
+                          f"{pos + 1} is trainId {pos} ({CLASSES[pos]!r})",
+                          fix="put the lines in trainId order, or name all 19 classes (then "
+                          "they are matched by name)")
+    return names
+
+
+@dataclass(frozen=True)
+class KittiSegJob:
+    """What to evaluate. Paths and run settings; ``config`` holds the protocol."""
+
+    kitti: Path
+    pred: Path
+    model: Path
+    sequences: tuple[str, ...] | None = None
+    labels: Path | None = None
+    labeler: Path | None = None
+    evalset: Path | None = None
+    text_embeddings: Path | None = None
+    text_encoder: Path | None = None
+    tokenizer: Path | None = None
+    cache: Path | None = None
+    device: str = "cpu"
+    batch: int = 1
+    shard: tuple[int, int] = (0, 1)
+    save_clouds: Path | None = None
+    save_vis: Path | None = None
+    vis_frames: int | tuple[int, ...] | str = 5  # protocols/common/pictures.py: which frames to draw
+    lidar_labels: Path | None = None  # a SemanticKITTI root: score on its per-point labels
+    config: KittiSegConfig = field(default_factory=KittiSegConfig)
+
+
+LABEL_ORACLE = "labels"  # --model labels: each view's pseudo labels as one-hot logits
+
+
+def is_label_oracle(model) -> bool:
+    return str(model) == LABEL_ORACLE
+
+
+DEVICES = ("cpu", "cuda")
+
+
+def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None,
+                     text_encoder=None, tokenizer=None, labels=None, labeler=None, evalset=None,
+                     classes="cityscapes", prompt=None, window=10,
+                     visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
+                     regions="none", frames=None, frame_stride=1, cache=None, shard=None,
+                     device="cpu", batch=1, save_clouds=None, save_vis=None, vis_frames=None,
+                     lidar_labels=None, geometry="pred", ladder=False, exclude_target=False,
+                     unseen=None, cache_dtype="float16") -> KittiSegJob:
+    """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
+    "START:STOP", "I/N"); the protocol's settings are validated here."""
+    from ...models.cache import CACHE_DTYPES
+    from ..common.options import as_path, check_choice, parse_sequences, parse_shard
+    from ..common.pictures import parse_vis_frames
+
+    if (text_encoder is None) != (tokenizer is None):
+        raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
+                          found="only one", fix="pass the encoder with its tokenizer.json")
+    if regions not in REGION_MODES and not Path(regions).is_dir():
+        raise ConfigError(where="--regions", expected="none, slic or a folder of mask PNGs",
+                          found=repr(regions), fix="check the folder path")
+    config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
+                            fusion=fusion, regions=str(regions), classes=classes_option(classes),
+                            prompt=prompt, frames=frames, frame_stride=frame_stride,
+                            geometry=geometry,
+                            ladder=bool(ladder), exclude_target=bool(exclude_target),
+                            unseen=unseen,
+                            cache_dtype=check_choice("--cache-dtype", cache_dtype, CACHE_DTYPES))
+    config.validate()
+    return KittiSegJob(kitti=Path(kitti), pred=Path(pred), model=Path(model),
+                       sequences=parse_sequences(sequences), labels=as_path(labels),
+                       labeler=as_path(labeler), evalset=as_path(evalset),
+                       text_embeddings=as_path(text_embeddings),
+                       text_encoder=as_path(text_encoder), tokenizer=as_path(tokenizer),
+                       cache=as_path(cache), device=check_choice("--device", device, DEVICES),
+                       batch=check_batch(batch), shard=parse_shard(shard),
+                       save_clouds=as_path(save_clouds),
+                       save_vis=as_path(save_vis), vis_frames=parse_vis_frames(vis_frames),
+                       lidar_labels=as_path(lidar_labels), config=config)
+
+
+def check_batch(batch) -> int:
+    """--batch as an int >= 1 (ConfigError otherwise)."""
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ConfigError(where="--batch", expected="a batch of at least 1 image",
+                          found=repr(batch), fix="pass --batch 1 (one image at a time)")
+    return batch
+
+
+# --- the run ---------------------------------------------------------------------------------
+class _Timer:
+    def __init__(self):
+        self.io = 0.0
+        self.lifting = 0.0
+        self.lifting_cpu = 0.0
+
+
+def _open_models(job: KittiSegJob, cache):
+    from ...models.onnx_model import DenseModel
+    from ...io.depth_sources import list_digest
+    from ...models.onnx_model import file_sha256
+    from ...models.scoring import ClassScorer, Labeler, flat_names
+    from ...models.text import class_prompts, encode_prompts, select_text_embeddings
+
+    config = job.config
+    labeler = None
+    if job.labeler is not None:
+        # the labeler's outputs are cached by content like the dense model's (uint8 labels)
+        labeler = Labeler(DenseModel.open(job.labeler, job.device, role="labeler"),
+                          CLASSES, cache, batch=job.batch)
+    text_given = [o for o, v in (("--text-embeddings", job.text_embeddings),
+                                 ("--text-encoder", job.text_encoder),
+                                 ("--prompt", config.prompt)) if v is not None]
+    if is_label_oracle(job.model):
+        if text_given:
+            raise ConfigError(where=text_given[0], expected="no text side with --model labels "
+                              "(the oracle's logits are the pseudo labels)",
+                              found=" and ".join(text_given), fix=f"drop {text_given[0]}")
+        return None, labeler, {}
+    model = DenseModel.open(job.model, job.device)
+    text, text_info = None, {}
+    if model.output == "logits" and text_given:
+        raise ConfigError(where=text_given[0], expected="no text side for a logits model (its "
+                          "classes, and the prompts they came from, are baked in at export: "
+                          "the sidecar's classes)", found=f"{' and '.join(text_given)} with "
+                          f"{job.model.name} (output logits)",
+                          fix=f"drop {text_given[0]}, or re-export the model with that prompt")
+    if model.output == "logits":
+        text_info["model_classes"] = list(model.sidecar.classes)
+    names = flat_names(config.classes)
+    if len(names) > len(config.classes):
+        text_info["class_synonyms"] = "class logit = max over the class's names (SCLIP)"
+    if model.output == "embeddings":
+        prompts = class_prompts(names, config.prompt or DEFAULT_PROMPT)
+        text_info["applied_prompt"] = config.prompt or DEFAULT_PROMPT
+        if job.text_embeddings is not None:
+            text = select_text_embeddings(job.text_embeddings, prompts)
+            text_info.update({"text_embeddings": str(job.text_embeddings), "prompts": prompts,
+                              "text_sha256": file_sha256(job.text_embeddings)})
+        elif job.text_encoder is not None and job.tokenizer is not None:
+            text = encode_prompts(job.text_encoder, job.tokenizer, prompts, job.device, cache)
+            text_info.update({"text_encoder": str(job.text_encoder),
+                              "tokenizer": str(job.tokenizer), "prompts": prompts,
+                              "text_sha256": list_digest([file_sha256(job.text_encoder),
+                                                          file_sha256(job.tokenizer)])})
+        else:
+            raise ConfigError(where="--model", expected="--text-embeddings E.npz, or "
+                              "--text-encoder T.onnx with --tokenizer tokenizer.json, for an "
+                              "embeddings model", found="neither",
+                              fix="pass the text side of the vision-language model")
+    scorer = ClassScorer(model, config.classes, cache, text, batch=job.batch)
+    return scorer, labeler, text_info
+
+
+def _region_ids(regions: str, seq: str, frame: int, image_path: Path, rgb_hw, cache):
+    """(H, W) int64 region id of each image pixel (SLIC superpixels or mask PNGs)."""
+    import cv2
+
+    if regions == "slic":
+        from ...io.images import read_rgb
+        from ...models.cache import cache_key, image_digest
+
+        def compute():
+            from skimage.segmentation import slic
+
+            return slic(read_rgb(image_path), **SLIC_PARAMS).astype(np.int32)
+
+        if cache is None:
+            return compute().astype(np.int64)
+        key = cache_key({"product": "slic", "params": SLIC_PARAMS}, image_digest(image_path))
+        ids, _ = cache.get_or_compute(key, compute, dtype=np.int32)
+        return ids.astype(np.int64)
+    path = Path(regions) / seq / f"{frame:06d}.png"
+    ids = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if ids is None or ids.ndim != 2 or ids.shape != tuple(rgb_hw):
+        raise FileFormatError(where=path, expected=f"a single-channel integer mask PNG of "
+                              f"{rgb_hw[1]}x{rgb_hw[0]} (region ids)",
+                              found="no such file" if ids is None else f"shape {ids.shape}",
+                              fix="save one id image per frame (SAM masks as 16-bit PNG)")
+    return ids.astype(np.int64)
+
+
+def pool_regions(scores: np.ndarray, ids: np.ndarray, image_hw) -> FeatureMap:
+    """Average class logits inside regions (before lifting).
+
+    scores: (h, w, C) float32 logits at the model grid. ids: (H, W) int region ids at the image.
+    Every image pixel reads the logits bilinearly (docs/design.md section 1); a region's score is
+    the
+    mean over its pixels. Returns a FeatureMap at the image grid whose cells read their region.
+    """
+    H, W = image_hw
+    dense = FeatureMap.from_dense(scores, image_hw)
+    v, u = np.mgrid[0:H, 0:W]
+    per_pixel = dense.sample(u.ravel().astype(np.float64), v.ravel().astype(np.float64))
+    flat = ids.ravel()
+    uniq, rows = np.unique(flat, return_inverse=True)
+    counts = np.bincount(rows, minlength=len(uniq)).astype(np.float64)
+    table = np.stack([np.bincount(rows, weights=per_pixel[:, c], minlength=len(uniq))
+                      for c in range(per_pixel.shape[1])], axis=1) / counts[:, None]
+    return FeatureMap(table=table.astype(np.float32), grid_hw=(H, W),
+                      to_grid=GridMap.between(image_hw, image_hw), rows=rows.astype(np.intp))
+
+
+def plan_targets(job: KittiSegJob, lengths: dict[str, int]) -> dict[str, list[int]]:
+    """Target frames per sequence after --frames, --frame-stride and --shard."""
+    return plan_frames(lengths, job.config.frames, job.config.frame_stride, job.shard)
+
+
+def _open_dumps(job: KittiSegJob, dataset: KittiDataset) -> tuple[dict, dict, list]:
+    """(seq -> PredictionDump, seq -> length, unscored dump names): the sequences of the
+    ground truth (the KITTI root's, or the evalset's), each with a dump, by the one pairing
+    rule (protocols/common/pairing.py: --sequences narrows)."""
+    from ...io.dumps import PredictionDump, list_sequences
+
+    available = list_sequences(job.pred)
+    if dataset.evalset is not None:
+        gt_names = dataset.evalset.sequences()
+        gt_where = job.evalset
+    else:
+        gt_names = dataset.sequences()
+        gt_where = job.kitti
+    pairs, unscored = pairing.pair_sequences({s: s for s in gt_names}, available, gt_where,
+                                             job.pred, job.sequences, False, False, False)
+    dumps, lengths = {}, {}
+    for seq, _, path in pairs:
+        n = dataset.sequence(seq).n_frames
+        dump = PredictionDump.open(path, seq)
+        check_dump_covers_windows(dump, seq, n, job)
+        dumps[seq], lengths[seq] = dump, n
+    return dumps, lengths, unscored
+
+
+def workable_targets(have: set[int], n: int, window: int) -> list[tuple[int, int]]:
+    """The [start, stop) ranges of target frames whose whole window (docs/design.md section 5
+    step 1) lies in the dumped frames ``have`` of a sequence of ``n`` frames."""
+    from ...geometry.lifting import window_range
+
+    good = []
+    for t in range(n):
+        lo, hi = window_range(t, n, window)
+        good.append(all(f in have for f in range(lo, hi)))
+    ranges, start = [], None
+    for t, g in enumerate(good + [False]):
+        if g and start is None:
+            start = t
+        elif not g and start is not None:
+            ranges.append((start, t))
+            start = None
+    return ranges
+
+
+def _span(frames: set[int]) -> str:
+    return f", frames {min(frames)}..{max(frames)}" if frames else ""
+
+
+def check_dump_covers_windows(dump, seq: str, n: int, job: KittiSegJob) -> None:
+    """FileFormatError unless every planned target's window is in the dump; the message names
+    the target frames that work (a dump of frames 0..11 of 16 with W = 10: ``--frames 0:8``,
+    since target 8's window is 3..12)."""
+    have = {int(f) for f in dump.frames}
+    targets = plan_frames({seq: n}, job.config.frames, job.config.frame_stride, (0, 1))[seq]
+    window = min(job.config.window, n)
+    from ...geometry.lifting import window_range
+
+    lacking = []
+    for t in targets:
+        lo, hi = window_range(t, n, window)
+        lacking += [(t, f) for f in range(lo, hi) if f not in have]
+        if lacking:
+            break
+    if not lacking:
+        return
+    t, f = lacking[0]
+    ranges = workable_targets(have, n, window)
+    if ranges:
+        best = max(ranges, key=lambda r: r[1] - r[0])
+        lo, hi = window_range(best[1] - 1, n, window)
+        fix = (f"pass --frames {best[0]}:{best[1]} (the targets whose {window}-frame window "
+               f"lies in the dump: the last, {best[1] - 1}, reads frames {lo}..{hi - 1}), or "
+               "dump the whole sequence")
+    else:
+        fix = f"dump at least {window} consecutive frames (one window), or the whole sequence"
+    raise FileFormatError(where=dump.path, expected=f"every frame of each target's "
+                          f"{window}-frame window (sequence {seq} has {n} frames; the dump "
+                          f"{len(have)}{_span(have)})", found=f"target {t} needs frame {f}, which the dump "
+                          "lacks", fix=fix)
+
+
+def _resolve(job: KittiSegJob) -> KittiSegConfig:
+    """The configuration as run: the label oracle always leaves the target out and leaves
+    points no other view labels out of the confusion; ``unseen`` defaults to wrong."""
+    from dataclasses import replace
+
+    config = job.config
+    config.validate()
+    if is_label_oracle(job.model):
+        if config.unseen == "wrong":
+            raise ConfigError(where="--unseen", expected="ignore with --model labels (the "
+                              "oracle leaves points no other view labels out of the "
+                              "confusion)", found="wrong", fix="drop --unseen")
+        if job.labels is None and job.labeler is None:
+            raise ConfigError(where="--model labels", expected="--labels LABELS or --labeler "
+                              "SEG.onnx (each view's pseudo labels are the oracle's logits)",
+                              found="neither", fix="pass the pseudo labels")
+        return replace(config, exclude_target=True, unseen="ignore")
+    return replace(config, unseen=config.unseen or "wrong")
+
+
+def run(job: KittiSegJob) -> Result:
+    """Evaluate ``job`` (docs/design.md section 5); raises InputError subclasses on bad input."""
+    from dataclasses import replace
+
+    from ...datasets.pseudo_labels import PseudoLabels
+    from ...models.cache import OutputCache
+    from .ladder import RUNGS, gt_pose_view, lidar_points_cam2, lidar_view
+    from .scoring import SegTally
+
+    t_start = time.perf_counter()
+    config = _resolve(job)
+    oracle = is_label_oracle(job.model)
+    if job.lidar_labels is not None and job.evalset is not None:
+        raise ConfigError(where="--lidar-labels", expected="the KITTI Velodyne scans (the "
+                          "labels are per scan point)", found="--evalset (pixels only)",
+                          fix="drop --evalset")
+    if job.evalset is None and job.labels is None and job.labeler is None \
+            and job.lidar_labels is None:
+        raise ConfigError(where="kitti-seg", expected="--labels LABELS, --labeler SEG.onnx, "
+                          "--evalset DIR or --lidar-labels ROOT", found="none",
+                          fix="pass the labels to score against")
+    given = [o for o, v in (("--labels", job.labels), ("--labeler", job.labeler),
+                            ("--evalset", job.evalset)) if v is not None]
+    if len(given) > 1:
+        raise ConfigError(where="kitti-seg", expected="one source of pseudo labels",
+                          found=" and ".join(given), fix="pass only one (a label folder is "
+                          "read as it is; a labeler's labels are cached by image content)")
+    cache_root = Path(job.cache) if job.cache is not None else default_cache_dir()
+    cache = OutputCache(cache_root / "outputs", config.cache_dtype)
+    scorer, labeler, text_info = _open_models(job, cache)
+    # config records the prompt applied: None for a logits model or the label oracle
+    config = replace(config, prompt=text_info.pop("applied_prompt", None))
+    timer = _Timer()
+    t0 = time.perf_counter()
+    # a label folder is read as it is; a labeler's labels come from the output cache
+    labels_dir = None
+    if job.labels is not None and labeler is None:
+        labels_dir = Path(job.labels)
+    pseudo = (PseudoLabels(labels_dir, labeler) if labels_dir is not None or labeler is not None
+              else None)
+    dataset = KittiDataset(job.kitti, pseudo=pseudo, lidar_labels=job.lidar_labels,
+                           evalset=job.evalset)
+    dumps, lengths, unscored = _open_dumps(job, dataset)
+    plan = plan_targets(job, lengths)
+    whole_plan = plan_targets(replace(job, shard=(0, 1)), lengths)
+    timer.io += time.perf_counter() - t0
+
+    C = len(config.classes)
+    rungs = RUNGS if config.ladder else (config.geometry,)
+    tally = SegTally(rungs, config.geometry, C, config.window)
+    notes: list[str] = []
+    frames_state: dict = {}
+    total = sum(len(v) for v in plan.values())
+    bar = iter(progress(range(total), "kitti-seg", length=total))
+    n_points = 0
+    with_label_map = job.save_vis is not None and (labels_dir is not None
+                                                   or labeler is not None)
+    from ..common.pictures import PictureQueue, pick_frames
+
+    pictures = PictureQueue()
+    with pictures:
+        for seq, targets in plan.items():
+            frames_state[seq] = targets
+            if not targets:
+                continue
+            drawn = set(pick_frames(targets, job.vis_frames))
+            t0 = time.perf_counter()
+            sq = dataset.sequence(seq)
+            sq.images  # noqa: B018 - read in this order: images, calibration, image size
+            if job.evalset is None or len(rungs) > 1 or config.geometry != "pred":
+                sq.calib  # noqa: B018
+            dv = DumpViews(dumps[seq], sq.image_hw)
+            if dataset.evalset is not None:
+                dataset.evalset.check(seq, sq.image_hw, targets,
+                                      dataset_fingerprint(job.kitti, [seq]))
+            T_gt = _sequence_rungs(job, config, rungs, sq, dv, tally, notes, whole_plan[seq])
+            K2 = sq.gt_intrinsics(0) if T_gt is not None else None
+            timer.io += time.perf_counter() - t0
+            stack = FeatureStack(min(config.window, sq.n_frames))
+            views: dict[int, ViewGeometry] = {}
+            _announce(scorer, labeler, sq, targets, config.window, labels_dir)
+            for t in targets:
+                next(bar, None)
+                lo, hi = window_range(t, sq.n_frames, config.window)
+                t0 = time.perf_counter()
+                pts = sq.frame_points(t, with_label_map=with_label_map)
+                uv, gt = pts.uv, pts.labels
+                need_depth = config.visibility == "depth"
+                for f in list(views):
+                    if not lo <= f < hi:
+                        del views[f]
+                for f in range(lo, hi):
+                    has_depth = f in views and views[f].depth is not None
+                    if f not in views or ((need_depth or f == t) and not has_depth):
+                        views[f] = dv.view(f, with_depth=need_depth or f == t)
+                net0 = scorer.seconds_network if scorer else 0.0
+                for f in range(lo, hi):
+                    if f not in stack:
+                        stack.put(f, _oracle_map(pseudo, sq, f, C) if oracle
+                                  else _feature_map(scorer, config, sq, f, cache))
+                timer.io += time.perf_counter() - t0 - (
+                    (scorer.seconds_network if scorer else 0.0) - net0)
+                t0, c0 = time.perf_counter(), time.process_time()
+                window_views = [views[f] for f in range(lo, hi)]
+                features = stack.window(range(lo, hi))
+                pred = None
+                for rung in rungs:  # every rung from the same feature maps (one network pass)
+                    if seq in tally.rungs[rung].skipped:
+                        continue
+                    points_cam = None
+                    if rung == "pred":
+                        rung_views = window_views
+                    elif rung == "gt-poses":
+                        rung_views = [gt_pose_view(views[f], T_gt[f], tally.depth_scale[seq])
+                                      for f in range(lo, hi)]
+                    else:
+                        rung_views = [lidar_view(T_gt[f], K2, sq.image_hw) for f in range(lo, hi)]
+                        points_cam = lidar_points_cam2(pts.xyz, sq.calib)
+                    res = parallel_lift(uv, t - lo, rung_views, features, config.visibility,
+                                        config.depth_ratio, config.fusion, points_cam=points_cam,
+                                        exclude_target=config.exclude_target,
+                                        keep_scores=oracle)  # the oracle's abstentions read them
+                    tally.add(rung, seq, gt, res, oracle, not config.exclude_target, pts.z)
+                    if rung == config.geometry:
+                        pred = res.labels
+                timer.lifting += time.perf_counter() - t0
+                timer.lifting_cpu += time.process_time() - c0
+                n_points += len(gt)
+                if job.save_clouds is not None:
+                    _save_cloud(job.save_clouds, sq, t, window_views, t - lo, features, config)
+                if job.save_vis is not None and t in drawn:
+                    from ...vis.figures import save_seg_vis
+                    from ...io.images import read_rgb
+
+                    # copies: the worker draws while the loop reuses its buffers
+                    pictures.submit(save_seg_vis, job.save_vis, seq, t, read_rgb(sq.image_path(t)),
+                                    pts.label_map, np.array(uv), np.array(gt), np.array(pred),
+                                    np.array(views[t].depth), config.classes,
+                                    job.lidar_labels is not None)
+    for _ in bar:
+        pass
+    state = {**tally.state(list(plan)), "frames": frames_state}
+    model_runs = (scorer.model_runs if scorer else 0) + (labeler.model_runs if labeler else 0)
+    seconds_network = ((scorer.seconds_network if scorer else 0.0)
+                       + (labeler.seconds_network if labeler else 0.0))
+    stats = {"n_points": n_points, "n_frames": total, "model_runs": model_runs,
+             "seconds_network": round(seconds_network, 4),
+             "seconds_lifting": round(timer.lifting, 4),
+             "cpu_seconds_lifting": round(timer.lifting_cpu, 4), "seconds_io": round(timer.io, 4),
+             "seconds_total": round(time.perf_counter() - t_start, 4),
+             "cache_hits": cache.hits, "cache_misses": cache.misses,
+             "cache_corrupt": cache.corrupt, "notes": notes}
+    if job.save_vis is not None:
+        stats.update(n_pictures=pictures.count, seconds_pictures=round(pictures.seconds, 4))
+    from ...io.depth_sources import list_digest
+    from ..common.provenance import frames_record
+
+    inputs = {"kitti": str(job.kitti), "pred": str(job.pred), "model": str(job.model),
+              "model_sha256": scorer.model.sha256 if scorer else None,
+              "model_output": scorer.model.output if scorer else "label-oracle",
+              "labels": (str(job.evalset) if job.evalset else
+                         str(labels_dir) if labels_dir else None),
+              "labels_from": ("evalset" if job.evalset else "labeler" if job.labeler else
+                              "folder" if job.labels else None),
+              "labeler_sha256": labeler.model.sha256 if labeler else None,
+              # what decides the outputs besides the model file: sidecar, inference mode
+              "model_setup_sha256": scorer.model.setup_sha256() if scorer else None,
+              "model_mode": scorer.model.sidecar.mode() if scorer else None,
+              "labeler_setup_sha256": labeler.model.setup_sha256() if labeler else None,
+              "lidar_labels": str(job.lidar_labels) if job.lidar_labels else None,
+              "sequences": list(plan), "device": job.device,
+              **frames_record(whole_plan),
+              "dataset_sha256": dataset.fingerprint(list(plan)),
+              "pred_sha256": list_digest([f"{s}:{d.fingerprint()}" for s, d in dumps.items()]),
+              **({"unscored": unscored} if unscored else {}), **text_info}
+    if job.lidar_labels is not None:
+        from ...datasets.semantic_kitti import learning_map
+
+        inputs["label_map_source"] = learning_map().source
+    result = finalize(config_dict(config, job.shard, job.lidar_labels is not None), inputs,
+                      state, stats)
+    if job.save_vis is not None:
+        _save_run_pictures(job.save_vis, result)
+    return result
+
+
+def _sequence_rungs(job: KittiSegJob, config: KittiSegConfig, rungs, sq: KittiSequence,
+                    dv: DumpViews, tally, notes: list, all_targets: list[int]):
+    """Per sequence: the dataset's camera-2 poses (None when no rung needs them or the
+    sequence has none), the gt-poses depth factor, and which rungs are skipped (noted)."""
+    from ...datasets.kitti import poses_hint
+
+    if all(r == "pred" for r in rungs):
+        return None
+    seq = sq.name
+    T_gt = sq.gt_poses()
+    skipped = {}
+    if T_gt is None:
+        reason = f"no ground-truth poses ({poses_hint(seq)})"
+        skipped = {r: reason for r in rungs if r != "pred"}
+    if "lidar" in rungs and "lidar" not in skipped:
+        if job.evalset is not None:
+            skipped["lidar"] = "an evalset keeps pixels, not the LiDAR points"
+        elif config.visibility == "depth":
+            skipped["lidar"] = ("--visibility depth needs depth maps, and the lidar rung has "
+                                "none of its own")
+    if "gt-poses" in rungs and "gt-poses" not in skipped:
+        scale = _sequence_depth_scale(sq, dv, all_targets)
+        tally.depth_scale[seq] = scale
+        if scale is None:
+            skipped["gt-poses"] = "no scored point has a valid predicted depth"
+    if config.geometry in skipped:
+        raise ConfigError(where=f"--geometry {config.geometry}", expected=f"a sequence the "
+                          f"rung can score", found=f"sequence {seq}: {skipped[config.geometry]}",
+                          fix="pass --geometry pred (with --ladder for the other rungs)")
+    for rung, reason in skipped.items():
+        tally.rungs[rung].skipped.append(seq)
+        notes.append(f"sequence {seq}: rung {rung} skipped ({reason})")
+    return T_gt
+
+
+def _sequence_depth_scale(sq: KittiSequence, dv: DumpViews,
+                          targets: list[int]) -> float | None:
+    """median(LiDAR depth / predicted depth) over the scored points of every target frame of
+    the sequence in the whole evaluation (not only this shard's, so every shard agrees)."""
+    from .ladder import depth_scale, predicted_depth_at
+
+    lidar_z, pred_z = [], []
+    for f in targets:
+        pts = sq.frame_points(f)
+        lidar_z.append(pts.z)
+        pred_z.append(predicted_depth_at(pts.uv, dv.view(f, with_depth=True)))
+    if not lidar_z:
+        return None
+    return depth_scale(np.concatenate(lidar_z), np.concatenate(pred_z))
+
+
+def _oracle_map(pseudo, sq: KittiSequence, frame: int, C: int) -> FeatureMap:
+    """The label oracle's "logits" of a view: its pseudo labels one-hot (255 abstains)."""
+    labels = pseudo.labels(sq.name, frame, sq.image_path(frame), sq.image_hw)
+    return FeatureMap.from_labels(labels, C, sq.image_hw)
+
+
+def _save_run_pictures(folder: Path, result: Result) -> None:
+    """``--save-vis``: the whole run's confusion, coverage, per-class IoU and (with a ladder)
+    the ladder, each titled with the reference it was scored against."""
+    from ...vis.figures import save_seg_confusion
+    from ...vis.seg_diagnostic_figures import (save_class_iou_png, save_coverage_png,
+                                             save_ladder_png)
+
+    m, c = result.metrics, result.config
+    frames = plural(m.get("n_frames"), "frame")
+    reference = reference_name(c)
+    save_seg_confusion(folder, result.state["confusion"], c.get("classes") or CLASSES,
+                       f"kitti-seg confusion against {reference} ({frames}, "
+                       f"{result.stats.get('n_points')} points)")
+    what = (f"geometry {c.get('geometry')}, {reference}"
+            f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}")
+    save_coverage_png(Path(folder) / "coverage.png", m["coverage"],
+                      f"kitti-seg coverage ({what}, {frames})")
+    miou = "" if m.get("miou") is None else f"; mIoU {100 * m['miou']:.1f} %"
+    save_class_iou_png(Path(folder) / "class_iou.png", {"": result.per_class},
+                       f"kitti-seg per-class IoU against {reference} ({frames}{miou})")
+    if "ladder" in m:
+        save_ladder_png(Path(folder) / "ladder.png", m["ladder"], m.get("geometry_loss"),
+                        f"kitti-seg geometry ladder ({frames})")
+
+
+def plural(n, word: str) -> str:
+    """"1 frame", "2 frames" (and "? frames" when unknown)."""
+    return f"{'?' if n is None else n} {word}{'' if n == 1 else 's'}"
+
+
+def reference_name(config: dict) -> str:
+    """What a kitti-seg result was scored against, in words."""
+    return "the LiDAR labels" if config.get("lidar_labels") else "the pseudo labels"
+
+
+def _announce(scorer, labeler, sq: KittiSequence, targets: Sequence[int], window: int,
+              labels_dir: Path | None) -> None:
+    """Tell the scorer (and the labeler, of the labels not yet written) which images come
+    next, in order, so that misses run the network over batches and the next images are
+    decoded while it runs."""
+    from ...datasets.pseudo_labels import label_path
+
+    frames = sorted({f for t in targets for f in range(*window_range(t, sq.n_frames, window))})
+    if scorer is not None:  # None: the label oracle (--model labels) runs no dense model
+        scorer.expect([sq.images[f] for f in frames if f in sq.images])
+    if labeler is not None and labels_dir is not None:
+        labeler.expect([sq.images[t] for t in targets if t in sq.images
+                         and not label_path(labels_dir, sq.name, t).is_file()])
+
+
+def _feature_map(scorer, config: KittiSegConfig, sq: KittiSequence, frame: int,
+                 cache) -> FeatureMap:
+    image = sq.image_path(frame)
+    scores = scorer.scores(image)
+    if config.regions == "none":
+        return FeatureMap.from_dense(scores, sq.image_hw)
+    ids = _region_ids(config.regions, sq.name, frame, image, sq.image_hw, cache)
+    return pool_regions(scores, ids, sq.image_hw)
+
+
+def _save_cloud(folder: Path, sq: KittiSequence, t: int, views, target: int, features,
+                config: KittiSegConfig) -> None:
+    """Lift every valid pixel of the target's depth grid and write a palette-coloured PLY."""
+    from ...io.pointclouds import write_ply
+
+    view = views[target]
+    hd, wd = view.depth.shape
+    yv, xv = np.mgrid[0:hd, 0:wd]
+    u, v = view.to_depth.to_image(xv.ravel().astype(np.float64), yv.ravel().astype(np.float64))
+    H, W = sq.image_hw
+    keep = (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
+    depth_px = np.stack([xv.ravel(), yv.ravel()], 1)[keep]
+    d = view.depth[depth_px[:, 1], depth_px[:, 0]]
+    ok = np.isfinite(d) & (d > 0)
+    uv = np.stack([u[keep][ok], v[keep][ok]], axis=1)
+    res = parallel_lift(uv, target, views, features, config.visibility, config.depth_ratio,
+                        config.fusion)
+    write_ply(Path(folder) / sq.name / f"{t:06d}.ply", res.points_world, labels=res.labels)
+
+
+def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1),
+                lidar_labels: bool = False) -> dict:
+    out = asdict(config)
+    out["classes"] = list(config.classes)
+    out["shard"] = f"{shard[0]}/{shard[1]}"
+    out["lidar_labels"] = bool(lidar_labels)
+    if lidar_labels:
+        from ..label_agreement import table_sha256
+
+        out["label_map_sha256"] = table_sha256()
+    return out
+
+
+def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
+    """Every metric from ``state`` alone (merge == single run)."""
+    from .scoring import diagnostics_metrics, headline_scores
+
+    names = list(config.get("classes") or CLASSES)
+    scored = None
+    if config.get("lidar_labels"):
+        from ...datasets.semantic_kitti import learning_map
+
+        scored = learning_map().scored_classes
+    unseen_mode = config.get("unseen") or "wrong"
+    scores, iou, acc, support = headline_scores(state, unseen_mode, scored)
+    n_frames = sum(len(v) for v in state.get("frames", {}).values())
+    metrics = {**scores, "n_frames": n_frames, **diagnostics_metrics(state, config, scored)}
+    per_class = [{"name": n, "iou": i, "acc": a, "support": int(s)}
+                 for n, i, a, s in zip(names, iou, acc, support)]
+    per_sequence = {}
+    unseen_seq = state.get("unseen_per_sequence", {})
+    for seq in sorted(state.get("per_sequence", {})):
+        missed = (np.asarray(unseen_seq[seq], np.int64)
+                  if unseen_mode == "wrong" and seq in unseen_seq else None)
+        s = segmentation_scores(np.asarray(state["per_sequence"][seq], dtype=np.int64), scored,
+                                missed)
+        per_sequence[seq] = {**s, "n_frames": len(state.get("frames", {}).get(seq, []))}
+    return Result(command="kitti-seg", config=config, inputs=inputs, metrics=metrics,
+                  per_sequence=per_sequence, per_class=per_class, state=state, stats=stats)
+
+
+def merge_results(results: Sequence[Result]) -> Result:
+    """Combine shard results: every count adds (exact); shards must be disjoint."""
+    from .scoring import merge_diagnostics
+
+    check_mergeable(results, "kitti-seg")
+    frames, per_sequence = merge_frame_shards(results)
+    state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
+             "per_sequence": per_sequence, "frames": frames,
+             **merge_diagnostics([r.state for r in results])}
+    stats = {"merged_from": len(results), **environment_stats(results)}
+    for key in ("n_points", "n_frames", "model_runs", "seconds_network", "seconds_lifting",
+                "seconds_io", "seconds_total"):
+        stats[key] = sum(r.stats.get(key, 0) for r in results)
+    stats["notes"] = sorted({n for r in results for n in r.stats.get("notes", [])})
+    config = dict(results[0].config, shard="merged")
+    return finalize(config, results[0].inputs, state, stats)
+
+
+COLUMNS = [Column("name", "class", "str"), Column("iou", "IoU", "pct", 3),
+           Column("acc", "Acc", "pct", 3), Column("support", "points", "int")]
+
+
+def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
+    """Per-class IoU / Acc, then the means and one row per sequence (mIoU as IoU, mAcc as
+    Acc, points as points)."""
+    rows = [dict(r) for r in result.per_class]
+    m = result.metrics
+    rows.append({"name": "mean (mIoU / mAcc)", "iou": m.get("miou"), "acc": m.get("macc"),
+                 "support": m.get("n_points")})
+    if len(result.per_sequence) > 1:
+        for seq, s in result.per_sequence.items():
+            rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
+                         "support": s.get("n_points")})
+    from .scoring import ladder_order
+
+    ladder = m.get("ladder", {})
+    for rung in ladder_order(ladder):  # pred, gt-poses, lidar (a JSON file sorts its keys)
+        s = ladder[rung]
+        rows.append({"name": f"geometry {rung}" + (" (skipped: " + ", ".join(
+            s["skipped_sequences"]) + ")" if s.get("skipped_sequences") else ""),
+            "iou": s.get("miou"), "acc": s.get("macc"), "support": s.get("n_points")})
+    c = result.config
+    oa = m.get("overall_acc")
+    title = (f"kitti-seg (window {c.get('window')}, visibility {c.get('visibility')}, "
+             f"fusion {c.get('fusion')}, regions {c.get('regions')}, geometry "
+             f"{c.get('geometry', 'pred')}"
+             f"{', LiDAR labels' if c.get('lidar_labels') else ''}"
+             f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}"
+             f"{', target excluded' if c.get('exclude_target') else ''}): "
+             f"{plural(m.get('n_frames'), 'frame')}, overall acc "
+             f"{'-' if oa is None else f'{100 * oa:.1f}'} %")
+    cov = m.get("coverage")
+    if cov and cov.get("target_only_share") is not None:
+        title += f", {100 * cov['target_only_share']:.1f} % of points seen by the target alone"
+    if m.get("n_unseen"):
+        title += (f", {m['n_unseen']} points no view labelled "
+                  f"({'counted wrong' if c.get('unseen') == 'wrong' else 'left out'})")
+    if "ladder" in m:
+        loss = m.get("geometry_loss")
+        title += ("\ngeometry loss = mIoU(lidar) - mIoU(pred) = "
+                  + ("n/a" if loss is None else f"{tables.signed_points(loss)} points"))
+    return rows, COLUMNS, title
+
+
