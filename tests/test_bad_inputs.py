@@ -2069,3 +2069,17 @@ def test_depth_reads_a_folder_of_npz_dumps(base, tmp_path, capsys):
         np.savez(frames / f"{i:06d}.npz", depth=np.ones((H, W), np.float32))
     seqs, multi = open_depth_source(frames, 256.0)
     assert not multi and len(seqs["frames"].keys) == 3
+
+
+def test_errors_page_counts_the_cases():
+    """docs/errors.md states how many cases each command has; it must say what CASES holds."""
+    import re
+    from collections import Counter
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "errors.md").read_text()
+    m = re.search(r"(\d+) cases: ([^(]+)\(", text)
+    assert m, "docs/errors.md lost its 'N cases: command n, ...' sentence"
+    stated = {k: int(v) for k, v in re.findall(r"([a-z][a-z0-9-]*) (\d+)", " ".join(
+        m.group(2).split()))}
+    assert int(m.group(1)) == len(CASES)
+    assert stated == dict(Counter(c.command for c in CASES))
