@@ -20,12 +20,15 @@ BACKGROUND = (255, 255, 255)  # top-view pixels no vertex falls in
 
 
 def class_palette(n_classes: int) -> np.ndarray:
-    """(C, 3) uint8 RGB, one colour per class index: matplotlib's tab20 for up to 20 classes,
-    else hues by the golden ratio at two saturations (distinct neighbours for ScanNet200)."""
+    """(C, 3) uint8 RGB, one colour per class index: matplotlib's tab20 for up to 20 classes
+    (its two greys replaced by two of tab20b's colours: grey means "not scored" here), else hues
+    by the golden ratio at two saturations (distinct neighbours for ScanNet200)."""
     if n_classes <= 20:
         from matplotlib import colormaps
 
         rgb = np.array([colormaps["tab20"](k)[:3] for k in range(20)])
+        rgb[14] = colormaps["tab20b"](0)[:3]  # dark grey -> dark indigo
+        rgb[15] = colormaps["tab20b"](10)[:3]  # light grey -> light ochre
         order = list(range(0, 20, 2)) + list(range(1, 20, 2))  # dark shades first
         return np.rint(rgb[order][:n_classes] * 255).astype(np.uint8)
     out = [colorsys.hsv_to_rgb((k * 0.6180339887) % 1.0, 0.55 + 0.35 * (k % 2),
