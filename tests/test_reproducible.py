@@ -264,3 +264,13 @@ def test_one_knob_sets_every_thread_count(seg_street, monkeypatch):
     # every native variable set from the knob, but the one set by hand; OpenCV's pool follows
     assert values[:-1] == ["3" if k != "OPENBLAS_NUM_THREADS" else "2" for k in NATIVE_ENVS]
     assert values[-1] == "3"
+    # without the knob: numpy's BLAS gets one thread (the toolkit's own threads do the parallel
+    # work), a BLAS variable set by hand wins, the other libraries keep their defaults
+    env = {k: v for k, v in os.environ.items()
+           if k not in NATIVE_ENVS and k != "VLRC_EVAL_THREADS"}
+    code = ("import os, vlrc_eval; print(' '.join(os.environ.get(k, '-') for k in "
+            f"{NATIVE_ENVS!r}))")
+    for extra, want in (({}, "- 1 1 - -"), ({"MKL_NUM_THREADS": "5"}, "- 1 5 - -")):
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              env={**env, **extra}, timeout=60)
+        assert done.returncode == 0 and done.stdout.split() == want.split(), done.stderr

@@ -48,13 +48,27 @@ def cpu_count() -> int:
     return os.cpu_count() or 1
 
 
+BLAS_ENVS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def apply_to_native_libraries() -> None:
-    """Copy ``VLRC_EVAL_THREADS`` into the OpenMP / BLAS thread variables that are not set.
+    """Copy ``VLRC_EVAL_THREADS`` into the OpenMP / BLAS thread variables that are not set;
+    without it, numpy's BLAS gets one thread (unless its variable is set).
+
+    The toolkit splits its hot loops over threads itself (kernels, prefetch, onnxruntime); a
+    multi-threaded BLAS under them oversubscribes the cores, and its threads wake slowly on a
+    busy machine: a (1920, 32) x (32, 19) float32 product (the text scores of one small map)
+    took 8 ms on OpenBLAS's default threads and 0.04 ms on one, and a (29000, 512) x (512, 19)
+    one 24 ms against 17 ms, on this project's 2-core machine (docs/performance.md). The
+    products are the same bits on any BLAS thread count (the threads split rows and columns,
+    never the sum; tests/test_reproducible.py runs the commands on 1 and 4).
 
     Takes effect for libraries loaded afterwards (numpy's BLAS reads them when it loads).
     """
     n = requested()
     if n is None:
+        for name in BLAS_ENVS:
+            os.environ.setdefault(name, "1")
         return
     for name in NATIVE_ENVS:
         os.environ.setdefault(name, str(n))
