@@ -59,7 +59,7 @@ def apply_to_native_libraries() -> None:
     multi-threaded BLAS under them oversubscribes the cores, and its threads wake slowly on a
     busy machine: a (1920, 32) x (32, 19) float32 product (the text scores of one small map)
     took 8 ms on OpenBLAS's default threads and 0.04 ms on one, and a (29000, 512) x (512, 19)
-    one 24 ms against 17 ms, on this project's 2-core machine (docs/performance.md). The
+    one 24 ms against 17 ms, on this project's 2-core machine (docs/reproducibility.md). The
     products are the same bits on any BLAS thread count (the threads split rows and columns,
     never the sum; tests/test_reproducible.py runs the commands on 1 and 4).
 
