@@ -122,9 +122,11 @@ def _box_faces(lo, hi, skip_bottom: bool) -> tuple[np.ndarray, np.ndarray]:
 
 
 def make_rgbd_room(rng: np.random.Generator, n_furniture: int = 6) -> RgbdRoom:
-    """Floor, four walls and ``n_furniture`` boxes along the walls (each of a random furniture
-    class, 0.4 .. 1.2 m, footprints at least 0.1 m apart), leaving the middle (where the
-    cameras walk) free."""
+    """Floor, four walls and ``n_furniture`` boxes against the walls (each of a random
+    furniture class, 0.4 .. 1.2 m, on the 0.1 m grid, footprints more than 0.1 m apart),
+    leaving the middle (where the cameras walk) free. Only surfaces a camera in the room can
+    see are meshed, as a scan holds only scanned surfaces: no box's bottom or the face against
+    its wall, no floor under a box, no wall behind one (:func:`_drop_hidden`)."""
     idx = {c: k for k, c in enumerate(CLASSES)}
     X, Y, Z = ROOM
     parts = [((0, 0, 0), (X, Y, 0), idx["floor"]),
@@ -136,13 +138,13 @@ def make_rgbd_room(rng: np.random.Generator, n_furniture: int = 6) -> RgbdRoom:
         for _ in range(100):  # a footprint apart from the others (no touching, coplanar faces)
             size = np.round(0.4 + rng.random(3) * 0.8, 1)
             side = j % 4  # along the walls in turn
-            if side in (0, 1):  # y = 0 / y = Y walls
+            if side in (0, 1):  # against the y = 0 / y = Y walls
                 x = 0.3 + rng.random() * (X - size[0] - 0.6)
-                y = 0.05 if side == 0 else Y - size[1] - 0.05
+                y = 0.0 if side == 0 else Y - size[1]
             else:
                 y = 0.3 + rng.random() * (Y - size[1] - 0.6)
-                x = 0.05 if side == 2 else X - size[0] - 0.05
-            lo = np.round(np.array([x, y, 0.0]), 2)
+                x = 0.0 if side == 2 else X - size[0]
+            lo = np.round(np.array([x, y, 0.0]), 1)  # on the walls' and the floor's grid
             hi = lo + size
             if all((lo[:2] > h[:2] + 0.1).any() or (hi[:2] < q[:2] - 0.1).any()
                    for q, h in placed):
@@ -159,24 +161,59 @@ def make_rgbd_room(rng: np.random.Generator, n_furniture: int = 6) -> RgbdRoom:
         vclass.append(np.full(len(v), cls))
         vpart.append(np.full(len(v), p))
         n += len(v)
-    return RgbdRoom(vertices=np.concatenate(verts), triangles=np.concatenate(tris),
-                    vertex_class=np.concatenate(vclass).astype(np.int64),
-                    vertex_part=np.concatenate(vpart).astype(np.int64),
-                    boxes=np.array([[lo, hi] for lo, hi, _ in parts], dtype=np.float64),
+    boxes = np.array([[lo, hi] for lo, hi, _ in parts], dtype=np.float64)
+    vpart = np.concatenate(vpart).astype(np.int64)
+    tris, kept = _drop_hidden(np.concatenate(verts), np.concatenate(tris), vpart, boxes)
+    return RgbdRoom(vertices=np.concatenate(verts)[kept], triangles=tris,
+                    vertex_class=np.concatenate(vclass).astype(np.int64)[kept],
+                    vertex_part=vpart[kept], boxes=boxes,
                     part_class=np.array([c for _, _, c in parts], dtype=np.int64))
 
 
+def _drop_hidden(vertices: np.ndarray, triangles: np.ndarray, vertex_part: np.ndarray,
+                 boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh without the triangles whose centroid lies in another part's closed box (the
+    floor under a box, the wall behind it, a box's face against the wall or on the floor) and
+    without the vertices no triangle is left on.
+
+    vertices: (V, 3) float64 metres. triangles: (T, 3) int64. vertex_part: (V,) int64.
+    boxes: (P, 2, 3) float64 [lo, hi] of each part. Returns (T', 3) int64 the kept triangles
+    renumbered onto the kept vertices (in their order) and (V,) bool the kept vertices.
+    """
+    centroid = vertices[triangles].mean(axis=1)
+    part = vertex_part[triangles[:, 0]]
+    tol = 1e-9
+    hidden = np.zeros(len(triangles), bool)
+    for p, (lo, hi) in enumerate(boxes):
+        inside = ((centroid >= lo - tol) & (centroid <= hi + tol)).all(axis=1)
+        hidden |= inside & (part != p)
+    triangles = triangles[~hidden]
+    used = np.zeros(len(vertices), bool)
+    used[triangles.ravel()] = True
+    renumber = np.cumsum(used) - 1
+    return renumber[triangles].astype(np.int64), used
+
+
+WALK_PITCH = (-0.5, -0.15, 0.0)  # radians, frame i looks at pitch WALK_PITCH[i % 3]
+
+
 def walk(n_frames: int, rng: np.random.Generator) -> np.ndarray:
-    """(n_frames, 4, 4) float64 ``T_world_cam``: a loop around the room's middle at about
-    1.4 m, looking outwards and slightly down, turning once around."""
+    """(n_frames, 4, 4) float64 ``T_world_cam``: a loop around the room's middle (2.0 x 1.6 m
+    half-axes) at about 1.5 m, turning once around while looking inwards across the room,
+    frame i pitched by ``WALK_PITCH[i % 3]`` (down at the floor, at the walls' middle, level
+    with the walls' top): with ScanNet's 45 degree vertical field of view a single pitch sees
+    about half the height of a 3 m wall across the room, three pitches see it all (stride 2
+    keeps the three: 2 and 3 are coprime). The loop's far side is 4 to 5 m away, so a view
+    crosses the room and the floor in its middle is seen."""
     out = np.tile(np.eye(4), (n_frames, 1, 1))
     phase = rng.random() * 2 * np.pi
     for i in range(n_frames):
         a = phase + 2 * np.pi * i / n_frames
-        centre = np.array([ROOM[0] / 2 + 0.6 * np.cos(a), ROOM[1] / 2 + 0.5 * np.sin(a),
-                           1.4 + 0.1 * np.sin(3 * a)])
-        yaw = a + 0.6
-        forward = np.array([np.cos(yaw), np.sin(yaw), -0.3])
+        centre = np.array([ROOM[0] / 2 + 2.0 * np.cos(a), ROOM[1] / 2 + 1.6 * np.sin(a),
+                           1.5 + 0.1 * np.sin(3 * a)])
+        yaw, pitch = a + np.pi, WALK_PITCH[i % len(WALK_PITCH)]
+        forward = np.array([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch),
+                            np.sin(pitch)])
         out[i, :3, :3] = look_rotation(forward)
         out[i, :3, 3] = centre
     return out
