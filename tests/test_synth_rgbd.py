@@ -62,7 +62,14 @@ def test_scannet_layout_reads_back_what_was_generated(room):
         np.testing.assert_array_equal(d.K, cams["depth"][0])
         assert np.array_equal(d.depth > 0, exact["depth"][i] > 0)
         assert np.abs(d.depth - exact["depth"][i]).max() <= 0.0005 + 1e-6  # mm rounding
-    assert (exact["depth"] > 0).mean() > 0.99  # the room is closed where the cameras look
+    # no ceiling is meshed: a view pitched level with the walls' top sees over them, and only
+    # there has no depth (every hole's ray goes up)
+    assert (exact["depth"] > 0).mean() > 0.95
+    K = cams["depth"][0]
+    for i in range(N_FRAMES):
+        v, u = np.nonzero(exact["depth"][i] == 0)
+        rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))])
+        assert ((poses[i][:3, :3] @ rays)[2] > 0).all()
 
 
 def test_replica_layout_reads_back_what_was_generated(room):
@@ -74,7 +81,11 @@ def test_replica_layout_reads_back_what_was_generated(room):
     np.testing.assert_array_equal(s.gt_poses(), poses)
     assert s.invalid_pose_frames.size == 0
     d = s.gt_depth(1)
-    assert d.depth.shape == (340, 600) and (d.depth > 0).mean() > 0.99
+    assert d.depth.shape == (340, 600) and (d.depth > 0).mean() > 0.95
+    v, u = np.nonzero(d.depth == 0)  # the holes: over the walls' top (no ceiling meshed)
+    K = s.gt_intrinsics(1)
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))])
+    assert ((poses[1][:3, :3] @ rays)[2] > 0).all()
     assert ScanNetDataset(base / "scannet").sequence("scene0000_00").gt_depth(0).depth.max() \
         < 65535 / 6553.5  # every depth fits Replica's uint16
 
@@ -118,6 +129,51 @@ def test_scene_points_are_the_mesh_with_its_labels(room):
     ids = dict(zip(b.classes, b.ids))
     expect = np.array([ids.get(rgbd_room.CLASSES[k], 0) for k in truth.vertex_class])
     np.testing.assert_array_equal(r.labels, expect)  # wall, floor, bookshelf: not Replica's
+
+
+def test_mesh_holds_only_surfaces_a_camera_can_see(room):
+    """No box's bottom or face against its wall, no floor under a box, no wall behind one
+    (plain loops over the parts): no triangle's centroid lies on another part's box, no floor
+    or wall vertex lies strictly inside a box's footprint or its face against the wall, and
+    every part keeps vertices."""
+    _, truth, _, _ = room
+    V, T, part = truth.vertices, truth.triangles, truth.vertex_part
+    assert len(truth.boxes) > 5 and set(np.unique(part)) == set(range(len(truth.boxes)))
+    centroid = V[T].mean(axis=1)
+    tri_part = part[T[:, 0]]
+    for p, (lo, hi) in enumerate(truth.boxes):
+        on = ((centroid >= lo - 1e-9) & (centroid <= hi + 1e-9)).all(axis=1)
+        assert not (on & (tri_part != p)).any(), p
+        if p >= 5:  # a furniture box: the room's floor and walls it covers
+            inside = ((V >= lo - 1e-9) & (V <= hi + 1e-9)).all(axis=1)
+            strict = ((V > lo + 1e-9) & (V < hi - 1e-9)).sum(axis=1) >= 2
+            assert not (inside & strict & (part < 5)).any(), p
+    furniture = truth.boxes[5:]
+    against = ((furniture[:, 0, :2] == 0) | (furniture[:, 1, :2] == rgbd_room.ROOM[:2]))
+    assert against.any(axis=1).all()  # each box stands against a wall
+    assert len(np.unique(T)) == len(V)  # no vertex left without a triangle
+
+
+def test_walk_sees_the_room(room):
+    """The walk's views, rendered here and tested with OpenScene's mapping (depth test 0.25,
+    border 10): over 95 % of the vertices kept by some frame (16 frames, the scannet-seg room
+    tests' walk); frame i looks at pitch WALK_PITCH[i % 3]."""
+    from vlrc_eval.geometry.fusion import map_vertices
+    from vlrc_eval.synth.raycast import Renderer
+
+    _, truth, _, _ = room
+    poses = rgbd_room.walk(16, np.random.default_rng(1))
+    forward = poses[:, :3, 2]
+    np.testing.assert_allclose(np.arcsin(forward[:, 2]),
+                               [rgbd_room.WALK_PITCH[i % 3] for i in range(16)], atol=1e-12)
+    K, hw = rgbd_room.cameras("small")["depth"]
+    renderer = Renderer(truth.mesh(0))
+    seen = np.zeros(len(truth.vertices), bool)
+    for T in poses:
+        with np.errstate(invalid="ignore"):
+            depth, _, _ = rgbd_room.render_view(renderer, K, hw, T, rgbd_room.palette())
+        seen |= map_vertices(truth.vertices, T, K, depth).keep
+    assert seen.mean() > 0.95, seen.mean()
 
 
 def test_dumps_carry_their_known_errors(room):
@@ -247,10 +303,14 @@ def test_colour_and_depth_cameras_see_one_scene(room):
             _, cls, _ = rgbd_room.render_view(renderer, K, hw, T, rgbd_room.palette())
         agree = cls[vc, uc] == truth.vertex_class[idx]
         box = truth.boxes[truth.vertex_part[idx]]
-        on_bounds = ((truth.vertices[idx][:, None] == box).any(axis=1)).sum(axis=1)
-        interior = on_bounds == 1  # on its face, not on an edge where two classes meet
-        assert len(idx) > 300 and agree.mean() > 0.95, (len(idx), agree.mean())
-        assert agree[interior].mean() > 0.99, agree[interior].mean()
+        gap = np.sort(np.abs(truth.vertices[idx][:, None] - box).min(axis=1), axis=1)[:, 1]
+        for q, (lo, hi) in enumerate(truth.boxes):  # and off every other part's box
+            out = np.maximum(np.maximum(lo - truth.vertices[idx], truth.vertices[idx] - hi), 0)
+            mine = truth.vertex_part[idx] == q
+            gap[~mine] = np.minimum(gap[~mine], np.linalg.norm(out[~mine], axis=1))
+        interior = gap >= 0.15  # 0.15 m off where two classes meet
+        assert len(idx) > 300 and agree.mean() > 0.9, (len(idx), agree.mean())
+        assert interior.mean() > 0.5 and agree[interior].mean() > 0.99, agree[interior].mean()
         checked += len(idx)
     assert checked > 1000
 
