@@ -87,21 +87,60 @@ def test_exact_dump_pred_equals_gt(room, capsys, tmp_path, mode):
     assert abs(lad["pred"]["miou"] - lad["gt"]["miou"]) <= 1e-3
 
 
+def test_ground_truth_sees_the_room(room, capsys):
+    """With the ground-truth geometry and every frame, over 95 % of every scene's vertices are
+    kept by some frame (the walk looks across the room at three pitches: synth/rgbd_room.py),
+    and the colour model's labels come out right on most of them."""
+    r = ok(args(room, "--frame-stride", "1"), capsys)
+    assert r["metrics"]["unseen_share"] < 0.05
+    for scene, rec in r["per_sequence"].items():
+        assert rec["n_unseen_gt"] / rec["n_vertices"] < 0.05, scene
+    assert r["metrics"]["overall_acc"] > 0.85 and r["metrics"]["miou"] > 0.65
+
+
 @pytest.mark.parametrize("mode", ["scene", "window"])
 def test_pose_noise_monotone(room, capsys, mode):
-    """pose noise of 3 and 10 cm: pred below gt-poses, gt-poses at gt (the noisy dumps' depth
-    is the unquantised render: only the millimetres of the PNGs differ, as for the exact dump
-    above), pred falling with the noise. (The 1 cm dump scores above gt on this room:
-    docs/scannet-seg.md, "Geometry".)"""
-    preds = []
-    for cm in (3, 10):
+    """Pose noise of 1, 3 and 10 cm (and 1, 3, 10 degrees): gt-poses at gt (the noisy dumps'
+    depth is the unquantised render: only the millimetres of the PNGs differ, as for the exact
+    dump above); the vertices right (overall accuracy) below gt at every level and mIoU and
+    overall accuracy falling with the noise. mIoU is below gt-poses at every level but one:
+    scene mode's 1 cm, whose mIoU is above gt while fewer vertices are right (its errors move
+    from the small classes to the wall: docs/scannet-seg.md, "Geometry")."""
+    miou, acc = [], []
+    for cm in (1, 3, 10):
         r = ok(args(room, "--pred", room[0] / "dumps" / f"pose_noise_{cm}cm", "--ladder",
                     "--mode", mode, "--window", "4", "--frame-stride", "1"), capsys)
         lad = r["metrics"]["ladder"]
         assert abs(lad["gt-poses"]["miou"] - lad["gt"]["miou"]) <= 1e-3
-        assert lad["pred"]["miou"] < lad["gt-poses"]["miou"]
-        preds.append(lad["pred"]["miou"])
-    assert preds[0] > preds[1]
+        assert lad["gt-poses"]["overall_acc"] <= lad["gt"]["overall_acc"] + 1e-3
+        assert lad["pred"]["overall_acc"] < lad["gt-poses"]["overall_acc"]
+        if (mode, cm) != ("scene", 1):
+            assert lad["pred"]["miou"] < lad["gt-poses"]["miou"]
+        miou.append(lad["pred"]["miou"])
+        acc.append(lad["pred"]["overall_acc"])
+    assert miou[0] > miou[1] > miou[2] and acc[0] > acc[1] > acc[2]
+
+
+@pytest.mark.parametrize("mode", ["scene", "window"])
+def test_depth_and_focal_errors_score_below_gt(room, capsys, mode):
+    """Synth's depth x 1.1 and focal x 1.1 dumps (window mode at its default 10 frames): pred
+    below gt in mIoU and in the vertices right; the depth scale is undone in gt-poses (its
+    factor, the median of the sensor's depth over the dump's, is 1 / 1.1), the focal is not
+    (gt-poses keeps the dump's K). In scene mode the depth x 1.1 widens the depth test behind
+    every surface, so frames keep more vertices (unseen 3.2 % -> 1.5 %) and more are right;
+    at --window 4 its mIoU is 0.002 above gt with fewer vertices right (docs/scannet-seg.md,
+    "Geometry")."""
+    for variant in ("depth_scale_1.1", "focal_1.1"):
+        r = ok(args(room, "--pred", room[0] / "dumps" / variant, "--ladder", "--mode", mode,
+                    "--frame-stride", "1"), capsys)
+        lad = r["metrics"]["ladder"]
+        assert lad["pred"]["miou"] < lad["gt"]["miou"] - 0.005, variant
+        if (mode, variant) != ("scene", "depth_scale_1.1"):  # there: fewer unseen (below)
+            assert lad["pred"]["overall_acc"] < lad["gt"]["overall_acc"], variant
+        assert lad["gt-poses"]["miou"] <= lad["gt"]["miou"] + 1e-3, variant
+        factor = 1 / 1.1 if variant.startswith("depth") else 1.0
+        assert r["per_sequence"]["scene0000_00"]["depth_scale"] == pytest.approx(factor,
+                                                                                  rel=1e-3)
 
 
 def test_shards_merge_to_the_whole(room, capsys, tmp_path):
