@@ -276,7 +276,8 @@ def test_rgbd_leaves_every_other_file_byte_identical(room, tmp_path):
 def test_colour_and_depth_cameras_see_one_scene(room):
     """A vertex the depth camera sees (OpenScene's visibility test with a tight tolerance, the
     depth being exact) projects in the colour camera onto a pixel rendered with its class
-    (over 99 % off the edges where two classes meet, where rounding to a pixel may cross):
+    (over 99 % of those 0.15 m off every place two classes meet, over 90 % of all: rounding to
+    a pixel may cross an edge, and a cell across the room covers few pixels):
     the two cameras of the ScanNet layout share the pose and differ only in K and size."""
     from vlrc_eval.synth.raycast import Renderer
 
