@@ -121,6 +121,21 @@ def test_pose_noise_monotone(room, capsys, mode):
     assert miou[0] > miou[1] > miou[2] and acc[0] > acc[1] > acc[2]
 
 
+def test_pose_noise_monotone_in_miou_under_a_strict_depth_test(room, capsys):
+    """The exception above is OpenScene's loose depth test (|D - z| <= 0.25 D): a wall or floor
+    behind a box passes it and takes the box's label in the same views every time, and a degree
+    of noise reshuffles those views. With a test strict enough that an occluded surface fails it
+    (0.02 D), mIoU falls below gt at every noise level in scene mode too, and with the noise."""
+    miou = []
+    for cm in (1, 3, 10):
+        r = ok(args(room, "--pred", room[0] / "dumps" / f"pose_noise_{cm}cm", "--ladder",
+                    "--frame-stride", "1", "--depth-ratio", "0.02"), capsys)
+        lad = r["metrics"]["ladder"]
+        assert lad["pred"]["miou"] < lad["gt-poses"]["miou"] <= lad["gt"]["miou"] + 1e-3
+        miou.append(lad["pred"]["miou"])
+    assert miou[0] > miou[1] > miou[2]
+
+
 @pytest.mark.parametrize("mode", ["scene", "window"])
 def test_depth_and_focal_errors_score_below_gt(room, capsys, mode):
     """Synth's depth x 1.1 and focal x 1.1 dumps (window mode at its default 10 frames): pred
