@@ -35,6 +35,7 @@ from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import semantic_confusion, semantic_scores
 from ..schema import Result
 from .common import options
+from .common.bench3d import CLASS_COLUMNS
 
 MODES = ("scene", "window")
 GEOMETRIES = ("gt", "pred")
@@ -723,8 +724,7 @@ def merge_results(results: Sequence[Result]) -> Result:
                     merged_stats(results))
 
 
-COLUMNS = [Column("class", "class", "str"), Column("iou", "IoU", digits=4),
-           Column("acc", "Acc", digits=4), Column("support", "points", "int")]
+COLUMNS = CLASS_COLUMNS
 
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:

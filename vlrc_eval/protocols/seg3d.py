@@ -22,7 +22,8 @@ from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
 from ..schema import Result
 from .common import options
-from .common.bench3d import benchmark, class_text, classify_features, ground_truth, scenes_record
+from .common.bench3d import (CLASS_COLUMNS, benchmark, class_text, classify_features,
+                             ground_truth, scenes_record)
 from .common.merging import check_mergeable, merged_scenes, merged_stats
 from .common.progress import progress
 from .common.provenance import list_record
@@ -130,8 +131,7 @@ def merge_results(results: Sequence[Result]) -> Result:
                     merged_stats(results))
 
 
-COLUMNS = [Column("class", "class", "str"), Column("iou", "IoU", digits=4),
-           Column("acc", "Acc", digits=4), Column("support", "points", "int")]
+COLUMNS = CLASS_COLUMNS
 
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:

@@ -15,6 +15,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from ...errors import ConfigError, FileFormatError
+from ...io.tables import Column
 # ScanNet scene folders read as ground truth: with their readers (also datasets/scannet.py)
 from ...io.scannet_scene import SCANNET_LABEL_COLUMN, scannet_reader  # noqa: F401
 from .presets import load_presets
@@ -191,3 +192,8 @@ def ground_truth(gt, bench_name: str, kind: str):
         return list_scene_folders(gt), scannet_reader(gt, bench_name, kind)
     what = "ground-truth labels" if kind == "semantic" else "ground-truth instance ids"
     return list_scenes(gt, LABEL_EXTS, what), read_ids
+
+
+#: The per-class table of a semantic 3D score (seg3d, scannet-seg): class, IoU, accuracy, points.
+CLASS_COLUMNS = [Column("class", "class", "str"), Column("iou", "IoU", digits=4),
+                 Column("acc", "Acc", digits=4), Column("support", "points", "int")]
