@@ -11,250 +11,38 @@ frame and sequence.
 ``run(KittiSegJob) -> Result``; every number is recomputed from ``state`` by ``finalize``, so
 ``merge_results`` of shards equals the single run exactly (confusion matrices add).
 
-This package's ``__init__`` is the command (Job, run, result); its parts sit beside it:
-``ladder`` (the geometry ladder's rungs) and ``scoring`` (what is counted per target frame:
-each rung's confusion, the points no remaining view saw, coverage).
+This package's ``__init__`` is the run (``run(job) -> Result``: the sequences, windows and
+frames); its parts sit beside it: ``job`` (the config, the Job, ``job_from_options``),
+``result`` (the recorded config, ``finalize``, the merge, the table), ``ladder`` (the geometry
+ladder's rungs) and ``scoring`` (what is counted per target frame: each rung's confusion, the
+points no remaining view saw, coverage). Every name of ``job`` and ``result`` is importable
+from here too.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from ...cityscapes import CLASSES, DEFAULT_PROMPT, NUM_CLASSES
+from ...cityscapes import CLASSES, DEFAULT_PROMPT
 from ...errors import ConfigError, FileFormatError
-from ...geometry.lifting import (FUSIONS, VISIBILITIES, FeatureMap, FeatureStack, ViewGeometry,
-                                window_range)
+from ...geometry.lifting import FeatureMap, FeatureStack, ViewGeometry, window_range
 from ...geometry.pinhole import GridMap
 from ...datasets.kitti import KittiDataset, KittiSequence, dataset_fingerprint
 from ...io.dump_views import DumpViews
-from ...io import tables
-from ...io.tables import Column
-from ...metrics.confusion import add_confusions, segmentation_scores
 from ...schema import Result
 from ..common.cache_dir import default_cache_dir
-from ..common.frame_range import parse_frames, plan_frames
+from ..common.frame_range import plan_frames
 from ...kernels.threaded import parallel_lift
 from ..common import pairing
-from ..common.merging import check_mergeable, environment_stats, merge_frame_shards
 from ..common.progress import progress
-
-REGION_MODES = ("none", "slic")
-SLIC_PARAMS = {"n_segments": 1000, "compactness": 10.0, "start_label": 0}
-
-
-@dataclass(frozen=True)
-class KittiSegConfig:
-    """Protocol settings that decide the numbers (docs/design.md section 5)."""
-
-    window: int = 10
-    visibility: str = "bounds"
-    depth_ratio: float = 0.25
-    fusion: str = "mean-logits"
-    regions: str = "none"  # none | slic | a folder of mask PNGs (its path)
-    classes: tuple[str, ...] = CLASSES
-    # the prompt template applied (embeddings models); None when no prompt applies (a logits
-    # model's prompts are baked in at export: its sidecar classes go to inputs)
-    prompt: str | None = None
-    frames: str | None = None  # START:STOP
-    cache_dtype: str = "float16"  # how the dense model's logits are cached (docs/kitti-seg.md)
-    frame_stride: int = 1  # --frame-stride: every k-th target frame
-    geometry: str = "pred"  # pred | gt-poses | lidar (docs/kitti-seg.md, the geometry ladder)
-    ladder: bool = False  # every rung in one run
-    exclude_target: bool = False  # the other views alone
-    unseen: str | None = None  # wrong | ignore; None: wrong (ignore for the label oracle)
-
-    def validate(self) -> None:
-        from .ladder import RUNGS
-        from .scoring import UNSEEN
-
-        if self.geometry not in RUNGS:
-            raise ConfigError(where="--geometry", expected=f"one of {', '.join(RUNGS)}",
-                              found=repr(self.geometry), fix="pick a listed value (pred is "
-                              "the protocol)")
-        if self.unseen is not None and self.unseen not in UNSEEN:
-            raise ConfigError(where="--unseen", expected=f"one of {', '.join(UNSEEN)}",
-                              found=repr(self.unseen), fix="pick a listed value")
-        if self.window < 1:
-            raise ConfigError(where="--window", expected="at least 1 frame",
-                              found=str(self.window), fix="use the protocol's 10")
-        if self.visibility not in VISIBILITIES:
-            raise ConfigError(where="--visibility", expected=f"one of {', '.join(VISIBILITIES)}",
-                              found=repr(self.visibility), fix="pick a listed value")
-        if self.fusion not in FUSIONS:
-            raise ConfigError(where="--fusion", expected=f"one of {', '.join(FUSIONS)}",
-                              found=repr(self.fusion), fix="pick a listed value")
-        if not (self.depth_ratio > 0 and np.isfinite(self.depth_ratio)):
-            raise ConfigError(where="--depth-ratio", expected="a ratio > 0",
-                              found=str(self.depth_ratio), fix="use the protocol's 0.25")
-        if self.frame_stride < 1:
-            raise ConfigError(where="--frame-stride", expected="a stride >= 1",
-                              found=str(self.frame_stride),
-                              fix="pass --frame-stride 1 to evaluate every frame")
-        if len(self.classes) != NUM_CLASSES:
-            raise ConfigError(where="--classes", expected=f"{NUM_CLASSES} class names (the "
-                              "trainIds 0..18 of the pseudo labels)",
-                              found=f"{len(self.classes)}", fix="list one name per trainId")
-        parse_frames(self.frames)
-
-
-def classes_option(value: str | None) -> tuple[str, ...]:
-    """``cityscapes`` or a text file with one class a line (19 lines, trainId order); a line
-    may give several comma-separated names (synonyms, ``person,pedestrian``: the class logit is
-    the maximum over its names). Returns one entry per class, names joined by ","."""
-    if value in (None, "cityscapes"):
-        return CLASSES
-    path = Path(value)
-    if not path.is_file():
-        raise ConfigError(where="--classes", expected="'cityscapes' or a file of 19 names",
-                          found=repr(value), fix="pass --classes cityscapes")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise FileFormatError(where=path, expected="UTF-8 text, one class name per line",
-                              found="other bytes",
-                              fix="save the class list as UTF-8 text") from None
-    from ...models.scoring import class_synonyms
-
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    try:
-        names = tuple(",".join(g) for g in class_synonyms(lines))
-    except ConfigError as exc:
-        raise ConfigError(where=path, expected=exc.expected, found=exc.found,
-                          fix=exc.fix) from None
-    if len(names) != NUM_CLASSES:
-        raise ConfigError(where=path, expected=f"{NUM_CLASSES} class names (the trainIds "
-                              f"0..{NUM_CLASSES - 1} of the pseudo labels)",
-                              found=f"{len(names)}", fix="list one name per trainId, one a line")
-    return order_by_name(names, path)
-
-
-def order_by_name(names: tuple[str, ...], where) -> tuple[str, ...]:
-    """A class list in trainId order, matched by name where the names say which class a line
-    is: a line naming a Cityscapes class (any of its synonyms, case-insensitive) belongs to
-    that class's trainId. All 19 lines named so: the list is reordered to trainId order (the
-    file's order does not matter). Lines without a Cityscapes name (free prompts such as
-    "asphalt") keep their position, and then every named line must sit at its own trainId,
-    else the file is refused: never a silent relabel."""
-    known = {name: i for i, name in enumerate(CLASSES)}
-    owner: list[int | None] = []
-    for pos, line in enumerate(names):
-        ids = {known[n.strip().lower()] for n in line.split(",") if n.strip().lower() in known}
-        if len(ids) > 1:
-            raise ConfigError(where=where, expected="one Cityscapes class per line",
-                              found=f"line {pos + 1} names "
-                              f"{' and '.join(CLASSES[i] for i in sorted(ids))}",
-                              fix="keep one class per line (synonyms of that class only)")
-        owner.append(next(iter(ids)) if ids else None)
-    if all(o is None for o in owner):
-        return names
-    if sorted(o for o in owner if o is not None) != sorted(set(o for o in owner
-                                                                if o is not None)):
-        dup = next(o for o in owner if o is not None and owner.count(o) > 1)
-        raise ConfigError(where=where, expected="each Cityscapes class on one line",
-                          found=f"{CLASSES[dup]!r} on {owner.count(dup)} lines",
-                          fix="name each class once")
-    if all(o is not None for o in owner):
-        ordered = [""] * NUM_CLASSES
-        for line, o in zip(names, owner):
-            ordered[o] = line
-        return tuple(ordered)
-    misplaced = [(pos, o) for pos, o in enumerate(owner) if o is not None and o != pos]
-    if misplaced:
-        pos, o = misplaced[0]
-        raise ConfigError(where=where, expected="class lines in trainId order (a line that "
-                          "names a Cityscapes class sits at that class's trainId)",
-                          found=f"line {pos + 1} names {CLASSES[o]!r} (trainId {o}) but line "
-                          f"{pos + 1} is trainId {pos} ({CLASSES[pos]!r})",
-                          fix="put the lines in trainId order, or name all 19 classes (then "
-                          "they are matched by name)")
-    return names
-
-
-@dataclass(frozen=True)
-class KittiSegJob:
-    """What to evaluate. Paths and run settings; ``config`` holds the protocol."""
-
-    kitti: Path
-    pred: Path
-    model: Path
-    sequences: tuple[str, ...] | None = None
-    labels: Path | None = None
-    labeler: Path | None = None
-    evalset: Path | None = None
-    text_embeddings: Path | None = None
-    text_encoder: Path | None = None
-    tokenizer: Path | None = None
-    cache: Path | None = None
-    device: str = "cpu"
-    batch: int = 1
-    shard: tuple[int, int] = (0, 1)
-    save_clouds: Path | None = None
-    save_vis: Path | None = None
-    vis_frames: int | tuple[int, ...] | str = 5  # protocols/common/pictures.py: which frames to draw
-    lidar_labels: Path | None = None  # a SemanticKITTI root: score on its per-point labels
-    config: KittiSegConfig = field(default_factory=KittiSegConfig)
-
-
-LABEL_ORACLE = "labels"  # --model labels: each view's pseudo labels as one-hot logits
-
-
-def is_label_oracle(model) -> bool:
-    return str(model) == LABEL_ORACLE
-
-
-DEVICES = ("cpu", "cuda")
-
-
-def job_from_options(*, kitti, pred, model, sequences=None, text_embeddings=None,
-                     text_encoder=None, tokenizer=None, labels=None, labeler=None, evalset=None,
-                     classes="cityscapes", prompt=None, window=10,
-                     visibility="bounds", depth_ratio=0.25, fusion="mean-logits",
-                     regions="none", frames=None, frame_stride=1, cache=None, shard=None,
-                     device="cpu", batch=1, save_clouds=None, save_vis=None, vis_frames=None,
-                     lidar_labels=None, geometry="pred", ladder=False, exclude_target=False,
-                     unseen=None, cache_dtype="float16") -> KittiSegJob:
-    """The Job of ``vlrc-eval kitti-seg`` from its options (plain values: paths, "00,08",
-    "START:STOP", "I/N"); the protocol's settings are validated here."""
-    from ...models.cache import CACHE_DTYPES
-    from ..common.options import as_path, check_choice, parse_sequences, parse_shard
-    from ..common.pictures import parse_vis_frames
-
-    if (text_encoder is None) != (tokenizer is None):
-        raise ConfigError(where="--text-encoder/--tokenizer", expected="both or neither",
-                          found="only one", fix="pass the encoder with its tokenizer.json")
-    if regions not in REGION_MODES and not Path(regions).is_dir():
-        raise ConfigError(where="--regions", expected="none, slic or a folder of mask PNGs",
-                          found=repr(regions), fix="check the folder path")
-    config = KittiSegConfig(window=window, visibility=visibility, depth_ratio=depth_ratio,
-                            fusion=fusion, regions=str(regions), classes=classes_option(classes),
-                            prompt=prompt, frames=frames, frame_stride=frame_stride,
-                            geometry=geometry,
-                            ladder=bool(ladder), exclude_target=bool(exclude_target),
-                            unseen=unseen,
-                            cache_dtype=check_choice("--cache-dtype", cache_dtype, CACHE_DTYPES))
-    config.validate()
-    return KittiSegJob(kitti=Path(kitti), pred=Path(pred), model=Path(model),
-                       sequences=parse_sequences(sequences), labels=as_path(labels),
-                       labeler=as_path(labeler), evalset=as_path(evalset),
-                       text_embeddings=as_path(text_embeddings),
-                       text_encoder=as_path(text_encoder), tokenizer=as_path(tokenizer),
-                       cache=as_path(cache), device=check_choice("--device", device, DEVICES),
-                       batch=check_batch(batch), shard=parse_shard(shard),
-                       save_clouds=as_path(save_clouds),
-                       save_vis=as_path(save_vis), vis_frames=parse_vis_frames(vis_frames),
-                       lidar_labels=as_path(lidar_labels), config=config)
-
-
-def check_batch(batch) -> int:
-    """--batch as an int >= 1 (ConfigError otherwise)."""
-    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-        raise ConfigError(where="--batch", expected="a batch of at least 1 image",
-                          found=repr(batch), fix="pass --batch 1 (one image at a time)")
-    return batch
+from .job import (DEVICES, LABEL_ORACLE, REGION_MODES, SLIC_PARAMS, KittiSegConfig,  # noqa: F401
+                  KittiSegJob, _resolve, check_batch, classes_option, is_label_oracle,
+                  job_from_options, order_by_name)
+from .result import (COLUMNS, config_dict, finalize, merge_results, plural,  # noqa: F401
+                     reference_name, summary_table)
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -454,26 +242,6 @@ def check_dump_covers_windows(dump, seq: str, n: int, job: KittiSegJob) -> None:
                           f"{window}-frame window (sequence {seq} has {n} frames; the dump "
                           f"{len(have)}{_span(have)})", found=f"target {t} needs frame {f}, which the dump "
                           "lacks", fix=fix)
-
-
-def _resolve(job: KittiSegJob) -> KittiSegConfig:
-    """The configuration as run: the label oracle always leaves the target out and leaves
-    points no other view labels out of the confusion; ``unseen`` defaults to wrong."""
-    from dataclasses import replace
-
-    config = job.config
-    config.validate()
-    if is_label_oracle(job.model):
-        if config.unseen == "wrong":
-            raise ConfigError(where="--unseen", expected="ignore with --model labels (the "
-                              "oracle leaves points no other view labels out of the "
-                              "confusion)", found="wrong", fix="drop --unseen")
-        if job.labels is None and job.labeler is None:
-            raise ConfigError(where="--model labels", expected="--labels LABELS or --labeler "
-                              "SEG.onnx (each view's pseudo labels are the oracle's logits)",
-                              found="neither", fix="pass the pseudo labels")
-        return replace(config, exclude_target=True, unseen="ignore")
-    return replace(config, unseen=config.unseen or "wrong")
 
 
 def run(job: KittiSegJob) -> Result:
@@ -744,16 +512,6 @@ def _save_run_pictures(folder: Path, result: Result) -> None:
                         f"kitti-seg geometry ladder ({frames})")
 
 
-def plural(n, word: str) -> str:
-    """"1 frame", "2 frames" (and "? frames" when unknown)."""
-    return f"{'?' if n is None else n} {word}{'' if n == 1 else 's'}"
-
-
-def reference_name(config: dict) -> str:
-    """What a kitti-seg result was scored against, in words."""
-    return "the LiDAR labels" if config.get("lidar_labels") else "the pseudo labels"
-
-
 def _announce(scorer, labeler, sq: KittiSequence, targets: Sequence[int], window: int,
               labels_dir: Path | None) -> None:
     """Tell the scorer (and the labeler, of the labels not yet written) which images come
@@ -797,110 +555,5 @@ def _save_cloud(folder: Path, sq: KittiSequence, t: int, views, target: int, fea
     res = parallel_lift(uv, target, views, features, config.visibility, config.depth_ratio,
                         config.fusion)
     write_ply(Path(folder) / sq.name / f"{t:06d}.ply", res.points_world, labels=res.labels)
-
-
-def config_dict(config: KittiSegConfig, shard: tuple[int, int] = (0, 1),
-                lidar_labels: bool = False) -> dict:
-    out = asdict(config)
-    out["classes"] = list(config.classes)
-    out["shard"] = f"{shard[0]}/{shard[1]}"
-    out["lidar_labels"] = bool(lidar_labels)
-    if lidar_labels:
-        from ..label_agreement import table_sha256
-
-        out["label_map_sha256"] = table_sha256()
-    return out
-
-
-def finalize(config: dict, inputs: dict, state: dict, stats: dict) -> Result:
-    """Every metric from ``state`` alone (merge == single run)."""
-    from .scoring import diagnostics_metrics, headline_scores
-
-    names = list(config.get("classes") or CLASSES)
-    scored = None
-    if config.get("lidar_labels"):
-        from ...datasets.semantic_kitti import learning_map
-
-        scored = learning_map().scored_classes
-    unseen_mode = config.get("unseen") or "wrong"
-    scores, iou, acc, support = headline_scores(state, unseen_mode, scored)
-    n_frames = sum(len(v) for v in state.get("frames", {}).values())
-    metrics = {**scores, "n_frames": n_frames, **diagnostics_metrics(state, config, scored)}
-    per_class = [{"name": n, "iou": i, "acc": a, "support": int(s)}
-                 for n, i, a, s in zip(names, iou, acc, support)]
-    per_sequence = {}
-    unseen_seq = state.get("unseen_per_sequence", {})
-    for seq in sorted(state.get("per_sequence", {})):
-        missed = (np.asarray(unseen_seq[seq], np.int64)
-                  if unseen_mode == "wrong" and seq in unseen_seq else None)
-        s = segmentation_scores(np.asarray(state["per_sequence"][seq], dtype=np.int64), scored,
-                                missed)
-        per_sequence[seq] = {**s, "n_frames": len(state.get("frames", {}).get(seq, []))}
-    return Result(command="kitti-seg", config=config, inputs=inputs, metrics=metrics,
-                  per_sequence=per_sequence, per_class=per_class, state=state, stats=stats)
-
-
-def merge_results(results: Sequence[Result]) -> Result:
-    """Combine shard results: every count adds (exact); shards must be disjoint."""
-    from .scoring import merge_diagnostics
-
-    check_mergeable(results, "kitti-seg")
-    frames, per_sequence = merge_frame_shards(results)
-    state = {"confusion": add_confusions([r.state["confusion"] for r in results]).tolist(),
-             "per_sequence": per_sequence, "frames": frames,
-             **merge_diagnostics([r.state for r in results])}
-    stats = {"merged_from": len(results), **environment_stats(results)}
-    for key in ("n_points", "n_frames", "model_runs", "seconds_network", "seconds_lifting",
-                "seconds_io", "seconds_total"):
-        stats[key] = sum(r.stats.get(key, 0) for r in results)
-    stats["notes"] = sorted({n for r in results for n in r.stats.get("notes", [])})
-    config = dict(results[0].config, shard="merged")
-    return finalize(config, results[0].inputs, state, stats)
-
-
-COLUMNS = [Column("name", "class", "str"), Column("iou", "IoU", "pct", 3),
-           Column("acc", "Acc", "pct", 3), Column("support", "points", "int")]
-
-
-def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
-    """Per-class IoU / Acc, then the means and one row per sequence (mIoU as IoU, mAcc as
-    Acc, points as points)."""
-    rows = [dict(r) for r in result.per_class]
-    m = result.metrics
-    rows.append({"name": "mean (mIoU / mAcc)", "iou": m.get("miou"), "acc": m.get("macc"),
-                 "support": m.get("n_points")})
-    if len(result.per_sequence) > 1:
-        for seq, s in result.per_sequence.items():
-            rows.append({"name": f"sequence {seq}", "iou": s.get("miou"), "acc": s.get("macc"),
-                         "support": s.get("n_points")})
-    from .scoring import ladder_order
-
-    ladder = m.get("ladder", {})
-    for rung in ladder_order(ladder):  # pred, gt-poses, lidar (a JSON file sorts its keys)
-        s = ladder[rung]
-        rows.append({"name": f"geometry {rung}" + (" (skipped: " + ", ".join(
-            s["skipped_sequences"]) + ")" if s.get("skipped_sequences") else ""),
-            "iou": s.get("miou"), "acc": s.get("macc"), "support": s.get("n_points")})
-    c = result.config
-    oa = m.get("overall_acc")
-    title = (f"kitti-seg (window {c.get('window')}, visibility {c.get('visibility')}, "
-             f"fusion {c.get('fusion')}, regions {c.get('regions')}, geometry "
-             f"{c.get('geometry', 'pred')}"
-             f"{', LiDAR labels' if c.get('lidar_labels') else ''}"
-             f"{', label oracle' if result.inputs.get('model') == LABEL_ORACLE else ''}"
-             f"{', target excluded' if c.get('exclude_target') else ''}): "
-             f"{plural(m.get('n_frames'), 'frame')}, overall acc "
-             f"{'-' if oa is None else f'{100 * oa:.1f}'} %")
-    cov = m.get("coverage")
-    if cov and cov.get("target_only_share") is not None:
-        title += f", {100 * cov['target_only_share']:.1f} % of points seen by the target alone"
-    if m.get("n_unseen"):
-        title += (f", {m['n_unseen']} points no view labelled "
-                  f"({'counted wrong' if c.get('unseen') == 'wrong' else 'left out'})")
-    if "ladder" in m:
-        loss = m.get("geometry_loss")
-        title += ("\ngeometry loss = mIoU(lidar) - mIoU(pred) = "
-                  + ("n/a" if loss is None else f"{tables.signed_points(loss)} points"))
-    return rows, COLUMNS, title
 
 
