@@ -11,6 +11,7 @@ from vlrc_eval.geometry.lifting import (FeatureMap, FeatureStack, ViewGeometry, 
                                         lift_window)
 from vlrc_eval.geometry.pinhole import GridMap
 from vlrc_eval.kernels import lift_kernel, threaded as kernels
+from vlrc_eval.kernels.numba_runtime import run_on_threads
 
 
 def _scene(n, grid=None):
@@ -251,6 +252,6 @@ def test_threads_share_the_chunks_through_an_atomic_counter():
 
     counter = np.zeros(1, np.int64)
     out = np.empty((2, 50000), np.int64)
-    lift_kernel._run_on_threads(2, tickets, (counter, out, 50000))
+    run_on_threads(2, tickets, (counter, out, 50000))
     assert counter[0] == 100000
     assert np.array_equal(np.sort(out.ravel()), np.arange(100000))

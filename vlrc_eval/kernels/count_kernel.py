@@ -35,7 +35,7 @@ class FrameCounts:
 
 @lru_cache(maxsize=1)
 def _compiled():
-    from .numba_import import load_numba
+    from .numba_runtime import load_numba
 
     numba = load_numba()
 

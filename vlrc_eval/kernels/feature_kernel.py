@@ -129,7 +129,7 @@ def _cosine(table_t, rows_t, x0t, xnt, fxt, gxt, y0wt, dyt, fyt, gyt, width,
 
 @lru_cache(maxsize=1)
 def _compiled():
-    from .numba_import import load_numba
+    from .numba_runtime import load_numba
 
     numba = load_numba()
 

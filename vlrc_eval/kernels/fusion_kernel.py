@@ -107,7 +107,7 @@ def _fuse(xyz, T, fx, fy, cx, cy, depth, cut, ratio, taps, fh, fw, table, sums, 
 def _compiled():
     import os
 
-    from .numba_import import load_numba
+    from .numba_runtime import load_numba
 
     numba = load_numba()
 
@@ -136,10 +136,8 @@ def fuse_frame(xyz: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: n
     threads: numba threads (default ``kernels.threaded.thread_count()``).
     """
     from ..geometry.fusion import map_taps
-    from .numba_import import load_numba
+    from .numba_runtime import run_on_threads
     from .threaded import thread_count
-
-    numba = load_numba()
 
     xyz = np.ascontiguousarray(xyz, np.float64)
     fm = np.asarray(feature_map, np.float32)
@@ -156,17 +154,8 @@ def fuse_frame(xyz: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: n
                          fix="start the sums with zeros of the vertices and the map's channels")
     T = np.ascontiguousarray(np.linalg.inv(np.asarray(T_world_cam, np.float64)))
     kernel = _compiled()
-    parts = max(1, min(threads or thread_count(), numba.config.NUMBA_NUM_THREADS))
     args = (xyz, T, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), depth,
             int(cut_bound), float(ratio), map_taps((h, w), depth.shape), h, w, table, sums,
             counts, zmin)
     with _LOCK:
-        before = numba.get_num_threads()
-        if before == parts:  # setting the count costs as much as a small frame
-            kernel(*args)
-            return
-        numba.set_num_threads(parts)
-        try:
-            kernel(*args)
-        finally:
-            numba.set_num_threads(before)
+        run_on_threads(threads or thread_count(), kernel, args)

@@ -445,7 +445,7 @@ def _compiled():
     """The parallel kernel, compiled (or loaded from numba's cache) on the first call."""
     import os
 
-    from .numba_import import load_numba
+    from .numba_runtime import load_numba
 
     numba = load_numba()
 
@@ -469,7 +469,7 @@ def _slp_vectorizer():
     scalar operations into one vector operation, lane by lane, so the IEEE results do not
     change (no fast-math). Only the kernel's own compilation (its first call, when numba's
     cache has no copy) reads the setting; it is put back after the call."""
-    from .numba_import import load_numba
+    from .numba_runtime import load_numba
 
     config = load_numba().config
     before = getattr(config, "SLP_VECTORIZE", 0)  # numba >= 0.60 reads it (pyproject pins)
@@ -493,6 +493,7 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
     from ..geometry.lifting import (LiftResult, ProjectionRows, TapParams, WindowFeatures,
                                     _project_into, check_lift_args, check_lift_options,
                                     padded_width, target_points)
+    from .numba_runtime import run_on_threads
 
     if not isinstance(features, WindowFeatures):
         features = WindowFeatures.of(features)
@@ -545,7 +546,7 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
         padded[:, :table.shape[1]] = table
         table = padded
     with _KERNEL_LOCK, _slp_vectorizer():  # workqueue threading: one caller at a time
-        _run_on_threads(parts, _compiled(), (
+        run_on_threads(parts, _compiled(), (
             parts, n, direct, pix, depth, K, T, points_cam, valid, points,
             rows.M, rows.grid, rows.identity, rows.bounds, given, given.size > 0, X0, Y0,
             np.ascontiguousarray(params.scale), np.ascontiguousarray(params.grid),
@@ -553,22 +554,6 @@ def fused_lift(uv: np.ndarray, target: int, views, features, visibility_mode: st
             scores, n_views, visible, labels))
     return LiftResult(scores=scores if keep_scores else None, n_views=n_views,
                       depth_valid=valid, points_world=points, visible=visible, argmax=labels)
-
-
-def _run_on_threads(parts: int, kernel, args) -> None:
-    """Call the parallel ``kernel`` with numba's thread count set to ``parts`` (at most the
-    threads numba started, ``NUMBA_NUM_THREADS``)."""
-    from .numba_import import load_numba
-
-    numba = load_numba()
-
-    threads = max(1, min(parts, numba.config.NUMBA_NUM_THREADS))
-    before = numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        kernel(*args)
-    finally:
-        numba.set_num_threads(before)
 
 
 def _direct_pixels(uv, view) -> np.ndarray | None:

@@ -114,7 +114,7 @@ def _band(it, mu_a, box_aa, img, u, v, ok_depth, alpha, c1, c2, r0, r1, out):  #
 
 @lru_cache(maxsize=1)
 def _compiled():
-    from .numba_import import load_numba
+    from .numba_runtime import load_numba
 
     numba = load_numba()
 

@@ -1,4 +1,5 @@
-"""numba, imported and readied once for every kernel, without its eager BLAS probe.
+"""numba, imported and readied once for every kernel (without its eager BLAS probe), and the
+one way the kernels run a parallel kernel on a number of numba's threads (``run_on_threads``).
 
 The first compiled call (a compilation, or a load from numba's cache) makes numba fill its CPU
 target's registries, and one of them (``numba.np.arraymath``) imports ``scipy.linalg`` at
@@ -54,3 +55,21 @@ def load_numba():
                 del sys.modules[PROBED]
         _READY.append(numba)
         return numba
+
+
+def run_on_threads(parts: int, kernel, args) -> None:
+    """Call the parallel ``kernel(*args)`` on ``parts`` of numba's threads (at most the threads
+    numba started, ``NUMBA_NUM_THREADS``), putting the count back after. The count is left alone
+    when it already is ``parts``: setting it costs about as much as a small frame. Callers hold
+    their kernel's lock (numba's workqueue layer takes one caller at a time)."""
+    numba = load_numba()
+    threads = max(1, min(int(parts), numba.config.NUMBA_NUM_THREADS))
+    before = numba.get_num_threads()
+    if before == threads:
+        kernel(*args)
+        return
+    numba.set_num_threads(threads)
+    try:
+        kernel(*args)
+    finally:
+        numba.set_num_threads(before)
