@@ -25,7 +25,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -232,13 +232,13 @@ def open_pred(pred_root: Path, scene: str, frames: np.ndarray, chosen: list[int]
     return PredGeometry(dump, index, out, float(al.s), record)
 
 
-def gt_depth_scale(xyz: np.ndarray, gt_frames: Sequence[FrameGeometry], pred: PredGeometry,
+def gt_depth_scale(xyz: np.ndarray, gt_frames: Iterable[FrameGeometry], pred: PredGeometry,
                    cut_bound: int, depth_ratio: float) -> float | None:
     """The ``gt-poses`` rung's depth factor of a scene: the median of the GT depth over the
     dump's depth at the pixels of the vertices the ground truth keeps in the chosen frames
     (kitti-seg's rule, the sensor's depth at the scored points; the dump's grid read at the
     nearest pixel of the stretched GT pixel, docs/design.md section 1), so an exact dump gives
-    exactly 1; None when no pixel has both."""
+    exactly 1; None when no pixel has both. ``gt_frames`` is read one frame at a time."""
     from ..geometry.fusion import map_vertices
 
     ratios = []
@@ -588,7 +588,7 @@ def _run_scene(job, seq, bench, scorer, text, index, rungs, tallies) -> dict:
     if "gt-poses" in rungs or "pred" in rungs:
         pred = open_pred(job.pred, seq.name, frames, chosen, chosen_idx, poses, job.align)
     if "gt-poses" in rungs:
-        scale = gt_depth_scale(xyz, [gt_geometry(seq, f, T_gt[f]) for f in chosen], pred,
+        scale = gt_depth_scale(xyz, (gt_geometry(seq, f, T_gt[f]) for f in chosen), pred,
                                job.cut_bound, job.depth_ratio)
         if scale is None:
             raise FileFormatError(where=pred.dump.path, expected="valid predicted depth where "
