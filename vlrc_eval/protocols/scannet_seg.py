@@ -35,7 +35,7 @@ from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import semantic_confusion, semantic_scores
 from ..schema import Result
 from .common import options
-from .common.bench3d import CLASS_COLUMNS
+from .common.bench3d import CLASS_COLUMNS, class_rows
 
 MODES = ("scene", "window")
 GEOMETRIES = ("gt", "pred")
@@ -729,8 +729,7 @@ COLUMNS = CLASS_COLUMNS
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
     m = result.metrics
-    rows = list(result.per_class)
-    rows.append({"class": "mean", "iou": m["miou"], "acc": m["macc"], "support": m["n_points"]})
+    rows = class_rows(result)
     for rung, lm in (m.get("ladder") or {}).items():
         rows.append({"class": f"[{rung}]", "iou": lm["miou"], "acc": lm["macc"],
                      "support": None})

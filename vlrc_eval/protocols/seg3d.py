@@ -22,7 +22,7 @@ from ..metrics.confusion import add_confusions
 from ..metrics.seg3d import MEAN_RULES, semantic_confusion, semantic_scores
 from ..schema import Result
 from .common import options
-from .common.bench3d import (CLASS_COLUMNS, benchmark, class_text, classify_features,
+from .common.bench3d import (CLASS_COLUMNS, benchmark, class_rows, class_text, classify_features,
                              ground_truth, scenes_record)
 from .common.merging import check_mergeable, merged_scenes, merged_stats
 from .common.progress import progress
@@ -136,8 +136,7 @@ COLUMNS = CLASS_COLUMNS
 
 def summary_table(result: Result) -> tuple[list[dict], list[Column], str]:
     m = result.metrics
-    rows = list(result.per_class)
-    rows.append({"class": "mean", "iou": m["miou"], "acc": m["macc"], "support": m["n_points"]})
+    rows = class_rows(result)
     for g in result.config.get("groups", {}):
         rows.append({"class": g, "iou": m[f"{g}_miou"], "acc": m[f"{g}_macc"], "support": None})
     oacc = m["overall_acc"]

@@ -197,3 +197,11 @@ def ground_truth(gt, bench_name: str, kind: str):
 #: The per-class table of a semantic 3D score (seg3d, scannet-seg): class, IoU, accuracy, points.
 CLASS_COLUMNS = [Column("class", "class", "str"), Column("iou", "IoU", digits=4),
                  Column("acc", "Acc", digits=4), Column("support", "points", "int")]
+
+
+def class_rows(result) -> list[dict]:
+    """The rows of :data:`CLASS_COLUMNS` for a semantic 3D result: its per-class rows, then the
+    mean (mIoU, mAcc, the scored points)."""
+    m = result.metrics
+    return [*result.per_class,
+            {"class": "mean", "iou": m["miou"], "acc": m["macc"], "support": m["n_points"]}]
